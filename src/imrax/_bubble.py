@@ -1,0 +1,108 @@
+"""The bubble model: components assembled into one scaled vector field."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._checks import check_positive
+from ._initial import AbstractInitialState, Equilibrium
+from ._medium import Medium
+from .forcing import AbstractForcing, HistotripsyPulse
+from .gas import AbstractGas, EnergyEquation
+from .gel import AbstractGel, QuadraticKelvinVoigt
+from .wall import AbstractWall, KellerMiksis
+
+
+class Scales(eqx.Module):
+    r"""Characteristic scales used to non-dimensionalise the state.
+
+    Length $L = R_0$, velocity $U = \sqrt{P_0/\rho}$, time $L/U$, pressure $P_0$.
+    """
+
+    length: jnp.ndarray
+    velocity: jnp.ndarray
+    pressure: jnp.ndarray
+
+    @property
+    def time(self):
+        return self.length / self.velocity
+
+
+class Bubble(eqx.Module):
+    r"""A spherical gas bubble in an infinite gel: every physical parameter is a pytree leaf.
+
+    **Arguments:**
+
+    - `R0`: stress-free (equilibrium) radius $R_0$ [m].
+    - `medium`: [`imrax.Medium`][].
+    - `gel`: an `imrax.gel` model (default: QLKV of the 0.3 % agarose gel).
+    - `gas`: an `imrax.gas` model (default: energy equation, 25 points).
+    - `forcing`: an `imrax.forcing` model (default: the histotripsy pulse).
+    - `wall`: an `imrax.wall` equation (default: Keller-Miksis, advanced time).
+    - `initial`: the initial state (default: [`imrax.Equilibrium`][]).
+
+    The solver state is `[ln(R/R0), Rdot/U, ln(p_b/P0), gas extra...]` in time units of
+    $R_0/U$: logarithms keep the five decades of R and the twelve of p_b well conditioned, and
+    make non-positive radius or pressure unrepresentable.
+    """
+
+    R0: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    medium: Medium = Medium()
+    gel: AbstractGel = QuadraticKelvinVoigt(440.0, 0.015, 0.079)
+    gas: AbstractGas = EnergyEquation()
+    forcing: AbstractForcing = HistotripsyPulse()
+    wall: AbstractWall = KellerMiksis()
+    initial: AbstractInitialState = Equilibrium()
+
+    def __check_init__(self):
+        check_positive(self.R0, "R0", " m")
+
+    @property
+    def scales(self) -> Scales:
+        m = self.medium
+        return Scales(self.R0, jnp.sqrt(m.ambient_pressure / m.density), m.ambient_pressure)
+
+    # ---- state packing -------------------------------------------------------------------
+    def initial_state(self):
+        """Scaled state vector at $t = 0$."""
+        R, Rd, p = self.initial.state(self.R0, self.medium)
+        sc = self.scales
+        head = jnp.stack(
+            [jnp.log(R / self.R0), Rd / sc.velocity, jnp.log(p / sc.pressure)]
+        ).astype(float)
+        return jnp.concatenate([head, self.gas.initial_extra(self.medium)])
+
+    def unpack(self, y):
+        """SI `(R, Rdot, p_b, extra)` from a scaled state (works on batches of states)."""
+        sc = self.scales
+        R = self.R0 * jnp.exp(y[..., 0])
+        Rd = sc.velocity * y[..., 1]
+        p = sc.pressure * jnp.exp(y[..., 2])
+        return R, Rd, p, y[..., 3:]
+
+    # ---- dynamics ------------------------------------------------------------------------
+    def rates(self, t, R, Rd, p, extra):
+        """SI rates `(Rdot, Rddot, pdot, extra_dot)` at SI time `t`."""
+        pdot, extra_dot = self.gas.rates(R, Rd, p, extra, self.medium)
+        Rdd = self.wall.acceleration(t, R, Rd, p, pdot, self.R0, self.medium, self.gel, self.forcing)
+        return Rd, Rdd, pdot, extra_dot
+
+    def vector_field(self, tau, y, args):
+        """Scaled right-hand side for diffrax: `tau` is time in units of `scales.time`."""
+        sc = self.scales
+        T = sc.time
+        R, Rd, p, extra = self.unpack(y)
+        _, Rdd, pdot, extra_dot = self.rates(tau * T, R, Rd, p, extra)
+        head = jnp.stack([T * Rd / R, T * Rdd / sc.velocity, T * pdot / p])
+        return jnp.concatenate([head, T * extra_dot])
+
+    def guards(self, y):
+        """Failure flags of a scaled state, as a dict of booleans (see `imrax.RESULTS`)."""
+        R, Rd, p, extra = self.unpack(y)
+        denom = self.wall.denominator(R, Rd, self.medium, self.gel)
+        return {
+            "nonphysical_state": ~jnp.all(jnp.isfinite(y)) | (R < 1e-4 * self.R0),
+            "supersonic_wall": denom <= 1e-3 * R,
+            "temperature_invalid": self.gas.temperature_invalid(extra, self.medium),
+        }

@@ -1,0 +1,37 @@
+"""The surrounding medium (liquid/gel bulk properties)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._checks import check_positive, check_nonnegative
+
+
+class Medium(eqx.Module):
+    r"""Bulk properties of the medium around the bubble, SI units.
+
+    Defaults are those of Mancia et al. (2021) (water-like agarose at 25 C). Other published gel
+    values (`density=1060.0, sound_speed=1430.0`) are a one-argument change.
+
+    **Arguments:**
+
+    - `density`: $\rho$ [kg/m^3].
+    - `sound_speed`: $c$ [m/s].
+    - `surface_tension`: $S$ [N/m].
+    - `ambient_pressure`: $P_0$ [Pa].
+    - `temperature`: $T_\infty$ [K], medium and initial gas temperature.
+    """
+
+    density: float = eqx.field(default=998.2, converter=jnp.asarray)
+    sound_speed: float = eqx.field(default=1484.0, converter=jnp.asarray)
+    surface_tension: float = eqx.field(default=0.056, converter=jnp.asarray)
+    ambient_pressure: float = eqx.field(default=101325.0, converter=jnp.asarray)
+    temperature: float = eqx.field(default=298.15, converter=jnp.asarray)
+
+    def __check_init__(self):
+        check_positive(self.density, "density", " kg/m^3")
+        check_positive(self.sound_speed, "sound_speed", " m/s")
+        check_nonnegative(self.surface_tension, "surface_tension", " N/m")
+        check_positive(self.ambient_pressure, "ambient_pressure", " Pa")
+        check_positive(self.temperature, "temperature", " K")

@@ -1,0 +1,216 @@
+"""`imrax.simulate`: the one jitted entry point of the forward model."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._bubble import Bubble
+from ._checks import _concrete, check_positive
+from ._results import RESULTS
+from ._trajectory import Trajectory
+
+_SOLVERS = {
+    "Kvaerno3": diffrax.Kvaerno3,
+    "Kvaerno4": diffrax.Kvaerno4,
+    "Kvaerno5": diffrax.Kvaerno5,
+    "KenCarp3": diffrax.KenCarp3,
+    "KenCarp4": diffrax.KenCarp4,
+    "KenCarp5": diffrax.KenCarp5,
+    "ImplicitEuler": diffrax.ImplicitEuler,
+    "Tsit5": diffrax.Tsit5,
+    "Dopri5": diffrax.Dopri5,
+    "Dopri8": diffrax.Dopri8,
+}
+
+#: Incremented each time `simulate` is traced (a recompilation counter for tests).
+TRACE_COUNT = 0
+
+
+def _as_solver(solver):
+    if solver is None:
+        return diffrax.Kvaerno5()
+    if isinstance(solver, str):
+        if solver not in _SOLVERS:
+            raise ValueError(
+                f"`solver` must be one of {sorted(_SOLVERS)} or a diffrax solver, got {solver!r}."
+            )
+        solver = _SOLVERS[solver]()
+    if not isinstance(solver, diffrax.AbstractSolver):
+        raise ValueError(f"`solver` must be a diffrax solver or its name, got {solver!r}.")
+    if isinstance(solver, (diffrax.KenCarp3, diffrax.KenCarp4, diffrax.KenCarp5)):
+        raise ValueError("`solver`: IMEX KenCarp solvers need a split term; use a Kvaerno solver.")
+    return solver
+
+
+def _check_x64():
+    if not jax.config.jax_enable_x64:
+        raise ValueError(
+            "imrax needs float64 (R spans five decades and p_b twelve; float32 gives wrong "
+            "answers). Call `jax.config.update('jax_enable_x64', True)` before creating arrays."
+        )
+
+
+def _validate_leaves(bubble):
+    """NaN anywhere in the model is an error naming the field path."""
+    leaves = jax.tree_util.tree_leaves_with_path(bubble)
+    for path, leaf in leaves:
+        arr = _concrete(leaf)
+        if arr is not None and arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            name = jax.tree_util.keystr(path)
+            raise ValueError(f"`bubble{name}` is not finite ({leaf!r}): pass a finite number.")
+
+
+def simulate(
+    bubble: Bubble,
+    t_end,
+    *,
+    ts=None,
+    n_save: int = 2001,
+    solver=None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 100_000,
+    dt0=None,
+    pcoeff: float = 0.0,
+    icoeff: float = 1.0,
+    adjoint=None,
+    throw: bool = False,
+) -> Trajectory:
+    r"""Integrate the bubble from $t = 0$ to `t_end` and return its [`imrax.Trajectory`][].
+
+    **Arguments:**
+
+    - `bubble`: the [`imrax.Bubble`][] (every parameter a differentiable leaf).
+    - `t_end`: end time [s] (> 0). May be traced: a new value does not recompile.
+    - `ts`: save times [s] (sorted, within `[0, t_end]`); default `n_save` evenly spaced.
+    - `n_save`: number of evenly spaced save times when `ts` is not given (static).
+    - `solver`: a diffrax solver or its name; default `Kvaerno5()` (L-stable ESDIRK).
+    - `rtol`, `atol`: tolerances of the adaptive PID controller, applied to the scaled state
+      `[ln(R/R0), Rdot/sqrt(P0/rho), ln(p_b/P0), tau/(K(T_inf) T_inf)]` in time units of
+      `R0/sqrt(P0/rho)`: `atol` on a logarithm is a relative error of R and p_b.
+    - `max_steps`: step budget; hitting it returns `RESULTS.max_steps_reached`.
+    - `dt0`: first step [s]; default 1e-4 of the shortest forcing feature (or of `t_end`).
+    - `pcoeff`, `icoeff`: PID controller coefficients.
+    - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode). Use
+      `diffrax.ForwardMode()` for `jax.jacfwd`.
+    - `throw`: raise on failure instead of returning a failed `result`.
+
+    **Returns:** an [`imrax.Trajectory`][]. On failure `result` names the reason and the
+    samples after the failure time are NaN; nothing fails silently.
+    """
+    _check_x64()
+    if not isinstance(bubble, Bubble):
+        raise ValueError(f"`bubble` must be an imrax.Bubble, got {type(bubble).__name__}.")
+    _validate_leaves(bubble)
+    check_positive(t_end, "t_end", " s")
+    for name, val in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(val, (int, float)) and np.isfinite(val) and 0 < val < 1):
+            raise ValueError(f"`{name}` must be a number in (0, 1), got {val!r}.")
+    if rtol < 1e-14:
+        raise ValueError(f"`rtol`={rtol:g} is below float64 resolution: use rtol >= 1e-14.")
+    if not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
+    if ts is None:
+        if not isinstance(n_save, int) or n_save < 2:
+            raise ValueError(f"`n_save` must be an integer >= 2, got {n_save!r}.")
+    else:
+        ts_c = _concrete(ts)
+        if ts_c is not None:
+            te = _concrete(t_end)
+            if ts_c.ndim != 1 or ts_c.size < 1 or not np.all(np.isfinite(ts_c)):
+                raise ValueError("`ts` must be a 1-D array of finite save times.")
+            if np.any(np.diff(ts_c) < 0):
+                raise ValueError("`ts` must be sorted (non-decreasing): sort the save times.")
+            if ts_c[0] < 0 or (te is not None and te.ndim == 0 and ts_c[-1] > te * (1 + 1e-12)):
+                raise ValueError("`ts` must lie within [0, t_end].")
+    if dt0 is not None:
+        check_positive(dt0, "dt0", " s")
+    solver = _as_solver(solver)
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    breaks = bubble.forcing.breakpoints()
+    out = _simulate(
+        bubble,
+        jnp.asarray(t_end, dtype=float),
+        None if ts is None else jnp.asarray(ts, dtype=float),
+        None if dt0 is None else jnp.asarray(dt0, dtype=float),
+        None if breaks is None or len(breaks) == 0 else jnp.asarray(breaks, dtype=float),
+        n_save=n_save,
+        solver=solver,
+        rtol=float(rtol),
+        atol=float(atol),
+        max_steps=max_steps,
+        pcoeff=float(pcoeff),
+        icoeff=float(icoeff),
+        adjoint=adjoint,
+    )
+    if throw:
+        out.raise_if_failed()
+    return out
+
+
+@eqx.filter_jit
+def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max_steps,
+              pcoeff, icoeff, adjoint):
+    global TRACE_COUNT
+    TRACE_COUNT += 1
+    T = bubble.scales.time
+    if ts is None:
+        ts = jnp.linspace(0.0, t_end, n_save)
+    t1 = t_end / T
+    if dt0 is None:
+        if breaks is None:
+            dt0 = 1e-4 * t_end
+        else:
+            dt0 = 1e-4 * jnp.min(jnp.where(jnp.diff(breaks) > 0, jnp.diff(breaks), t_end))
+    controller = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=pcoeff, icoeff=icoeff)
+    if breaks is not None:
+        step_ts = breaks / T
+        step_ts = jnp.where((step_ts > 0) & (step_ts < t1), step_ts, t1)
+        controller = diffrax.ClipStepSizeController(controller, step_ts=step_ts)
+
+    def event_fn(t, y, args, **kwargs):
+        g = bubble.guards(y)
+        return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
+
+    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts / T), diffrax.SubSaveAt(t1=True)])
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(bubble.vector_field),
+        solver,
+        t0=0.0,
+        t1=t1,
+        dt0=dt0 / T,
+        y0=bubble.initial_state(),
+        saveat=saveat,
+        stepsize_controller=controller,
+        max_steps=max_steps,
+        adjoint=adjoint,
+        event=diffrax.Event(event_fn),
+        throw=False,
+    )
+    ys, y_last = sol.ys[0], sol.ys[1][-1]
+    t_final = sol.ts[1][-1] * T
+    g = bubble.guards(y_last)
+    dr = diffrax.RESULTS
+    res = RESULTS.where(sol.result == dr.max_steps_reached, RESULTS.max_steps_reached,
+                        RESULTS.other_failure)
+    res = RESULTS.where(
+        (sol.result == dr.dt_min_reached) | (sol.result == dr.nonlinear_divergence)
+        | (sol.result == dr.nonlinear_max_steps_reached) | (sol.result == dr.singular),
+        RESULTS.step_size_collapse, res)
+    ev = sol.result == dr.event_occurred
+    res = RESULTS.where(ev & g["nonphysical_state"], RESULTS.nonphysical_state,
+                        RESULTS.where(ev & g["supersonic_wall"], RESULTS.supersonic_wall,
+                                      RESULTS.where(ev, RESULTS.temperature_invalid, res)))
+    res = RESULTS.where(sol.result == dr.successful, RESULTS.successful, res)
+    valid = (ts <= t_final * (1 + 1e-12)) & jnp.all(jnp.isfinite(ys), axis=-1)
+    ys = jnp.where(valid[:, None], ys, jnp.nan)
+    R, Rd, p, extra = bubble.unpack(ys)
+    T_field = bubble.gas.temperature(extra, bubble.medium) if bubble.gas.n_extra else None
+    y_nodes = getattr(bubble.gas, "grid", None) if T_field is not None else None
+    stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
+    return Trajectory(t=ts, R=R, Rdot=Rd, p_b=p, T=T_field, y=y_nodes, bubble=bubble,
+                      result=res, t_final=t_final, stats=stats)

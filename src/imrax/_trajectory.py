@@ -1,0 +1,140 @@
+"""The result of a simulation."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ._results import RESULTS
+
+
+class Trajectory(eqx.Module):
+    r"""Bubble history returned by [`imrax.simulate`][], SI units.
+
+    **Fields:**
+
+    - `t`: save times [s], shape `(n,)`.
+    - `R`, `Rdot`, `p_b`: radius [m], wall speed [m/s], gas pressure [Pa], shape `(n,)`.
+    - `T`: gas temperature [K] at the nodes `y` (centre to wall), shape `(n, N + 1)`, or `None`
+      for gas models without a temperature field.
+    - `y`: the nodes $r/R$ of `T`, or `None`.
+    - `bubble`: the [`imrax.Bubble`][] that was solved (so fields can use its gel and $R_0$).
+    - `result`: an [`imrax.RESULTS`][] item; samples after a failure are NaN.
+    - `t_final`: the time the solver reached [s].
+    - `stats`: solver statistics (`num_steps`, `num_accepted_steps`, `num_rejected_steps`).
+    """
+
+    t: jnp.ndarray
+    R: jnp.ndarray
+    Rdot: jnp.ndarray
+    p_b: jnp.ndarray
+    T: jnp.ndarray | None
+    y: jnp.ndarray | None
+    bubble: eqx.Module
+    result: RESULTS
+    t_final: jnp.ndarray
+    stats: dict
+
+    # ---- outcome -------------------------------------------------------------------------
+    @property
+    def ok(self):
+        """True when the integration reached `t_end` (boolean array under `vmap`)."""
+        return self.result == RESULTS.successful
+
+    @property
+    def message(self) -> str:
+        """Human-readable outcome (host side, concrete trajectories only)."""
+        code = int(np.asarray(self.result._value))
+        name = list(RESULTS._name_to_item)[code]
+        msg = RESULTS[self.result]
+        return "successful" if not msg else f"{name}: {msg}"
+
+    def raise_if_failed(self) -> "Trajectory":
+        """Raise `RuntimeError` with the failure message unless the run succeeded."""
+        if not bool(np.all(np.asarray(self.ok))):
+            raise RuntimeError(
+                f"imrax.simulate failed at t = {float(np.max(self.t_final)):.6g} s: {self.message}"
+            )
+        return self
+
+    # ---- derived scalars (jittable) ------------------------------------------------------
+    def max_radius(self):
+        """`(R_max, t_Rmax)`: the largest radius, refined between samples by a cubic Hermite
+        interpolant of `(R, Rdot)`."""
+        i = jnp.nanargmax(self.R)
+        return _refine_extremum(self.t, self.R, self.Rdot, i)
+
+    def first_collapse(self):
+        """`(R_min, t_collapse)`: the first local minimum of R after R_max (NaN when there is
+        none inside the run), refined like `max_radius`."""
+        R = jnp.where(jnp.isfinite(self.R), self.R, jnp.inf)
+        n = R.shape[0]
+        i_max = jnp.argmax(jnp.where(jnp.isfinite(R), R, -jnp.inf))
+        idx = jnp.arange(n)
+        prev = jnp.concatenate([R[:1], R[:-1]])
+        nxt = jnp.concatenate([R[1:], jnp.full((1,), jnp.inf)])
+        is_min = (idx > i_max) & (idx < n - 1) & (R <= prev) & (R < nxt)
+        found = jnp.any(is_min)
+        j = jnp.argmax(is_min)
+        Rm, tm = _refine_extremum(self.t, self.R, self.Rdot, j)
+        return jnp.where(found, Rm, jnp.nan), jnp.where(found, tm, jnp.nan)
+
+    def summary(self) -> dict:
+        """Host-side dict: R_max, t_Rmax, first-collapse time and radius, outcome, steps."""
+        Rmax, tmax = self.max_radius()
+        Rmin, tc = self.first_collapse()
+        return {
+            "R_max_m": float(Rmax),
+            "t_Rmax_s": float(tmax),
+            "t_collapse_s": float(tc),
+            "R_collapse_m": float(Rmin),
+            "result": self.message,
+            "num_steps": int(self.stats["num_steps"]),
+        }
+
+
+def _hermite_stationary(t0, t1, R0, R1, v0, v1):
+    """Stationary point of the cubic Hermite interpolant on [t0, t1]; returns (s in [0,1], R)."""
+    h = t1 - t0
+    m0, m1 = v0 * h, v1 * h
+    # p(s) = a s^3 + b s^2 + m0 s + R0
+    a = 2 * R0 - 2 * R1 + m0 + m1
+    b = -3 * R0 + 3 * R1 - 2 * m0 - m1
+    # p'(s) = 3a s^2 + 2b s + m0 = 0
+    qa, qb, qc = 3 * a, 2 * b, m0
+    disc = jnp.maximum(qb**2 - 4 * qa * qc, 0.0)
+    sq = jnp.sqrt(disc)
+    # Numerically stable roots.
+    q = -0.5 * (qb + jnp.where(qb >= 0, sq, -sq))
+    safe_q = jnp.where(q == 0, 1.0, q)
+    safe_qa = jnp.where(qa == 0, 1.0, qa)
+    r1 = jnp.where(qa == 0, -qc / jnp.where(qb == 0, 1.0, qb), q / safe_qa)
+    r2 = jnp.where(q == 0, r1, qc / safe_q)
+    in1 = (r1 >= 0) & (r1 <= 1)
+    in2 = (r2 >= 0) & (r2 <= 1)
+    s = jnp.where(in1, r1, jnp.where(in2, r2, jnp.nan))
+    p = a * s**3 + b * s**2 + m0 * s + R0
+    return s, p
+
+
+def _refine_extremum(t, R, Rd, i):
+    """Refine the sampled extremum at index `i` using the sign change of Rdot."""
+    n = t.shape[0]
+    i = jnp.clip(i, 0, n - 1)
+    # The zero of Rdot lies in [i-1, i] or [i, i+1].
+    lo_l, lo_r = jnp.clip(i - 1, 0, n - 1), i
+    hi_l, hi_r = i, jnp.clip(i + 1, 0, n - 1)
+    sl, pl = _hermite_stationary(t[lo_l], t[lo_r], R[lo_l], R[lo_r], Rd[lo_l], Rd[lo_r])
+    sr, pr = _hermite_stationary(t[hi_l], t[hi_r], R[hi_l], R[hi_r], Rd[hi_l], Rd[hi_r])
+    use_left = (Rd[i] * Rd[lo_l] <= 0) & jnp.isfinite(sl) & (lo_l < lo_r)
+    use_right = (Rd[i] * Rd[hi_r] <= 0) & jnp.isfinite(sr) & (hi_l < hi_r)
+    t_ref = jnp.where(
+        use_left,
+        t[lo_l] + sl * (t[lo_r] - t[lo_l]),
+        jnp.where(use_right, t[hi_l] + sr * (t[hi_r] - t[hi_l]), t[i]),
+    )
+    R_ref = jnp.where(use_left, pl, jnp.where(use_right, pr, R[i]))
+    return R_ref, t_ref
+
+

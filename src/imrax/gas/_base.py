@@ -1,0 +1,37 @@
+"""Abstract gas model: the bubble-content pressure and its internal state."""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+
+
+class AbstractGas(eqx.Module):
+    r"""Bubble contents: a homobaric gas whose pressure $p_b(t)$ is part of the state.
+
+    A gas model may carry extra (dimensionless) state, such as the temperature field of the
+    energy equation; `n_extra` says how many components.
+    """
+
+    @property
+    @abc.abstractmethod
+    def n_extra(self) -> int:
+        """Number of extra state components (static)."""
+
+    @abc.abstractmethod
+    def initial_extra(self, medium):
+        """Extra state at $t = 0$ (gas at the medium temperature)."""
+
+    @abc.abstractmethod
+    def rates(self, R, Rdot, p_b, extra, medium):
+        r"""Return `(dp_b/dt [Pa/s], d(extra)/dt [1/s])` at the given SI state."""
+
+    def temperature(self, extra, medium):
+        """Gas temperature [K] at the grid nodes (centre to wall), or `None` when not resolved."""
+        return None
+
+    def temperature_invalid(self, extra, medium):
+        """True where the resolved temperature left its valid range (always False here)."""
+        return jnp.asarray(False)

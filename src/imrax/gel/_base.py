@@ -1,0 +1,41 @@
+"""Abstract gel (constitutive) model."""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+
+
+class AbstractGel(eqx.Module):
+    r"""A Kelvin-Voigt-type gel: elastic stress of the stretch plus Newtonian viscosity.
+
+    The wall equation needs the stress integral
+    $J = \int_R^\infty 3\tau_{rr}/r\,dr = J_E(R) - 4\mu\dot R/R$, and the field post-processing
+    needs the local radial deviatoric stresses. With $x = R_0/R$ and hoop stretch $\lambda$.
+    """
+
+    viscosity: eqx.AbstractVar[jnp.ndarray]
+
+    @abc.abstractmethod
+    def elastic_integral(self, R, R0):
+        """$J_E(R)$ [Pa], with `R0` the stress-free radius."""
+
+    @abc.abstractmethod
+    def elastic_integral_derivative(self, R, R0):
+        """$dJ_E/dR$ [Pa/m], analytic."""
+
+    @abc.abstractmethod
+    def elastic_stress(self, stretch):
+        r"""Elastic radial deviatoric stress $\tau^E_{rr}(\lambda)$ [Pa] at hoop stretch
+        $\lambda = r/r_0$."""
+
+    @property
+    @abc.abstractmethod
+    def shear_modulus_value(self):
+        """Shear modulus [Pa] (zero for a Newtonian medium)."""
+
+    def viscous_stress(self, R, Rdot, r):
+        r"""Viscous radial deviatoric stress $\tau^V_{rr} = -4\mu R^2\dot R/r^3$ [Pa]."""
+        return -4.0 * self.viscosity * R**2 * Rdot / r**3

@@ -1,0 +1,492 @@
+r"""Independent NumPy/SciPy reference solver for the imrax bubble model.
+
+This module re-implements the equations of `docs/model.md` (Keller-Miksis or
+Rayleigh-Plesset bubble wall, quadratic-law Kelvin-Voigt gel, homobaric gas with
+heat conduction or a polytropic gas, histotripsy pulse) with plain NumPy and
+`scipy.integrate.solve_ivp`. It deliberately does **not** import `imrax`: it is
+the cross-check that the JAX implementation is tested against, and the SciPy
+baseline used by the benchmarks.
+
+The single entry point is [`solve_reference`][]. Everything is in SI units at the
+boundary. Internally (`scaled=True`, the default) the ODE is integrated in the
+well-conditioned variables
+
+$$
+\hat t = t / t_c,\quad
+x = \ln(R/R_0),\quad
+u = \dot R / U,\quad
+q = \ln(p_b / P_0),\quad
+\theta_j = \tau_j / (K(T_\infty) T_\infty),
+$$
+
+with $t_c = 1\,\mu\mathrm{s}$ and $U = \sqrt{P_0/\rho}$, so that `rtol`/`atol`
+act on quantities of order one even though $R$ spans five decades and $p_b$
+twelve. With `scaled=False` the state is raw SI, `[R, Rdot, p_b, tau_0..]`.
+
+The gas-temperature discretisation is exactly the one imrax uses (see
+`_energy_rhs`), so that the two codes can be compared node by node.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+__all__ = ["DEFAULTS", "solve_reference", "pulse", "pulse_rate", "elastic_stress_integral"]
+
+DEFAULTS = dict(
+    P0=101325.0,  # ambient pressure [Pa]
+    T_inf=298.15,  # far-field / initial gas temperature [K]
+    rho=998.2,  # medium density [kg/m^3]
+    c=1484.0,  # medium sound speed [m/s]
+    S=0.056,  # surface tension [N/m]
+    kappa=1.4,  # ratio of specific heats of the gas
+    A=5.28e-5,  # K(T) = A T + B, [W/(m K^2)]
+    B=1.165e-2,  # [W/(m K)]
+    G=0.0,  # gel shear modulus [Pa]
+    alpha=0.0,  # quadratic-law strain-stiffening parameter
+    mu=0.0,  # gel viscosity [Pa s]
+    R0=1e-6,  # stress-free (and initial equilibrium) radius [m]
+    p_A=-24e6,  # pulse amplitude [Pa]
+    f=1e6,  # pulse frequency [Hz]
+    n=3.7,  # pulse shape exponent
+    delay=None,  # pulse centre [s]; None -> pi/omega
+)
+
+_GASES = ("energy", "polytropic", "isothermal")
+_WALLS = ("km", "rp")
+_CONVENTIONS = ("advanced", "imr")
+_FORCINGS = ("histotripsy", "none")
+
+_T_UNIT = 1e-6  # time unit of the scaled integration [s]
+_PULSE_MAX_STEP = 0.05e-6  # largest step allowed while the pulse is on [s]
+
+
+# --------------------------------------------------------------------------------------
+# Model pieces (pure functions of SI quantities)
+# --------------------------------------------------------------------------------------
+
+
+def pulse(t, p_A, omega, delay, n):
+    r"""Histotripsy far-field pressure $p_f(t)$ [Pa] (model.md sec. 2).
+
+    $p_f = p_A\,((1 + \cos\omega(t-d))/2)^n$ for $|t - d| \le \pi/\omega$, else 0.
+    The base is clipped at zero so that round-off at the lobe edges cannot produce
+    a negative number raised to a fractional power.
+    """
+    phase = omega * (t - delay)
+    if abs(phase) > math.pi:
+        return 0.0
+    base = max(0.5 * (1.0 + math.cos(phase)), 0.0)
+    return p_A * base**n
+
+
+def pulse_rate(t, p_A, omega, delay, n):
+    r"""Time derivative $\mathrm{d}p_f/\mathrm{d}t$ [Pa/s] of [`pulse`][]."""
+    phase = omega * (t - delay)
+    if abs(phase) > math.pi:
+        return 0.0
+    base = max(0.5 * (1.0 + math.cos(phase)), 0.0)
+    if base == 0.0:
+        return 0.0
+    return p_A * n * base ** (n - 1.0) * (-0.5 * omega * math.sin(phase))
+
+
+def elastic_stress_integral(R, R0, G, alpha):
+    r"""Elastic part $J_E(R)$ [Pa] of the stress integral and $\mathrm{d}J_E/\mathrm{d}R$.
+
+    Quadratic-law Kelvin-Voigt (model.md sec. 4), with $x = R_0/R$:
+
+    $$
+    J_E = \tfrac{G(3\alpha-1)}{2}\,(5 - 4x - x^4)
+          + 2G\alpha\,\big(\tfrac{27}{40} + \tfrac{x^8}{8} + \tfrac{x^5}{5} + x^2 - \tfrac{2}{x}\big).
+    $$
+
+    $\alpha = 0$ is neo-Hookean, $G = 0$ Newtonian. $J_E(R_0) = 0$.
+
+    **Returns:** `(J_E, dJ_E/dR)`.
+    """
+    x = R0 / R
+    x2 = x * x
+    x4 = x2 * x2
+    a = 0.5 * G * (3.0 * alpha - 1.0)
+    b = 2.0 * G * alpha
+    J = a * (5.0 - 4.0 * x - x4) + b * (27.0 / 40.0 + x4 * x4 / 8.0 + x4 * x / 5.0 + x2 - 2.0 / x)
+    dJdx = a * (-4.0 - 4.0 * x2 * x) + b * (x4 * x2 * x + x4 + 2.0 * x + 2.0 / x2)
+    return J, dJdx * (-x / R)
+
+
+def temperature_from_kirchhoff(tau, A, B, T_inf):
+    r"""Invert the Kirchhoff transform $\tau = \tfrac{A}{2}(T^2-T_\infty^2) + B(T-T_\infty)$.
+
+    $T = (-B + \sqrt{(A T_\infty + B)^2 + 2A\tau})/A$; the radicand is clipped at
+    zero (it only goes negative for unphysical $T < -B/A$). $A = 0$ gives
+    $T = T_\infty + \tau/B$.
+    """
+    if A == 0.0:
+        return T_inf + tau / B
+    k_inf = A * T_inf + B
+    return (np.sqrt(np.maximum(k_inf * k_inf + 2.0 * A * tau, 0.0)) - B) / A
+
+
+# --------------------------------------------------------------------------------------
+# Right-hand side
+# --------------------------------------------------------------------------------------
+
+
+class _Model:
+    """Container of the parameters and option flags, with the SI right-hand side.
+
+    Not part of the public API: build it through [`solve_reference`][].
+    """
+
+    def __init__(self, gas, n_points, wall, convention, forcing, p):
+        self.gas = gas
+        self.N = int(n_points)
+        self.wall = wall
+        self.convention = convention
+        self.forcing = forcing
+        for key, val in p.items():
+            if key != "delay":
+                setattr(self, key, float(val))
+        self.omega = 2.0 * math.pi * self.f
+        self.delay = math.pi / self.omega if p["delay"] is None else float(p["delay"])
+        self.pulse_end = self.delay + math.pi / self.omega if forcing == "histotripsy" else 0.0
+        self.p_b0 = self.P0 + 2.0 * self.S / self.R0
+        self.k_poly = {"polytropic": self.kappa, "isothermal": 1.0}.get(gas)
+        self.K_inf = self.A * self.T_inf + self.B
+        self.h = 1.0 / self.N
+        self.y = np.arange(self.N) * self.h
+
+    # -- forcing ------------------------------------------------------------------------
+    def far_field(self, t, R):
+        """Return `(p_f, dp_f/dt)` entering the wall equation for this convention."""
+        if self.forcing == "none":
+            return 0.0, 0.0
+        if self.convention == "advanced" and self.wall == "km":
+            return pulse(t + R / self.c, self.p_A, self.omega, self.delay, self.n), 0.0
+        p_f = pulse(t, self.p_A, self.omega, self.delay, self.n)
+        if self.convention == "imr" and self.wall == "km":
+            return p_f, pulse_rate(t, self.p_A, self.omega, self.delay, self.n)
+        return p_f, 0.0
+
+    # -- gas ----------------------------------------------------------------------------
+    def energy_rhs(self, R, Rd, p, tau):
+        r"""Gas pressure rate and Kirchhoff-variable rates for the resolved gas.
+
+        Grid $y_j = j h$, $j = 0..N-1$, $h = 1/N$, $\tau_N = 0$ at the wall.
+        Interior nodes use central differences; the centre uses $\tau_y = 0$ and
+        Laplacian $3\tau_{yy}$ with $\tau_{yy} = 2(\tau_1-\tau_0)/h^2$; the wall
+        gradient is the one-sided $(3\tau_N - 4\tau_{N-1} + \tau_{N-2})/(2h)$.
+
+        **Returns:** `(dp/dt, dtau/dt, T)`.
+        """
+        N, h, y, kap = self.N, self.h, self.y, self.kappa
+        ext = np.empty(N + 1)
+        ext[:N] = tau
+        ext[N] = 0.0
+        tau_y = np.empty(N)
+        lap = np.empty(N)
+        tau_y[0] = 0.0
+        lap[0] = 6.0 * (ext[1] - ext[0]) / (h * h)
+        tau_y[1:] = (ext[2:] - ext[:-2]) / (2.0 * h)
+        tau_yy = (ext[2:] - 2.0 * ext[1:-1] + ext[:-2]) / (h * h)
+        lap[1:] = tau_yy + 2.0 * tau_y[1:] / y[1:]
+        grad_wall = (3.0 * ext[N] - 4.0 * ext[N - 1] + ext[N - 2]) / (2.0 * h)
+
+        pdot = 3.0 / R * ((kap - 1.0) * grad_wall / R - kap * p * Rd)
+        T = temperature_from_kirchhoff(tau, self.A, self.B, self.T_inf)
+        K = self.A * T + self.B
+        v = ((kap - 1.0) * tau_y / R - y * R * pdot / 3.0) / (kap * p)
+        dtau = (kap - 1.0) / kap * (T * K / p) * (pdot + lap / (R * R)) + (y * Rd - v) / R * tau_y
+        return pdot, dtau, T
+
+    def polytropic_pressure(self, R):
+        """Polytropic bubble pressure $p_{b0}(R_0/R)^{3k}$."""
+        return self.p_b0 * (self.R0 / R) ** (3.0 * self.k_poly)
+
+    # -- wall ---------------------------------------------------------------------------
+    def wall_acceleration(self, t, R, Rd, p, pdot):
+        """Wall acceleration from Keller-Miksis (explicit form) or Rayleigh-Plesset."""
+        J_E, dJ_dR = elastic_stress_integral(R, self.R0, self.G, self.alpha)
+        p_w = p - 2.0 * self.S / R + J_E - 4.0 * self.mu * Rd / R
+        p_f, dp_f = self.far_field(t, R)
+        p_inf = self.P0 + p_f
+        rho = self.rho
+        if self.wall == "rp":
+            return ((p_w - p_inf) / rho - 1.5 * Rd * Rd) / R
+        c = self.c
+        num = (
+            (1.0 + Rd / c) * (p_w - p_inf) / rho
+            + R / (rho * c)
+            * (pdot + 2.0 * self.S * Rd / (R * R) + dJ_dR * Rd + 4.0 * self.mu * Rd * Rd / (R * R) - dp_f)
+            - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd
+        )
+        den = (1.0 - Rd / c) * R + 4.0 * self.mu / (rho * c)
+        return num / den
+
+    # -- full SI right-hand side ----------------------------------------------------------
+    def rhs_si(self, t, R, Rd, p, tau):
+        """SI rates `(Rdot, Rddot, pdot, taudot)`; `p`, `pdot`, `taudot` follow the gas model."""
+        if self.gas == "energy":
+            pdot, dtau, _ = self.energy_rhs(R, Rd, p, tau)
+        else:
+            p = self.polytropic_pressure(R)
+            pdot = -3.0 * self.k_poly * p * Rd / R
+            dtau = None
+        return Rd, self.wall_acceleration(t, R, Rd, p, pdot), pdot, dtau
+
+
+class _Scaling:
+    """Map between the SI state and the integration state (identity when `scaled=False`)."""
+
+    def __init__(self, model: _Model, scaled: bool):
+        self.m = model
+        self.scaled = scaled
+        self.t_unit = _T_UNIT if scaled else 1.0
+        self.U = math.sqrt(model.P0 / model.rho)
+        self.tau_unit = model.K_inf * model.T_inf
+        self.energy = model.gas == "energy"
+
+    def to_state(self, R, Rd, p, tau):
+        """SI quantities -> integration state vector."""
+        m = self.m
+        if self.scaled:
+            head = [math.log(R / m.R0), Rd / self.U]
+            if self.energy:
+                return np.concatenate([head, [math.log(p / m.P0)], np.asarray(tau) / self.tau_unit])
+            return np.array(head)
+        if self.energy:
+            return np.concatenate([[R, Rd, p], tau])
+        return np.array([R, Rd])
+
+    def from_state(self, s):
+        """Integration state (1-D, or 2-D with time along axis 1) -> `(R, Rd, p, tau)` in SI."""
+        m = self.m
+        if self.scaled:
+            R = m.R0 * np.exp(s[0])
+            Rd = self.U * s[1]
+            if self.energy:
+                return R, Rd, m.P0 * np.exp(s[2]), s[3:] * self.tau_unit
+        else:
+            R, Rd = s[0], s[1]
+            if self.energy:
+                return R, Rd, s[2], s[3:]
+        return R, Rd, None, None
+
+    def rhs(self, t_hat, s):
+        """Integration-state right-hand side (time in `t_unit`)."""
+        t = t_hat * self.t_unit
+        R, Rd, p, tau = self.from_state(s)
+        Rd, Rdd, pdot, dtau = self.m.rhs_si(t, R, Rd, p, tau)
+        if self.scaled:
+            tu = self.t_unit
+            head = [tu * Rd / R, tu * Rdd / self.U]
+            if self.energy:
+                return np.concatenate([head, [tu * pdot / p], (tu / self.tau_unit) * dtau])
+            return np.array(head)
+        if self.energy:
+            return np.concatenate([[Rd, Rdd, pdot], dtau])
+        return np.array([Rd, Rdd])
+
+    def jac_sparsity(self):
+        """Structural non-zeros of the Jacobian (energy gas), for grouped finite differences.
+
+        The wall rows and the pressure row depend on `tau_{N-1}, tau_{N-2}` only (through
+        the wall gradient); each `tau_j` row depends on its neighbours and, through `pdot`
+        and the gas velocity, on `R, Rd, p, tau_{N-2}, tau_{N-1}`.
+        """
+        N = self.m.N
+        n = 3 + N
+        S = np.zeros((n, n), dtype=bool)
+        S[:, :3] = True
+        S[:, 3 + N - 2 :] = True
+        for j in range(N):
+            S[3 + j, 3 + max(j - 1, 0) : 3 + min(j + 2, N)] = True
+        return S
+
+
+# --------------------------------------------------------------------------------------
+# Public entry point
+# --------------------------------------------------------------------------------------
+
+
+def solve_reference(
+    t_end,
+    *,
+    gas="energy",
+    n_points=25,
+    wall="km",
+    convention="advanced",
+    forcing="histotripsy",
+    method="Radau",
+    rtol=1e-10,
+    atol=1e-12,
+    t_eval=None,
+    scaled=True,
+    R_init=None,
+    jac_sparsity=False,
+    **params,
+):
+    r"""Integrate the single-bubble model of `docs/model.md` with `scipy.integrate.solve_ivp`.
+
+    The bubble starts at rest in equilibrium: $R = R_0$, $\dot R = 0$,
+    $p_b = P_0 + 2S/R_0$, $T = T_\infty$. The run is split at the end of the pulse;
+    on the first segment the step is capped at 0.05 us so the pulse cannot be skipped.
+
+    **Arguments:**
+
+    - `t_end`: final time [s].
+    - `gas`: `"energy"` (homobaric gas with resolved heat conduction), `"polytropic"`
+      ($p_b = p_{b0}(R_0/R)^{3\kappa}$) or `"isothermal"` (exponent 3).
+    - `n_points`: number of unknown gas-temperature nodes $N$ (energy gas only, $\ge 3$).
+    - `wall`: `"km"` (Keller-Miksis) or `"rp"` (Rayleigh-Plesset, forcing at time $t$).
+    - `convention`: Keller-Miksis forcing convention, `"advanced"` ($p_f(t + R/c)$) or
+      `"imr"` ($p_f(t)$ plus the $-(R/\rho c)\,\dot p_f$ term). Ignored for `"rp"`.
+    - `forcing`: `"histotripsy"` or `"none"`.
+    - `method`: any implicit `solve_ivp` method (`"Radau"`, `"BDF"`, `"LSODA"`).
+    - `rtol`, `atol`: tolerances, applied to the integration variables (scaled
+      variables are O(1); see the module docstring).
+    - `t_eval`: output times [s]; default 2001 equispaced points on `[0, t_end]`.
+    - `scaled`: integrate in the log/dimensionless variables (default) or in raw SI.
+    - `R_init`: optional initial radius [m] (default `R0`). `R0` stays the stress-free
+      radius and $p_{b0}$ the equilibrium pressure at `R0`; the polytropic law is
+      unchanged and the energy gas starts at $p_{b0}(R_0/R_\mathrm{init})^3$ (isothermal
+      compression at $T_\infty$).
+    - `jac_sparsity`: pass the Jacobian sparsity pattern to `solve_ivp` (energy gas),
+      so the finite-difference Jacobian needs fewer evaluations (sparse LU then).
+    - `**params`: physical parameters overriding [`DEFAULTS`][].
+
+    **Returns:** a dict with arrays `t, R, Rdot, p_b` (at `t_eval`), `T`
+    (`(n_t, n_points)` node temperatures, or `None` for the polytropic gases), the
+    scalars `R_max, t_Rmax, t_collapse` (first local minimum of R after `R_max`, NaN if
+    none), and the solver statistics `nfev, njev, nsteps, wall_time, success, message`.
+    Output past a failure point is NaN and `success` is `False`.
+    """
+    unknown = set(params) - set(DEFAULTS)
+    if unknown:
+        raise TypeError(f"unknown parameter(s): {sorted(unknown)}")
+    for name, val, allowed in (
+        ("gas", gas, _GASES),
+        ("wall", wall, _WALLS),
+        ("convention", convention, _CONVENTIONS),
+        ("forcing", forcing, _FORCINGS),
+    ):
+        if val not in allowed:
+            raise ValueError(f"{name} must be one of {allowed}, got {val!r}")
+    if gas == "energy" and n_points < 3:
+        raise ValueError("n_points must be >= 3")
+    if t_end <= 0:
+        raise ValueError("t_end must be positive")
+
+    p = dict(DEFAULTS)
+    p.update(params)
+    model = _Model(gas, n_points, wall, convention, forcing, p)
+    sc = _Scaling(model, scaled)
+
+    R_start = model.R0 if R_init is None else float(R_init)
+    p_start = model.p_b0 * (model.R0 / R_start) ** 3
+    s0 = sc.to_state(R_start, 0.0, p_start, np.zeros(model.N))
+
+    t_eval = np.linspace(0.0, t_end, 2001) if t_eval is None else np.asarray(t_eval, dtype=float)
+    tu = sc.t_unit
+    t_end_hat = t_end / tu
+    t_split = min(model.pulse_end, t_end) / tu
+    segments = []
+    if t_split > 0.0:
+        segments.append((0.0, t_split, _PULSE_MAX_STEP / tu))
+    if t_split < t_end_hat:
+        segments.append((t_split, t_end_hat, np.inf))
+
+    def event_max(_t, s):
+        return s[1]
+
+    event_max.direction = -1.0
+
+    def event_min(_t, s):
+        return s[1]
+
+    event_min.direction = 1.0
+
+    options = {}
+    if jac_sparsity and gas == "energy" and method in ("Radau", "BDF"):
+        options["jac_sparsity"] = sc.jac_sparsity()
+
+    sols = []
+    nfev = njev = nsteps = 0
+    success, message = True, "The solver successfully reached the end of the integration interval."
+    tic = time.perf_counter()
+    s = s0
+    for t_a, t_b, max_step in segments:
+        sol = solve_ivp(
+            sc.rhs,
+            (t_a, t_b),
+            s,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            max_step=max_step,
+            dense_output=True,
+            events=(event_max, event_min),
+            **options,
+        )
+        sols.append(sol)
+        nfev += sol.nfev
+        njev += sol.njev
+        nsteps += len(sol.t) - 1
+        if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
+            success = False
+            message = f"solve_ivp failed at t = {sol.t[-1] * tu:.6e} s: {sol.message}"
+            break
+        s = sol.y[:, -1]
+    wall_time = time.perf_counter() - tic
+
+    # ---- dense output at t_eval ----
+    n_state = len(s0)
+    S_eval = np.full((n_state, len(t_eval)), np.nan)
+    t_eval_hat = t_eval / tu
+    for k, sol in enumerate(sols):
+        t_a, t_b = sol.t[0], sol.t[-1]
+        last = k == len(sols) - 1
+        mask = (t_eval_hat >= t_a) & ((t_eval_hat <= t_b) if last else (t_eval_hat < t_b))
+        if np.any(mask) and sol.sol is not None:
+            S_eval[:, mask] = sol.sol(t_eval_hat[mask])
+    R, Rd, p_b, tau = sc.from_state(S_eval)
+    if gas == "energy":
+        T = temperature_from_kirchhoff(tau, model.A, model.B, model.T_inf).T
+    else:
+        p_b = model.polytropic_pressure(R)
+        T = None
+
+    # ---- extrema from events (exact roots of Rdot on the dense output) ----
+    cand_t = [sol.t for sol in sols] + [sol.t_events[0] for sol in sols]
+    cand_s = [sol.y for sol in sols] + [
+        sol.y_events[0].T if len(sol.t_events[0]) else np.empty((n_state, 0)) for sol in sols
+    ]
+    all_t = np.concatenate(cand_t)
+    all_R = sc.from_state(np.concatenate(cand_s, axis=1))[0]
+    i_max = int(np.argmax(all_R))
+    R_max, t_Rmax = float(all_R[i_max]), float(all_t[i_max] * tu)
+    t_min = np.concatenate([sol.t_events[1] for sol in sols]) * tu
+    later = t_min[t_min > t_Rmax]
+    t_collapse = float(later[0]) if later.size else math.nan
+
+    return dict(
+        t=t_eval,
+        R=np.asarray(R),
+        Rdot=np.asarray(Rd),
+        p_b=np.asarray(p_b),
+        T=T,
+        R_max=R_max,
+        t_Rmax=t_Rmax,
+        t_collapse=t_collapse,
+        nfev=int(nfev),
+        njev=int(njev),
+        nsteps=int(nsteps),
+        wall_time=wall_time,
+        success=bool(success),
+        message=message,
+    )
