@@ -34,3 +34,8 @@ try:
     __version__ = importlib.metadata.version("imrax")
 except importlib.metadata.PackageNotFoundError:  # pragma: no cover
     __version__ = "0.0.0"
+
+from . import presets as presets
+from .presets import parameter_names as parameter_names
+from .presets import preset as preset
+from .presets import with_parameters as with_parameters

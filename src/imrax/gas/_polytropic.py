@@ -12,17 +12,17 @@ from ._base import AbstractGas
 class Polytropic(AbstractGas):
     r"""Polytropic gas, $p_b R^{3k}$ constant, so $\dot p_b = -3k\,p_b\dot R/R$.
 
-    `exponent=1.4` (default, air) is adiabatic; `exponent=1` is isothermal.
+    `polytropic_exponent=1.4` (default, air) is adiabatic; `1` is isothermal.
 
     **Arguments:**
 
-    - `exponent`: polytropic exponent $k$ [-].
+    - `polytropic_exponent`: polytropic exponent $k$ [-].
     """
 
-    exponent: jnp.ndarray = eqx.field(default=1.4, converter=jnp.asarray)
+    polytropic_exponent: jnp.ndarray = eqx.field(default=1.4, converter=jnp.asarray)
 
     def __check_init__(self):
-        check_positive(self.exponent, "exponent")
+        check_positive(self.polytropic_exponent, "polytropic_exponent")
 
     @property
     def n_extra(self):
@@ -32,7 +32,7 @@ class Polytropic(AbstractGas):
         return jnp.zeros((0,))
 
     def rates(self, R, Rdot, p_b, extra, medium):
-        return -3.0 * self.exponent * p_b * Rdot / R, jnp.zeros((0,))
+        return -3.0 * self.polytropic_exponent * p_b * Rdot / R, jnp.zeros((0,))
 
 
 class Isothermal(AbstractGas):

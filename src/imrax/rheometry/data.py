@@ -288,7 +288,7 @@ def _validate(
     if bad.size:
         i = int(bad[0])
         raise ValueError(
-            f"{t_label}{where} must be finite, but {row(i)} has t = {t[i]}: remove the "
+            f"{t_label}{where} must be finite, but {row(i)} has t = {float(t[i])}: remove the "
             "row or fill in its frame time."
         )
     bad = np.flatnonzero(np.diff(t) <= 0)
@@ -296,7 +296,7 @@ def _validate(
         i = int(bad[0]) + 1
         raise ValueError(
             f"{t_label}{where} must be strictly increasing, but {row(i)} has "
-            f"t = {t[i]!r} <= {t[i - 1]!r} in the row before: sort the frames by time "
+            f"t = {float(t[i])!r} <= {float(t[i - 1])!r} in the row before: sort the frames by time "
             "and remove duplicates."
         )
 
@@ -305,14 +305,14 @@ def _validate(
         i = int(bad[0])
         raise ValueError(
             f"{w_label}{where} must be finite and non-negative, but {row(i)} has weight "
-            f"{weights[i]}: use 0 to mask a frame."
+            f"{float(weights[i])}: use 0 to mask a frame."
         )
 
     bad = np.flatnonzero(np.isinf(R))
     if bad.size:
         i = int(bad[0])
         raise ValueError(
-            f"{R_label}{where} must be finite, but {row(i)} has R = {R[i]}: write NaN "
+            f"{R_label}{where} must be finite, but {row(i)} has R = {float(R[i])}: write NaN "
             "for a frame with no radius."
         )
 
@@ -333,7 +333,7 @@ def _validate(
         if nonpositive == "error":
             i = int(np.flatnonzero(nonpos)[0])
             raise ValueError(
-                f"{R_label}{where} must be positive, but {row(i)} has R = {R[i]!r} m "
+                f"{R_label}{where} must be positive, but {row(i)} has R = {float(R[i])!r} m "
                 f"({int(nonpos.sum())} such frame(s)): check the unit and sign, write NaN "
                 "for frames with no fit, or pass nonpositive='drop'."
             )
@@ -540,7 +540,7 @@ def _read_radius(
             i = int(bad[0])
             raise ValueError(
                 f"`radius_column` {col!r} in file '{path}' must be finite, but "
-                f"{_file_row(i)} has {arr[i]}: write NaN for a frame with no radius."
+                f"{_file_row(i)} has {float(arr[i])}: write NaN for a frame with no radius."
             )
     return _combine(a, b, combine), f"`radius_column`={cols!r} (combine={combine!r})"
 
