@@ -296,8 +296,8 @@ def _validate(
         i = int(bad[0]) + 1
         raise ValueError(
             f"{t_label}{where} must be strictly increasing, but {row(i)} has "
-            f"t = {float(t[i])!r} <= {float(t[i - 1])!r} in the row before: sort the frames by time "
-            "and remove duplicates."
+            f"t = {float(t[i])!r} <= {float(t[i - 1])!r} in the row before: sort the "
+            "frames by time and remove duplicates."
         )
 
     bad = np.flatnonzero(~np.isfinite(weights) | (weights < 0))
