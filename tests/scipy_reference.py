@@ -35,7 +35,14 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-__all__ = ["DEFAULTS", "solve_reference", "pulse", "pulse_rate", "elastic_stress_integral"]
+__all__ = [
+    "DEFAULTS",
+    "solve_reference",
+    "pulse",
+    "pulse_rate",
+    "elastic_stress_integral",
+    "temperature_from_kirchhoff",
+]
 
 DEFAULTS = dict(
     P0=101325.0,  # ambient pressure [Pa]
@@ -71,28 +78,26 @@ _PULSE_MAX_STEP = 0.05e-6  # largest step allowed while the pulse is on [s]
 
 
 def pulse(t, p_A, omega, delay, n):
-    r"""Histotripsy far-field pressure $p_f(t)$ [Pa] (model.md sec. 2).
+    r"""Histotripsy far-field pressure $p_f(t)$ [Pa] (model.md sec. 2); `t` may be an array.
 
     $p_f = p_A\,((1 + \cos\omega(t-d))/2)^n$ for $|t - d| \le \pi/\omega$, else 0.
     The base is clipped at zero so that round-off at the lobe edges cannot produce
     a negative number raised to a fractional power.
     """
-    phase = omega * (t - delay)
-    if abs(phase) > math.pi:
-        return 0.0
-    base = max(0.5 * (1.0 + math.cos(phase)), 0.0)
+    phase = omega * (np.asarray(t, dtype=float) - delay)
+    inside = np.abs(phase) <= np.pi
+    base = np.where(inside, np.maximum(0.5 * (1.0 + np.cos(phase)), 0.0), 0.0)
     return p_A * base**n
 
 
 def pulse_rate(t, p_A, omega, delay, n):
-    r"""Time derivative $\mathrm{d}p_f/\mathrm{d}t$ [Pa/s] of [`pulse`][]."""
-    phase = omega * (t - delay)
-    if abs(phase) > math.pi:
-        return 0.0
-    base = max(0.5 * (1.0 + math.cos(phase)), 0.0)
-    if base == 0.0:
-        return 0.0
-    return p_A * n * base ** (n - 1.0) * (-0.5 * omega * math.sin(phase))
+    r"""Time derivative $\mathrm{d}p_f/\mathrm{d}t$ [Pa/s] of [`pulse`][]; `t` may be an array."""
+    phase = omega * (np.asarray(t, dtype=float) - delay)
+    inside = np.abs(phase) <= np.pi
+    base = np.where(inside, np.maximum(0.5 * (1.0 + np.cos(phase)), 0.0), 0.0)
+    safe = np.where(base > 0.0, base, 1.0)
+    rate = p_A * n * safe ** (n - 1.0) * (-0.5 * omega * np.sin(phase))
+    return np.where(base > 0.0, rate, 0.0)
 
 
 def elastic_stress_integral(R, R0, G, alpha):
@@ -138,9 +143,11 @@ def temperature_from_kirchhoff(tau, A, B, T_inf):
 
 
 class _Model:
-    """Container of the parameters and option flags, with the SI right-hand side.
+    """Parameters and option flags, with the SI right-hand side.
 
-    Not part of the public API: build it through [`solve_reference`][].
+    Every method accepts scalars or arrays: `R`, `Rd`, `p` of shape `(m,)` and `tau`
+    of shape `(N, m)` evaluate `m` states at once (used by the finite-difference
+    Jacobian). Not part of the public API: build it through [`solve_reference`][].
     """
 
     def __init__(self, gas, n_points, wall, convention, forcing, p):
@@ -163,15 +170,19 @@ class _Model:
 
     # -- forcing ------------------------------------------------------------------------
     def far_field(self, t, R):
-        """Return `(p_f, dp_f/dt)` entering the wall equation for this convention."""
+        r"""Return `(p_f, dp_f/dt)` entering the wall equation for this wall/convention.
+
+        Keller-Miksis "advanced": $p_f(t + R/c)$ and no rate term. Keller-Miksis "imr":
+        $p_f(t)$ and its rate. Rayleigh-Plesset: $p_f(t)$ (no rate term, $c \to \infty$).
+        """
         if self.forcing == "none":
             return 0.0, 0.0
-        if self.convention == "advanced" and self.wall == "km":
-            return pulse(t + R / self.c, self.p_A, self.omega, self.delay, self.n), 0.0
-        p_f = pulse(t, self.p_A, self.omega, self.delay, self.n)
-        if self.convention == "imr" and self.wall == "km":
-            return p_f, pulse_rate(t, self.p_A, self.omega, self.delay, self.n)
-        return p_f, 0.0
+        args = (self.p_A, self.omega, self.delay, self.n)
+        if self.wall == "km" and self.convention == "advanced":
+            return pulse(t + R / self.c, *args), 0.0
+        if self.wall == "km":
+            return pulse(t, *args), pulse_rate(t, *args)
+        return pulse(t, *args), 0.0
 
     # -- gas ----------------------------------------------------------------------------
     def energy_rhs(self, R, Rd, p, tau):
@@ -181,20 +192,28 @@ class _Model:
         Interior nodes use central differences; the centre uses $\tau_y = 0$ and
         Laplacian $3\tau_{yy}$ with $\tau_{yy} = 2(\tau_1-\tau_0)/h^2$; the wall
         gradient is the one-sided $(3\tau_N - 4\tau_{N-1} + \tau_{N-2})/(2h)$.
+        Then, with $K\,\partial T/\partial r = \tau_y/R$,
 
-        **Returns:** `(dp/dt, dtau/dt, T)`.
+        $$
+        \dot p = \tfrac{3}{R}\big[(\kappa-1)\tau_y(1)/R - \kappa p \dot R\big],\quad
+        v = \frac{(\kappa-1)\tau_y/R - (yR/3)\dot p}{\kappa p},
+        $$
+        $$
+        \dot\tau_j\big|_y = \tfrac{\kappa-1}{\kappa}\,\tfrac{T_j K(T_j)}{p}
+            \big[\dot p + (\tau_{yy} + 2\tau_y/y)/R^2\big] + \tfrac{y\dot R - v}{R}\,\tau_y .
+        $$
+
+        **Returns:** `(dp/dt, dtau/dt)`.
         """
-        N, h, y, kap = self.N, self.h, self.y, self.kappa
-        ext = np.empty(N + 1)
-        ext[:N] = tau
-        ext[N] = 0.0
-        tau_y = np.empty(N)
-        lap = np.empty(N)
+        N, h, kap = self.N, self.h, self.kappa
+        y = self.y.reshape((N,) + (1,) * (np.ndim(tau) - 1))
+        ext = np.concatenate([tau, np.zeros_like(tau[:1])], axis=0)  # tau_N = 0
+        tau_y = np.empty_like(tau)
+        lap = np.empty_like(tau)
         tau_y[0] = 0.0
         lap[0] = 6.0 * (ext[1] - ext[0]) / (h * h)
         tau_y[1:] = (ext[2:] - ext[:-2]) / (2.0 * h)
-        tau_yy = (ext[2:] - 2.0 * ext[1:-1] + ext[:-2]) / (h * h)
-        lap[1:] = tau_yy + 2.0 * tau_y[1:] / y[1:]
+        lap[1:] = (ext[2:] - 2.0 * ext[1:-1] + ext[:-2]) / (h * h) + 2.0 * tau_y[1:] / y[1:]
         grad_wall = (3.0 * ext[N] - 4.0 * ext[N - 1] + ext[N - 2]) / (2.0 * h)
 
         pdot = 3.0 / R * ((kap - 1.0) * grad_wall / R - kap * p * Rd)
@@ -202,15 +221,15 @@ class _Model:
         K = self.A * T + self.B
         v = ((kap - 1.0) * tau_y / R - y * R * pdot / 3.0) / (kap * p)
         dtau = (kap - 1.0) / kap * (T * K / p) * (pdot + lap / (R * R)) + (y * Rd - v) / R * tau_y
-        return pdot, dtau, T
+        return pdot, dtau
 
     def polytropic_pressure(self, R):
-        """Polytropic bubble pressure $p_{b0}(R_0/R)^{3k}$."""
+        r"""Polytropic bubble pressure $p_{b0}(R_0/R)^{3k}$ ($k = \kappa$ or 1)."""
         return self.p_b0 * (self.R0 / R) ** (3.0 * self.k_poly)
 
     # -- wall ---------------------------------------------------------------------------
     def wall_acceleration(self, t, R, Rd, p, pdot):
-        """Wall acceleration from Keller-Miksis (explicit form) or Rayleigh-Plesset."""
+        r"""Wall acceleration $\ddot R$ from Keller-Miksis (explicit form, sec. 3) or Rayleigh-Plesset."""
         J_E, dJ_dR = elastic_stress_integral(R, self.R0, self.G, self.alpha)
         p_w = p - 2.0 * self.S / R + J_E - 4.0 * self.mu * Rd / R
         p_f, dp_f = self.far_field(t, R)
@@ -219,10 +238,10 @@ class _Model:
         if self.wall == "rp":
             return ((p_w - p_inf) / rho - 1.5 * Rd * Rd) / R
         c = self.c
+        R2 = R * R
         num = (
             (1.0 + Rd / c) * (p_w - p_inf) / rho
-            + R / (rho * c)
-            * (pdot + 2.0 * self.S * Rd / (R * R) + dJ_dR * Rd + 4.0 * self.mu * Rd * Rd / (R * R) - dp_f)
+            + R / (rho * c) * (pdot + 2.0 * self.S * Rd / R2 + dJ_dR * Rd + 4.0 * self.mu * Rd * Rd / R2 - dp_f)
             - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd
         )
         den = (1.0 - Rd / c) * R + 4.0 * self.mu / (rho * c)
@@ -230,9 +249,12 @@ class _Model:
 
     # -- full SI right-hand side ----------------------------------------------------------
     def rhs_si(self, t, R, Rd, p, tau):
-        """SI rates `(Rdot, Rddot, pdot, taudot)`; `p`, `pdot`, `taudot` follow the gas model."""
+        """SI rates `(Rdot, Rddot, pdot, taudot)`.
+
+        For the polytropic gases `p`/`tau` are ignored and `taudot` is `None`.
+        """
         if self.gas == "energy":
-            pdot, dtau, _ = self.energy_rhs(R, Rd, p, tau)
+            pdot, dtau = self.energy_rhs(R, Rd, p, tau)
         else:
             p = self.polytropic_pressure(R)
             pdot = -3.0 * self.k_poly * p * Rd / R
@@ -241,15 +263,25 @@ class _Model:
 
 
 class _Scaling:
-    """Map between the SI state and the integration state (identity when `scaled=False`)."""
+    """Map between SI quantities and the integration state (raw SI when `scaled=False`).
+
+    Scaled state: `[ln(R/R0), Rd/U, ln(p/P0), tau/(K_inf T_inf)]` with `U = sqrt(P0/rho)`
+    and time in microseconds; the polytropic gases carry only the first two.
+    """
 
     def __init__(self, model: _Model, scaled: bool):
         self.m = model
         self.scaled = scaled
+        self.energy = model.gas == "energy"
         self.t_unit = _T_UNIT if scaled else 1.0
         self.U = math.sqrt(model.P0 / model.rho)
         self.tau_unit = model.K_inf * model.T_inf
-        self.energy = model.gas == "energy"
+        n = 3 + model.N if self.energy else 2
+        # Typical magnitude of each integration variable (sets finite-difference increments).
+        if scaled:
+            self.typical = np.ones(n)
+        else:
+            self.typical = np.array([model.R0, self.U, model.P0] + [self.tau_unit] * model.N)[:n]
 
     def to_state(self, R, Rd, p, tau):
         """SI quantities -> integration state vector."""
@@ -264,49 +296,47 @@ class _Scaling:
         return np.array([R, Rd])
 
     def from_state(self, s):
-        """Integration state (1-D, or 2-D with time along axis 1) -> `(R, Rd, p, tau)` in SI."""
+        """Integration state (`(n,)` or `(n, m)`) -> `(R, Rd, p, tau)` in SI (`p, tau` None if polytropic)."""
         m = self.m
         if self.scaled:
-            R = m.R0 * np.exp(s[0])
-            Rd = self.U * s[1]
+            R, Rd = m.R0 * np.exp(s[0]), self.U * s[1]
             if self.energy:
                 return R, Rd, m.P0 * np.exp(s[2]), s[3:] * self.tau_unit
-        else:
-            R, Rd = s[0], s[1]
-            if self.energy:
-                return R, Rd, s[2], s[3:]
-        return R, Rd, None, None
+            return R, Rd, None, None
+        if self.energy:
+            return s[0], s[1], s[2], s[3:]
+        return s[0], s[1], None, None
 
     def rhs(self, t_hat, s):
-        """Integration-state right-hand side (time in `t_unit`)."""
-        t = t_hat * self.t_unit
+        """Right-hand side in integration variables (time in units of `t_unit`)."""
         R, Rd, p, tau = self.from_state(s)
-        Rd, Rdd, pdot, dtau = self.m.rhs_si(t, R, Rd, p, tau)
+        Rd, Rdd, pdot, dtau = self.m.rhs_si(t_hat * self.t_unit, R, Rd, p, tau)
+        tu = self.t_unit
         if self.scaled:
-            tu = self.t_unit
-            head = [tu * Rd / R, tu * Rdd / self.U]
+            rates = [tu * Rd / R, tu * Rdd / self.U]
             if self.energy:
-                return np.concatenate([head, [tu * pdot / p], (tu / self.tau_unit) * dtau])
-            return np.array(head)
-        if self.energy:
-            return np.concatenate([[Rd, Rdd, pdot], dtau])
-        return np.array([Rd, Rdd])
+                rates += [tu * pdot / p, (tu / self.tau_unit) * dtau]
+        else:
+            rates = [Rd, Rdd] + ([pdot, dtau] if self.energy else [])
+        return np.concatenate([np.reshape(r, (-1,) + np.shape(s)[1:]) for r in rates], axis=0)
 
-    def jac_sparsity(self):
-        """Structural non-zeros of the Jacobian (energy gas), for grouped finite differences.
+    def jac(self, t_hat, s):
+        """Forward-difference Jacobian of [`rhs`][], all columns in one vectorised call.
 
-        The wall rows and the pressure row depend on `tau_{N-1}, tau_{N-2}` only (through
-        the wall gradient); each `tau_j` row depends on its neighbours and, through `pdot`
-        and the gas velocity, on `R, Rd, p, tau_{N-2}, tau_{N-1}`.
+        The increment of column j is `sqrt(eps) * max(|s_j|, typical_j)`: with scaled
+        variables the typical size is 1, so states that sit near zero (Rdot and tau at
+        equilibrium) still get increments well above round-off. (scipy's own
+        finite differences key the increment on `atol`, which for such states gives
+        noisy columns and, with some rtol/atol pairs, Newton failures and tiny steps.)
         """
-        N = self.m.N
-        n = 3 + N
-        S = np.zeros((n, n), dtype=bool)
-        S[:, :3] = True
-        S[:, 3 + N - 2 :] = True
-        for j in range(N):
-            S[3 + j, 3 + max(j - 1, 0) : 3 + min(j + 2, N)] = True
-        return S
+        n = s.size
+        d = np.sqrt(np.finfo(float).eps) * np.maximum(np.abs(s), self.typical)
+        d = (s + d) - s  # exactly representable increments
+        S = np.empty((n, n + 1))
+        S[:] = s[:, None]
+        S[np.arange(n), np.arange(1, n + 1)] += d
+        F = self.rhs(t_hat, S)
+        return (F[:, 1:] - F[:, :1]) / d
 
 
 # --------------------------------------------------------------------------------------
@@ -328,7 +358,7 @@ def solve_reference(
     t_eval=None,
     scaled=True,
     R_init=None,
-    jac_sparsity=False,
+    jac="internal",
     **params,
 ):
     r"""Integrate the single-bubble model of `docs/model.md` with `scipy.integrate.solve_ivp`.
@@ -356,14 +386,18 @@ def solve_reference(
       radius and $p_{b0}$ the equilibrium pressure at `R0`; the polytropic law is
       unchanged and the energy gas starts at $p_{b0}(R_0/R_\mathrm{init})^3$ (isothermal
       compression at $T_\infty$).
-    - `jac_sparsity`: pass the Jacobian sparsity pattern to `solve_ivp` (energy gas),
-      so the finite-difference Jacobian needs fewer evaluations (sparse LU then).
+    - `jac`: `"internal"` (default: vectorised forward differences with increments set
+      by the variables' typical size, see `_Scaling.jac`) or `"scipy"` (solve_ivp's own
+      finite differences; kept for comparison, it is fragile near equilibrium).
     - `**params`: physical parameters overriding [`DEFAULTS`][].
 
     **Returns:** a dict with arrays `t, R, Rdot, p_b` (at `t_eval`), `T`
     (`(n_t, n_points)` node temperatures, or `None` for the polytropic gases), the
     scalars `R_max, t_Rmax, t_collapse` (first local minimum of R after `R_max`, NaN if
-    none), and the solver statistics `nfev, njev, nsteps, wall_time, success, message`.
+    none), and the solver statistics `nfev, njev, nsteps, wall_time, success, message`
+    (plus `cpu_time`, the process time of the integration, less sensitive to machine
+    load than `wall_time`). `nfev` excludes the Jacobian evaluations when `jac="internal"`
+    (each of those is one vectorised call on `n + 1` states).
     Output past a failure point is NaN and `success` is `False`.
     """
     unknown = set(params) - set(DEFAULTS)
@@ -411,14 +445,14 @@ def solve_reference(
 
     event_min.direction = 1.0
 
-    options = {}
-    if jac_sparsity and gas == "energy" and method in ("Radau", "BDF"):
-        options["jac_sparsity"] = sc.jac_sparsity()
+    if jac not in ("internal", "scipy"):
+        raise ValueError(f"jac must be 'internal' or 'scipy', got {jac!r}")
+    options = {"jac": sc.jac} if jac == "internal" and method in ("Radau", "BDF", "LSODA") else {}
 
     sols = []
     nfev = njev = nsteps = 0
     success, message = True, "The solver successfully reached the end of the integration interval."
-    tic = time.perf_counter()
+    tic, cpu_tic = time.perf_counter(), time.process_time()
     s = s0
     for t_a, t_b, max_step in segments:
         sol = solve_ivp(
@@ -443,6 +477,7 @@ def solve_reference(
             break
         s = sol.y[:, -1]
     wall_time = time.perf_counter() - tic
+    cpu_time = time.process_time() - cpu_tic
 
     # ---- dense output at t_eval ----
     n_state = len(s0)
@@ -468,7 +503,7 @@ def solve_reference(
     ]
     all_t = np.concatenate(cand_t)
     all_R = sc.from_state(np.concatenate(cand_s, axis=1))[0]
-    i_max = int(np.argmax(all_R))
+    i_max = int(np.nanargmax(all_R))
     R_max, t_Rmax = float(all_R[i_max]), float(all_t[i_max] * tu)
     t_min = np.concatenate([sol.t_events[1] for sol in sols]) * tu
     later = t_min[t_min > t_Rmax]
@@ -487,6 +522,7 @@ def solve_reference(
         njev=int(njev),
         nsteps=int(nsteps),
         wall_time=wall_time,
+        cpu_time=cpu_time,
         success=bool(success),
         message=message,
     )
