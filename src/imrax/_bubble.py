@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from ._checks import check_positive
@@ -60,8 +61,14 @@ class Bubble(eqx.Module):
 
     @property
     def scales(self) -> Scales:
+        # The scales are a numerical change of variables, not physics: they carry no
+        # gradient. Otherwise d/dR0 (or d/dP0, d/drho) would move the scaled time grid
+        # (t_end/T, save times, pulse step times) while the adaptive controller's steps do
+        # not move, and forward/reverse derivatives with respect to R0 come out wrong.
         m = self.medium
-        return Scales(self.R0, jnp.sqrt(m.ambient_pressure / m.density), m.ambient_pressure)
+        sg = jax.lax.stop_gradient
+        return Scales(sg(self.R0), sg(jnp.sqrt(m.ambient_pressure / m.density)),
+                      sg(m.ambient_pressure))
 
     # ---- state packing -------------------------------------------------------------------
     def initial_state(self):

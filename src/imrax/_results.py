@@ -12,25 +12,32 @@ class RESULTS(eqx.Enumeration):
 
     successful = ""
     max_steps_reached = (
-        "The solver reached `max_steps` before `t_end`. Increase `max_steps`, loosen `rtol`/"
-        "`atol`, or shorten `t_end`."
+        "The solver reached `max_steps` before `t_end` (each violent collapse costs hundreds of "
+        "steps; a long run with many rebounds can need more than the default). Increase "
+        "`max_steps`, shorten `t_end`, or loosen `rtol`/`atol`."
     )
     step_size_collapse = (
-        "The implicit solver could not converge even at tiny steps (step-size collapse). "
-        "Tighten `rtol`/`atol`, use more thermal points, or a cheaper gas model."
+        "The step size collapsed: the implicit solver did not converge even at tiny steps, or "
+        "the step fell below the float64 spacing of time at `t_end` (a collapse faster than "
+        "time can be resolved: typically an ideal gas with no hard core crushed at many times "
+        "the sound speed). The trajectory up to `t_final` is valid. Stop before that collapse "
+        "(shorter `t_end`), or soften it: the energy-equation gas, a more viscous or stiffer "
+        "gel, a weaker pulse."
     )
     supersonic_wall = (
-        "The wall speed reached the sound speed (Keller-Miksis denominator (1 - Rdot/c) R + "
-        "4 mu/(rho c) vanished): the weakly compressible model is no longer valid for this scene."
+        "The expanding wall reached the sound speed (Keller-Miksis denominator (1 - Rdot/c) R "
+        "+ 4 mu/(rho c) fell below 1e-3 R): the weakly compressible model is no longer valid "
+        "for this scene. Use a weaker pulse or a fully compressible model."
     )
     temperature_invalid = (
-        "The gas temperature left its valid range (Kirchhoff inversion square root would be "
-        "negative, or T outside `EnergyEquation.valid_temperature`): the collapse is too "
-        "violent for the resolved-gas model at this resolution; use more `n_points` or a "
-        "polytropic gas."
+        "The gas temperature left its valid range: the Kirchhoff inversion's square root would "
+        "be negative, T <= 0, or T > `EnergyEquation.max_temperature` (default 1e6 K). This "
+        "signals an under-resolved temperature field at a violent collapse: use more "
+        "`n_points`, a tighter `rtol`, or a polytropic gas."
     )
     nonphysical_state = (
-        "The state became non-physical (non-finite radius, wall speed or pressure, or radius "
-        "below `min_radius`)."
+        "The state became non-physical: a non-finite radius, wall speed, pressure or gas "
+        "temperature, or a radius below 1e-4 R0. Check the parameters (units are SI), then "
+        "tighten `rtol`/`atol`."
     )
     other_failure = "The differential-equation solver failed for another reason."

@@ -29,6 +29,9 @@ _SOLVERS = {
 #: Incremented each time `simulate` is traced (a recompilation counter for tests).
 TRACE_COUNT = 0
 
+#: Smallest step, in units of the float64 spacing at `t_end` (see `_simulate`).
+_DTMIN_ULPS = 1.0
+
 
 def _as_solver(solver):
     if solver is None:
@@ -78,6 +81,7 @@ def simulate(
     pcoeff: float = 0.3,
     icoeff: float = 0.3,
     adjoint=None,
+    save_steps: bool = True,
     throw: bool = False,
 ) -> Trajectory:
     r"""Integrate the bubble from $t = 0$ to `t_end` and return its [`imrax.Trajectory`][].
@@ -97,6 +101,9 @@ def simulate(
     - `pcoeff`, `icoeff`: PID controller coefficients.
     - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode). Use
       `diffrax.ForwardMode()` for `jax.jacfwd`.
+    - `save_steps`: also record `(t, R, Rdot)` at every accepted step (a buffer of
+      `max_steps`), so that R_max and the collapse times are located to the solver's own
+      resolution rather than the save grid's. Turn off in large sweeps to save memory.
     - `throw`: raise on failure instead of returning a failed `result`.
 
     **Returns:** an [`imrax.Trajectory`][]. On failure `result` names the reason and the
@@ -146,6 +153,7 @@ def simulate(
         pcoeff=float(pcoeff),
         icoeff=float(icoeff),
         adjoint=adjoint,
+        save_steps=bool(save_steps),
     )
     if throw:
         out.raise_if_failed()
@@ -154,7 +162,7 @@ def simulate(
 
 @eqx.filter_jit
 def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max_steps,
-              pcoeff, icoeff, adjoint):
+              pcoeff, icoeff, adjoint, save_steps):
     global TRACE_COUNT
     TRACE_COUNT += 1
     T = bubble.scales.time
@@ -166,7 +174,12 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
             dt0 = 1e-4 * t_end
         else:
             dt0 = 1e-4 * jnp.min(jnp.where(jnp.diff(breaks) > 0, jnp.diff(breaks), t_end))
-    controller = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=pcoeff, icoeff=icoeff)
+    # A step shorter than `_DTMIN_ULPS` float64 spacings of t_end cannot advance time (the
+    # collapse of an ideal gas without a hard core can ask for that): stop at once with
+    # `RESULTS.step_size_collapse` instead of spending `max_steps` on zero-length steps.
+    dtmin = jax.lax.stop_gradient(_DTMIN_ULPS * jnp.finfo(jnp.result_type(t1)).eps * t1)
+    controller = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=pcoeff, icoeff=icoeff,
+                                       dtmin=dtmin, force_dtmin=False)
     if breaks is not None:
         step_ts = breaks / T
         step_ts = jnp.where((step_ts > 0) & (step_ts < t1), step_ts, t1)
@@ -176,7 +189,10 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
         g = bubble.guards(y)
         return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
 
-    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts / T), diffrax.SubSaveAt(t1=True)])
+    subs = [diffrax.SubSaveAt(ts=ts / T), diffrax.SubSaveAt(t1=True)]
+    if save_steps:
+        subs.append(diffrax.SubSaveAt(steps=True, fn=lambda t, y, args: y[:2]))
+    saveat = diffrax.SaveAt(subs=subs)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(bubble.vector_field),
         solver,
@@ -211,6 +227,14 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
     R, Rd, p, extra = bubble.unpack(ys)
     T_field = bubble.gas.temperature(extra, bubble.medium) if bubble.gas.n_extra else None
     y_nodes = getattr(bubble.gas, "grid", None) if T_field is not None else None
+    if save_steps:
+        st, sy = sol.ts[2] * T, sol.ys[2]
+        good = jnp.isfinite(st) & (st <= t_final * (1 + 1e-12)) & jnp.all(jnp.isfinite(sy), -1)
+        steps = (jnp.where(good, st, jnp.nan),
+                 jnp.where(good, bubble.R0 * jnp.exp(sy[:, 0]), jnp.nan),
+                 jnp.where(good, bubble.scales.velocity * sy[:, 1], jnp.nan))
+    else:
+        steps = None
     stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
     return Trajectory(t=ts, R=R, Rdot=Rd, p_b=p, T=T_field, y=y_nodes, bubble=bubble,
-                      result=res, t_final=t_final, stats=stats)
+                      result=res, t_final=t_final, stats=stats, steps=steps)

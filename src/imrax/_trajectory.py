@@ -23,6 +23,8 @@ class Trajectory(eqx.Module):
     - `result`: an [`imrax.RESULTS`][] item; samples after a failure are NaN.
     - `t_final`: the time the solver reached [s].
     - `stats`: solver statistics (`num_steps`, `num_accepted_steps`, `num_rejected_steps`).
+    - `steps`: `(t, R, Rdot)` at every accepted solver step (NaN-padded to `max_steps`), or
+      `None` when `simulate(..., save_steps=False)`. Used to locate extrema precisely.
     """
 
     t: jnp.ndarray
@@ -35,6 +37,7 @@ class Trajectory(eqx.Module):
     result: RESULTS
     t_final: jnp.ndarray
     stats: dict
+    steps: tuple | None = None
 
     # ---- outcome -------------------------------------------------------------------------
     @property
@@ -59,25 +62,31 @@ class Trajectory(eqx.Module):
         return self
 
     # ---- derived scalars (jittable) ------------------------------------------------------
+    def _series(self):
+        return self.steps if self.steps is not None else (self.t, self.R, self.Rdot)
+
     def max_radius(self):
-        """`(R_max, t_Rmax)`: the largest radius, refined between samples by a cubic Hermite
-        interpolant of `(R, Rdot)`."""
-        i = jnp.nanargmax(self.R)
-        return _refine_extremum(self.t, self.R, self.Rdot, i)
+        """`(R_max, t_Rmax)`: the largest radius, located on the solver steps (or the save
+        times when steps were not recorded) and refined by a cubic Hermite interpolant of
+        `(R, Rdot)` within the step."""
+        t, R, Rd = self._series()
+        i = jnp.argmax(jnp.where(jnp.isfinite(R), R, -jnp.inf))
+        return _refine_extremum(t, R, Rd, i)
 
     def first_collapse(self):
         """`(R_min, t_collapse)`: the first local minimum of R after R_max (NaN when there is
-        none inside the run), refined like `max_radius`."""
-        R = jnp.where(jnp.isfinite(self.R), self.R, jnp.inf)
+        none inside the run), located and refined like `max_radius`."""
+        t, R_raw, Rd = self._series()
+        R = jnp.where(jnp.isfinite(R_raw), R_raw, jnp.inf)
         n = R.shape[0]
-        i_max = jnp.argmax(jnp.where(jnp.isfinite(R), R, -jnp.inf))
+        i_max = jnp.argmax(jnp.where(jnp.isfinite(R_raw), R_raw, -jnp.inf))
         idx = jnp.arange(n)
         prev = jnp.concatenate([R[:1], R[:-1]])
         nxt = jnp.concatenate([R[1:], jnp.full((1,), jnp.inf)])
         is_min = (idx > i_max) & (idx < n - 1) & (R <= prev) & (R < nxt)
         found = jnp.any(is_min)
         j = jnp.argmax(is_min)
-        Rm, tm = _refine_extremum(self.t, self.R, self.Rdot, j)
+        Rm, tm = _refine_extremum(t, R_raw, Rd, j)
         return jnp.where(found, Rm, jnp.nan), jnp.where(found, tm, jnp.nan)
 
     def summary(self) -> dict:

@@ -32,14 +32,17 @@ class EnergyEquation(AbstractGas):
     - `heat_capacity_ratio`: $\kappa$ [-], default 1.4 (air).
     - `conductivity_slope`: $A$ in $K = AT + B$ [W/(m K^2)].
     - `conductivity_offset`: $B$ [W/(m K)].
-    - `max_temperature`: the solve stops with `RESULTS.temperature_invalid` above this [K].
+    - `max_temperature`: the solve stops with `RESULTS.temperature_invalid` above this [K]
+      (static; default 1e6 K). It is a numerical guard against runaway heating, not a
+      physical bound: the ideal-gas model with $K = AT + B$ is not physical above
+      ~1e4 K, yet the paper's own 0.3 % case peaks near 8e4 K at collapse.
     """
 
     n_points: int = eqx.field(default=25, static=True)
     heat_capacity_ratio: jnp.ndarray = eqx.field(default=1.4, converter=jnp.asarray)
     conductivity_slope: jnp.ndarray = eqx.field(default=5.28e-5, converter=jnp.asarray)
     conductivity_offset: jnp.ndarray = eqx.field(default=1.165e-2, converter=jnp.asarray)
-    max_temperature: float = eqx.field(default=1e5, static=True)
+    max_temperature: float = eqx.field(default=1e6, static=True)
 
     def __check_init__(self):
         if not isinstance(self.n_points, int) or self.n_points < 3:
@@ -50,6 +53,7 @@ class EnergyEquation(AbstractGas):
         check_positive(self.heat_capacity_ratio - 1.0, "heat_capacity_ratio - 1")
         check_positive(self.conductivity_offset, "conductivity_offset", " W/(m K)")
         check_positive(self.conductivity_slope, "conductivity_slope", " W/(m K^2)")
+        check_positive(self.max_temperature, "max_temperature", " K")
 
     @property
     def n_extra(self):

@@ -1,0 +1,57 @@
+"""The `imrax` command line: output, and one-line errors with exit status 2."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from imrax.cli import main
+
+
+def test_simulate_writes_csv_and_prints_summary(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    rc = main(["simulate", "--preset", "agarose-1.0-qlkv", "--gas", "polytropic",
+               "--t-end", "25e-6", "--out", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "R_max" in text and "first collapse" in text
+    with open(out) as f:
+        assert f.readline().strip() == "t_s,R_m,Rdot_m_s,p_b_Pa"
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape[1] == 4 and data[0, 1] == pytest.approx(1.3e-6)
+    rmax_printed = float(text.split("R_max")[1].split()[0])
+    assert rmax_printed == pytest.approx(data[:, 1].max() * 1e6, rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["simulate", "--set", "foo=1"], "valid names"),
+        (["simulate", "--set", "shear_modulus=-5"], "shear_modulus"),
+        (["simulate", "--set", "shear_modulus"], "NAME=VALUE"),
+        (["simulate", "--set", "shear_modulus=abc"], "not a number"),
+        (["simulate", "--t-end", "-1"], "t_end"),
+        (["simulate", "--points", "2"], "n_points"),
+        (["simulate", "--rtol", "5"], "rtol"),
+        (["simulate", "--solver", "Euler2"], "solver"),
+    ],
+)
+def test_user_errors_are_one_line_exit_2(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+
+
+def test_refuses_to_overwrite_without_force(tmp_path, capsys):
+    out = tmp_path / "mine.csv"
+    out.write_text("precious\n")
+    assert main(["simulate", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert out.read_text() == "precious\n"
+
+
+def test_unknown_preset_via_subprocess():
+    p = subprocess.run([sys.executable, "-m", "imrax", "simulate", "--preset", "nope"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "invalid choice" in p.stderr
