@@ -167,7 +167,9 @@ def test_vmap_equals_loop_and_no_recompile():
     loop2 = [rmax(G * 1.01) for G in Gs]  # new values: no new trace
     assert _solve.TRACE_COUNT == n1
     assert n1 - n0 <= 1
-    np.testing.assert_allclose(np.asarray(batch), np.stack(loop), rtol=1e-9)
+    # Equal to within the solver tolerance (batched linear algebra rounds differently, and
+    # adaptive step selection turns rounding into O(rtol) differences).
+    np.testing.assert_allclose(np.asarray(batch), np.stack(loop), rtol=1e-6)
     assert not np.allclose(np.stack(loop), np.stack(loop2))
 
 

@@ -39,3 +39,5 @@ from . import presets as presets
 from .presets import parameter_names as parameter_names
 from .presets import preset as preset
 from .presets import with_parameters as with_parameters
+from . import scenes as scenes
+from . import fields as fields

@@ -36,11 +36,13 @@ import numpy as np
 from ._checks import _concrete
 
 __all__ = [
+    "PAPER_DISTANCES",
     "Fields",
     "PhaseDurations",
     "current_radius",
     "elastic_stress",
     "eulerian",
+    "growth_onset",
     "hoop_stress",
     "lagrangian",
     "max_compressive_stress",
