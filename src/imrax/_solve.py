@@ -96,7 +96,8 @@ def simulate(
     - `rtol`, `atol`: tolerances of the adaptive PID controller, applied to the scaled state
       `[ln(R/R0), Rdot/sqrt(P0/rho), ln(p_b/P0), tau/(K(T_inf) T_inf)]` in time units of
       `R0/sqrt(P0/rho)`: `atol` on a logarithm is a relative error of R and p_b.
-    - `max_steps`: step budget; hitting it returns `RESULTS.max_steps_reached`.
+    - `max_steps`: step budget; hitting it returns `RESULTS.max_steps_reached`. A step that
+      would fall below the float64 spacing of `t_end` returns `RESULTS.step_size_collapse`.
     - `dt0`: first step [s]; default 1e-4 of the shortest forcing feature (or of `t_end`).
     - `pcoeff`, `icoeff`: PID controller coefficients.
     - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode). Use
@@ -189,7 +190,9 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
         g = bubble.guards(y)
         return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
 
-    subs = [diffrax.SubSaveAt(ts=ts / T), diffrax.SubSaveAt(t1=True)]
+    # Clip to [0, t1]: `ts[-1] == t_end` can land one ulp above `t_end / T` once XLA
+    # rewrites one of the two divisions (seen under vmap), which diffrax rejects.
+    subs = [diffrax.SubSaveAt(ts=jnp.clip(ts / T, 0.0, t1)), diffrax.SubSaveAt(t1=True)]
     if save_steps:
         subs.append(diffrax.SubSaveAt(steps=True, fn=lambda t, y, args: y[:2]))
     saveat = diffrax.SaveAt(subs=subs)
@@ -226,6 +229,8 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
     ys = jnp.where(valid[:, None], ys, jnp.nan)
     R, Rd, p, extra = bubble.unpack(ys)
     T_field = bubble.gas.temperature(extra, bubble.medium) if bubble.gas.n_extra else None
+    if T_field is not None:  # the wall node is not state: NaN it after a failure as well
+        T_field = jnp.where(valid[:, None], T_field, jnp.nan)
     y_nodes = getattr(bubble.gas, "grid", None) if T_field is not None else None
     if save_steps:
         st, sy = sol.ts[2] * T, sol.ys[2]
