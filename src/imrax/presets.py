@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from ._bubble import Bubble
 from ._medium import Medium
 from .forcing import HistotripsyPulse
-from .gas import EnergyEquation, Isothermal, Polytropic
+from .gas import EnergyEquation, Isothermal, Polytropic, ReducedHeatTransfer
 from .gel import NeoHookean, Newtonian, QuadraticKelvinVoigt
 from .wall import KellerMiksis, RayleighPlesset
 
@@ -40,7 +40,10 @@ def _gas(name: str, n_points: int):
         return Polytropic()
     if name == "isothermal":
         return Isothermal()
-    raise ValueError(f"`gas` must be 'energy', 'polytropic' or 'isothermal', got {name!r}.")
+    if name == "reduced":
+        return ReducedHeatTransfer()
+    raise ValueError(
+        f"`gas` must be 'energy', 'polytropic', 'isothermal' or 'reduced', got {name!r}.")
 
 
 def _wall(name: str):
@@ -59,20 +62,27 @@ def preset(name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "k
 
     **Arguments:**
 
-    - `name`: one of `imrax.presets.PRESETS`.
-    - `gas`: `"energy"` (default), `"polytropic"` or `"isothermal"`.
+    - `name`: one of `imrax.presets.PRESETS`, or a laser scene of
+      `imrax.scenes.LASER_PRESETS` (e.g. `"laser-pa"`, see [`imrax.scenes.preset`][]).
+    - `gas`: `"energy"` (default), `"polytropic"`, `"isothermal"` or `"reduced"`
+      ([`imrax.ReducedHeatTransfer`][]).
     - `n_points`: grid points of the energy equation.
     - `wall`: `"km"` (Keller-Miksis, advanced time; default), `"km-imr"` or `"rp"`.
     - `**overrides`: flat parameter names (see `parameter_names`) and values in SI units.
 
     **Returns:** an [`imrax.Bubble`][] with the paper's pulse and medium defaults.
     """
+    if isinstance(name, str) and name.startswith("laser"):  # the laser-induced cavitation scenes (imrax.scenes)
+        from . import scenes
+
+        return scenes.preset(name, gas=gas, n_points=n_points, wall=wall, **overrides)
     key = None
     for (g, m) in TABLE_I:
         if name == f"{g}-{m}":
             key = (g, m)
     if key is None:
-        raise ValueError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}.")
+        raise ValueError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)} "
+                         "(laser scenes: see imrax.scenes.LASER_PRESETS).")
     G, a, mu, R0 = TABLE_I[key]
     gel = QuadraticKelvinVoigt(G, a, mu) if key[1] == "qlkv" else NeoHookean(G, mu)
     bubble = Bubble(R0=R0, medium=Medium(), gel=gel, gas=_gas(gas, n_points),

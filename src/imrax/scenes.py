@@ -1,0 +1,294 @@
+r"""Scenes: ready-made bubbles for the two experiments imrax models.
+
+- The histotripsy scene (a bubble at equilibrium driven by one negative pressure cycle) is
+  [`imrax.preset`][] with the Table I names.
+- The laser-induced cavitation (LIC) scene of `model.md` section 9 is
+  [`imrax.scenes.laser_bubble`][]: a laser-nucleated bubble at rest at its maximum radius
+  $R_\max$, in a gel whose stress-free radius is the equilibrium radius $R_{eq}$ the bubble
+  settles to, holding the gas of a bubble at equilibrium at $R_{eq}$ expanded
+  isothermally, with no far-field pulse. Named versions: [`imrax.scenes.preset`][]
+  (`"laser-pa"`, ...), also reachable as `imrax.preset("laser-pa")`.
+
+```python
+import jax; jax.config.update("jax_enable_x64", True)
+import imrax
+bubble = imrax.scenes.laser_bubble(385e-6, 40e-6, imrax.NeoHookean(3e3, 0.2), vapor=True)
+trajectory = imrax.simulate(bubble, 300e-6)
+```
+
+**Vapour.** With `vapor=True` the bubble holds, besides the gas, water vapour at its
+saturation pressure at the wall temperature, $p_v = p_v(T_\infty)$ with
+$p_v(T) = 1.17\times10^{11}\,e^{-5200/T}$ Pa (`model.md` section 1; 3.11 kPa at 25 C).
+The wall stays at $T_\infty$ (the cold-wall condition of the energy equation), and
+evaporation and condensation are taken as fast, so the vapour partial pressure is the
+constant $p_v$ at all times: $p_b = p_g + p_v$, where only the gas part $p_g$ is compressed
+(it follows the chosen gas model: polytropic, isothermal or the energy equation, which sees
+$p_g$). This is [`imrax.scenes.WithVapor`][]. The initial state is that of `model.md`
+section 9: $p_b(0) = (P_0 + 2S/R_{eq})(R_{eq}/R_\max)^3 + p_v$. No mass of vapour is
+tracked (no diffusion-limited condensation as in the full IMR mass-transfer model);
+`vapor="frozen"` is the opposite limit, vapour that cannot condense at all during the
+collapse and is compressed with the gas. Real bubbles lie between the two. A consequence of the section 9 initial state: with vapour on, the
+gas amount is that of an equilibrium bubble *without* vapour, so the bubble's final rest
+radius is a little above $R_{eq}$ (about $p_v/(3P_0) \approx 1\%$ for a large $R_{eq}$).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ._bubble import Bubble
+from ._checks import _concrete, check_nonnegative, check_positive
+from ._initial import FreeOscillation
+from ._medium import Medium
+from .forcing import NoForcing
+from .gas import AbstractGas, EnergyEquation, Isothermal, Polytropic
+from .gel import AbstractGel, NeoHookean, QuadraticKelvinVoigt
+from .wall import AbstractWall, KellerMiksis, RayleighPlesset
+
+__all__ = [
+    "LASER_PRESETS",
+    "WithVapor",
+    "laser_bubble",
+    "preset",
+    "rayleigh_collapse_time",
+    "saturation_vapor_pressure",
+]
+
+#: Coefficients of $p_v(T) = A\,e^{-B/T}$ (`model.md` section 1): A [Pa], B [K].
+VAPOR_A = 1.17e11
+VAPOR_B = 5200.0
+
+#: The Rayleigh collapse-time constant: $t_c = 0.91468\,R_\max\sqrt{\rho/\Delta p}$.
+RAYLEIGH_CONSTANT = 0.914681
+
+
+def saturation_vapor_pressure(T):
+    r"""Saturation vapour pressure of water, $p_v(T) = 1.17\times10^{11}\,e^{-5200/T}$ [Pa].
+
+    **Arguments:**
+
+    - `T`: temperature [K].
+
+    **Returns:** $p_v$ [Pa] (3.11 kPa at 298.15 K).
+    """
+    return VAPOR_A * jnp.exp(-VAPOR_B / jnp.asarray(T, dtype=float))
+
+
+def rayleigh_collapse_time(R_max, medium: Medium = Medium(), *, vapor_pressure=0.0):
+    r"""Rayleigh's collapse time of an empty cavity, $t_R = 0.91468\,R_\max
+    \sqrt{\rho/(P_0 - p_v)}$ [s].
+
+    **Arguments:**
+
+    - `R_max`: the radius the collapse starts from [m].
+    - `medium`: supplies $\rho$ and $P_0$.
+    - `vapor_pressure`: $p_v$ [Pa] inside the cavity (default 0).
+
+    **Returns:** $t_R$ [s].
+    """
+    dp = medium.ambient_pressure - vapor_pressure
+    return RAYLEIGH_CONSTANT * jnp.asarray(R_max) * jnp.sqrt(medium.density / dp)
+
+
+class WithVapor(AbstractGas):
+    r"""A gas model plus a constant vapour partial pressure: $p_b = p_g + p_v$.
+
+    The wrapped `gas` evolves the gas part $p_g = p_b - p_v$ (its rate, temperature field
+    and validity checks all see $p_g$); $\dot p_b = \dot p_g$. See the module docstring
+    for the assumptions.
+
+    **Arguments:**
+
+    - `gas`: the wrapped gas model (polytropic, isothermal or the energy equation).
+    - `vapor_partial_pressure`: $p_v$ [Pa], >= 0.
+    """
+
+    gas: AbstractGas
+    vapor_partial_pressure: jnp.ndarray = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        if isinstance(self.gas, WithVapor):
+            raise ValueError("`gas` is already a WithVapor: wrap the bare gas model once.")
+        check_nonnegative(self.vapor_partial_pressure, "vapor_partial_pressure", " Pa")
+
+    @property
+    def n_extra(self):
+        return self.gas.n_extra
+
+    @property
+    def grid(self):
+        """The wrapped gas's temperature grid (energy equation), if it has one."""
+        return getattr(self.gas, "grid", None)
+
+    def initial_extra(self, medium):
+        return self.gas.initial_extra(medium)
+
+    def _gas_pressure(self, p_b):
+        # p_g > 0 in any exact solution (it only scales with the volume); the floor only
+        # keeps a wildly wrong trial point of an optimiser from producing NaN.
+        return jnp.maximum(p_b - self.vapor_partial_pressure, 1e-12 * p_b)
+
+    def rates(self, R, Rdot, p_b, extra, medium):
+        return self.gas.rates(R, Rdot, self._gas_pressure(p_b), extra, medium)
+
+    def temperature(self, extra, medium):
+        return self.gas.temperature(extra, medium)
+
+    def temperature_invalid(self, extra, medium):
+        return self.gas.temperature_invalid(extra, medium)
+
+
+def _gas_of(gas, n_points: int) -> AbstractGas:
+    if isinstance(gas, AbstractGas):
+        return gas
+    if gas == "energy":
+        return EnergyEquation(n_points=n_points)
+    if gas == "polytropic":
+        return Polytropic()
+    if gas == "isothermal":
+        return Isothermal()
+    raise ValueError(
+        f"`gas` must be 'energy', 'polytropic', 'isothermal' or an imrax.gas model, got "
+        f"{gas!r}."
+    )
+
+
+def _wall_of(wall) -> AbstractWall:
+    if isinstance(wall, AbstractWall):
+        return wall
+    if wall in ("km", "km-advanced"):
+        return KellerMiksis()
+    if wall == "km-imr":
+        return KellerMiksis(convention="imr")
+    if wall == "rp":
+        return RayleighPlesset()
+    raise ValueError(f"`wall` must be 'km', 'km-imr', 'rp' or an imrax.wall model, got {wall!r}.")
+
+
+def laser_bubble(
+    R_max,
+    R_eq,
+    gel: AbstractGel,
+    *,
+    vapor=False,
+    medium: Medium = Medium(),
+    gas="energy",
+    n_points: int = 25,
+    wall="km",
+) -> Bubble:
+    r"""The laser-induced cavitation scene (`model.md` section 9).
+
+    At $t = 0$ the bubble is at rest at $R = R_\max$; the gel's stress-free radius is
+    $R_0 = R_{eq}$ (so it starts stretched by $R_\max/R_{eq}$); the gas is that of a bubble
+    at equilibrium at $R_{eq}$, expanded isothermally,
+    $p_b(0) = (P_0 + 2S/R_{eq})(R_{eq}/R_\max)^3$ (+ $p_v$ with vapour); there is no
+    far-field pulse ([`imrax.NoForcing`][]).
+
+    In the fit, the parameters are the gel's, `R0` ($R_{eq}$) and `start_radius`
+    ($R_\max$), all flat names of [`imrax.with_parameters`][].
+
+    **Arguments:**
+
+    - `R_max`: the radius at $t = 0$ [m] (> `R_eq`).
+    - `R_eq`: the equilibrium (stress-free) radius [m].
+    - `gel`: an `imrax.gel` model, e.g. `imrax.NeoHookean(3e3, 0.2)`.
+    - `vapor`: `False` (default; impervious, gas only), `True` for the saturation pressure
+      at the medium temperature, $p_v(T_\infty)$ of
+      [`imrax.scenes.saturation_vapor_pressure`][], held constant ([`imrax.scenes.WithVapor`][]:
+      evaporation and condensation infinitely fast), or a vapour pressure in Pa; or
+      `"frozen"`: the opposite limit, the vapour at $R_\max$ ($p_v(T_\infty)$) cannot
+      condense and is compressed with the gas, as part of it (same gas model).
+    - `medium`: [`imrax.Medium`][] (default: water-like, as `model.md` section 1).
+    - `gas`: `"energy"` (default; `n_points` grid points), `"polytropic"` (adiabatic,
+      $k = 1.4$), `"isothermal"`, or an `imrax.gas` model.
+    - `n_points`: grid points of the energy equation.
+    - `wall`: `"km"` (Keller-Miksis, default), `"km-imr"`, `"rp"`, or an `imrax.wall`
+      model. With no pulse the two Keller-Miksis conventions coincide.
+
+    **Returns:** an [`imrax.Bubble`][].
+
+    !!! note
+
+        With the adiabatic polytropic gas the isothermally expanded gas does not come to
+        rest at $R_{eq}$ (compressing it adiabatically from $R_\max$ heats it for good), so
+        its late-time radius is $R_{eq}(R_\max/R_{eq})^{1 - 1/k}$-ish, far above $R_{eq}$.
+        Use the energy equation (or the isothermal gas) when the record's tail, and
+        hence $R_{eq}$, matters.
+    """
+    check_positive(R_max, "R_max", " m")
+    check_positive(R_eq, "R_eq", " m")
+    R_max_c, R_eq_c = _concrete(R_max), _concrete(R_eq)
+    if R_max_c is not None and R_eq_c is not None and not np.all(R_max_c > R_eq_c):
+        raise ValueError(
+            f"`R_max` ({R_max_c} m) must exceed `R_eq` ({R_eq_c} m): the laser scene "
+            "starts from the maximum radius of a bubble that settles to R_eq."
+        )
+    if not isinstance(gel, AbstractGel):
+        raise ValueError(
+            f"`gel` must be an imrax.gel model (e.g. imrax.NeoHookean(G, mu)), got {gel!r}."
+        )
+    if not isinstance(medium, Medium):
+        raise ValueError(f"`medium` must be an imrax.Medium, got {medium!r}.")
+    the_gas = _gas_of(gas, n_points)
+    if isinstance(the_gas, WithVapor):
+        raise ValueError("pass the bare gas model and `vapor=` instead of a WithVapor gas.")
+    frozen = isinstance(vapor, str)
+    if frozen and vapor != "frozen":
+        raise ValueError(f"`vapor` must be a bool, a pressure [Pa] or 'frozen', got {vapor!r}.")
+    if vapor is True or frozen:
+        pv = saturation_vapor_pressure(medium.temperature)
+    elif vapor is False or vapor is None:
+        pv = None
+    else:
+        check_nonnegative(vapor, "vapor", " Pa")
+        pv = jnp.asarray(vapor, dtype=float)
+    if pv is not None:
+        if not frozen:
+            the_gas = WithVapor(the_gas, pv)
+        initial = FreeOscillation(R_max, vapor_pressure=pv)
+    else:
+        initial = FreeOscillation(R_max)
+    return Bubble(R0=R_eq, medium=medium, gel=gel, gas=the_gas, forcing=NoForcing(),
+                  wall=_wall_of(wall), initial=initial)
+
+
+#: Named laser scenes: gel model and `(G [Pa], alpha, mu [Pa s], R_max [m], R_eq [m])`.
+#: The values are those fitted by `inference/real_estrada_stiffpa.py` to the stiff-PA
+#: record `PAstiff_xy002` of Estrada et al. (2018) (energy-equation gas, no vapour), rounded:
+#: a representative polyacrylamide LIC experiment, not a material standard.
+LASER_PRESETS = {
+    "laser-pa": ("nh", 1.8e3, 0.0, 0.12, 390e-6, 68e-6),
+    "laser-pa-nh": ("nh", 1.8e3, 0.0, 0.12, 390e-6, 68e-6),
+    "laser-pa-qlkv": ("qlkv", 1.8e3, 0.01, 0.12, 390e-6, 68e-6),
+}
+
+
+def preset(name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "km",
+           vapor=False, **overrides) -> Bubble:
+    """A named laser scene, e.g. `"laser-pa"` (also `imrax.preset("laser-pa")`).
+
+    **Arguments:**
+
+    - `name`: one of `imrax.scenes.LASER_PRESETS`.
+    - `gas`, `n_points`, `wall`, `vapor`: as for [`imrax.scenes.laser_bubble`][].
+    - `**overrides`: flat parameter names (see [`imrax.parameter_names`][]; `R0` is
+      $R_{eq}$, `start_radius` is $R_\\max$) and values in SI units.
+
+    **Returns:** an [`imrax.Bubble`][].
+    """
+    if name not in LASER_PRESETS:
+        raise ValueError(
+            f"unknown laser scene {name!r}; valid names: {', '.join(LASER_PRESETS)}."
+        )
+    model, G, a, mu, R_max, R_eq = LASER_PRESETS[name]
+    gel = QuadraticKelvinVoigt(G, a, mu) if model == "qlkv" else NeoHookean(G, mu)
+    bubble = laser_bubble(R_max, R_eq, gel, vapor=vapor, gas=gas, n_points=n_points,
+                          wall=wall)
+    if overrides:
+        from .presets import with_parameters
+
+        bubble = with_parameters(bubble, **overrides)
+    return bubble
+
