@@ -24,6 +24,7 @@ from .forcing import TabulatedForcing as TabulatedForcing
 from .gas import EnergyEquation as EnergyEquation
 from .gas import Isothermal as Isothermal
 from .gas import Polytropic as Polytropic
+from .gas import ReducedHeatTransfer as ReducedHeatTransfer
 from .gel import NeoHookean as NeoHookean
 from .gel import Newtonian as Newtonian
 from .gel import QuadraticKelvinVoigt as QuadraticKelvinVoigt

@@ -4,3 +4,5 @@ from ._base import AbstractGas as AbstractGas
 from ._energy import EnergyEquation as EnergyEquation
 from ._polytropic import Isothermal as Isothermal
 from ._polytropic import Polytropic as Polytropic
+from ._reduced import ReducedHeatTransfer as ReducedHeatTransfer
+from ._reduced import transfer_coefficient as transfer_coefficient
