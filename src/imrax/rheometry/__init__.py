@@ -12,3 +12,46 @@ from .data import (
     RadiusData as RadiusData,
     real_data_dir as real_data_dir,
 )
+from .transforms import (
+    AbstractTransform as AbstractTransform,
+    AffineTransform as AffineTransform,
+    LogTransform as LogTransform,
+    ParameterSpace as ParameterSpace,
+    SoftplusTransform as SoftplusTransform,
+)
+from .losses import (
+    collapse_times as collapse_times,
+    counts as counts,
+    loss as loss,
+    make_misfit as make_misfit,
+    Misfit as Misfit,
+    reset_counts as reset_counts,
+    residuals as residuals,
+    residuals_fwd as residuals_fwd,
+    simulate_record as simulate_record,
+    value_and_jacobian as value_and_jacobian,
+)
+from .fit import (
+    default_initial as default_initial,
+    evaluate as evaluate,
+    fit as fit,
+    fit_lm as fit_lm,
+    fit_multistart as fit_multistart,
+    fit_optax as fit_optax,
+    fit_schedule as fit_schedule,
+    FitResult as FitResult,
+    guess_offset as guess_offset,
+    lbfgs as lbfgs,
+    LevenbergMarquardt as LevenbergMarquardt,
+)
+from .uncertainty import (
+    laplace as laplace,
+    student_t_quantile as student_t_quantile,
+    Uncertainty as Uncertainty,
+)
+from .compare import (
+    compare_models as compare_models,
+    format_comparison as format_comparison,
+    information_criteria as information_criteria,
+    plot_fit as plot_fit,
+)

@@ -35,6 +35,7 @@ from .data import RadiusData
 from .losses import (
     Misfit,
     counts,
+    errors_as_nan,
     loss,
     make_misfit,
     reset_counts,
@@ -63,11 +64,12 @@ class FitResult(eqx.Module):
       uncertainty; see [`imrax.rheometry.laplace`][]).
     - `loss`: $\\tfrac12\\sum r_i^2$ at the optimum.
     - `n_steps`: optimiser iterations.
-    - `converged`: whether the stopping test was met (see `gn_decrement`) and the solve at
-      the optimum succeeded.
-    - `gn_decrement`: the Gauss-Newton step still left at the optimum, measured in standard
-      errors, $\\sqrt{\\delta^T J^T J \\delta}/\\hat\\sigma$: below 0.1 the remaining step is
-      far inside the uncertainty.
+    - `converged`: whether a stopping test (not the iteration budget) ended the fit and
+      the solve at the optimum reached the end of the window.
+    - `gn_decrement`: the Gauss-Newton step still left at the optimum, in standard errors,
+      $\\sqrt{\\delta^T J^T J \\delta}/\\hat\\sigma$, over the directions the data identify
+      (standard error in $z$ below 1): below 0.1 the remaining step is far inside the
+      uncertainty.
     - `method`: `"lm"`, `"optax"` (with the optimiser name) or a schedule description.
     - `wall_time`, `compile_time`: seconds for the whole fit, and the part spent tracing and
       compiling (first calls).
@@ -139,25 +141,20 @@ class FitResult(eqx.Module):
             "message": self.message,
             "correlation": {"names": [LABELS.get(n, n) for n in self.names],
                             "matrix": np.round(unc.corr, 6).tolist()},
+            "elastic_pressure_at_max": unc.elastic_pressure_at_max(),
             "best_elastic_combination": unc.best_elastic_combination(),
+            "best_viscous_combination": unc.best_viscous_combination(),
         }
         return out
 
 
-def _gn_decrement(r, J, n_frames):
-    """Remaining Gauss-Newton step in standard errors (pseudo-inverse, so unidentified
-    directions do not count)."""
-    r = np.asarray(r, dtype=np.float64)
+def _gn_decrement(r, J, n_frames, identified_se=1.0):
+    """Host-side `_identified_decrement` (inf when the Jacobian is not finite)."""
     J = np.asarray(J, dtype=np.float64)
-    p = J.shape[1]
-    s2 = float(r @ r) / max(n_frames - p, 1)
-    if not np.all(np.isfinite(J)) or s2 == 0:
-        return 0.0 if s2 == 0 else math.inf
-    # delta^T J^T J delta with delta the GN step = |projection of r on range(J)|^2.
-    U, sv, _ = np.linalg.svd(J, full_matrices=False)
-    keep = sv > sv[0] * 1e-10
-    proj = U[:, keep].T @ r
-    return float(np.sqrt(proj @ proj / s2))
+    if not np.all(np.isfinite(J)):
+        return math.inf
+    return float(_identified_decrement(jnp.asarray(r), jnp.asarray(J), n_frames,
+                                       identified_se))
 
 
 # --------------------------------------------------------------------------------------
@@ -195,36 +192,81 @@ def _evaluate(z, misfit):
     tr = misfit.trajectory(z)
     r = misfit.residuals_of_radius(tr.R)
     _, t_max = tr.max_radius()
-    return r, tr.R, t_max, tr.ok
+    return r, tr.t, tr.R, tr.Rdot, t_max, tr.ok
 
 
-def evaluate(misfit: Misfit, z):
-    """Host-side evaluation at `z`: residuals, simulated radii at the frames, the simulated
-    time of $R_\\max$ (simulation clock) and whether the solve succeeded."""
-    r, R, t_max, ok = _evaluate(jnp.asarray(z, dtype=float), misfit)
-    return np.asarray(r), np.asarray(R), float(t_max), bool(ok)
+def evaluate(misfit: Misfit, z) -> dict:
+    """Host-side evaluation at `z` (one forward solve): `residuals`, the sample times `ts`
+    (simulation clock), the simulated radius `R` and wall speed `Rdot` there, the simulated
+    time of the maximum radius `t_Rmax` and whether the solve succeeded (`ok`)."""
+    with errors_as_nan():
+        r, ts, R, Rd, t_max, ok = _evaluate(jnp.asarray(z, dtype=float), misfit)
+    return {"residuals": np.asarray(r), "ts": np.asarray(ts), "R": np.asarray(R),
+            "Rdot": np.asarray(Rd), "t_Rmax": float(t_max), "ok": bool(ok)}
+
+
+def _hermite(ts, R, Rd, tq):
+    """Cubic Hermite interpolation of samples `(ts, R, Rdot)` at `tq` (numpy)."""
+    ts, idx = np.unique(ts, return_index=True)
+    R, Rd = R[idx], Rd[idx]
+    k = np.clip(np.searchsorted(ts, tq) - 1, 0, ts.size - 2)
+    h = ts[k + 1] - ts[k]
+    u = (tq - ts[k]) / h
+    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+    out = h00 * R[k] + h10 * h * Rd[k] + h01 * R[k + 1] + h11 * h * Rd[k + 1]
+    return np.where((tq >= ts[0]) & (tq <= ts[-1]), out, np.nan)
 
 
 def guess_offset(misfit: Misfit, params: dict) -> float:
-    """Time offset [s] aligning the simulated maximum radius at `params` with the record's.
+    """Time offset [s] that best aligns the record with the model at `params` (one solve).
 
-    One forward solve. The record's peak time comes from a parabola through the frames
-    near the maximum, the simulated one from a cubic Hermite refinement of the samples.
+    The model is solved with the record's first frame at the start of the simulation. When
+    the record shows the growth (at least 3 frames between 5 % and 60 % of the maximum
+    radius before it), the offset minimises the misfit of those early-growth frames against
+    a cubic Hermite interpolant of the simulated growth (before the simulated maximum): the
+    early, pulse-driven growth hardly depends on the gel, so this works from a poor initial
+    guess. Otherwise (e.g. a record
+    that starts at its maximum) the simulated and measured times of the maximum are
+    aligned.
     """
-    base = dict(params)
-    data_peak = _data_peak_time(misfit.t, misfit.R, misfit.base_weights)
-    t0 = float(base.pop("t_offset", 0.0))
-    for _ in range(2):
-        z = _z_of(misfit, {**base, "t_offset": t0})
-        _, _, t_sim_peak, ok = evaluate(misfit, z)
-        if not ok or not np.isfinite(t_sim_peak):
-            break
-        new = t_sim_peak - data_peak
-        if abs(new - t0) < 1e-3 * float(misfit.space.transforms[-1].scale):
-            t0 = new
-            break
-        t0 = new
-    return t0
+    base = {canonical_name(k): v for k, v in params.items() if canonical_name(k) != "t_offset"}
+    t = np.asarray(misfit.t, dtype=np.float64)
+    Rd = np.asarray(misfit.R, dtype=np.float64)
+    valid = (np.asarray(misfit.weights) > 0)
+    tv, Rv = t[valid], Rd[valid]
+    t_first = float(tv[0])
+    t0_eval = -t_first
+    ev = evaluate(misfit, _z_of(misfit, {**base, "t_offset": t0_eval}))
+    if not ev["ok"]:
+        ev_ok = np.isfinite(ev["R"])
+    else:
+        ev_ok = np.ones(ev["R"].shape, dtype=bool)
+    i_peak = int(np.argmax(Rv))
+    grow = np.flatnonzero((np.arange(Rv.size) < i_peak) & (Rv > 0.05 * Rv[i_peak])
+                          & (Rv < 0.6 * Rv[i_peak]))
+    if grow.size >= 3 and ev_ok.sum() > 4 and np.isfinite(ev["t_Rmax"]):
+        ts, R, Rdot = ev["ts"][ev_ok], ev["R"][ev_ok], ev["Rdot"][ev_ok]
+        tg, Rg = tv[grow], Rv[grow]
+        # the growth frames must land on the simulated growth, not on the collapse
+        lo = -float(tg[0])
+        hi = min(float(ts[-1]), float(ev["t_Rmax"])) - float(tg[-1])
+        if hi > lo:
+            step = float(np.median(np.diff(tv))) / 20
+            cand = np.arange(lo, hi + step, step)
+            sse = np.array([np.sum((_hermite(ts, R, Rdot, tg + c) - Rg) ** 2) for c in cand])
+            sse = np.where(np.isfinite(sse), sse, np.inf)
+            j = int(np.argmin(sse))
+            if np.isfinite(sse[j]):
+                if 0 < j < cand.size - 1 and np.all(np.isfinite(sse[j - 1:j + 2])):
+                    a2 = sse[j - 1] - 2 * sse[j] + sse[j + 1]
+                    if a2 > 0:
+                        return float(cand[j] + 0.5 * step * (sse[j - 1] - sse[j + 1]) / a2)
+                return float(cand[j])
+    data_peak = _data_peak_time(t, Rd, valid.astype(float))
+    if np.isfinite(ev["t_Rmax"]):
+        return float(ev["t_Rmax"] - data_peak)
+    return t0_eval
 
 
 def _z_of(misfit: Misfit, params: dict):
@@ -296,8 +338,65 @@ def _prepare(misfit: Misfit, init):
 # Levenberg-Marquardt (optimistix, forward-mode Jacobians)
 
 
-def _lm_core(z0, misfit, rtol, atol, max_steps):
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+def _identified_decrement(r, J, n_frames, identified_se):
+    """Traceable: remaining Gauss-Newton step in standard errors, over the directions
+    whose standard error (in z) is below `identified_se`."""
+    p = J.shape[-1]
+    s2 = jnp.sum(r**2) / jnp.maximum(n_frames - p, 1)
+    U, sv, _ = jnp.linalg.svd(J, full_matrices=False)
+    proj = U.T @ r
+    se = jnp.sqrt(s2) / jnp.maximum(sv, 1e-300)
+    ident = se < identified_se
+    return jnp.sqrt(jnp.sum(jnp.where(ident, proj**2, 0.0)) / jnp.maximum(s2, 1e-300))
+
+
+class LevenbergMarquardt(optx.AbstractGaussNewton):
+    r"""optimistix's Levenberg-Marquardt (the same descent and trust region as
+    `optimistix.LevenbergMarquardt`: `DampedNewtonDescent` + `ClassicalTrustRegion`) with
+    one more, statistical, stopping rule: stop when the Gauss-Newton step still left is
+    below `decrement_tol` standard errors in every direction the data identify (standard
+    error in $z$ below `identified_se`). Directions the data do not identify (for QLKV at
+    large stretch, $G/\alpha$ at fixed $G\alpha$) would otherwise be crawled along for
+    many iterations at no gain.
+
+    **Arguments:**
+
+    - `rtol`, `atol`: optimistix's Cauchy termination tolerances.
+    - `decrement_tol`: the statistical stopping threshold (standard errors).
+    - `identified_se`: directions with a larger standard error (in $z$) are not waited for.
+    - `n_frames`: the number of frames with a positive weight (for the residual variance).
+    """
+
+    rtol: float
+    atol: float
+    norm: object
+    descent: optx.DampedNewtonDescent
+    search: optx.ClassicalTrustRegion
+    verbose: object
+    decrement_tol: float
+    identified_se: float
+
+    def __init__(self, rtol, atol, decrement_tol=0.1, identified_se=1.0):
+        self.rtol = rtol
+        self.atol = atol
+        self.norm = optx.max_norm
+        self.descent = optx.DampedNewtonDescent()
+        self.search = optx.ClassicalTrustRegion()
+        self.verbose = lambda **kw: None
+        self.decrement_tol = decrement_tol
+        self.identified_se = identified_se
+
+    def terminate(self, fn, y, args, options, state, tags):
+        base, result = super().terminate(fn, y, args, options, state, tags)
+        n = jnp.sum(args.weights > 0)
+        J = state.f_info.jac.as_matrix()
+        dec = _identified_decrement(state.f_info.residual, J, n, self.identified_se)
+        stat = jnp.invert(state.first_step) & (dec < self.decrement_tol)
+        return base | stat, result
+
+
+def _lm_core(z0, misfit, rtol, atol, max_steps, decrement_tol, identified_se):
+    solver = LevenbergMarquardt(rtol, atol, decrement_tol, identified_se)
     sol = optx.least_squares(residuals_fwd, solver, z0, args=misfit, max_steps=max_steps,
                              throw=False)
     f_info = sol.state.f_info
@@ -306,14 +405,13 @@ def _lm_core(z0, misfit, rtol, atol, max_steps):
 
 
 @eqx.filter_jit
-def _lm_single(z0, misfit, rtol, atol, max_steps):
-    return _lm_core(z0, misfit, rtol, atol, max_steps)
+def _lm_single(z0, misfit, *cfg):
+    return _lm_core(z0, misfit, *cfg)
 
 
 @eqx.filter_jit
-def _lm_batch(z0, misfit, rtol, atol, max_steps):
-    return jax.vmap(_lm_core, in_axes=(0, None, None, None, None))(z0, misfit, rtol, atol,
-                                                                   max_steps)
+def _lm_batch(z0, misfit, *cfg):
+    return jax.vmap(lambda z: _lm_core(z, misfit, *cfg))(z0)
 
 
 def _lm_message(code):
@@ -343,8 +441,20 @@ def _compile_seconds(fn, *args):
 _COMPILED: set = set()
 
 
-def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-6, atol: float = 1e-6,
-           max_steps: int = 40) -> FitResult:
+def _precompile_evaluate(misfit, init):
+    """Compile the single forward solve used by `guess_offset` (when it will be needed)."""
+    inits = [init] if isinstance(init, (dict, type(None))) else list(init)
+    needs = "t_offset" in misfit.space.names and any(
+        b is None or not ({"t_offset", "t0"} & set(b)) for b in inits)
+    if not needs:
+        return 0.0
+    with errors_as_nan():
+        return _compile_seconds(_evaluate, jnp.zeros(misfit.space.size), misfit)
+
+
+def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
+           max_steps: int = 40, decrement_tol: float = 0.1,
+           identified_se: float = 1.0) -> FitResult:
     r"""Levenberg-Marquardt fit (`optimistix.LevenbergMarquardt`, forward-mode Jacobians).
 
     **Arguments:**
@@ -356,6 +466,8 @@ def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-6, atol: float = 1e-6,
     - `rtol`, `atol`: optimistix's Cauchy termination tolerances, on $z$ and on the
       residuals.
     - `max_steps`: iteration budget (each iteration: one forward-mode Jacobian).
+    - `decrement_tol`, `identified_se`: the statistical stopping rule of
+      [`imrax.rheometry.LevenbergMarquardt`][].
 
     **Returns:** a [`imrax.rheometry.FitResult`][].
     """
@@ -363,20 +475,23 @@ def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-6, atol: float = 1e-6,
         raise ValueError("`fit_lm` takes one initial guess (a dict); use fit_multistart for "
                          "several.")
     return _fit_lm_impl(misfit, init, rtol=rtol, atol=atol, max_steps=max_steps,
+                        decrement_tol=decrement_tol, identified_se=identified_se,
                         batched=False)[0]
 
 
-def _fit_lm_impl(misfit, init, *, rtol, atol, max_steps, batched):
+def _fit_lm_impl(misfit, init, *, rtol, atol, max_steps, decrement_tol, identified_se,
+                 batched):
     t_start = time.perf_counter()
     reset_counts()
-    c0 = time.perf_counter()
+    compile_time = _precompile_evaluate(misfit, init)
     misfit, z0 = _prepare(misfit, init)
-    prep_time = time.perf_counter() - c0
     fn = _lm_batch if batched else _lm_single
     z_in = z0 if batched else z0[0]
-    args = (z_in, misfit, float(rtol), float(atol), int(max_steps))
-    compile_time = _compile_seconds(fn, *args)
-    z, r, J, n, code = jax.block_until_ready(fn(*args))
+    args = (z_in, misfit, float(rtol), float(atol), int(max_steps), float(decrement_tol),
+            float(identified_se))
+    with errors_as_nan():
+        compile_time += _compile_seconds(fn, *args)
+        z, r, J, n, code = jax.block_until_ready(fn(*args))
     wall = time.perf_counter() - t_start
     ev = counts()
     z, r, J, n, code = (np.atleast_2d(np.asarray(z)), np.atleast_2d(np.asarray(r)),
@@ -389,7 +504,6 @@ def _fit_lm_impl(misfit, init, *, rtol, atol, max_steps, batched):
         results.append(_make_result(misfit, z[k], r[k], J[k], int(n[k]),
                                     int(code[k]) == 0, "lm", wall, compile_time, ev, None,
                                     _lm_message(code[k])))
-    del prep_time
     return results
 
 
@@ -404,8 +518,7 @@ def _make_result(misfit, z, r, J, n_steps, opt_ok, method, wall, compile_time, e
     failed_frames = bool(np.any(np.isclose(np.abs(r), np.sqrt(np.asarray(misfit.weights))
                                            * misfit.penalty) & (np.asarray(misfit.weights) > 0)
                                 & (np.abs(r) > 0)))
-    converged = bool((opt_ok or dec < 0.1) and dec < 1.0 and not failed_frames
-                     and np.isfinite(loss_val))
+    converged = bool(opt_ok and not failed_frames and np.isfinite(loss_val))
     if failed_frames:
         message = f"{message}; the solve at the optimum failed before the window's end"
     return FitResult(misfit=misfit, z=z, params=params, residuals=r, jacobian=J,
@@ -419,49 +532,47 @@ def _make_result(misfit, z, r, J, n_steps, opt_ok, method, wall, compile_time, e
 # optax (reverse-mode gradients)
 
 
-def _make_optax_step(optimizer):
-    value_and_grad = optax.value_and_grad_from_state(loss) if _is_lbfgs(optimizer) else None
+def _make_optax_step(optimizer, reuse_linesearch_value: bool):
+    """One optax iteration. Optimisers with extra arguments (L-BFGS's line search) get the
+    loss value, gradient and loss function; when the line search caches the value and
+    gradient at the accepted point, they are reused instead of recomputed."""
+    if reuse_linesearch_value:
+        value_and_grad = optax.value_and_grad_from_state(loss)
+    else:
+        value_and_grad = jax.value_and_grad(loss)
+    extra = isinstance(optimizer, optax.GradientTransformationExtraArgs)
 
     def step(z, state, misfit):
-        if value_and_grad is not None:
+        if reuse_linesearch_value:
             value, grad = value_and_grad(z, misfit, state=state)
+        else:
+            value, grad = value_and_grad(z, misfit)
+        if extra:
             updates, state = optimizer.update(grad, state, z, value=value, grad=grad,
                                               value_fn=loss, misfit=misfit)
         else:
-            value, grad = jax.value_and_grad(loss)(z, misfit)
             updates, state = optimizer.update(grad, state, z)
         return optax.apply_updates(z, updates), state, value, grad
 
     return step
 
 
-def _is_lbfgs(optimizer):
-    return getattr(optimizer, "_imrax_lbfgs", False)
-
-
 def lbfgs(memory_size: int = 10):
-    """`optax.lbfgs` with a zoom line search (the default optax optimiser here)."""
-    opt = optax.lbfgs(memory_size=memory_size)
-    # tag it so that the step passes value/grad/value_fn to the line search
-    return _Tagged(opt)
-
-
-class _Tagged:
-    _imrax_lbfgs = True
-
-    def __init__(self, opt):
-        self.opt = opt
-        self.init = opt.init
-        self.update = opt.update
+    """`optax.lbfgs` (zoom line search): the default optimiser of
+    [`imrax.rheometry.fit_optax`][]."""
+    return optax.lbfgs(memory_size=memory_size)
 
 
 _STEP_CACHE: dict = {}
 
 
-def _optax_fns(optimizer, batched):
+def _optax_fns(optimizer, batched, z):
+    """Jitted `(step, init)` for `optimizer`, cached per optimiser object."""
     key = (id(optimizer), batched)
     if key not in _STEP_CACHE:
-        step = _make_optax_step(optimizer)
+        state = jax.eval_shape(optimizer.init, z[0] if batched else z)
+        reuse = optax.tree_utils.tree_get(state, "value", default=None) is not None
+        step = _make_optax_step(optimizer, reuse)
         if batched:
             step = jax.vmap(step, in_axes=(0, 0, None))
             init = jax.vmap(optimizer.init)
@@ -475,7 +586,8 @@ _DEFAULT_OPTAX = {}
 
 
 def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100,
-              ftol: float = 1e-9, decrement_tol: float = 0.1) -> FitResult:
+              ftol: float = 1e-9, patience: int = 3,
+              decrement_tol: float = 0.1) -> FitResult:
     r"""Gradient-based fit with an optax optimiser and reverse-mode gradients.
 
     **Arguments:**
@@ -485,8 +597,9 @@ def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100
       zoom line search, which needs loss values as well as gradients). First-order
       optimisers such as `optax.adam(1e-2)` also work, slowly.
     - `max_steps`: iteration budget.
-    - `ftol`: stop when the loss decreases by less than `ftol` (relative) over 3
-      iterations.
+    - `ftol`, `patience`: stop when the best loss so far has not decreased by more than
+      `ftol` (relative) for `patience` iterations (use a larger `patience`, e.g. 20, for
+      first-order optimisers whose loss is not monotone).
     - `decrement_tol`: after stopping, the Jacobian at the optimum (one forward-mode
       solve, for the uncertainty) gives the remaining Gauss-Newton step in standard errors;
       the fit counts as converged when it is below this.
@@ -497,7 +610,7 @@ def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100
         raise ValueError("`fit_optax` takes one initial guess (a dict); use fit_multistart "
                          "for several.")
     return _fit_optax_impl(misfit, init, optimizer=optimizer, max_steps=max_steps, ftol=ftol,
-                           decrement_tol=decrement_tol, batched=False)[0]
+                           patience=patience, decrement_tol=decrement_tol, batched=False)[0]
 
 
 def _default_optimizer():
@@ -516,24 +629,32 @@ def _jac_batch(z, misfit):
     return jax.vmap(value_and_jacobian, in_axes=(0, None))(z, misfit)
 
 
-def _fit_optax_impl(misfit, init, *, optimizer, max_steps, ftol, decrement_tol, batched):
+def _fit_optax_impl(misfit, init, *, optimizer, max_steps, ftol, patience, decrement_tol,
+                    batched):
     t_start = time.perf_counter()
     reset_counts()
     optimizer = _default_optimizer() if optimizer is None else optimizer
-    name = "lbfgs" if _is_lbfgs(optimizer) else type(optimizer).__name__
+    name = "lbfgs" if optimizer is _default_optimizer() else "optimizer"
+    compile_time = _precompile_evaluate(misfit, init)
     misfit, z0 = _prepare(misfit, init)
-    step, init_fn = _optax_fns(optimizer, batched)
     z = z0 if batched else z0[0]
+    step, init_fn = _optax_fns(optimizer, batched, z)
     state = init_fn(z)
-    compile_time = _compile_seconds(step, z, state, misfit)
+    with errors_as_nan():
+        compile_time += _compile_seconds(step, z, state, misfit)
     history = []
     best = None
     stall = 0
     n = 0
+    stopped = None
     for n in range(1, max_steps + 1):
-        z_new, state, value, _ = step(z, state, misfit)
+        with errors_as_nan():
+            z_new, state, value, _ = step(z, state, misfit)
         value = np.asarray(value)
         v = float(np.max(value))
+        if not np.all(np.isfinite(np.asarray(z_new))):
+            stopped = "the optimiser produced a non-finite step"
+            break
         history.append(value.tolist() if batched else float(value))
         z = z_new
         if best is not None and best - v <= ftol * max(abs(best), 1e-300):
@@ -541,11 +662,11 @@ def _fit_optax_impl(misfit, init, *, optimizer, max_steps, ftol, decrement_tol, 
         else:
             stall = 0
         best = v if best is None else min(best, v)
-        if stall >= 3:
+        if stall >= patience:
             break
-    ct = _compile_seconds(_jac_batch if batched else _jac_single, z, misfit)
-    compile_time += ct
-    r, J = (_jac_batch if batched else _jac_single)(z, misfit)
+    with errors_as_nan():
+        compile_time += _compile_seconds(_jac_batch if batched else _jac_single, z, misfit)
+        r, J = (_jac_batch if batched else _jac_single)(z, misfit)
     wall = time.perf_counter() - t_start
     ev = counts()
     z, r, J = np.atleast_2d(np.asarray(z)), np.atleast_2d(np.asarray(r)), np.asarray(J)
@@ -557,7 +678,7 @@ def _fit_optax_impl(misfit, init, *, optimizer, max_steps, ftol, decrement_tol, 
         out.append(_make_result(misfit, z[k], r[k], J[k], n, dec < decrement_tol,
                                 f"optax-{name}", wall, compile_time, ev,
                                 [h[k] for h in history] if batched else history,
-                                f"stopped after {n} iterations"))
+                                stopped or f"stopped after {n} iterations"))
     return out
 
 
@@ -581,12 +702,15 @@ def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
     inits = list(inits)
     if method == "lm":
         results = _fit_lm_impl(misfit, inits, batched=True, **{
-            "rtol": kwargs.pop("rtol", 1e-6), "atol": kwargs.pop("atol", 1e-6),
-            "max_steps": kwargs.pop("max_steps", 40)})
+            "rtol": kwargs.pop("rtol", 1e-8), "atol": kwargs.pop("atol", 1e-8),
+            "max_steps": kwargs.pop("max_steps", 40),
+            "decrement_tol": kwargs.pop("decrement_tol", 0.1),
+            "identified_se": kwargs.pop("identified_se", 1.0)})
     elif method == "optax":
         results = _fit_optax_impl(misfit, inits, batched=True, **{
             "optimizer": kwargs.pop("optimizer", None),
             "max_steps": kwargs.pop("max_steps", 100), "ftol": kwargs.pop("ftol", 1e-9),
+            "patience": kwargs.pop("patience", 3),
             "decrement_tol": kwargs.pop("decrement_tol", 0.1)})
     else:
         raise ValueError(f"`method` must be 'lm' or 'optax', got {method!r}.")
@@ -599,14 +723,15 @@ def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
 
 def fit_schedule(misfit: Misfit, init=None, *,
                  windows=("max_radius", "first_collapse", "second_collapse", "all"),
-                 method: str = "lm", tolerance: float = 1.5, **kwargs):
+                 method: str = "lm", tolerance: float = 1.5, floor: float = 1e-3,
+                 **kwargs):
     r"""Fit a short window first, then lengthen it while the model keeps fitting.
 
     Each stage starts from the previous optimum. A stage that adds no frame (e.g. a
     histotripsy record that ends at the first collapse) is skipped; a stage is kept only if
-    its residual standard deviation is at most `tolerance` times that of the previous
-    stage (the model "allows" the longer window); otherwise the schedule stops and returns
-    the previous stage.
+    it converged and its residual standard deviation is at most `tolerance` times that of
+    the previous stage, or below `floor` (the model "allows" the longer window); otherwise
+    the schedule stops and returns the previous stage.
 
     **Arguments:**
 
@@ -614,10 +739,13 @@ def fit_schedule(misfit: Misfit, init=None, *,
     - `windows`: the stages (see `window` of [`imrax.rheometry.make_misfit`][]).
     - `method`: `"lm"` or `"optax"`.
     - `tolerance`: the largest accepted growth of the residual standard deviation.
+    - `floor`: a residual standard deviation (units of $R_\max$) that is always accepted
+      (far below camera noise; matters for noise-free records).
     - `**kwargs`: passed to the method.
 
     **Returns:** `(result, stages)`: the last accepted [`imrax.rheometry.FitResult`][] and
-    a list of `(window, n_frames, sigma, accepted)` per stage tried.
+    a list of `(window, n_frames, sigma, accepted, message)` per stage tried. The result's
+    `wall_time`, `compile_time`, `evaluations` and `n_steps` are totals over the stages.
     """
     fitter = {"lm": fit_lm, "optax": fit_optax}.get(method)
     if fitter is None:
@@ -644,7 +772,8 @@ def fit_schedule(misfit: Misfit, init=None, *,
             total_ev[k] += v
         total_compile += res.compile_time
         steps += res.n_steps
-        accepted = current is None or (res.converged and res.sigma <= tolerance * current.sigma)
+        accepted = current is None or (res.converged and res.sigma <= max(
+            tolerance * current.sigma, floor))
         stages.append((w, m.n_frames, res.sigma, accepted, res.message))
         if not accepted:
             break
@@ -683,7 +812,7 @@ def fit(data: RadiusData, model="qlkv", *, method: str = "lm", init=None,
     **Returns:** a [`imrax.rheometry.FitResult`][] (call `.uncertainty()` for intervals).
     """
     misfit_keys = {"fit", "transforms", "offset", "offset_scale", "rtol", "atol",
-                   "max_steps_solver", "solver", "penalty", "wall"}
+                   "max_steps_solver", "solver", "penalty", "wall", "pad_to"}
     mk = {k: options.pop(k) for k in list(options) if k in misfit_keys}
     if "max_steps_solver" in mk:
         mk["max_steps"] = mk.pop("max_steps_solver")

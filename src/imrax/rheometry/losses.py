@@ -30,6 +30,7 @@ forward solves, forward-mode Jacobians and reverse-mode gradients have run.
 from __future__ import annotations
 
 import collections
+import contextlib
 
 import diffrax
 import equinox as eqx
@@ -91,6 +92,33 @@ def _count_gradient_bwd(_, ct):
 
 
 _count_gradient.defvjp(_count_gradient_fwd, _count_gradient_bwd)
+
+
+@contextlib.contextmanager
+def errors_as_nan():
+    """While tracing, make equinox's runtime checks return NaN instead of raising.
+
+    At a poor trial point an implicit step's Newton iteration can fail; diffrax rejects
+    the step, but the derivative rule of the root find (implicit function theorem) still
+    solves a singular system, and lineax raises. Under this context the fit sees NaN there
+    instead (a penalty residual, a zeroed Jacobian row, or a NaN gradient that the line
+    search rejects). Same as running with `EQX_ON_ERROR=nan`, limited to the fit's own
+    compiled functions; a user's `EQX_ON_ERROR=breakpoint` is left alone.
+    """
+    try:
+        import equinox._errors as _eqx_errors
+    except ImportError:  # pragma: no cover
+        yield
+        return
+    old = getattr(_eqx_errors, "EQX_ON_ERROR", None)
+    if old != "raise":
+        yield
+        return
+    _eqx_errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        _eqx_errors.EQX_ON_ERROR = old
 
 
 # --------------------------------------------------------------------------------------
@@ -302,11 +330,12 @@ def make_misfit(
     window="first_collapse",
     offset=None,
     offset_scale=None,
-    rtol: float = 1e-6,
-    atol: float = 1e-8,
+    rtol: float = 1e-5,
+    atol: float = 1e-7,
     max_steps: int = 20_000,
     solver=None,
     penalty: float = 1.0,
+    pad_to: int | None = None,
 ) -> Misfit:
     r"""Set up the misfit of a model to a record.
 
@@ -326,8 +355,12 @@ def make_misfit(
       on the record's clock, or a pair `(t_min, t_max)`.
     - `offset`: the time offset [s] when `"t_offset"` is not fitted; otherwise ignored.
     - `offset_scale`: the offset's unit step in $z$ [s]; default the median frame interval.
-    - `rtol`, `atol`, `max_steps`, `solver`: passed to [`imrax.simulate`][].
+    - `rtol`, `atol`, `max_steps`, `solver`: passed to [`imrax.simulate`][]. The default
+      tolerances (1e-5, 1e-7 on the scaled state) keep the discretisation error near
+      1e-5 of $R$, far below any camera's noise, at half the cost of 1e-6.
     - `penalty`: residual of a frame the solver did not reach, in units of $R_\max$.
+    - `pad_to`: pad the record with zero-weight frames after its end to this many frames,
+      so that records of different lengths share one compiled fit (e.g. 256).
 
     **Returns:** a [`imrax.rheometry.Misfit`][].
     """
@@ -368,15 +401,26 @@ def make_misfit(
         else:
             trs.append(LogTransform())
     w, t_win, label = _window_weights(data, window)
+    t_arr, R_arr, base_w = data.t, data.R, data.weights
+    if pad_to is not None:
+        n_pad = int(pad_to) - t.size
+        if n_pad < 0:
+            raise ValueError(f"`pad_to`={pad_to} is shorter than the record ({t.size} frames).")
+        if n_pad:
+            step = dt if np.isfinite(dt) and dt > 0 else 1e-9
+            t_arr = jnp.concatenate([t_arr, t[-1] + step * jnp.arange(1, n_pad + 1)])
+            R_arr = jnp.concatenate([R_arr, jnp.full(n_pad, float(data.R[-1]))])
+            base_w = jnp.concatenate([base_w, jnp.zeros(n_pad)])
+            w = jnp.concatenate([w, jnp.zeros(n_pad)])
     from .._solve import _as_solver
 
     return Misfit(
         bubble=bubble,
-        t=data.t,
-        R=data.R,
+        t=t_arr,
+        R=R_arr,
         space=ParameterSpace(names, tuple(trs)),
         weights=w,
-        base_weights=data.weights,
+        base_weights=base_w,
         t_window=t_win,
         R_scale=jnp.asarray(float(data.R_max)),
         offset=jnp.asarray(0.0 if offset is None else float(offset)),
