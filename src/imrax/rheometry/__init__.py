@@ -53,5 +53,6 @@ from .compare import (
     compare_models as compare_models,
     format_comparison as format_comparison,
     information_criteria as information_criteria,
+    model_curve as model_curve,
     plot_fit as plot_fit,
 )
