@@ -255,9 +255,12 @@ def laser_bubble(
 
 
 #: Named laser scenes: gel model and `(G [Pa], alpha, mu [Pa s], R_max [m], R_eq [m])`.
-#: The values are those fitted by `inference/real_estrada_stiffpa.py` to the stiff-PA
-#: record `PAstiff_xy002` of Estrada et al. (2018) (energy-equation gas, no vapour), rounded:
-#: a representative polyacrylamide LIC experiment, not a material standard.
+#: The values are the NH fit of `inference/real_estrada_stiffpa.py` to the stiff-PA record
+#: `PAstiff_xy002` of Estrada et al. (2018) (energy-equation gas with 10 points, no
+#: vapour), rounded: a representative polyacrylamide LIC experiment, not a material
+#: standard (G is poorly determined by that record: 1.8 +- 1.8 kPa). The QLKV scene uses
+#: the same values with a small alpha = 0.01 (the record does not determine alpha; its
+#: QLKV fit prefers alpha slightly below 0).
 LASER_PRESETS = {
     "laser-pa": ("nh", 1.8e3, 0.0, 0.12, 390e-6, 68e-6),
     "laser-pa-nh": ("nh", 1.8e3, 0.0, 0.12, 390e-6, 68e-6),

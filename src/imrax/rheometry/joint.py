@@ -1,0 +1,855 @@
+r"""Joint fits of several records of one material, and the free-oscillation window rule.
+
+A laser-induced cavitation (LIC) record is fitted by the scene of `model.md` section 9
+([`imrax.scenes.laser_bubble`][]). Several records of one material share the gel's
+parameters (material constants) and differ in the experiment's own ones:
+
+- shared: $G$, $\mu$ (and $\alpha$ for QLKV), or any flat parameter names;
+- per record $k$: $R_{eq,k}$ (`R0`), $R_{\max,k}$ (`start_radius`) and the time offset
+  $t_{0,k}$ (`t_offset`, the simulation time of the record's $t = 0$).
+
+The residuals of record $k$ are those of [`imrax.rheometry.make_misfit`][] (one
+[`imrax.rheometry.Misfit`][] per record, stacked into one pytree with a leading record
+axis and evaluated with `jax.vmap`). Records of different lengths are padded with
+zero-weight frames. The Jacobian of all records is one vmapped forward-mode solve per
+record carrying $s + l$ tangents ($s$ shared, $l$ local parameters), assembled into the
+block-sparse $(\sum_k n_k) \times (s + K l)$ matrix.
+
+The optimiser is a Levenberg-Marquardt loop (Marquardt's diagonal scaling) driven from the
+host around two jitted functions, the residuals and the residuals-with-Jacobian, started
+from the best point of a coarse grid ([`imrax.rheometry.joint.grid_start`][]). The
+uncertainty is that of a single fit, [`imrax.rheometry.laplace`][] applied to the full
+parameter vector: with $\hat\sigma^2 = \sum r^2/(N - P)$, $\mathrm{Cov}(z) = \hat\sigma^2
+(J^TJ)^{-1}$ in the unconstrained coordinates, delta-method standard errors and
+Student-$t$ 95 % intervals mapped through the transforms (asymmetric for log parameters).
+A single record is the case $K = 1$.
+
+**The window rule** ([`imrax.rheometry.joint.free_oscillation_record`][]): from the frame of
+$R_\max$ (the end of the laser-driven growth) through the `n_collapses`-th collapse found
+by [`imrax.rheometry.find_collapses`][] (3 by default, fewer if the record has fewer),
+with the time origin moved to the frame of $R_\max$.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._bubble import Bubble
+from .data import RadiusData, crop_free_oscillation, find_collapses
+from .losses import Misfit, make_misfit, value_and_jacobian
+from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
+
+__all__ = [
+    "JointFitResult",
+    "JointMisfit",
+    "fit_joint",
+    "fit_laser",
+    "free_oscillation_record",
+    "grid_losses",
+    "grid_start",
+    "guess_equilibrium_radius",
+    "laser_template",
+    "make_joint_misfit",
+    "pad_record",
+]
+
+#: Per-record parameters of the laser scene.
+LOCAL_DEFAULT = ("R0", "start_radius", "t_offset")
+
+_LABELS = {**LABELS, "R0": "R_eq", "start_radius": "R_max", "ambient_pressure": "p_inf"}
+_UNITS = {**UNITS, "start_radius": "m", "ambient_pressure": "Pa"}
+
+
+# --------------------------------------------------------------------------------------
+# The window rule and record preparation
+
+
+def free_oscillation_record(data: RadiusData, n_collapses: int = 3, *, depth=0.5,
+                            prominence=0.02) -> RadiusData:
+    r"""Crop a LIC record to its free oscillation and put $t = 0$ at the frame of $R_\max$.
+
+    The rule: keep the frames from the frame of $R_\max$ (inclusive) through the
+    `n_collapses`-th collapse after it (inclusive), the collapses being those of
+    [`imrax.rheometry.find_collapses`][] with `depth` and `prominence`; when fewer
+    collapses are found, through the last one found; when none is found, the whole record
+    after $R_\max$. See [`imrax.rheometry.crop_free_oscillation`][].
+
+    **Arguments:**
+
+    - `data`: the record (SI units).
+    - `n_collapses`: the largest number of collapses kept (default 3).
+    - `depth`, `prominence`: passed to the collapse finder.
+
+    **Returns:** the cropped, shifted [`imrax.rheometry.RadiusData`][].
+    """
+    if isinstance(n_collapses, bool) or not isinstance(n_collapses, (int, np.integer)) \
+            or n_collapses < 1:
+        raise ValueError(f"`n_collapses` must be a positive integer, got {n_collapses!r}.")
+    found = find_collapses(data, depth=depth, prominence=prominence).size
+    k = min(int(n_collapses), found) if found else None
+    out = crop_free_oscillation(data, n_collapses=k, depth=depth, prominence=prominence)
+    return out.shift(-float(out.t_Rmax))
+
+
+def guess_equilibrium_radius(data: RadiusData, fraction: float = 0.2) -> float:
+    r"""A starting value for $R_{eq}$ [m]: the median radius over the last `fraction` of
+    the frames after $R_\max$ (pass the whole record: its tail is closest to rest)."""
+    t = np.asarray(data.t)
+    R = np.asarray(data.R)
+    w = np.asarray(data.weights) > 0
+    i_max = int(np.argmax(np.where(w, R, -np.inf)))
+    idx = np.flatnonzero(w & (np.arange(t.size) > i_max))
+    if idx.size < 3:
+        return float(R[i_max]) / 8.0
+    tail = idx[-max(3, int(round(fraction * idx.size))):]
+    return float(np.median(R[tail]))
+
+
+def pad_record(data: RadiusData, n: int) -> RadiusData:
+    """Append zero-weight frames (at the last radius, one frame interval apart) up to `n`
+    frames, so that records of different lengths can be stacked. Padded frames never
+    count: they have zero weight and lie after the window's end."""
+    m = len(data)
+    if n < m:
+        raise ValueError(f"cannot pad a record of {m} frames to {n}.")
+    if n == m:
+        return data
+    t = np.asarray(data.t, dtype=np.float64)
+    dt = float(np.median(np.diff(t)))
+    t_pad = t[-1] + dt * np.arange(1, n - m + 1)
+    return RadiusData(np.concatenate([t, t_pad]),
+                      np.concatenate([np.asarray(data.R), np.full(n - m, float(data.R[-1]))]),
+                      np.concatenate([np.asarray(data.weights), np.zeros(n - m)]),
+                      name=data.name, source=data.source)
+
+
+# --------------------------------------------------------------------------------------
+# The joint misfit
+
+
+class JointMisfit(eqx.Module):
+    """Several records, one model: the stacked per-record misfits and the parameter split.
+
+    Build one with [`imrax.rheometry.joint.make_joint_misfit`][].
+
+    **Fields:**
+
+    - `stacked`: the per-record [`imrax.rheometry.Misfit`][]s stacked along a leading axis
+      of length `n_records` (each fits `shared + local`, in that order).
+    - `shared`: names of the parameters common to all records.
+    - `local`: names of the per-record parameters.
+    - `names`: the records' names (static).
+    - `n_records`: $K$.
+    """
+
+    stacked: Misfit
+    shared: tuple[str, ...] = eqx.field(static=True)
+    local: tuple[str, ...] = eqx.field(static=True)
+    names: tuple[str, ...] = eqx.field(static=True)
+    n_records: int = eqx.field(static=True)
+
+    @property
+    def n_params(self) -> int:
+        """$P = s + K l$."""
+        return len(self.shared) + self.n_records * len(self.local)
+
+    @property
+    def n_frames(self) -> int:
+        """Frames with a positive weight, all records together."""
+        return int(np.count_nonzero(np.asarray(self.stacked.weights) > 0))
+
+    def record(self, k: int) -> Misfit:
+        """The misfit of record `k` alone (fits `shared + local`)."""
+        return jax.tree_util.tree_map(lambda x: x[k], self.stacked)
+
+    def split(self, z):
+        """`(z_shared (s,), z_local (K, l))` of a full vector `z` of shape `(P,)`."""
+        s = len(self.shared)
+        return z[:s], jnp.reshape(z[s:], (self.n_records, len(self.local)))
+
+    def per_record(self, z):
+        """The per-record unconstrained vectors, shape `(K, s + l)`."""
+        zs, zl = self.split(z)
+        return jnp.concatenate([jnp.broadcast_to(zs, (self.n_records, zs.shape[0])), zl],
+                               axis=1)
+
+    def full_names(self) -> list[tuple[str, int | None]]:
+        """`(name, record index or None)` for each entry of the full vector `z`."""
+        out = [(n, None) for n in self.shared]
+        for k in range(self.n_records):
+            out += [(n, k) for n in self.local]
+        return out
+
+    def transform(self, name: str, k: int | None):
+        """The transform of parameter `name` (of record `k`; for a shared one any)."""
+        m = self.record(0 if k is None else k)
+        return m.space.transforms[m.space.index(name)]
+
+
+def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "viscosity"),
+                      local=LOCAL_DEFAULT, noise=None, transforms=None, rtol: float = 1e-6,
+                      atol: float = 1e-8, max_steps: int = 20_000, solver=None,
+                      penalty: float = 1.0, pad_to: int | None = None) -> JointMisfit:
+    r"""Set up a joint fit of `records` (already windowed, e.g. by
+    [`imrax.rheometry.joint.free_oscillation_record`][]) with the model template `model`.
+
+    **Arguments:**
+
+    - `records`: a sequence of [`imrax.rheometry.RadiusData`][] (every frame counts; 0
+      weights mask frames).
+    - `model`: the [`imrax.Bubble`][] template, e.g. an [`imrax.scenes.laser_bubble`][];
+      the values of the fitted parameters in it are ignored.
+    - `shared`: flat names (or aliases `G`, `alpha`, `mu`) of the shared parameters.
+    - `local`: flat names of the per-record ones (default `R0`, `start_radius`,
+      `t_offset`).
+    - `noise`: optional per-record radius noise [m] (a number or one per record): the
+      residuals of record $k$ are then in units of its noise (weights
+      $(R_{\max,k}/\sigma_k)^2$); default: in units of each record's $R_\max$.
+    - `transforms`: `{name: AbstractTransform}` (defaults: log, affine for the offset).
+    - `rtol`, `atol`, `max_steps`, `solver`, `penalty`: see
+      [`imrax.rheometry.make_misfit`][].
+    - `pad_to`: pad every record to this many frames (so that fits of records of
+      different lengths share one compiled function); default the longest record.
+
+    **Returns:** a [`imrax.rheometry.joint.JointMisfit`][].
+    """
+    records = list(records)
+    if not records:
+        raise ValueError("`records` must hold at least one RadiusData.")
+    for i, d in enumerate(records):
+        if not isinstance(d, RadiusData):
+            raise ValueError(f"`records[{i}]` must be a RadiusData, got {type(d).__name__}.")
+    if not isinstance(model, Bubble):
+        raise ValueError(f"`model` must be an imrax.Bubble template, got {model!r}.")
+    shared = tuple(canonical_name(n) for n in shared)
+    local = tuple(canonical_name(n) for n in local)
+    overlap = set(shared) & set(local)
+    if overlap:
+        raise ValueError(f"{sorted(overlap)} cannot be both shared and local.")
+    if noise is not None:
+        noise = np.broadcast_to(np.asarray(noise, dtype=np.float64), (len(records),))
+        if not np.all(np.isfinite(noise) & (noise > 0)):
+            raise ValueError(f"`noise` must be positive radii [m], got {noise!r}.")
+    n = max(len(d) for d in records)
+    if pad_to is not None:
+        if pad_to < n:
+            raise ValueError(f"`pad_to`={pad_to} is shorter than the longest record ({n}).")
+        n = int(pad_to)
+    dts = [float(np.median(np.diff(np.asarray(d.t)))) for d in records]
+    misfits = []
+    for i, d in enumerate(records):
+        t_last = float(d.t[-1])
+        p = pad_record(d, n)
+        if noise is not None:
+            scale = (float(d.R_max) / noise[i]) ** 2
+            p = RadiusData(p.t, p.R, p.weights * scale, name=p.name, source=p.source)
+        misfits.append(make_misfit(
+            p, model, fit=shared + local, transforms=transforms, window=(None, t_last),
+            offset_scale=float(np.median(dts)), rtol=rtol, atol=atol, max_steps=max_steps,
+            solver=solver, penalty=penalty))
+    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *misfits)
+    names = tuple(d.name or f"record {i}" for i, d in enumerate(records))
+    return JointMisfit(stacked=stacked, shared=shared, local=local, names=names,
+                       n_records=len(records))
+
+
+@eqx.filter_jit
+def _joint_residuals(z, jm: JointMisfit):
+    zk = jm.per_record(z)
+
+    def one(zz, m):
+        tr = m.trajectory(zz)
+        return m.residuals_of_radius(tr.R)
+
+    return jax.vmap(one)(zk, jm.stacked)
+
+
+@eqx.filter_jit
+def _joint_jacobian(z, jm: JointMisfit):
+    zk = jm.per_record(z)
+    r, Jk = jax.vmap(value_and_jacobian)(zk, jm.stacked)  # (K, n), (K, n, s + l)
+    return r, Jk
+
+
+def _assemble(Jk, s: int, l: int):
+    """Block-sparse full Jacobian (K n, s + K l) from the per-record ones (K, n, s + l)."""
+    K, n, _ = Jk.shape
+    J = np.zeros((K * n, s + K * l))
+    for k in range(K):
+        J[k * n:(k + 1) * n, :s] = Jk[k, :, :s]
+        J[k * n:(k + 1) * n, s + k * l:s + (k + 1) * l] = Jk[k, :, s:]
+    return J
+
+
+# --------------------------------------------------------------------------------------
+# Result and uncertainty
+
+
+class JointFitResult(eqx.Module):
+    """The outcome of [`imrax.rheometry.joint.fit_joint`][] (host-side values, SI units).
+
+    **Fields:**
+
+    - `misfit`: the [`imrax.rheometry.joint.JointMisfit`][].
+    - `z`: the optimum in unconstrained coordinates, shape `(P,)`.
+    - `residuals`: shape `(K, n)` (padded frames are 0).
+    - `jacobian`: the full Jacobian at the optimum, shape `(K n, P)`.
+    - `loss`: $\\tfrac12\\sum r^2$.
+    - `n_steps`: accepted plus rejected Levenberg-Marquardt steps.
+    - `converged`: the remaining Gauss-Newton step is below `gn_tol` standard errors and
+      every solve reached the end of its window.
+    - `gn_decrement`: the remaining Gauss-Newton step, in standard errors.
+    - `wall_time`, `compile_time`: seconds (whole fit; tracing and compiling).
+    - `history`: the loss after each accepted step.
+    - `message`: outcome in words.
+    """
+
+    misfit: JointMisfit
+    z: np.ndarray
+    residuals: np.ndarray
+    jacobian: np.ndarray
+    loss: float
+    n_steps: int
+    converged: bool
+    gn_decrement: float
+    wall_time: float
+    compile_time: float
+    history: list
+    message: str
+
+    @property
+    def n_frames(self) -> int:
+        return self.misfit.n_frames
+
+    @property
+    def dof(self) -> int:
+        return max(self.n_frames - self.misfit.n_params, 1)
+
+    @property
+    def sigma(self) -> float:
+        r"""$\hat\sigma = \sqrt{\sum r^2/(N - P)}$, in the residuals' units."""
+        return float(np.sqrt(2 * self.loss / self.dof))
+
+    def record_sigma(self) -> np.ndarray:
+        """The residual RMS of each record, in the residuals' units (shape `(K,)`)."""
+        w = np.asarray(self.misfit.stacked.weights) > 0
+        return np.sqrt(np.sum(self.residuals**2, axis=1) / np.maximum(w.sum(axis=1), 1))
+
+    def params(self) -> dict:
+        """`{"shared": {name: value}, "records": [{name: value}, ...]}` (physical units)."""
+        zk = np.asarray(self.misfit.per_record(jnp.asarray(self.z)))
+        out = {"shared": {}, "records": []}
+        for k in range(self.misfit.n_records):
+            x = self.misfit.record(k).space.to_physical(jnp.asarray(zk[k]))
+            x = {n: float(v) for n, v in x.items()}
+            if k == 0:
+                out["shared"] = {n: x[n] for n in self.misfit.shared}
+            out["records"].append({n: x[n] for n in self.misfit.local})
+        return out
+
+    @property
+    def space(self) -> ParameterSpace:
+        """The [`imrax.rheometry.ParameterSpace`][] of the full vector `z`: shared names as
+        they are, local ones suffixed with the record, e.g. `R0[trial_01]`."""
+        names, trs = [], []
+        for name, k in self.misfit.full_names():
+            names.append(name if k is None else f"{name}[{self.misfit.names[k]}]")
+            trs.append(self.misfit.transform(name, k))
+        return ParameterSpace(tuple(names), tuple(trs))
+
+    def uncertainty(self, level: float = 0.95):
+        r"""The Gauss-Newton / Laplace [`imrax.rheometry.Uncertainty`][] of the full
+        parameter vector: the same computation as for a single fit
+        ([`imrax.rheometry.laplace`][]: $\hat\sigma^2 (J^TJ)^{-1}$ with $\hat\sigma^2 =
+        \sum r^2/(N - P)$, Student-$t$ intervals mapped through the transforms,
+        delta-method standard errors)."""
+        from .uncertainty import laplace
+
+        view = _FitView(misfit=_MisfitView(space=self.space, n_frames=self.n_frames),
+                        residuals=np.asarray(self.residuals).ravel(),
+                        jacobian=np.asarray(self.jacobian), z=np.asarray(self.z))
+        return laplace(view, level=level)
+
+    def correlation(self) -> np.ndarray:
+        """The correlation matrix of the full parameter vector."""
+        return np.asarray(self.uncertainty().corr)
+
+    def table(self, level: float = 0.95) -> list[dict]:
+        """One row per fitted parameter: `name`, `label`, `record` (None for shared),
+        `value`, `se` (delta method), `lower`, `upper` (the `level` interval mapped through
+        the transform), `unit`, `identified`."""
+        unc = self.uncertainty(level)
+        rows = []
+        for i, (name, k) in enumerate(self.misfit.full_names()):
+            rows.append({"name": name, "label": _LABELS.get(name, name),
+                         "record": None if k is None else self.misfit.names[k],
+                         "value": float(unc.estimate[i]), "se": float(unc.se[i]),
+                         "lower": float(unc.lower[i]), "upper": float(unc.upper[i]),
+                         "unit": _UNITS.get(name, ""), "identified": unc.identified(
+                             unc.names[i])})
+        return rows
+
+    def summary(self, level: float = 0.95) -> dict:
+        """A JSON-ready dict: the table, the correlation matrix, sigma, loss, iterations,
+        wall time, convergence."""
+        unc = self.uncertainty(level)
+        corr = np.asarray(unc.corr)
+        return {
+            "records": list(self.misfit.names),
+            "shared": [_LABELS.get(n, n) for n in self.misfit.shared],
+            "local": [_LABELS.get(n, n) for n in self.misfit.local],
+            "n_frames": self.n_frames,
+            "n_params": self.misfit.n_params,
+            "parameters": self.table(level),
+            "correlation": {"names": list(unc.names), "matrix": np.round(corr, 6).tolist()},
+            "best_elastic_combination": _safe(unc.best_elastic_combination),
+            "sigma": self.sigma,
+            "record_sigma": self.record_sigma().tolist(),
+            "loss": self.loss,
+            "iterations": self.n_steps,
+            "converged": self.converged,
+            "gn_decrement": self.gn_decrement,
+            "wall_time_s": self.wall_time,
+            "compile_time_s": self.compile_time,
+            "message": self.message,
+        }
+
+    def simulated(self, k: int, t=None, n: int = 1201):
+        """`(t_record, R)` of the fitted model for record `k` on the record's clock, at
+        `t` [s] (default `n` points over the window), for plots."""
+        m = self.misfit.record(k)
+        zk = np.asarray(self.misfit.per_record(jnp.asarray(self.z)))[k]
+        # traced, so that a fitted value outside a constructor's range (e.g. a G < 0 fitted
+        # on a linear scale) is evaluated as the fit did instead of rejected
+        bubble, t0 = eqx.filter_jit(lambda mm, zz: mm.bubble_and_offset(zz))(m, jnp.asarray(zk))
+        t0 = float(t0)
+        t_win = float(m.t_window)
+        if t is None:
+            t = np.linspace(max(float(m.t[0]), -t0), t_win, n)
+        t = np.asarray(t, dtype=np.float64)
+        from .._solve import simulate
+
+        ts = np.clip(t + t0, 0.0, None)
+        tr = eqx.filter_jit(lambda bb, tt: simulate(bb, tt[-1], ts=tt, rtol=m.rtol, atol=m.atol,
+                                                    max_steps=max(m.max_steps, 50_000)).R)(
+            bubble, jnp.asarray(ts))
+        return t, np.asarray(tr)
+
+
+def _safe(fn):
+    """`fn()`, or None when it overflows (an unbounded interval)."""
+    try:
+        return fn()
+    except (OverflowError, ValueError, np.linalg.LinAlgError):
+        return None
+
+
+class _MisfitView(eqx.Module):
+    space: ParameterSpace
+    n_frames: int = eqx.field(static=True)
+
+
+class _FitView(eqx.Module):
+    """What [`imrax.rheometry.laplace`][] reads from a fit."""
+
+    misfit: _MisfitView
+    residuals: np.ndarray
+    jacobian: np.ndarray
+    z: np.ndarray
+
+
+def _gn_decrement(r, J, dof):
+    s2 = float(r @ r) / max(dof, 1)
+    if s2 == 0:
+        return 0.0
+    U, sv, _ = np.linalg.svd(J, full_matrices=False)
+    keep = sv > sv[0] * 1e-10
+    proj = U[:, keep].T @ r
+    return float(np.sqrt(proj @ proj / s2))
+
+
+# --------------------------------------------------------------------------------------
+# Levenberg-Marquardt
+
+
+def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 40,
+              gn_tol: float = 0.05, ftol: float = 1e-10, lam0: float = 1e-2,
+              verbose: bool = False) -> JointFitResult:
+    r"""Levenberg-Marquardt fit of a [`imrax.rheometry.joint.JointMisfit`][].
+
+    **Arguments:**
+
+    - `jm`: the joint misfit.
+    - `init_shared`: `{name: value}` of the shared parameters (aliases accepted).
+    - `init_local`: a list (one per record) of `{name: value}` of the local ones; a
+      missing `t_offset` starts at 0 (the frame of $R_\max$ at the simulation's start).
+    - `max_steps`: the step budget (accepted and rejected steps; each accepted step costs
+      one vmapped forward-mode Jacobian, each trial one vmapped solve).
+    - `gn_tol`: stop when the remaining Gauss-Newton step is below this many standard
+      errors.
+    - `ftol`: or when an accepted step lowers the loss by less than this (relative).
+    - `lam0`: initial Marquardt damping.
+    - `verbose`: print the loss after each step.
+
+    **Returns:** a [`imrax.rheometry.joint.JointFitResult`][].
+    """
+    t_start = time.perf_counter()
+    init_shared = {canonical_name(k): v for k, v in init_shared.items()}
+    init_local = list(init_local)
+    if len(init_local) != jm.n_records:
+        raise ValueError(f"`init_local` must hold {jm.n_records} dicts (one per record), got "
+                         f"{len(init_local)}.")
+    z0 = []
+    for n in jm.shared:
+        if n not in init_shared:
+            raise ValueError(f"`init_shared` lacks {n!r}; shared parameters: {jm.shared}.")
+        tr = jm.transform(n, None)
+        tr.check(init_shared[n], n)
+        z0.append(float(tr.inverse(jnp.asarray(init_shared[n], dtype=float))))
+    for k, d in enumerate(init_local):
+        d = {canonical_name(a): b for a, b in d.items()}
+        for n in jm.local:
+            if n == "t_offset" and n not in d:
+                d[n] = 0.0
+            if n not in d:
+                raise ValueError(f"`init_local[{k}]` lacks {n!r}; local parameters: "
+                                 f"{jm.local}.")
+            tr = jm.transform(n, k)
+            tr.check(d[n], n)
+            z0.append(float(tr.inverse(jnp.asarray(d[n], dtype=float))))
+    z = np.asarray(z0, dtype=np.float64)
+    s, l = len(jm.shared), len(jm.local)
+    dof = max(jm.n_frames - jm.n_params, 1)
+
+    # the records' names are static fields, so they would key the compilation cache: the
+    # jitted functions see an anonymous copy, and fits of records of one shape (e.g. padded
+    # to one length with `pad_to`) share one compiled residual and Jacobian
+    jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
+    c0 = time.perf_counter()
+    _joint_jacobian.lower(jnp.asarray(z), jm_c).compile()
+    _joint_residuals.lower(jnp.asarray(z), jm_c).compile()
+    compile_time = time.perf_counter() - c0
+
+    def jac(zz):
+        r, Jk = _joint_jacobian(jnp.asarray(zz), jm_c)
+        r = np.asarray(r)
+        return r, _assemble(np.asarray(Jk), s, l)
+
+    def res(zz):
+        return np.asarray(_joint_residuals(jnp.asarray(zz), jm_c))
+
+    r, J = jac(z)
+    loss = 0.5 * float(np.sum(r**2))
+    history = [loss]
+    lam = lam0
+    steps = 0
+    message = "max_steps reached"
+    dec = _gn_decrement(r.ravel(), J, dof)
+    while steps < max_steps:
+        if dec < gn_tol:
+            message = f"converged: remaining Gauss-Newton step {dec:.3g} standard errors"
+            break
+        rf = r.ravel()
+        g = J.T @ rf
+        A = J.T @ J
+        D = np.maximum(np.diag(A), 1e-12 * max(np.max(np.diag(A)), 1e-300))
+        accepted = False
+        while steps < max_steps:
+            steps += 1
+            try:
+                dz = np.linalg.solve(A + lam * np.diag(D), -g)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            # no single step moves a log-parameter by more than a factor e^2
+            big = np.max(np.abs(dz))
+            if big > 2.0:
+                dz *= 2.0 / big
+            r_new = res(z + dz)
+            loss_new = 0.5 * float(np.sum(r_new**2))
+            if verbose:
+                print(f"  step {steps}: lam={lam:.2e} loss {loss:.6g} -> {loss_new:.6g}")
+            if np.isfinite(loss_new) and loss_new < loss:
+                accepted = True
+                break
+            lam *= 4.0
+            if lam > 1e12:
+                break
+        if not accepted:
+            message = "no step lowers the loss (damping exhausted)"
+            break
+        rel = (loss - loss_new) / max(loss, 1e-300)
+        z = z + dz
+        r, J = jac(z)
+        loss = 0.5 * float(np.sum(r**2))
+        history.append(loss)
+        lam = max(lam / 3.0, 1e-9)
+        dec = _gn_decrement(r.ravel(), J, dof)
+        if rel < ftol:
+            message = f"loss decrease below ftol ({rel:.2g}); Gauss-Newton step {dec:.3g} s.e."
+            break
+    if dec < gn_tol and not message.startswith("converged"):
+        message = f"converged: remaining Gauss-Newton step {dec:.3g} standard errors"
+    w = np.asarray(jm.stacked.weights) > 0
+    pen = np.sqrt(np.asarray(jm.stacked.weights)) * float(jm.stacked.penalty)
+    failed = bool(np.any(w & np.isclose(np.abs(r), pen) & (np.abs(r) > 0)))
+    if failed:
+        message += "; a solve failed before its window's end at the optimum"
+    # a fit to solver precision (noise-free synthetic data) has no meaningful decrement
+    exact = np.sqrt(2 * loss / dof) < 1e-6
+    if exact and not message.startswith("converged"):
+        message = f"converged: residual RMS {np.sqrt(2 * loss / dof):.2g} (exact fit)"
+    converged = bool((dec < max(gn_tol, 0.5) or exact) and not failed and np.isfinite(loss))
+    return JointFitResult(misfit=jm, z=z, residuals=r, jacobian=J, loss=loss,
+                          n_steps=steps, converged=converged, gn_decrement=dec,
+                          wall_time=time.perf_counter() - t_start,
+                          compile_time=compile_time, history=history, message=message)
+
+
+# --------------------------------------------------------------------------------------
+# Grid start: the misfit of an oscillating record has many local minima (one per
+# mismatch of a collapse), so the fit starts from the best point of a coarse grid.
+
+#: The default coarse grid of the gel parameters (SI units) and of R_eq (factors of the
+#: tail-median guess).
+GRID = {"shear_modulus": (300.0, 1e3, 3e3, 10e3, 30e3),
+        "stiffening": (0.01, 0.1, 1.0),
+        "viscosity": (0.01, 0.03, 0.1, 0.3)}
+R_EQ_FACTORS = (0.7, 0.85, 1.0, 1.2, 1.45, 1.75)
+_GRID_SAMPLES = 1601
+
+
+@eqx.filter_jit
+def _grid_radii(bubbles, t_end, ts, rtol, atol):
+    from .._solve import simulate
+
+    def one(b):
+        tr = simulate(b, t_end, ts=ts, rtol=rtol, atol=atol, max_steps=20_000,
+                      save_steps=False)
+        return tr.R
+
+    return jax.vmap(one)(bubbles)
+
+
+def grid_losses(records, template: Bubble, points: list[dict], *, R_eq_guess,
+                R_eq_factors=R_EQ_FACTORS, offsets=None, rtol: float = 1e-6,
+                atol: float = 1e-8):
+    r"""The misfit of each grid point, each record, each $R_{eq}$ factor, best offset.
+
+    For every gel point `points[i]` and every $R_{eq}$ = `R_eq_guess[k]` $\times$
+    `R_eq_factors[j]`, the model (with $R_\max$ the record's largest radius) is solved once
+    (all solves batched with `jax.vmap`) on a fine time grid, and the RMS misfit to record
+    $k$ (windowed; relative to its $R_\max$) is minimised over the time offsets `offsets`
+    (default $-1.5$ to $+1.5$ frame intervals in 13 steps) by interpolation.
+
+    **Returns:** `(loss, best_offset)`, arrays of shape `(n_points, K, n_factors)`.
+    """
+    from ..presets import with_parameters
+
+    records = list(records)
+    K = len(records)
+    R_eq_guess = np.broadcast_to(np.asarray(R_eq_guess, dtype=float), (K,))
+    bubbles = []
+    for p in points:
+        for k, d in enumerate(records):
+            for f in R_eq_factors:
+                bubbles.append(with_parameters(template, **p, R0=float(R_eq_guess[k] * f),
+                                               start_radius=float(d.R_max)))
+    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bubbles)
+    dts = [float(np.median(np.diff(np.asarray(d.t)))) for d in records]
+    dt = min(dts)
+    if offsets is None:
+        offsets = np.linspace(-1.5, 1.5, 13) * float(np.median(dts))
+    offsets = np.asarray(offsets, dtype=float)
+    t_end = max(float(d.t[-1]) for d in records) + max(offsets.max(), 0.0) + dt
+    # a fixed number of samples (finer than 1/8 frame for records up to 200 frames), so
+    # that records of any length share one compiled batch solve
+    ts = np.linspace(0.0, t_end, max(_GRID_SAMPLES, int(np.ceil(t_end / (dt / 8))) + 1))
+    Rs = np.asarray(_grid_radii(stacked, jnp.asarray(t_end), jnp.asarray(ts), rtol, atol))
+    Rs = Rs.reshape(len(points), K, len(R_eq_factors), ts.size)
+    loss = np.full(Rs.shape[:3], np.inf)
+    best = np.zeros(Rs.shape[:3])
+    for k, d in enumerate(records):
+        w = np.asarray(d.weights) > 0
+        t, R = np.asarray(d.t)[w], np.asarray(d.R)[w]
+        for o in offsets:
+            tq = np.clip(t + o, 0.0, ts[-1])
+            for i in range(len(points)):
+                for j in range(len(R_eq_factors)):
+                    Ri = Rs[i, k, j]
+                    if not np.all(np.isfinite(Ri)):
+                        continue
+                    rms = np.sqrt(np.mean((np.interp(tq, ts, Ri) - R) ** 2)) / float(d.R_max)
+                    if rms < loss[i, k, j]:
+                        loss[i, k, j], best[i, k, j] = rms, o
+    return loss, best
+
+
+def grid_start(records, template: Bubble, shared, *, R_eq_guess, grid=None,
+               R_eq_factors=R_EQ_FACTORS, rank: int = 0, **kwargs):
+    r"""The best starting point on a coarse grid, for a single or a joint fit.
+
+    The shared gel parameters are chosen to minimise the sum over records of each
+    record's best misfit (over its $R_{eq}$ factor and offset); the per-record $R_{eq}$
+    and offset are then that record's best at the chosen gel point.
+
+    **Arguments:**
+
+    - `records`: windowed records (see [`imrax.rheometry.joint.free_oscillation_record`][]).
+    - `template`: the model template.
+    - `shared`: the shared parameter names (the gel's).
+    - `R_eq_guess`: per-record guesses [m] (scaled by `R_eq_factors`).
+    - `grid`: `{name: values}` per shared parameter (default `GRID`).
+    - `rank`: 0 for the best grid point, 1 for the second best, ... (a list of ranks
+      returns a list of starts).
+    - `**kwargs`: passed to [`imrax.rheometry.joint.grid_losses`][].
+
+    **Returns:** `(init_shared, init_local, table)`: the start, and the grid's losses as
+    `(points, losses)` for inspection (with a list of ranks, a list of
+    `(init_shared, init_local)` and the table).
+    """
+    import itertools
+
+    grid = {**GRID, **{canonical_name(k): v for k, v in (grid or {}).items()}}
+    shared = tuple(canonical_name(n) for n in shared)
+    axes = [tuple(grid[n]) for n in shared]
+    points = [dict(zip(shared, vals)) for vals in itertools.product(*axes)]
+    loss, off = grid_losses(records, template, points, R_eq_guess=R_eq_guess,
+                            R_eq_factors=R_eq_factors, **kwargs)
+    per_rec = loss.min(axis=2)  # (n_points, K)
+    order = np.argsort(per_rec.sum(axis=1))
+    R_eq_guess = np.broadcast_to(np.asarray(R_eq_guess, dtype=float), (len(records),))
+
+    def start(i):
+        local = []
+        for k, d in enumerate(records):
+            j = int(np.argmin(loss[i, k]))
+            local.append({"R0": float(R_eq_guess[k] * R_eq_factors[j]),
+                          "start_radius": float(d.R_max), "t_offset": float(off[i, k, j])})
+        return dict(points[i]), local
+
+    if np.ndim(rank) == 0:
+        return (*start(int(order[int(rank)])), (points, per_rec))
+    return [start(int(order[int(r)])) for r in rank], (points, per_rec)
+
+
+# --------------------------------------------------------------------------------------
+# One call: laser records in, joint (or single) fit out
+
+#: Default starting values of the gel parameters (SI units).
+GEL_INIT = {"shear_modulus": 2e3, "stiffening": 0.1, "viscosity": 0.1}
+
+
+def laser_template(model: str = "nh", *, gas="energy", n_points: int = 12, vapor=False,
+                   medium=None, wall="km") -> Bubble:
+    r"""The laser-scene template of a fit: `model` is `"nh"`, `"qlkv"` or `"newtonian"`
+    (the values in it are placeholders; see [`imrax.scenes.laser_bubble`][])."""
+    from .._medium import Medium
+    from ..gel import NeoHookean, Newtonian, QuadraticKelvinVoigt
+    from ..scenes import laser_bubble
+
+    gels = {"nh": lambda: NeoHookean(2e3, 0.1), "qlkv": lambda: QuadraticKelvinVoigt(2e3, 0.1, 0.1),
+            "newtonian": lambda: Newtonian(0.1)}
+    if model not in gels:
+        raise ValueError(f"`model` must be one of {sorted(gels)}, got {model!r}.")
+    return laser_bubble(300e-6, 30e-6, gels[model](), vapor=vapor,
+                        medium=Medium() if medium is None else medium, gas=gas,
+                        n_points=n_points, wall=wall)
+
+
+def _gel_names(model: str) -> tuple[str, ...]:
+    return {"nh": ("shear_modulus", "viscosity"),
+            "qlkv": ("shear_modulus", "stiffening", "viscosity"),
+            "newtonian": ("viscosity",)}[model]
+
+
+def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
+              n_points: int = 12, vapor=False, medium=None, wall="km", init=None,
+              R_eq_init=None, noise=None, transforms=None, rtol: float = 1e-6,
+              atol: float = 1e-8, solver_max_steps: int = 20_000, windowed=False,
+              grid=None, R_eq_factors=R_EQ_FACTORS, n_starts: int = 3, local_init=None,
+              pad_to=None, **lm_options) -> JointFitResult:
+    r"""Fit the laser scene to one or several LIC records of one material.
+
+    The records are cropped by the window rule of
+    [`imrax.rheometry.joint.free_oscillation_record`][] (`n_collapses` collapses). The gel
+    parameters are shared; `R0` ($R_{eq}$), `start_radius` ($R_\max$) and `t_offset` are
+    per record. Starting values: by default the best point of a coarse grid
+    ([`imrax.rheometry.joint.grid_start`][]: the gel on `GRID`, $R_{eq}$ = `R_eq_factors`
+    times the guess, offsets within 1.5 frames), since the misfit of an oscillating record
+    has a local minimum for every mismatched collapse; $R_\max$ = the record's largest
+    radius; the $R_{eq}$ guess is `R_eq_init` or
+    [`imrax.rheometry.joint.guess_equilibrium_radius`][] of the whole record. With `init`
+    (or `grid=False`) the fit starts at `init` (default `GEL_INIT`), the guessed $R_{eq}$
+    and $t_0 = 0$ instead.
+
+    **Arguments:**
+
+    - `records`: a [`imrax.rheometry.RadiusData`][] or a list of them (whole records).
+    - `model`: `"nh"`, `"qlkv"` or `"newtonian"`.
+    - `n_collapses`: the window (see above).
+    - `gas`, `n_points`, `vapor`, `medium`, `wall`: the scene (see
+      [`imrax.scenes.laser_bubble`][]); default the energy equation with 12 points.
+    - `init`: starting gel values `{name: value}` (aliases accepted).
+    - `R_eq_init`: starting $R_{eq}$ per record [m] (a number or a list).
+    - `noise`, `transforms`: see [`imrax.rheometry.joint.make_joint_misfit`][].
+    - `rtol`, `atol`, `solver_max_steps`: the forward solver's.
+    - `windowed`: the records are already windowed (skip the window rule).
+    - `grid`: `None` (default `GRID`), `{name: values}` overriding grid axes, or `False`.
+    - `R_eq_factors`: the grid's factors of the $R_{eq}$ guess.
+    - `n_starts`: run the fit from the `n_starts` best grid points and keep the lowest
+      loss (the misfit can have local minima within a frame of each other).
+    - `local_init`: per-record starting values `[{"R0": ..., "start_radius": ...,
+      "t_offset": ...}, ...]` (with `init`, e.g. from single fits, for a joint fit).
+    - `pad_to`: see [`imrax.rheometry.joint.make_joint_misfit`][].
+    - `**lm_options`: passed to [`imrax.rheometry.joint.fit_joint`][].
+
+    **Returns:** a [`imrax.rheometry.joint.JointFitResult`][].
+    """
+    if isinstance(records, RadiusData):
+        records = [records]
+    records = list(records)
+    tmpl = laser_template(model, gas=gas, n_points=n_points, vapor=vapor, medium=medium,
+                          wall=wall)
+    wins = records if windowed else [free_oscillation_record(d, n_collapses) for d in records]
+    shared = _gel_names(model)
+    jm = make_joint_misfit(wins, tmpl, shared=shared, noise=noise, transforms=transforms,
+                           rtol=rtol, atol=atol, max_steps=solver_max_steps, pad_to=pad_to)
+    if R_eq_init is None:
+        R_eq_init = [guess_equilibrium_radius(d) for d in records]
+    R_eq_init = list(np.broadcast_to(np.asarray(R_eq_init, dtype=float), (len(records),)))
+    t_start = time.perf_counter()
+    if init is None and grid is not False:
+        starts, _ = grid_start(wins, tmpl, shared, R_eq_guess=R_eq_init,
+                               grid=grid if isinstance(grid, dict) else None,
+                               R_eq_factors=R_eq_factors, rank=list(range(n_starts)),
+                               rtol=rtol, atol=atol)
+    else:
+        g0 = dict(GEL_INIT)
+        g0.update({canonical_name(k): v for k, v in (init or {}).items()})
+        shared0 = {n: g0[n] for n in shared}
+        local0 = [{"R0": float(r), "start_radius": float(w.R_max), "t_offset": 0.0}
+                  for r, w in zip(R_eq_init, wins)]
+        if local_init is not None:
+            local0 = [{**a, **b} for a, b in zip(local0, local_init)]
+        starts = [(shared0, local0)]
+    t_grid = time.perf_counter() - t_start
+    best, total, compile_total = None, 0.0, 0.0
+    for shared0, local0 in starts:
+        res = fit_joint(jm, shared0, local0, **lm_options)
+        total += res.wall_time
+        compile_total += res.compile_time
+        if best is None or (res.loss < best.loss and np.isfinite(res.loss)):
+            best = res
+    note = f" (grid start {t_grid:.1f} s" if t_grid > 0.5 else ""
+    if len(starts) > 1:
+        note += f"; best of {len(starts)} starts" if note else f" (best of {len(starts)} starts"
+    note += ")" if note else ""
+    return eqx.tree_at(lambda r: (r.wall_time, r.compile_time, r.message), best,
+                       (total + t_grid, compile_total, best.message + note))
