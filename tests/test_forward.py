@@ -47,7 +47,9 @@ def test_rayleigh_collapse_time():
         gel=imrax.Newtonian(0.0),
         gas=imrax.Polytropic(),
         forcing=imrax.NoForcing(),
-        wall=imrax.RayleighPlesset(),
+        # The analytic empty-cavity collapse runs the wall far past the sound speed on
+        # purpose (incompressible model): lift the default Mach-1 guard.
+        wall=imrax.RayleighPlesset(max_mach=None),
         initial=imrax.FreeOscillation(Rmax),
     )
     tc_exact = 0.914681 * Rmax * np.sqrt(RHO / P0)

@@ -16,6 +16,7 @@ from ._initial import Equilibrium as Equilibrium
 from ._initial import FreeOscillation as FreeOscillation
 from ._medium import Medium as Medium
 from ._results import RESULTS as RESULTS
+from ._rosenbrock import Rodas5P as Rodas5P
 from ._solve import simulate as simulate
 from ._trajectory import Trajectory as Trajectory
 from .forcing import HistotripsyPulse as HistotripsyPulse
@@ -40,5 +41,7 @@ from . import presets as presets
 from .presets import parameter_names as parameter_names
 from .presets import preset as preset
 from .presets import with_parameters as with_parameters
+
+from . import sweep as sweep
 from . import scenes as scenes
 from . import fields as fields

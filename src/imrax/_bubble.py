@@ -108,8 +108,12 @@ class Bubble(eqx.Module):
         """Failure flags of a scaled state, as a dict of booleans (see `imrax.RESULTS`)."""
         R, Rd, p, extra = self.unpack(y)
         denom = self.wall.denominator(R, Rd, self.medium, self.gel)
+        supersonic = denom <= 1e-3 * R
+        limit = self.wall.speed_limit(self.medium)
+        if limit is not None:  # e.g. Rayleigh-Plesset: |Rdot| >= c has no meaning
+            supersonic = supersonic | (jnp.abs(Rd) >= limit)
         return {
             "nonphysical_state": ~jnp.all(jnp.isfinite(y)) | (R < 1e-4 * self.R0),
-            "supersonic_wall": denom <= 1e-3 * R,
+            "supersonic_wall": supersonic,
             "temperature_invalid": self.gas.temperature_invalid(extra, self.medium),
         }

@@ -25,9 +25,11 @@ class RESULTS(eqx.Enumeration):
         "gel, a weaker pulse."
     )
     supersonic_wall = (
-        "The expanding wall reached the sound speed (Keller-Miksis denominator (1 - Rdot/c) R "
-        "+ 4 mu/(rho c) fell below 1e-3 R): the weakly compressible model is no longer valid "
-        "for this scene. Use a weaker pulse or a fully compressible model."
+        "The wall reached the sound speed (Keller-Miksis: the denominator (1 - Rdot/c) R "
+        "+ 4 mu/(rho c) fell below 1e-3 R; Rayleigh-Plesset: |Rdot| passed max_mach times "
+        "the sound speed): the (weakly) compressible model is no longer valid for this scene. "
+        "Use a weaker pulse, Keller-Miksis instead of Rayleigh-Plesset, or a fully "
+        "compressible model (RayleighPlesset(max_mach=None) lifts the guard)."
     )
     temperature_invalid = (
         "The gas temperature left its valid range: the Kirchhoff inversion's square root would "

@@ -11,6 +11,7 @@ import numpy as np
 from ._bubble import Bubble
 from ._checks import _concrete, check_positive
 from ._results import RESULTS
+from ._rosenbrock import Rodas5P
 from ._trajectory import Trajectory
 
 _SOLVERS = {
@@ -24,6 +25,7 @@ _SOLVERS = {
     "Tsit5": diffrax.Tsit5,
     "Dopri5": diffrax.Dopri5,
     "Dopri8": diffrax.Dopri8,
+    "Rodas5P": Rodas5P,
 }
 
 #: Incremented each time `simulate` is traced (a recompilation counter for tests).
@@ -93,6 +95,8 @@ def simulate(
     - `ts`: save times [s] (sorted, within `[0, t_end]`); default `n_save` evenly spaced.
     - `n_save`: number of evenly spaced save times when `ts` is not given (static).
     - `solver`: a diffrax solver or its name; default `Kvaerno5()` (L-stable ESDIRK).
+      `"Rodas5P"` ([`imrax.Rodas5P`][], Rosenbrock) is 3-5x faster at the same error
+      (`docs/performance.md`).
     - `rtol`, `atol`: tolerances of the adaptive PID controller, applied to the scaled state
       `[ln(R/R0), Rdot/sqrt(P0/rho), ln(p_b/P0), tau/(K(T_inf) T_inf)]` in time units of
       `R0/sqrt(P0/rho)`: `atol` on a logarithm is a relative error of R and p_b.
@@ -100,8 +104,10 @@ def simulate(
       would fall below the float64 spacing of `t_end` returns `RESULTS.step_size_collapse`.
     - `dt0`: first step [s]; default 1e-4 of the shortest forcing feature (or of `t_end`).
     - `pcoeff`, `icoeff`: PID controller coefficients.
-    - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode). Use
-      `diffrax.ForwardMode()` for `jax.jacfwd`.
+    - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode), and
+      `RecursiveCheckpointAdjoint(checkpoints=max_steps)` (every step stored: memory grows
+      with `max_steps` under `jax.grad`) for `Rodas5P`, whose gradient is wrong with
+      recomputing checkpoints. Use `diffrax.ForwardMode()` for `jax.jacfwd`.
     - `save_steps`: also record `(t, R, Rdot)` at every accepted step (a buffer of
       `max_steps`), so that R_max and the collapse times are located to the solver's own
       resolution rather than the save grid's. Turn off in large sweeps to save memory.
@@ -138,7 +144,13 @@ def simulate(
     if dt0 is not None:
         check_positive(dt0, "dt0", " s")
     solver = _as_solver(solver)
-    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    if adjoint is None:
+        # Rodas5P's recomputed steps are not bit-identical to the first pass, so the binomial
+        # checkpointing of the default adjoint can replay a different accept/reject sequence
+        # and return a wrong gradient (0.28 relative error on the 0.3 % energy scene, see
+        # docs/performance.md); storing every step avoids the replay (and is faster).
+        adjoint = (diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
+                   if isinstance(solver, Rodas5P) else diffrax.RecursiveCheckpointAdjoint())
     breaks = bubble.forcing.breakpoints()
     out = _simulate(
         bubble,
@@ -148,8 +160,9 @@ def simulate(
         None if breaks is None or len(breaks) == 0 else jnp.asarray(breaks, dtype=float),
         n_save=n_save,
         solver=solver,
-        rtol=float(rtol),
-        atol=float(atol),
+        # Traced, not static: a new tolerance reuses the compiled solve.
+        rtol=jnp.asarray(rtol, dtype=float),
+        atol=jnp.asarray(atol, dtype=float),
         max_steps=max_steps,
         pcoeff=float(pcoeff),
         icoeff=float(icoeff),

@@ -17,3 +17,9 @@ class AbstractWall(eqx.Module):
     def denominator(self, R, Rdot, medium, gel):
         """Coefficient of $\\ddot R$; the model is singular where it vanishes."""
         return R
+
+    def speed_limit(self, medium):
+        """Largest wall speed $|\\dot R|$ [m/s] at which the equation still means something,
+        or `None` for no limit beyond the `denominator` guard. A state past it stops the solve
+        with `RESULTS.supersonic_wall`."""
+        return None

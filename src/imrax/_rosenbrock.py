@@ -1,0 +1,184 @@
+"""Rodas5P: a stiffly accurate, L-stable Rosenbrock-Wanner method as a diffrax solver."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+# Rodas5P tableau (Steinebach, "Construction of Rosenbrock-Wanner method Rodas5P and numerical
+# benchmarks within the Julia Differential Equations package", BIT Numer. Math. 63, 2023), in
+# the transformed form of Hairer & Wanner (Solving ODEs II, sec. IV.7): stage increments
+# K_i solve (I/(h g) - J) K_i = f(t + c_i h, y + sum_j A_ij K_j) + sum_j (C_ij/h) K_j + h d_i f_t.
+_GAMMA = 0.21193756319429014
+_A = np.zeros((8, 8))
+_A[1, 0] = 3.0
+_A[2, :2] = [2.849394379747939, 0.45842242204463923]
+_A[3, :3] = [-6.954028509809101, 2.489845061869568, -10.358996098473584]
+_A[4, :4] = [2.8029986275628964, 0.5072464736228206, -0.3988312541770524,
+             -0.04721187230404641]
+_A[5, :5] = [-7.502846399306121, 2.561846144803919, -11.627539656261098,
+             -0.18268767659942256, 0.030198172008377946]
+_A[6, :6] = list(_A[5, :5]) + [1.0]  # stiffly accurate: U_7 = U_6 + K_6, U_8 = U_7 + K_7
+_A[7, :7] = list(_A[6, :6]) + [1.0]
+_B = np.concatenate([_A[7, :7], [1.0]])  # y_1 = U_8 + K_8; the embedded solution is U_8
+_C = np.zeros((8, 8))
+_C[1, 0] = -14.155112264123755
+_C[2, :2] = [-17.97296035885952, -2.859693295451294]
+_C[3, :3] = [147.12150275711716, -1.41221402718213, 71.68940251302358]
+_C[4, :4] = [165.43517024871676, -0.4592823456491126, 42.90938336958603, -5.961986721573306]
+_C[5, :5] = [24.854864614690072, -3.0009227002832186, 47.4931110020768, 5.5814197821558125,
+             -0.6610691825249471]
+_C[6, :6] = [30.91273214028599, -3.1208243349937974, 77.79954646070892, 34.28646028294783,
+             -19.097331116725623, -28.087943162872662]
+_C[7, :7] = [37.80277123390563, -3.2571969029072276, 112.26918849496327, 66.9347231244047,
+             -40.06618937091002, -54.66780262877968, -9.48861652309627]
+_CT = np.array([0.0, 0.6358126895828704, 0.4095798393397535, 0.9769306725060716,
+                0.4288403609558664, 1.0, 1.0, 1.0])
+_D = np.array([0.21193756319429014, -0.42387512638858027, -0.3384627126235924,
+               1.8046452872882734, 2.325825639765069, 0.0, 0.0, 0.0])
+# Dense output: y(s) = (1-s) y0 + s (y1 + (1-s)(k1 + s (k2 + s k3))), k_r = sum_j H_rj K_j.
+_H = np.array([
+    [25.948786856663858, -2.5579724845846235, 10.433815404888879, -2.3679251022685204,
+     0.524948541321073, 1.1241088310450404, 0.4272876194431874, -0.17202221070155493],
+    [-9.91568850695171, -0.9689944594115154, 3.0438037242978453, -24.495224566215796,
+     20.176138334709044, 15.98066361424651, -6.789040303419874, -6.710236069923372],
+    [11.419903575922262, 2.8879645146136994, 72.92137995996029, 80.12511834622643,
+     -52.072871366152654, -59.78993625266729, -0.15582684282751913, 4.883087185713722],
+])
+
+
+class _RodasInterpolation(diffrax.AbstractLocalInterpolation):
+    """The fourth-order continuous extension of Rodas5P on one step."""
+
+    t0: jax.Array
+    t1: jax.Array
+    y0: jax.Array
+    y1: jax.Array
+    k: jax.Array
+
+    def evaluate(self, t0, t1=None, left=True):
+        del left
+        if t1 is not None:
+            return jax.tree_util.tree_map(lambda a, b: a - b, self.evaluate(t1),
+                                          self.evaluate(t0))
+        _, unravel = ravel_pytree(self.y0)
+        y0, _ = ravel_pytree(self.y0)
+        y1, _ = ravel_pytree(self.y1)
+        s = (t0 - self.t0) / (self.t1 - self.t0)
+        k = self.k
+        return unravel((1 - s) * y0 + s * (y1 + (1 - s) * (k[0] + s * (k[1] + s * k[2]))))
+
+
+class Rodas5P(diffrax.AbstractAdaptiveSolver):
+    r"""Rodas5P (Steinebach 2023): an 8-stage, order-5, stiffly accurate and L-stable
+    Rosenbrock-Wanner method with an embedded order-4 error estimate and a fourth-order dense
+    output.
+
+    Each step computes the Jacobian $J = \partial f/\partial y$ once (forward-mode AD) and
+    one LU factorisation of $I/(h\gamma) - J$; the eight stages are then linear solves, with no
+    Newton iteration that could diverge. On the bubble model (energy gas) this takes 3-5x less
+    time than `diffrax.Kvaerno5` for the same error (see `docs/performance.md`).
+
+    Reverse mode: use `diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)` (the
+    default of `imrax.simulate` for this solver). With recomputing checkpoints the replayed
+    steps are not bit-identical and the gradient can be wrong.
+
+    Derivatives are those of the discrete solution: the step is differentiable in $y_0$ and in
+    every parameter, with the linear solves differentiated implicitly (the LU factors are
+    never differentiated).
+
+    **Arguments:**
+
+    - `differentiate_jacobian`: if `False`, the step's linearisation (the Jacobian and the
+      explicit time derivative) is treated as a constant under autodiff (a W-method-like
+      derivative). The solution itself is unchanged; reverse-mode gradients and
+      forward-mode Jacobians then cost 20-45 % less, and are no longer the exact
+      derivatives of the discrete solution: on the bubble model (energy gas, rtol = atol =
+      1e-7) the gradient's error against that of a tight (rtol 1e-10) solve was 3e-4,
+      against 4e-5 for the exact one (see `docs/performance.md`). Default `True`.
+    """
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = _RodasInterpolation
+
+    differentiate_jacobian: bool = eqx.field(default=True, static=True)
+
+    def order(self, terms):
+        return 5
+
+    def error_order(self, terms):
+        return 5
+
+    def init(self, terms, t0, t1, y0, args):
+        return None
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del solver_state, made_jump
+        flat0, unravel = ravel_pytree(y0)
+        n = flat0.shape[0]
+        dtype = flat0.dtype
+        h = t1 - t0
+
+        def f(t, y):
+            return ravel_pytree(terms.vf(t, unravel(y), args))[0]
+
+        def fy(y):
+            return f(t0, y)
+
+        J = jax.jacfwd(fy)(flat0)
+        f_t = jax.jvp(lambda t: f(t, flat0), (t0,), (jnp.ones_like(t0),))[1]
+        if not self.differentiate_jacobian:
+            # The step's linearisation (J and the explicit time derivative f_t) is treated as
+            # constant: derivatives skip their second-order terms.
+            J = jax.lax.stop_gradient(J)
+            f_t = jax.lax.stop_gradient(f_t)
+        f0 = fy(flat0)
+        M = jnp.eye(n, dtype=dtype) / (h * _GAMMA) - J
+        # One LU per step, turned into an explicit inverse: the eight stage solves are then
+        # matrix-vector products (20 % faster per step here than eight triangular-solve
+        # pairs, and batched solves become batched matmuls). Accuracy: the stage increments
+        # have the same forward error as LU solves (cond(M) eps); see tests/test_rosenbrock.
+        M_inv = jsl.lu_solve(jsl.lu_factor(jax.lax.stop_gradient(M)), jnp.eye(n, dtype=dtype))
+
+        def solve(rhs):
+            # Differentiated through `M @ x` (implicit function theorem), never through LU.
+            return jax.lax.custom_linear_solve(
+                lambda x: M @ x, rhs,
+                solve=lambda _, r: M_inv @ r,
+                transpose_solve=lambda _, r: M_inv.T @ r,
+            )
+
+        ks = []
+        for i in range(8):
+            if i == 0:
+                fi = f0
+            else:
+                ui = flat0 + sum(_A[i, j] * ks[j] for j in range(i) if _A[i, j] != 0)
+                fi = f(t0 + _CT[i] * h, ui)
+            rhs = fi
+            if _D[i] != 0:
+                rhs = rhs + (_D[i] * h) * f_t
+            if i > 0:
+                rhs = rhs + sum((_C[i, j] / h) * ks[j] for j in range(i))
+            ks.append(solve(rhs))
+        y1 = flat0 + sum(_B[j] * ks[j] for j in range(8))
+        y_err = ks[7]
+        # A step into a region where the vector field is undefined is rejected (diffrax
+        # shrinks the step on an infinite error) rather than propagated.
+        bad = ~(jnp.all(jnp.isfinite(y1)) & jnp.all(jnp.isfinite(y_err)))
+        y_err = jnp.where(bad, jnp.inf, y_err)
+        y1 = jnp.where(bad, flat0, y1)
+        k = jnp.stack([sum(_H[r, j] * ks[j] for j in range(8)) for r in range(3)])
+        y1 = unravel(y1)
+        dense_info = dict(y0=y0, y1=y1, k=k)
+        return y1, unravel(y_err), dense_info, None, diffrax.RESULTS.successful
