@@ -75,18 +75,26 @@ def predicted_ratio(R_max, stretch, G, mu, points):
 
 
 def fit_group(R_max, stretch, tau, points, init=(3e3, 0.05), max_iter=12, h=0.03):
-    """Gauss-Newton on z = (log G, log mu) for residuals tau_pred - tau_meas."""
+    """Gauss-Newton on z = (log G, log mu) for residuals tau_pred - tau_meas.
+
+    The Jacobian is a forward difference of step `h` in z: each column is one more vmapped
+    batch of solves, and the located first-collapse time is smooth in z only on the scale
+    of the solver's step selection, which a finite step averages over."""
     z = np.log(np.asarray(init, dtype=float))
     n = tau.size
-    hist = []
-    for it in range(max_iter):
+
+    def residuals_and_jacobian(z):
         f0 = predicted_ratio(R_max, stretch, *np.exp(z), points)
-        r = f0 - tau
         J = np.empty((n, 2))
         for j in range(2):
             zz = z.copy()
             zz[j] += h
             J[:, j] = (predicted_ratio(R_max, stretch, *np.exp(zz), points) - f0) / h
+        return f0, f0 - tau, J
+
+    hist = []
+    for it in range(max_iter):
+        _, r, J = residuals_and_jacobian(z)
         loss = float(r @ r)
         hist.append(loss)
         lam = 1e-3 * np.max(np.diag(J.T @ J))
@@ -101,13 +109,7 @@ def fit_group(R_max, stretch, tau, points, init=(3e3, 0.05), max_iter=12, h=0.03
         z = z + dz
         if np.max(np.abs(dz)) < 1e-3:
             break
-    f0 = predicted_ratio(R_max, stretch, *np.exp(z), points)
-    r = f0 - tau
-    J = np.empty((n, 2))
-    for j in range(2):
-        zz = z.copy()
-        zz[j] += h
-        J[:, j] = (predicted_ratio(R_max, stretch, *np.exp(zz), points) - f0) / h
+    f0, r, J = residuals_and_jacobian(z)
     s2 = float(r @ r) / (n - 2)
     cov = s2 * np.linalg.pinv(J.T @ J)
     return z, cov, r, f0, it + 1, math.sqrt(s2)
