@@ -458,12 +458,9 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
       `FileExistsError` before anything is computed.
     - `verbose`: print progress and the numbers.
 
-    Switches float64 on (like the CLI). **Returns:** the summary dict also written to
-    `summary.json`.
+    Needs float64 (`jax.config.update("jax_enable_x64", True)`, which the CLI does).
+    **Returns:** the summary dict also written to `summary.json`.
     """
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
     paths = outputs(out_dir)
     existing = [p for p in paths if os.path.exists(p)]
     if existing and not force:
@@ -552,7 +549,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    """Run `main` from parsed arguments; returns the exit status (2 if outputs exist)."""
+    """Run `main` from parsed arguments (the CLI: switches float64 on); returns the exit
+    status (2 if outputs exist)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
     try:
         main(args.out, quick=args.quick, force=args.force)
     except FileExistsError as e:
