@@ -33,9 +33,6 @@ def _check_out(path, force):
 
 
 def _cmd_simulate(args):
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
     import numpy as np
 
     import imrax
@@ -133,6 +130,10 @@ def main(argv=None):
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
+    import jax
+
+    # float64 is the caller's choice; the CLI is a caller, and makes it once for every command.
+    jax.config.update("jax_enable_x64", True)
     try:
         return args.func(args)
     except (UserError, ValueError, FileNotFoundError, RuntimeError, KeyError) as e:

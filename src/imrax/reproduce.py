@@ -549,11 +549,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    """Run `main` from parsed arguments (the CLI: switches float64 on); returns the exit
-    status (2 if outputs exist)."""
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
+    """Run `main` from parsed arguments (the `imrax reproduce` command, which switches
+    float64 on); returns the exit status (2 if outputs exist)."""
     try:
         main(args.out, quick=args.quick, force=args.force)
     except FileExistsError as e:

@@ -86,9 +86,6 @@ def run(args) -> int:
     for path in (args.out, args.plot):
         if path and os.path.exists(path) and not args.force:
             raise ValueError(f"{path} exists; pass --force to overwrite it")
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
     from . import compare as _compare
     from .data import load_csv
     from .fit import default_initial, fit
