@@ -5,6 +5,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._checks import check_positive
 from ._initial import AbstractInitialState, Equilibrium
@@ -103,6 +104,29 @@ class Bubble(eqx.Module):
         _, Rdd, pdot, extra_dot = self.rates(tau * T, R, Rd, p, extra)
         head = jnp.stack([T * Rd / R, T * Rdd / sc.velocity, T * pdot / p])
         return jnp.concatenate([head, T * extra_dot])
+
+    def jacobian_sparsity(self):
+        r"""The structural nonzeros of the scaled vector field's Jacobian, as a tuple of
+        sorted column-index tuples per row (static, hashable), or `None` when dense.
+
+        Every rate may depend on the three head variables `(ln R, Rdot, ln p_b)`; the
+        wall acceleration and $\dot p_b$ depend on the gas extras that $\dot p_b$ uses,
+        and each extra rate on the extras its gas model declares
+        (`AbstractGas.rate_dependencies`). Used by [`imrax.Rodas5P`][] to build the step
+        Jacobian from a few compressed forward-mode products.
+        """
+        dep = self.gas.rate_dependencies()
+        n_x = self.gas.n_extra
+        if dep is None or n_x == 0:
+            return None
+        pdot_on, extra_on = (np.asarray(a, dtype=bool) for a in dep)
+        n = 3 + n_x
+        pat = np.zeros((n, n), dtype=bool)
+        pat[:, :3] = True
+        pat[1, 3:] = pdot_on  # Keller-Miksis uses dp_b/dt
+        pat[2, 3:] = pdot_on
+        pat[3:, 3:] = extra_on
+        return tuple(tuple(int(j) for j in np.flatnonzero(row)) for row in pat)
 
     def guards(self, y):
         """Failure flags of a scaled state, as a dict of booleans (see `imrax.RESULTS`)."""

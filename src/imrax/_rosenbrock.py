@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import ClassVar
 
 import diffrax
@@ -54,6 +55,46 @@ _H = np.array([
 ])
 
 
+@functools.lru_cache(maxsize=64)
+def _colouring(sparsity):
+    """Greedy column colouring of a sparsity pattern (rows of nonzero column indices): two
+    columns share a colour only when no row has a nonzero in both (Curtis, Powell & Reid
+    1974), so one forward-mode product per colour recovers every entry. Returns
+    `(colour of each column, number of colours, dense boolean pattern)`."""
+    n = len(sparsity)
+    pat = np.zeros((n, n), dtype=bool)
+    for i, cols in enumerate(sparsity):
+        pat[i, list(cols)] = True
+    colour = -np.ones(n, dtype=int)
+    used_rows = []  # per colour: rows already covered
+    for j in np.argsort(-pat.sum(0), kind="stable"):  # densest columns first
+        rows = pat[:, j]
+        for c, covered in enumerate(used_rows):
+            if not np.any(covered & rows):
+                colour[j] = c
+                used_rows[c] = covered | rows
+                break
+        else:
+            colour[j] = len(used_rows)
+            used_rows.append(rows.copy())
+    return colour, len(used_rows), pat
+
+
+def _sparse_jacobian(fy, y, sparsity):
+    r"""$\partial f/\partial y$ from one forward-mode product per colour of `sparsity`."""
+    colour, n_colours, pat = _colouring(sparsity)
+    n = y.shape[0]
+    seeds = np.zeros((n_colours, n))
+    seeds[colour, np.arange(n)] = 1.0
+    compressed = jax.vmap(lambda v: jax.jvp(fy, (y,), (v,))[1])(
+        jnp.asarray(seeds, dtype=y.dtype))  # (n_colours, n): row c = sum of columns of colour c
+    # Decompress, J[i, j] = compressed[colour[j], i], with a masked matrix product: a gather
+    # here made the solve 1.3x and its forward-mode tangents 1.6x slower (single thread).
+    spread = np.zeros((n_colours, n))
+    spread[colour, np.arange(n)] = 1.0
+    return (compressed.T @ jnp.asarray(spread, dtype=y.dtype)) * jnp.asarray(pat, dtype=y.dtype)
+
+
 class _RodasInterpolation(diffrax.AbstractLocalInterpolation):
     """The fourth-order continuous extension of Rodas5P on one step."""
 
@@ -103,12 +144,26 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
       derivatives of the discrete solution: on the bubble model (energy gas, rtol = atol =
       1e-7) the gradient's error against that of a tight (rtol 1e-10) solve was 3e-4,
       against 4e-5 for the exact one (see `docs/performance.md`). Default `True`.
+    - `sparsity`: the Jacobian's structural nonzeros (a tuple, per row, of the column
+      indices), `"dense"`, or `None` (default: `imrax.simulate` fills in the bubble's
+      pattern, `Bubble.jacobian_sparsity()`; dense anywhere else). With a pattern the step Jacobian comes from one
+      forward-mode product per colour of a column colouring (8 instead of 28 on the energy
+      equation with 25 points) instead of one per state component, which also makes its
+      derivatives (forward and reverse mode) cheaper. A pattern that misses a nonzero
+      gives a wrong Jacobian (the solution then converges more slowly, and derivatives
+      are wrong); `tests/test_sparsity.py` checks the models' patterns.
     """
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = _RodasInterpolation
 
     differentiate_jacobian: bool = eqx.field(default=True, static=True)
+    sparsity: tuple | str | None = eqx.field(default=None, static=True)
+
+    def __check_init__(self):
+        if isinstance(self.sparsity, str) and self.sparsity != "dense":
+            raise ValueError(f"`sparsity` must be None, 'dense' or a tuple of column-index "
+                             f"tuples, got {self.sparsity!r}.")
 
     def order(self, terms):
         return 5
@@ -135,7 +190,13 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
         def fy(y):
             return f(t0, y)
 
-        J = jax.jacfwd(fy)(flat0)
+        if self.sparsity is None or isinstance(self.sparsity, str):
+            J = jax.jacfwd(fy)(flat0)
+        else:
+            if len(self.sparsity) != n:
+                raise ValueError(f"Rodas5P: `sparsity` has {len(self.sparsity)} rows but the "
+                                 f"state has {n} components.")
+            J = _sparse_jacobian(fy, flat0, self.sparsity)
         f_t = jax.jvp(lambda t: f(t, flat0), (t0,), (jnp.ones_like(t0),))[1]
         if not self.differentiate_jacobian:
             # The step's linearisation (J and the explicit time derivative f_t) is treated as

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import diffrax
 import equinox as eqx
 import jax
@@ -96,7 +98,8 @@ def simulate(
     - `n_save`: number of evenly spaced save times when `ts` is not given (static).
     - `solver`: a diffrax solver or its name; default `Kvaerno5()` (L-stable ESDIRK).
       `"Rodas5P"` ([`imrax.Rodas5P`][], Rosenbrock) is 3-5x faster at the same error
-      (`docs/performance.md`).
+      (`docs/performance.md`); given `sparsity=None` it gets the bubble's Jacobian pattern
+      (`Bubble.jacobian_sparsity()`, a coloured step Jacobian).
     - `rtol`, `atol`: tolerances of the adaptive PID controller, applied to the scaled state
       `[ln(R/R0), Rdot/sqrt(P0/rho), ln(p_b/P0), tau/(K(T_inf) T_inf)]` in time units of
       `R0/sqrt(P0/rho)`: `atol` on a logarithm is a relative error of R and p_b.
@@ -144,6 +147,10 @@ def simulate(
     if dt0 is not None:
         check_positive(dt0, "dt0", " s")
     solver = _as_solver(solver)
+    if isinstance(solver, Rodas5P) and solver.sparsity is None:
+        sparsity = bubble.jacobian_sparsity()
+        if sparsity is not None:
+            solver = dataclasses.replace(solver, sparsity=sparsity)
     if adjoint is None:
         # Rodas5P's recomputed steps are not bit-identical to the first pass, so the binomial
         # checkpointing of the default adjoint can replay a different accept/reject sequence

@@ -133,6 +133,9 @@ class WithVapor(AbstractGas):
     def rates(self, R, Rdot, p_b, extra, medium):
         return self.gas.rates(R, Rdot, self._gas_pressure(p_b), extra, medium)
 
+    def rate_dependencies(self):
+        return self.gas.rate_dependencies()
+
     def temperature(self, extra, medium):
         return self.gas.temperature(extra, medium)
 

@@ -28,6 +28,18 @@ class AbstractGas(eqx.Module):
     def rates(self, R, Rdot, p_b, extra, medium):
         r"""Return `(dp_b/dt [Pa/s], d(extra)/dt [1/s])` at the given SI state."""
 
+    def rate_dependencies(self):
+        r"""Which extra components the rates depend on, for a sparse Jacobian (static).
+
+        `None` (the default) means "any": the Jacobian is treated as dense. Otherwise a pair
+        of numpy boolean arrays `(pdot_on, extra_on)`: `pdot_on[j]` says whether
+        $\dot p_b$ depends on `extra[j]`, and `extra_on[i, j]` whether the rate of
+        `extra[i]` does. Every rate may depend on $R$, $\dot R$ and $p_b$. A pattern that
+        misses a dependence gives a wrong Jacobian: `tests/test_sparsity.py` checks each
+        model's pattern against the dense Jacobian.
+        """
+        return None
+
     def temperature(self, extra, medium):
         """Gas temperature [K] at the grid nodes (centre to wall), or `None` when not resolved."""
         return None

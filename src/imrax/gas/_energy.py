@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from .._checks import check_positive
 from ._base import AbstractGas
@@ -63,6 +64,16 @@ class EnergyEquation(AbstractGas):
     def grid(self):
         """Node positions $y_j = j/N$, centre to wall inclusive (length $N + 1$)."""
         return jnp.linspace(0.0, 1.0, self.n_points + 1)
+
+    def rate_dependencies(self):
+        # Three-point stencil; the wall gradient (hence p_b's rate, and through it every
+        # node's) uses the last two nodes.
+        N = self.n_points
+        idx = np.arange(N)
+        extra_on = np.abs(idx[:, None] - idx[None, :]) <= 1
+        pdot_on = idx >= N - 2
+        extra_on = extra_on | pdot_on[None, :]
+        return pdot_on, extra_on
 
     def _tau_ref(self, medium):
         T = medium.temperature
