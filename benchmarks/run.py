@@ -129,6 +129,8 @@ def bubble(gel, gas_label, wall="km"):
 def solver_of(name):
     if name == "Rodas5P-frozenJ":  # step Jacobian constant under autodiff (see Rodas5P)
         return imrax.Rodas5P(differentiate_jacobian=False)
+    if name == "Rodas5P-denseJ":  # the step Jacobian from n products, not the coloured 8
+        return imrax.Rodas5P(sparsity="dense")
     return imrax.Rodas5P() if name == "Rodas5P" else name
 
 
@@ -405,7 +407,8 @@ def run_gradients(rtols, repeats, quick):
     respect to (G, alpha, mu, R0), relative to a warm solve of the same configuration."""
     rows = []
     gel = GELS[0]
-    variants = [("Rodas5P", "checkpoints"), ("Rodas5P-frozenJ", "checkpoints")]
+    variants = [("Rodas5P", "checkpoints"), ("Rodas5P-denseJ", "checkpoints"),
+                ("Rodas5P-frozenJ", "checkpoints")]
     if not quick:
         variants = [("Rodas5P", None)] + variants + [("Kvaerno5", None),
                                                      ("Kvaerno5", "checkpoints")]
@@ -782,7 +785,9 @@ def main(argv=None):
         environment=dict(python=platform.python_version(), jax=jax.__version__,
                          diffrax=diffrax.__version__, imrax=imrax.__version__,
                          devices=[str(d) for d in jax.devices()], cpu_count=os.cpu_count(),
-                         load_average_start=os.getloadavg(), platform=platform.platform()),
+                         load_average_start=os.getloadavg(), platform=platform.platform(),
+                         xla_flags=os.environ.get("XLA_FLAGS", ""),
+                         cpu_affinity=sorted(os.sched_getaffinity(0))),
         timing="best of %d repeats; cpu = process time, wall = perf_counter" % repeats,
         plan=dict(energy_N=p["energy_N"], n_configs=len(p["configs"])),
     )
