@@ -16,8 +16,8 @@ Each trial alone, then jointly (shared G and mu, started from the single fits).
 
 Run: `python inference/real_bdt_yang_peg.py [--trials 1,2,...]`; writes
 `out/real_bdt_yang_peg_*.png/json`. After a full run, `--free-pressure` adds the joint fit
-with the ambient pressure free (a sensitivity test of the G < 0 result, see
-`docs/real_data.md`) and `--replot` redraws the figure from the saved fits.
+with the ambient pressure free and `--vapor saturated|frozen` the joint fit with water
+vapour in the bubble (sensitivity tests of the G < 0 result, see `docs/real_data.md`) and `--replot` redraws the figure from the saved fits.
 """
 
 import argparse
@@ -52,6 +52,11 @@ def main(argv=None):
     ap.add_argument("--free-pressure", action="store_true",
                     help="only the sensitivity fit: joint NH with the ambient pressure shared "
                          "and free, started from the single fits saved in out/ by a full run")
+    ap.add_argument("--vapor", default=None,
+                    help="only the sensitivity fit: joint NH with water vapour in the bubble, "
+                         "'saturated' (at 25 C, condensing at once), 'frozen' (not "
+                         "condensing) or a constant vapour pressure in Pa (a hotter bubble "
+                         "wall), started like --free-pressure")
     ap.add_argument("--replot", action="store_true",
                     help="only redraw the single-fit figure from the fits saved in out/")
     args = ap.parse_args(argv)
@@ -70,7 +75,9 @@ def main(argv=None):
     pad = max(len(free_oscillation_record(d, 3)) for d in recs)
     tr = {"shear_modulus": AffineTransform(0.0, 1e3)}
     if args.free_pressure:
-        return _free_pressure(recs, trials, pad, tr, args.points)
+        return _sensitivity(recs, pad, tr, args.points, "free_pressure")
+    if args.vapor:
+        return _sensitivity(recs, pad, tr, args.points, args.vapor)
     if args.replot:
         _plot_grid([_panel_from_json(d, i, args.points) for d, i in zip(recs, trials)],
                    _report.out_dir() / "real_bdt_yang_peg_single.png")
@@ -128,13 +135,19 @@ def _summary(singles):
           f"chi2 = {chi2:.1f} for {int(conv.sum()) - 1} dof (consistent if ~ dof)")
 
 
-def _free_pressure(recs, trials, pad, tr, points):
-    """Sensitivity: the joint NH fit with the ambient pressure p_inf shared and free (log
-    scale; the conversion of the nondimensional records keeps 101325 Pa), G, mu shared, per
-    trial R_eq, R_max, t_offset, started from the joint fit of a full run
-    (`out/real_bdt_yang_peg_joint.json`) at p_inf = 101325 Pa, so that it can only improve
-    on it. Tests whether the slow first collapses (t1/t_R ~ 1.1-1.2) are what drives G < 0:
-    if they are, a lower p_inf takes over and G moves toward 0."""
+def _sensitivity(recs, pad, tr, points, kind):
+    """Sensitivity fits of the G < 0 result, each the joint NH fit started from the joint
+    fit of a full run (`out/real_bdt_yang_peg_joint.json`), so that it can only improve on it:
+
+    - `"free_pressure"`: the ambient pressure p_inf shared and free (log scale; the
+      conversion of the nondimensional records keeps 101325 Pa). Tests whether the slow first
+      collapses (t1/t_R ~ 1.1-1.2) are what drives G < 0: if they are uniformly slow, a lower
+      p_inf takes over and G moves toward 0.
+    - `"saturated"` / `"frozen"`: water vapour at its saturation pressure in the bubble
+      (condensing at once, or not at all; `imrax.scenes.laser_bubble`'s `vapor`). A vapour
+      pressure opposes the collapse from its start, so it is a candidate for slowing it.
+    - a number: a constant vapour pressure [Pa] (condensing at once), as for a bubble
+      wall hotter than the liquid far away."""
     import json
 
     from imrax.rheometry.joint import fit_joint, laser_template, make_joint_misfit
@@ -145,17 +158,29 @@ def _free_pressure(recs, trials, pad, tr, points):
     names = [d.name for d in recs]
     local = [{r["name"]: r["value"] for r in rows if r["record"] == n} for n in names]
     wins = [free_oscillation_record(d, 3) for d in recs]
-    tmpl = laser_template("nh", gas="energy", n_points=points)
-    jm = make_joint_misfit(wins, tmpl, shared=("shear_modulus", "viscosity",
-                                               "ambient_pressure"),
-                           transforms=tr, pad_to=pad)
-    init = {**shared, "ambient_pressure": 101325.0}
+    names = ("shear_modulus", "viscosity")
+    if kind == "free_pressure":
+        tmpl = laser_template("nh", gas="energy", n_points=points)
+        names += ("ambient_pressure",)
+        init = {**shared, "ambient_pressure": 101325.0}
+        title = "PEG-8k jointly, p_inf free (NH, shared G, mu, p_inf)"
+        ref = "at p_inf = 101325 Pa"
+    else:
+        vapor = {"saturated": True, "frozen": "frozen"}.get(kind)
+        if vapor is None:
+            vapor = float(kind)
+            kind = f"pv{vapor:.0f}Pa"
+        tmpl = laser_template("nh", gas="energy", n_points=points, vapor=vapor)
+        init = shared
+        title = f"PEG-8k jointly, water vapour {kind} (NH, shared G, mu)"
+        ref = "without vapour"
+    jm = make_joint_misfit(wins, tmpl, shared=names, transforms=tr, pad_to=pad)
     t0 = time.perf_counter()
     res = fit_joint(jm, init, local, max_steps=60)
-    _report.print_table("PEG-8k jointly, p_inf free (NH, shared G, mu, p_inf)", res,
+    _report.print_table(title, res,
                         extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s; "
-                              f"loss {res.loss:.6g} vs {js['loss']:.6g} at p_inf = 101325 Pa")
-    _report.save_json("real_bdt_yang_peg_joint_free_pressure.json", res.summary())
+                              f"loss {res.loss:.6g} vs {js['loss']:.6g} {ref}")
+    _report.save_json(f"real_bdt_yang_peg_joint_{kind}.json", res.summary())
     return res
 
 
