@@ -55,8 +55,8 @@ def main(argv=None):
     ap.add_argument("--vapor", default=None,
                     help="only the sensitivity fit: joint NH with water vapour in the bubble, "
                          "'saturated' (at 25 C, condensing at once), 'frozen' (not "
-                         "condensing) or a constant vapour pressure in Pa (a hotter bubble "
-                         "wall), started like --free-pressure")
+                         "condensing), a constant vapour pressure in Pa (a hotter bubble "
+                         "wall) or 'free' (fitted), started like --free-pressure")
     ap.add_argument("--replot", action="store_true",
                     help="only redraw the single-fit figure from the fits saved in out/")
     args = ap.parse_args(argv)
@@ -147,7 +147,9 @@ def _sensitivity(recs, pad, tr, points, kind):
       (condensing at once, or not at all; `imrax.scenes.laser_bubble`'s `vapor`). A vapour
       pressure opposes the collapse from its start, so it is a candidate for slowing it.
     - a number: a constant vapour pressure [Pa] (condensing at once), as for a bubble
-      wall hotter than the liquid far away."""
+      wall hotter than the liquid far away.
+    - `"free"`: that vapour pressure shared and fitted (log scale), started from the
+      saturated fit's optimum when `--vapor saturated` has been run."""
     import json
 
     from imrax.rheometry.joint import fit_joint, laser_template, make_joint_misfit
@@ -165,6 +167,18 @@ def _sensitivity(recs, pad, tr, points, kind):
         init = {**shared, "ambient_pressure": 101325.0}
         title = "PEG-8k jointly, p_inf free (NH, shared G, mu, p_inf)"
         ref = "at p_inf = 101325 Pa"
+    elif kind == "free":
+        sat = _report.out_dir() / "real_bdt_yang_peg_joint_saturated.json"
+        if sat.exists():  # start from the saturated-vapour optimum (run --vapor saturated first)
+            rows = json.loads(sat.read_text())["parameters"]
+            shared = {r["name"]: r["value"] for r in rows if r["record"] is None}
+            local = [{r["name"]: r["value"] for r in rows if r["record"] == n} for n in
+                     [d.name for d in recs]]
+        tmpl = laser_template("nh", gas="energy", n_points=points, vapor=True)
+        names += ("vapor_pressure",)
+        init = {**shared, "vapor_pressure": 3170.0}
+        title = "PEG-8k jointly, vapour pressure free (NH, shared G, mu, p_v; condensing)"
+        ref = "without vapour"
     else:
         vapor = {"saturated": True, "frozen": "frozen"}.get(kind)
         if vapor is None:

@@ -176,6 +176,33 @@ def test_presets_and_flat_names():
     assert float(v.gas.vapor_partial_pressure) == pytest.approx(3116.7757, rel=1e-6)
 
 
+def test_vapor_pressure_is_one_parameter():
+    """`with_parameters(vapor_pressure=...)` moves the initial state's and the condensing
+    vapour's pressure together: the same bubble as `laser_bubble(vapor=...)`; and its
+    derivative is that of both (finite difference)."""
+    import jax
+
+    gel = imrax.NeoHookean(1e3, 0.05)
+    b = laser_bubble(300e-6, 40e-6, gel, vapor=True, gas="polytropic")
+    b8 = imrax.with_parameters(b, vapor_pressure=8e3)
+    assert float(b8.initial.vapor_pressure) == 8e3 == float(b8.gas.vapor_partial_pressure)
+    ref = laser_bubble(300e-6, 40e-6, gel, vapor=8e3, gas="polytropic")
+    kw = dict(ts=np.linspace(0.0, 40e-6, 41), rtol=1e-9, atol=1e-11)
+    np.testing.assert_array_equal(np.asarray(imrax.simulate(b8, 40e-6, **kw).R),
+                                  np.asarray(imrax.simulate(ref, 40e-6, **kw).R))
+
+    def R_end(pv):
+        return imrax.simulate(imrax.with_parameters(b, vapor_pressure=pv), 40e-6, **kw).R[-1]
+
+    g = float(jax.grad(R_end)(8e3))
+    fd = (float(R_end(8e3 + 10.0)) - float(R_end(8e3 - 10.0))) / 20.0
+    assert g == pytest.approx(fd, rel=1e-4)
+    # The frozen scene has no condensing vapour: only the initial state moves.
+    bf = imrax.with_parameters(laser_bubble(300e-6, 40e-6, gel, vapor="frozen"),
+                               vapor_pressure=8e3)
+    assert float(bf.initial.vapor_pressure) == 8e3
+
+
 def test_bad_input():
     gel = imrax.NeoHookean(2e3, 0.1)
     with pytest.raises(ValueError, match="must exceed `R_eq`"):

@@ -117,7 +117,15 @@ def with_parameters(bubble: Bubble, **values) -> Bubble:
 
     Unknown names raise `ValueError` listing the valid ones. Values pass the same checks as
     the constructors (a negative modulus is rejected).
+
+    `vapor_pressure` (the initial state's vapour pressure of a laser scene,
+    [`imrax.scenes.laser_bubble`][]) also sets the condensing vapour's partial pressure
+    (`vapor_partial_pressure` of [`imrax.scenes.WithVapor`][]) when the gas has one: one
+    physical vapour pressure, so that it can be fitted as one parameter.
     """
+    if ("vapor_pressure" in values and "vapor_partial_pressure" not in values
+            and hasattr(bubble.gas, "vapor_partial_pressure")):
+        values = {**values, "vapor_partial_pressure": values["vapor_pressure"]}
     names = parameter_names(bubble)
     unknown = [k for k in values if k not in names]
     if unknown:
