@@ -86,13 +86,12 @@ def _sparse_jacobian(fy, y, sparsity):
     n = y.shape[0]
     seeds = np.zeros((n_colours, n))
     seeds[colour, np.arange(n)] = 1.0
-    compressed = jax.vmap(lambda v: jax.jvp(fy, (y,), (v,))[1])(
-        jnp.asarray(seeds, dtype=y.dtype))  # (n_colours, n): row c = sum of columns of colour c
+    seeds = jnp.asarray(seeds, dtype=y.dtype)
+    # (n_colours, n): row c is the sum of the Jacobian's columns of colour c.
+    compressed = jax.vmap(lambda v: jax.jvp(fy, (y,), (v,))[1])(seeds)
     # Decompress, J[i, j] = compressed[colour[j], i], with a masked matrix product: a gather
     # here made the solve 1.3x and its forward-mode tangents 1.6x slower (single thread).
-    spread = np.zeros((n_colours, n))
-    spread[colour, np.arange(n)] = 1.0
-    return (compressed.T @ jnp.asarray(spread, dtype=y.dtype)) * jnp.asarray(pat, dtype=y.dtype)
+    return (compressed.T @ seeds) * jnp.asarray(pat, dtype=y.dtype)
 
 
 class _RodasInterpolation(diffrax.AbstractLocalInterpolation):
@@ -146,10 +145,11 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
       against 4e-5 for the exact one (see `docs/performance.md`). Default `True`.
     - `sparsity`: the Jacobian's structural nonzeros (a tuple, per row, of the column
       indices), `"dense"`, or `None` (default: `imrax.simulate` fills in the bubble's
-      pattern, `Bubble.jacobian_sparsity()`; dense anywhere else). With a pattern the step Jacobian comes from one
-      forward-mode product per colour of a column colouring (8 instead of 28 on the energy
-      equation with 25 points) instead of one per state component, which also makes its
-      derivatives (forward and reverse mode) cheaper. A pattern that misses a nonzero
+      pattern, `Bubble.jacobian_sparsity()`; dense anywhere else). With a pattern the step
+      Jacobian comes from one forward-mode product per colour of a column colouring (8
+      instead of 28 on the energy equation with 25 points) instead of one per state
+      component, which also makes its derivatives cheaper (reverse mode 12 % on the
+      bubble model, `docs/performance.md`). A pattern that misses a nonzero
       gives a wrong Jacobian (the solution then converges more slowly, and derivatives
       are wrong); `tests/test_sparsity.py` checks the models' patterns.
     """
