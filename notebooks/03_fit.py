@@ -136,23 +136,23 @@ u = unc["qlkv"]
 rows = u.table()
 names = [r["name"] for r in rows if r["name"] != "t_offset"]
 ypos = np.arange(len(names))[::-1]
+
+
+def interval_row(ax, r, x, y_, color, fmt):
+    """One estimate over its true value `x`: the 95 % interval, the value, and a label."""
+    v, lo, hi = r["value"] / x, r["lower"] / x, r["upper"] / x
+    ax.plot([lo, hi], [y_, y_], "-", color=color, lw=3, alpha=0.6)
+    ax.plot(v, y_, "o", color=color)
+    ax.annotate(f"{v:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]", (v, y_), xytext=(0, 6),
+                textcoords="offset points", ha="center", fontsize=7)
+
+
 for y_, n in zip(ypos, names):
     r = next(r for r in rows if r["name"] == n)
-    x = true_params[n]
-    axs[0].plot([r["lower"] / x, r["upper"] / x], [y_, y_], "-", color="tab:blue", lw=3,
-                alpha=0.6)
-    axs[0].plot(r["value"] / x, y_, "o", color="tab:blue")
-    axs[0].annotate(f"{r['value'] / x:.3g} [{r['lower'] / x:.3g}, {r['upper'] / x:.3g}]",
-                    (r["value"] / x, y_), xytext=(0, 6), textcoords="offset points",
-                    ha="center", fontsize=7)
+    interval_row(axs[0], r, true_params[n], y_, "tab:blue", ".3g")
 for c, y_ in ((u.best_elastic_combination(), -1), (u.best_viscous_combination(), -2)):
     x = np.prod([true_params[k] ** e for k, e in c["exponents"].items()])
-    axs[0].plot([c["lower"] / x, c["upper"] / x], [y_, y_], "-", color="tab:green", lw=3,
-                alpha=0.6)
-    axs[0].plot(c["value"] / x, y_, "o", color="tab:green")
-    axs[0].annotate(f"{c['value'] / x:.4f} [{c['lower'] / x:.4f}, {c['upper'] / x:.4f}]",
-                    (c["value"] / x, y_), xytext=(0, 6), textcoords="offset points",
-                    ha="center", fontsize=7)
+    interval_row(axs[0], c, x, y_, "tab:green", ".4f")
 axs[0].axvline(1.0, color="k", lw=0.8)
 axs[0].set_xscale("log")
 axs[0].set_ylim(-2.6, len(names) - 0.4)
