@@ -407,24 +407,30 @@ def run_gradients(rtols, repeats, quick):
     respect to (G, alpha, mu, R0), relative to a warm solve of the same configuration."""
     rows = []
     gel = GELS[0]
-    variants = [("Rodas5P", "checkpoints"), ("Rodas5P-denseJ", "checkpoints"),
-                ("Rodas5P-frozenJ", "checkpoints")]
+    # (solver, adjoint): "rodas" = imrax.RodasAdjoint (simulate's default for Rodas5P: the
+    # stored steps transposed by hand), "checkpoints" = diffrax's automatic derivative with
+    # every step stored, "recompute" = diffrax's default binomial checkpointing.
+    variants = [("Rodas5P", "rodas"), ("Rodas5P-frozenJ", "rodas"), ("Rodas5P", "checkpoints")]
     if not quick:
-        variants = [("Rodas5P", None)] + variants + [("Kvaerno5", None),
-                                                     ("Kvaerno5", "checkpoints")]
+        variants += [("Rodas5P-denseJ", "rodas"), ("Rodas5P-frozenJ", "checkpoints"),
+                     ("Rodas5P", "recompute"), ("Kvaerno5", "recompute"),
+                     ("Kvaerno5", "checkpoints")]
     u0 = jnp.ones(4)
     # The exact gradient of the loss (tight tolerances), to measure each variant's error.
     R_tight = _loss_factory(gel, "Rodas5P", 1e-10, 1e-12)
     target = jax.lax.stop_gradient(R_tight(u0 * 1.05))
-    ck = diffrax.RecursiveCheckpointAdjoint(checkpoints=16_384)  # every step stored: fast
     g_true = np.asarray(jax.jit(jax.grad(lambda u: jnp.mean(
-        (R_tight(u, adjoint=ck) - target) ** 2)))(u0))
+        (R_tight(u, adjoint=imrax.RodasAdjoint()) - target) ** 2)))(u0))
+    adjoints = dict(rodas=imrax.RodasAdjoint(),
+                    checkpoints=diffrax.RecursiveCheckpointAdjoint(checkpoints=16_384),
+                    recompute=diffrax.RecursiveCheckpointAdjoint())
+    names = dict(rodas="imrax.RodasAdjoint()",
+                 checkpoints="RecursiveCheckpointAdjoint(checkpoints=16384)",
+                 recompute="default RecursiveCheckpointAdjoint() (recomputing checkpoints)")
     for solver, variant in variants:
         rtol, atol = rtols[solver.split("-")[0]]
         R_of = _loss_factory(gel, solver, rtol, atol)
-        # Explicit in both cases (simulate's own default differs per solver).
-        adj = (diffrax.RecursiveCheckpointAdjoint(checkpoints=16_384)
-               if variant == "checkpoints" else diffrax.RecursiveCheckpointAdjoint())
+        adj = adjoints[variant]
         solve = jax.jit(lambda u: R_of(u))
         loss = jax.jit(jax.grad(lambda u: jnp.mean((R_of(u, adjoint=adj) - target) ** 2)))
         jac = jax.jit(jax.jacfwd(lambda u: R_of(u, adjoint=diffrax.ForwardMode())))
@@ -434,8 +440,7 @@ def run_gradients(rtols, repeats, quick):
         g_err = float(np.max(np.abs(np.asarray(g) - g_true)) / np.max(np.abs(g_true)))
         row = dict(gel=gel, solver=solver, rtol=rtol, atol=atol,
                    grad_rel_error_vs_tight=g_err, gradient_tight=g_true.tolist(),
-                   adjoint="RecursiveCheckpointAdjoint(checkpoints=16384)" if variant
-                   else "default RecursiveCheckpointAdjoint() (recomputing checkpoints)",
+                   adjoint=names[variant], adjoint_kind=variant,
                    solve_cpu=wsc, solve_wall=ws, grad_cpu=wgc, grad_wall=wg,
                    jacfwd_cpu=wjc, jacfwd_wall=wj,
                    grad_ratio_cpu=wgc / wsc, jacfwd_ratio_cpu=wjc / wsc,
@@ -620,7 +625,7 @@ def targets(report):
                 note="PyIMR not run: ratio of imrax wall time to the issue's quoted ~1.8 s "
                      "(quoted, not measured)")
     for r in report["gradients"]:
-        tag = f"{r['solver']}_{'ckpt' if 'checkpoints=' in r['adjoint'] else 'default'}"
+        tag = f"{r['solver']}_{r['adjoint_kind']}"
         t[f"reverse_gradient_{tag}"] = dict(
             target="<= 3x a warm solve", ratio_cpu=r["grad_ratio_cpu"],
             ratio_wall=r["grad_ratio_wall"], grad_cpu=r["grad_cpu"], solve_cpu=r["solve_cpu"],

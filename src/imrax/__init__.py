@@ -16,6 +16,7 @@ from ._initial import Equilibrium as Equilibrium
 from ._initial import FreeOscillation as FreeOscillation
 from ._medium import Medium as Medium
 from ._results import RESULTS as RESULTS
+from ._adjoint import RodasAdjoint as RodasAdjoint
 from ._rosenbrock import Rodas5P as Rodas5P
 from ._solve import simulate as simulate
 from ._trajectory import Trajectory as Trajectory

@@ -55,6 +55,13 @@ _H = np.array([
 ])
 
 
+def _dense_weights(s):
+    r"""Weights $w_j(s)$ of the continuous extension, $y(t_0 + s h) = y_0 + \sum_j w_j(s) K_j$:
+    $w_j = s B_j + s (1 - s) (H_{0j} + s H_{1j} + s^2 H_{2j})$ (so $w_j(1) = B_j$)."""
+    H = jnp.asarray(_H)
+    return s * jnp.asarray(_B) + s * (1 - s) * (H[0] + s * (H[1] + s * H[2]))
+
+
 @functools.lru_cache(maxsize=64)
 def _colouring(sparsity):
     """Greedy column colouring of a sparsity pattern (rows of nonzero column indices): two
@@ -94,26 +101,72 @@ def _sparse_jacobian(fy, y, sparsity):
     return (compressed.T @ seeds) * jnp.asarray(pat, dtype=y.dtype)
 
 
+@functools.lru_cache(maxsize=64)
+def _bordered(sparsity):
+    """Split a sparsity pattern into a small dense *head* and a tridiagonal *body*.
+
+    The head is every index whose column has more than three nonzeros (on the energy
+    equation: ln R, Rdot, ln p_b and the two nodes next to the wall, on which every rate
+    depends); the body is the rest, in order. Returns `(head, body)` as index arrays when
+    the body block is tridiagonal and the head is at most a quarter of the state, else
+    `None` (dense).
+    """
+    n = len(sparsity)
+    pat = np.zeros((n, n), dtype=bool)
+    for i, cols in enumerate(sparsity):
+        pat[i, list(cols)] = True
+    pat |= np.eye(n, dtype=bool)
+    head = np.flatnonzero(pat.sum(0) > 3)
+    body = np.setdiff1d(np.arange(n), head)
+    if len(body) < 3 or len(head) > max(1, n // 4):
+        return None
+    sub = pat[np.ix_(body, body)]
+    i, j = np.nonzero(sub)
+    if np.any(np.abs(i - j) > 1):
+        return None
+    return head, body
+
+
+def _bordered_inverse(M, head, body):
+    r"""$M^{-1}$ for a matrix whose `body` block is tridiagonal, by block elimination: one
+    tridiagonal solve (LAPACK `gtsv`, partial pivoting) for $D^{-1} [C, I]$, a dense inverse
+    of the small Schur complement $S = A - B D^{-1} C$, and the block-inverse formula. On the
+    energy equation with 25 points (5 head, 23 body) this costs ~40 % less than a dense LU
+    and inverse per step (`docs/performance.md`)."""
+    m = len(body)
+    A = M[np.ix_(head, head)]
+    B = M[np.ix_(head, body)]
+    C = M[np.ix_(body, head)]
+    D = M[np.ix_(body, body)]
+    zero = jnp.zeros(1, dtype=M.dtype)
+    dl = jnp.concatenate([zero, jnp.diagonal(D, -1)])
+    du = jnp.concatenate([jnp.diagonal(D, 1), zero])
+    X = jax.lax.linalg.tridiagonal_solve(
+        dl, jnp.diagonal(D), du, jnp.concatenate([C, jnp.eye(m, dtype=M.dtype)], axis=1))
+    Z, D_inv = X[:, :len(head)], X[:, len(head):]
+    S_inv = jnp.linalg.inv(A - B @ Z)
+    SBD = S_inv @ (B @ D_inv)
+    inv_p = jnp.block([[S_inv, -SBD], [-Z @ S_inv, D_inv + Z @ SBD]])
+    order = np.argsort(np.concatenate([head, body]))  # back from (head, body) order
+    return inv_p[np.ix_(order, order)]
+
+
 class _RodasInterpolation(diffrax.AbstractLocalInterpolation):
     """The fourth-order continuous extension of Rodas5P on one step."""
 
     t0: jax.Array
     t1: jax.Array
     y0: jax.Array
-    y1: jax.Array
-    k: jax.Array
+    ks: jax.Array  # (8, n): the step's stage increments K_i
 
     def evaluate(self, t0, t1=None, left=True):
         del left
         if t1 is not None:
             return jax.tree_util.tree_map(lambda a, b: a - b, self.evaluate(t1),
                                           self.evaluate(t0))
-        _, unravel = ravel_pytree(self.y0)
-        y0, _ = ravel_pytree(self.y0)
-        y1, _ = ravel_pytree(self.y1)
+        y0, unravel = ravel_pytree(self.y0)
         s = (t0 - self.t0) / (self.t1 - self.t0)
-        k = self.k
-        return unravel((1 - s) * y0 + s * (y1 + (1 - s) * (k[0] + s * (k[1] + s * k[2]))))
+        return unravel(y0 + _dense_weights(s) @ self.ks)
 
 
 class Rodas5P(diffrax.AbstractAdaptiveSolver):
@@ -126,9 +179,12 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
     Newton iteration that could diverge. On the bubble model (energy gas) this takes 3-5x less
     time than `diffrax.Kvaerno5` for the same error (see `docs/performance.md`).
 
-    Reverse mode: use `diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)` (the
-    default of `imrax.simulate` for this solver). With recomputing checkpoints the replayed
-    steps are not bit-identical and the gradient can be wrong.
+    Reverse mode: [`imrax.RodasAdjoint`][] (the default of `imrax.simulate` for this
+    solver) transposes the stored steps by hand, 1.6x faster than diffrax's automatic
+    derivative of the same steps with every step stored
+    (`diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)`, which gives the same
+    gradient). Do not use diffrax's recomputing checkpoints: the replayed steps are not
+    bit-identical and the gradient can be wrong.
 
     Derivatives are those of the discrete solution: the step is differentiable in $y_0$ and in
     every parameter, with the linear solves differentiated implicitly (the LU factors are
@@ -177,6 +233,44 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
+    def _jacobian(self, fy, y):
+        r"""$\partial f_y/\partial y$ at `y`: coloured forward products given a pattern."""
+        n = y.shape[0]
+        if self.sparsity is None or isinstance(self.sparsity, str):
+            return jax.jacfwd(fy)(y)
+        if len(self.sparsity) != n:
+            raise ValueError(f"Rodas5P: `sparsity` has {len(self.sparsity)} rows but the "
+                             f"state has {n} components.")
+        return _sparse_jacobian(fy, y, self.sparsity)
+
+    def _linearise(self, f, t0, y):
+        r"""The step's linearisation at `(t0, y)`: $J = \partial f/\partial y$ and
+        $\partial f/\partial t$ (with `differentiate_jacobian=False`, constant under autodiff)."""
+        J = self._jacobian(lambda y: f(t0, y), y)
+        f_t = jax.jvp(lambda t: f(t, y), (t0,), (jnp.ones_like(t0),))[1]
+        if not self.differentiate_jacobian:
+            # The step's linearisation (J and the explicit time derivative f_t) is treated as
+            # constant: derivatives skip their second-order terms.
+            J = jax.lax.stop_gradient(J)
+            f_t = jax.lax.stop_gradient(f_t)
+        return J, f_t
+
+    def _inverse(self, M):
+        r"""$M^{-1}$ of the step matrix $M = I/(h\gamma) - J$ (never differentiated).
+
+        One factorisation per step, turned into an explicit inverse: the eight stage solves
+        are then matrix-vector products (20 % faster per step here than eight
+        triangular-solve pairs, and batched solves become batched matmuls). Accuracy: the
+        stage increments have the same forward error as LU solves (cond(M) eps); see
+        tests/test_rosenbrock. A bordered-tridiagonal pattern (the energy equation) is
+        inverted by block elimination (`_bordered_inverse`)."""
+        M = jax.lax.stop_gradient(M)
+        split = (None if self.sparsity is None or isinstance(self.sparsity, str)
+                 else _bordered(self.sparsity))
+        if split is None:
+            return jsl.lu_solve(jsl.lu_factor(M), jnp.eye(M.shape[0], dtype=M.dtype))
+        return _bordered_inverse(M, *split)
+
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del solver_state, made_jump
         flat0, unravel = ravel_pytree(y0)
@@ -187,29 +281,10 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
         def f(t, y):
             return ravel_pytree(terms.vf(t, unravel(y), args))[0]
 
-        def fy(y):
-            return f(t0, y)
-
-        if self.sparsity is None or isinstance(self.sparsity, str):
-            J = jax.jacfwd(fy)(flat0)
-        else:
-            if len(self.sparsity) != n:
-                raise ValueError(f"Rodas5P: `sparsity` has {len(self.sparsity)} rows but the "
-                                 f"state has {n} components.")
-            J = _sparse_jacobian(fy, flat0, self.sparsity)
-        f_t = jax.jvp(lambda t: f(t, flat0), (t0,), (jnp.ones_like(t0),))[1]
-        if not self.differentiate_jacobian:
-            # The step's linearisation (J and the explicit time derivative f_t) is treated as
-            # constant: derivatives skip their second-order terms.
-            J = jax.lax.stop_gradient(J)
-            f_t = jax.lax.stop_gradient(f_t)
-        f0 = fy(flat0)
+        J, f_t = self._linearise(f, t0, flat0)
+        f0 = f(t0, flat0)
         M = jnp.eye(n, dtype=dtype) / (h * _GAMMA) - J
-        # One LU per step, turned into an explicit inverse: the eight stage solves are then
-        # matrix-vector products (20 % faster per step here than eight triangular-solve
-        # pairs, and batched solves become batched matmuls). Accuracy: the stage increments
-        # have the same forward error as LU solves (cond(M) eps); see tests/test_rosenbrock.
-        M_inv = jsl.lu_solve(jsl.lu_factor(jax.lax.stop_gradient(M)), jnp.eye(n, dtype=dtype))
+        M_inv = self._inverse(M)
 
         def solve(rhs):
             # Differentiated through `M @ x` (implicit function theorem), never through LU.
@@ -239,7 +314,8 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
         bad = ~(jnp.all(jnp.isfinite(y1)) & jnp.all(jnp.isfinite(y_err)))
         y_err = jnp.where(bad, jnp.inf, y_err)
         y1 = jnp.where(bad, flat0, y1)
-        k = jnp.stack([sum(_H[r, j] * ks[j] for j in range(8)) for r in range(3)])
+        # Dense output keeps the eight increments (the continuous extension is linear in
+        # them): `imrax.RodasAdjoint` differentiates the accepted steps from these.
+        dense_info = dict(y0=y0, ks=jnp.stack(ks))
         y1 = unravel(y1)
-        dense_info = dict(y0=y0, y1=y1, k=k)
         return y1, unravel(y_err), dense_info, None, diffrax.RESULTS.successful

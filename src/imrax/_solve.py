@@ -10,6 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._adjoint import RodasAdjoint
+from ._adjoint import solve as rodas_adjoint_solve
 from ._bubble import Bubble
 from ._checks import _concrete, check_positive
 from ._results import RESULTS
@@ -108,9 +110,9 @@ def simulate(
     - `dt0`: first step [s]; default 1e-4 of the shortest forcing feature (or of `t_end`).
     - `pcoeff`, `icoeff`: PID controller coefficients.
     - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode), and
-      `RecursiveCheckpointAdjoint(checkpoints=max_steps)` (every step stored: memory grows
-      with `max_steps` under `jax.grad`) for `Rodas5P`, whose gradient is wrong with
-      recomputing checkpoints. Use `diffrax.ForwardMode()` for `jax.jacfwd`.
+      [`imrax.RodasAdjoint`][] for `Rodas5P` (its steps stored and transposed by hand:
+      memory `9 n max_steps` numbers under `jax.grad`; Rodas5P's gradient is wrong with
+      diffrax's recomputing checkpoints). Use `diffrax.ForwardMode()` for `jax.jacfwd`.
     - `save_steps`: also record `(t, R, Rdot)` at every accepted step (a buffer of
       `max_steps`), so that R_max and the collapse times are located to the solver's own
       resolution rather than the save grid's. Turn off in large sweeps to save memory.
@@ -152,12 +154,14 @@ def simulate(
         if sparsity is not None:
             solver = dataclasses.replace(solver, sparsity=sparsity)
     if adjoint is None:
-        # Rodas5P's recomputed steps are not bit-identical to the first pass, so the binomial
-        # checkpointing of the default adjoint can replay a different accept/reject sequence
-        # and return a wrong gradient (0.28 relative error on the 0.3 % energy scene, see
-        # docs/performance.md); storing every step avoids the replay (and is faster).
-        adjoint = (diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
-                   if isinstance(solver, Rodas5P) else diffrax.RecursiveCheckpointAdjoint())
+        # Rodas5P: its own adjoint (no step replayed; diffrax's binomial checkpointing can
+        # replay a different accept/reject sequence, since recomputed Rosenbrock steps are
+        # not bit-identical, and return a wrong gradient: see docs/performance.md).
+        adjoint = (RodasAdjoint() if isinstance(solver, Rodas5P)
+                   else diffrax.RecursiveCheckpointAdjoint())
+    if isinstance(adjoint, RodasAdjoint) and not isinstance(solver, Rodas5P):
+        raise ValueError("`adjoint=imrax.RodasAdjoint()` needs `solver=imrax.Rodas5P()`; for "
+                         "other solvers use a diffrax adjoint (the default).")
     breaks = bubble.forcing.breakpoints()
     out = _simulate(
         bubble,
@@ -179,6 +183,50 @@ def simulate(
     if throw:
         out.raise_if_failed()
     return out
+
+
+class _Run(eqx.Module):
+    """One diffrax solve of a bubble (the solver loop of `_simulate`)."""
+
+    solver: diffrax.AbstractSolver
+    controller: diffrax.AbstractStepSizeController
+    t1: jax.Array
+    dt0: jax.Array
+    max_steps: int = eqx.field(static=True)
+    adjoint: object = eqx.field(static=True)
+    save_steps: bool = eqx.field(static=True)
+
+    def __call__(self, bubble, ts, y0, dense):
+        def event_fn(t, y, args, **kwargs):
+            g = bubble.guards(y)
+            return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
+
+        subs = [diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]
+        if self.save_steps:
+            subs.append(diffrax.SubSaveAt(steps=True, fn=lambda t, y, args: y[:2]))
+        adjoint = self.adjoint
+        if isinstance(adjoint, RodasAdjoint):  # differentiated by hand, see `_adjoint`
+            adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=1)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(bubble.vector_field),
+            self.solver,
+            t0=0.0,
+            t1=self.t1,
+            dt0=self.dt0,
+            y0=y0,
+            saveat=diffrax.SaveAt(subs=subs, dense=dense),
+            stepsize_controller=self.controller,
+            max_steps=self.max_steps,
+            adjoint=adjoint,
+            event=diffrax.Event(event_fn),
+            throw=False,
+        )
+        out = dict(ys=sol.ys[0], y_last=sol.ys[1][-1], t_last=sol.ts[1][-1], result=sol.result,
+                   steps_t=sol.ts[2] if self.save_steps else None,
+                   steps_y=sol.ys[2] if self.save_steps else None,
+                   stats={k: sol.stats[k] for k in ("num_steps", "num_accepted_steps",
+                                                    "num_rejected_steps")})
+        return sol, out
 
 
 @eqx.filter_jit
@@ -206,45 +254,36 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
         step_ts = jnp.where((step_ts > 0) & (step_ts < t1), step_ts, t1)
         controller = diffrax.ClipStepSizeController(controller, step_ts=step_ts)
 
-    def event_fn(t, y, args, **kwargs):
-        g = bubble.guards(y)
-        return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
-
     # Clip to [0, t1]: `ts[-1] == t_end` can land one ulp above `t_end / T` once XLA
     # rewrites one of the two divisions (seen under vmap), which diffrax rejects.
-    subs = [diffrax.SubSaveAt(ts=jnp.clip(ts / T, 0.0, t1)), diffrax.SubSaveAt(t1=True)]
-    if save_steps:
-        subs.append(diffrax.SubSaveAt(steps=True, fn=lambda t, y, args: y[:2]))
-    saveat = diffrax.SaveAt(subs=subs)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(bubble.vector_field),
-        solver,
-        t0=0.0,
-        t1=t1,
-        dt0=dt0 / T,
-        y0=bubble.initial_state(),
-        saveat=saveat,
-        stepsize_controller=controller,
-        max_steps=max_steps,
-        adjoint=adjoint,
-        event=diffrax.Event(event_fn),
-        throw=False,
-    )
-    ys, y_last = sol.ys[0], sol.ys[1][-1]
-    t_final = sol.ts[1][-1] * T
+    ts_s = jnp.clip(ts / T, 0.0, t1)
+    run = _Run(solver=solver, controller=controller, t1=t1, dt0=dt0 / T, max_steps=max_steps,
+               adjoint=adjoint, save_steps=save_steps)
+    if isinstance(adjoint, RodasAdjoint):
+        dyn, static = eqx.partition(bubble, eqx.is_inexact_array)
+        # The loop's own settings (end time, first step, step clips) are constants of the
+        # derivative, as diffrax's step sizes are.
+        run = jax.tree_util.tree_map(
+            lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, run)
+        out = rodas_adjoint_solve((dyn, ts_s, bubble.initial_state()), static, run)
+    else:
+        _, out = run(bubble, ts_s, bubble.initial_state(), False)
+    ys, y_last = out["ys"], out["y_last"]
+    result = out["result"]
+    t_final = out["t_last"] * T
     g = bubble.guards(y_last)
     dr = diffrax.RESULTS
-    res = RESULTS.where(sol.result == dr.max_steps_reached, RESULTS.max_steps_reached,
+    res = RESULTS.where(result == dr.max_steps_reached, RESULTS.max_steps_reached,
                         RESULTS.other_failure)
     res = RESULTS.where(
-        (sol.result == dr.dt_min_reached) | (sol.result == dr.nonlinear_divergence)
-        | (sol.result == dr.nonlinear_max_steps_reached) | (sol.result == dr.singular),
+        (result == dr.dt_min_reached) | (result == dr.nonlinear_divergence)
+        | (result == dr.nonlinear_max_steps_reached) | (result == dr.singular),
         RESULTS.step_size_collapse, res)
-    ev = sol.result == dr.event_occurred
+    ev = result == dr.event_occurred
     res = RESULTS.where(ev & g["nonphysical_state"], RESULTS.nonphysical_state,
                         RESULTS.where(ev & g["supersonic_wall"], RESULTS.supersonic_wall,
                                       RESULTS.where(ev, RESULTS.temperature_invalid, res)))
-    res = RESULTS.where(sol.result == dr.successful, RESULTS.successful, res)
+    res = RESULTS.where(result == dr.successful, RESULTS.successful, res)
     valid = (ts <= t_final * (1 + 1e-12)) & jnp.all(jnp.isfinite(ys), axis=-1)
     ys = jnp.where(valid[:, None], ys, jnp.nan)
     R, Rd, p, extra = bubble.unpack(ys)
@@ -253,13 +292,16 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
         T_field = jnp.where(valid[:, None], T_field, jnp.nan)
     y_nodes = getattr(bubble.gas, "grid", None) if T_field is not None else None
     if save_steps:
-        st, sy = sol.ts[2] * T, sol.ys[2]
+        st, sy = out["steps_t"] * T, out["steps_y"]
         good = jnp.isfinite(st) & (st <= t_final * (1 + 1e-12)) & jnp.all(jnp.isfinite(sy), -1)
+        # The unused tail of the buffer is inf: zero it before scaling, or its (masked)
+        # entries would give NaN gradients (inf * 0) with respect to R0 and the scales.
+        sy = jnp.where(good[:, None], sy, 0.0)
         steps = (jnp.where(good, st, jnp.nan),
                  jnp.where(good, bubble.R0 * jnp.exp(sy[:, 0]), jnp.nan),
                  jnp.where(good, bubble.scales.velocity * sy[:, 1], jnp.nan))
     else:
         steps = None
-    stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
+    stats = out["stats"]
     return Trajectory(t=ts, R=R, Rdot=Rd, p_b=p, T=T_field, y=y_nodes, bubble=bubble,
                       result=res, t_final=t_final, stats=stats, steps=steps)
