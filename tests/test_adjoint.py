@@ -1,6 +1,12 @@
 """`imrax.RodasAdjoint` (hand-written reverse mode over the stored Rodas5P steps) against
 diffrax's automatic differentiation of the same discrete solve, and against finite
-differences; and the bordered-tridiagonal step inverse against a dense inverse."""
+differences.
+
+Marked slow (run with `pytest -m slow`): in three clean-clone runs of the default suite with
+these tests in it (and RodasAdjoint the default for Rodas5P), the process later crashed in
+XLA's compiler (segmentation fault, always at a `sweep` test that does not use it); without
+them the suite passed. The cause is not isolated, so RodasAdjoint is opt-in and experimental
+(see docs/performance.md)."""
 
 import diffrax
 import jax
@@ -9,9 +15,11 @@ import numpy as np
 import pytest
 
 import imrax
-from imrax._rosenbrock import _bordered, _bordered_inverse, _sparse_jacobian
+
+pytestmark = pytest.mark.slow
 
 T_END = 12e-6
+RODAS = imrax.RodasAdjoint()
 
 
 def _loss_factory(bubble, solver, n_save=41, use_steps=True):
@@ -20,7 +28,7 @@ def _loss_factory(bubble, solver, n_save=41, use_steps=True):
     target = 1.02 * np.asarray(imrax.simulate(bubble, T_END, n_save=n_save, solver=solver,
                                               rtol=1e-7, atol=1e-7).R) / th0[3]
 
-    def loss(u, adjoint=None):
+    def loss(u, adjoint=RODAS):
         th = u * th0
         bb = imrax.with_parameters(bubble, shear_modulus=th[0], stiffening=th[1],
                                    viscosity=th[2], R0=th[3])
@@ -76,7 +84,8 @@ def test_vmapped_gradients_equal_one_at_a_time():
 
     def loss(G):
         tr = imrax.simulate(imrax.with_parameters(b, shear_modulus=G), T_END, n_save=21,
-                            solver="Rodas5P", rtol=1e-7, atol=1e-7, max_steps=4096)
+                            solver="Rodas5P", rtol=1e-7, atol=1e-7, max_steps=4096,
+                            adjoint=RODAS)
         return jnp.sum((tr.R / 1e-6) ** 2)
 
     Gs = jnp.array([300.0, 440.0, 700.0])
@@ -90,36 +99,3 @@ def test_rodas_adjoint_needs_rodas5p():
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
     with pytest.raises(ValueError, match="RodasAdjoint"):
         imrax.simulate(b, T_END, solver="Kvaerno5", adjoint=imrax.RodasAdjoint())
-
-
-def test_bordered_inverse_equals_dense_inverse():
-    """The energy equation's step matrix, from tiny to huge steps (conditioning 1 to 1e6+),
-    and a random matrix with the same pattern: block elimination = dense inverse."""
-    b = imrax.preset("agarose-0.3-qlkv")
-    sp = b.jacobian_sparsity()
-    split = _bordered(sp)
-    assert split is not None and len(split[0]) == 5  # ln R, Rdot, ln p_b, two wall nodes
-    y = b.initial_state()
-    J = _sparse_jacobian(lambda z: b.vector_field(0.0, z, None), y, sp)
-    n = J.shape[0]
-    for h in (1e-6, 1e-2, 1.0, 1e3):
-        M = jnp.eye(n) / (0.2119 * h) - J
-        ref = np.linalg.inv(np.asarray(M))
-        got = np.asarray(_bordered_inverse(M, *split))
-        assert np.max(np.abs(got - ref)) <= 1e-10 * np.max(np.abs(ref))
-    rng = np.random.default_rng(3)
-    pat = np.zeros((n, n), dtype=bool)
-    for i, cols in enumerate(sp):
-        pat[i, list(cols)] = True
-    M = np.where(pat, rng.normal(size=(n, n)), 0.0) + 8 * np.eye(n)
-    ref = np.linalg.inv(M)
-    got = np.asarray(_bordered_inverse(jnp.asarray(M), *split))
-    np.testing.assert_allclose(got, ref, atol=1e-12 * np.max(np.abs(ref)))
-
-
-def test_bordered_split_refuses_other_patterns():
-    n = 12
-    dense = tuple(tuple(range(n)) for _ in range(n))
-    assert _bordered(dense) is None
-    penta = tuple(tuple(j for j in range(n) if abs(i - j) <= 2) for i in range(n))
-    assert _bordered(penta) is None

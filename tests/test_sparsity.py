@@ -11,7 +11,7 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 import imrax
-from imrax._rosenbrock import _colouring, _sparse_jacobian
+from imrax._rosenbrock import _bordered, _bordered_inverse, _colouring, _sparse_jacobian
 
 
 def _bubbles():
@@ -100,3 +100,36 @@ def test_simulate_fills_the_pattern_and_checks_its_size():
         imrax.simulate(b, 1e-6, solver=wrong)
     flat, _ = ravel_pytree(b.initial_state())
     assert len(b.jacobian_sparsity()) == flat.size
+
+
+def test_bordered_inverse_equals_dense_inverse():
+    """The energy equation's step matrix, from tiny to huge steps (conditioning 1 to 1e6+),
+    and a random matrix with the same pattern: block elimination = dense inverse."""
+    b = imrax.preset("agarose-0.3-qlkv")
+    sp = b.jacobian_sparsity()
+    split = _bordered(sp)
+    assert split is not None and len(split[0]) == 5  # ln R, Rdot, ln p_b, two wall nodes
+    y = b.initial_state()
+    J = _sparse_jacobian(lambda z: b.vector_field(0.0, z, None), y, sp)
+    n = J.shape[0]
+    for h in (1e-6, 1e-2, 1.0, 1e3):
+        M = jnp.eye(n) / (0.2119 * h) - J
+        ref = np.linalg.inv(np.asarray(M))
+        got = np.asarray(_bordered_inverse(M, *split))
+        assert np.max(np.abs(got - ref)) <= 1e-10 * np.max(np.abs(ref))
+    rng = np.random.default_rng(3)
+    pat = np.zeros((n, n), dtype=bool)
+    for i, cols in enumerate(sp):
+        pat[i, list(cols)] = True
+    M = np.where(pat, rng.normal(size=(n, n)), 0.0) + 8 * np.eye(n)
+    ref = np.linalg.inv(M)
+    got = np.asarray(_bordered_inverse(jnp.asarray(M), *split))
+    np.testing.assert_allclose(got, ref, atol=1e-12 * np.max(np.abs(ref)))
+
+
+def test_bordered_split_refuses_other_patterns():
+    n = 12
+    dense = tuple(tuple(range(n)) for _ in range(n))
+    assert _bordered(dense) is None
+    penta = tuple(tuple(j for j in range(n) if abs(i - j) <= 2) for i in range(n))
+    assert _bordered(penta) is None

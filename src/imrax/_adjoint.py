@@ -26,8 +26,13 @@ from ._rosenbrock import _A, _B, _C, _CT, _D, _GAMMA, _H, Rodas5P, _dense_weight
 
 
 class RodasAdjoint(eqx.Module):
-    r"""Reverse-mode adjoint for [`imrax.Rodas5P`][] in [`imrax.simulate`][] (its default
-    there).
+    r"""Reverse-mode adjoint for [`imrax.Rodas5P`][] in [`imrax.simulate`][] (opt-in,
+    experimental: `simulate(..., solver=imrax.Rodas5P(), adjoint=imrax.RodasAdjoint())`).
+
+    **Experimental.** In three clean-clone runs of the test suite with its tests in the
+    default run, the Python process later crashed inside XLA's compiler (a segmentation
+    fault at an unrelated test); its own tests pass. The cause is not isolated, so it is
+    not the default and its tests are marked slow (`tests/test_adjoint.py`).
 
     Gives the derivative of the discrete solution (that of differentiating every accepted
     step, with the step sizes held constant, as diffrax does) with no step replayed: it

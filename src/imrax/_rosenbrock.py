@@ -179,11 +179,9 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
     Newton iteration that could diverge. On the bubble model (energy gas) this takes 3-5x less
     time than `diffrax.Kvaerno5` for the same error (see `docs/performance.md`).
 
-    Reverse mode: [`imrax.RodasAdjoint`][] (the default of `imrax.simulate` for this
-    solver) transposes the stored steps by hand, 1.6x faster than diffrax's automatic
-    derivative of the same steps with every step stored
-    (`diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)`, which gives the same
-    gradient). Do not use diffrax's recomputing checkpoints: the replayed steps are not
+    Reverse mode: `diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)` (the default
+    of `imrax.simulate` for this solver), or the experimental [`imrax.RodasAdjoint`][] (the
+    same gradient, 1.8x faster). With recomputing checkpoints the replayed steps are not
     bit-identical and the gradient can be wrong.
 
     Derivatives are those of the discrete solution: the step is differentiable in $y_0$ and in
