@@ -11,7 +11,8 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 import imrax
-from imrax._rosenbrock import _bordered, _bordered_inverse, _colouring, _sparse_jacobian
+from imrax._rosenbrock import (_bordered, _bordered_inverse, _colouring, _sparse_jacobian,
+                               _take)
 
 
 def _bubbles():
@@ -125,6 +126,20 @@ def test_bordered_inverse_equals_dense_inverse():
     ref = np.linalg.inv(M)
     got = np.asarray(_bordered_inverse(jnp.asarray(M), *split))
     np.testing.assert_allclose(got, ref, atol=1e-12 * np.max(np.abs(ref)))
+
+
+def test_take_by_runs_equals_gather():
+    """The block cutting of the bordered inverse (slices of runs) = a plain gather, for
+    scattered, permuted and contiguous index arrays, on either axis."""
+    rng = np.random.default_rng(5)
+    x = jnp.asarray(rng.normal(size=(9, 11)))
+    for idx in ([0, 1, 2, 9, 10], [3, 4, 5], [4, 2, 3, 0, 1, 10], list(rng.permutation(9)),
+                [7]):
+        for axis in (0, 1):
+            if max(idx) >= x.shape[axis]:
+                continue
+            np.testing.assert_array_equal(np.asarray(_take(x, np.asarray(idx), axis)),
+                                          np.take(np.asarray(x), idx, axis=axis))
 
 
 def test_bordered_split_refuses_other_patterns():

@@ -127,17 +127,35 @@ def _bordered(sparsity):
     return head, body
 
 
+def _runs(idx):
+    """`idx` (increasing or not) as maximal runs of consecutive integers, `[(start, stop)]`."""
+    runs = []
+    for i in np.asarray(idx).tolist():
+        if runs and runs[-1][1] == i:
+            runs[-1][1] = i + 1
+        else:
+            runs.append([i, i + 1])
+    return [tuple(r) for r in runs]
+
+
+def _take(x, idx, axis):
+    """`jnp.take(x, idx, axis)` for a static index array, as slices of its runs of
+    consecutive indices: a gather here (batched, 256 members) cost 20 % of the step."""
+    parts = [jax.lax.slice_in_dim(x, a, b, axis=axis) for a, b in _runs(idx)]
+    return parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=axis)
+
+
 def _bordered_inverse(M, head, body):
     r"""$M^{-1}$ for a matrix whose `body` block is tridiagonal, by block elimination: one
     tridiagonal solve (LAPACK `gtsv`, partial pivoting) for $D^{-1} [C, I]$, a dense inverse
     of the small Schur complement $S = A - B D^{-1} C$, and the block-inverse formula. On the
     energy equation with 25 points (5 head, 23 body) this costs ~40 % less than a dense LU
-    and inverse per step (`docs/performance.md`)."""
+    and inverse per step (`docs/performance.md`). Blocks are cut and put back with slices
+    (the head and body are a few runs of consecutive indices), never with gathers."""
     m = len(body)
-    A = M[np.ix_(head, head)]
-    B = M[np.ix_(head, body)]
-    C = M[np.ix_(body, head)]
-    D = M[np.ix_(body, body)]
+    rows_h, rows_b = _take(M, head, 0), _take(M, body, 0)
+    A, B = _take(rows_h, head, 1), _take(rows_h, body, 1)
+    C, D = _take(rows_b, head, 1), _take(rows_b, body, 1)
     zero = jnp.zeros(1, dtype=M.dtype)
     dl = jnp.concatenate([zero, jnp.diagonal(D, -1)])
     du = jnp.concatenate([jnp.diagonal(D, 1), zero])
@@ -148,7 +166,7 @@ def _bordered_inverse(M, head, body):
     SBD = S_inv @ (B @ D_inv)
     inv_p = jnp.block([[S_inv, -SBD], [-Z @ S_inv, D_inv + Z @ SBD]])
     order = np.argsort(np.concatenate([head, body]))  # back from (head, body) order
-    return inv_p[np.ix_(order, order)]
+    return _take(_take(inv_p, order, 0), order, 1)
 
 
 class _RodasInterpolation(diffrax.AbstractLocalInterpolation):
