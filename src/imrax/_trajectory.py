@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -63,29 +64,29 @@ class Trajectory(eqx.Module):
 
     # ---- derived scalars (jittable) ------------------------------------------------------
     def _series(self):
-        return self.steps if self.steps is not None else (self.t, self.R, self.Rdot)
+        """`(t, R, Rdot)` to search, and how many leading entries can be valid: the steps
+        buffer (`max_steps` long) holds the accepted steps first, then padding."""
+        if self.steps is None:
+            return (self.t, self.R, self.Rdot), self.t.shape[0]
+        n_valid = self.stats.get("num_accepted_steps") if isinstance(self.stats, dict) else None
+        n = self.steps[0].shape[0]
+        bound = n if n_valid is None else jnp.minimum(jnp.asarray(n_valid) + 1, n)
+        return self.steps, bound
 
     def max_radius(self):
         """`(R_max, t_Rmax)`: the largest radius, located on the solver steps (or the save
         times when steps were not recorded) and refined by a cubic Hermite interpolant of
         `(R, Rdot)` within the step."""
-        t, R, Rd = self._series()
-        i = jnp.argmax(jnp.where(jnp.isfinite(R), R, -jnp.inf))
+        (t, R, Rd), bound = self._series()
+        i = _first_argmax(R, bound)
         return _refine_extremum(t, R, Rd, i)
 
     def first_collapse(self):
         """`(R_min, t_collapse)`: the first local minimum of R after R_max (NaN when there is
         none inside the run), located and refined like `max_radius`."""
-        t, R_raw, Rd = self._series()
-        R = jnp.where(jnp.isfinite(R_raw), R_raw, jnp.inf)
-        n = R.shape[0]
-        i_max = jnp.argmax(jnp.where(jnp.isfinite(R_raw), R_raw, -jnp.inf))
-        idx = jnp.arange(n)
-        prev = jnp.concatenate([R[:1], R[:-1]])
-        nxt = jnp.concatenate([R[1:], jnp.full((1,), jnp.inf)])
-        is_min = (idx > i_max) & (idx < n - 1) & (R <= prev) & (R < nxt)
-        found = jnp.any(is_min)
-        j = jnp.argmax(is_min)
+        (t, R_raw, Rd), bound = self._series()
+        i_max = _first_argmax(R_raw, bound)
+        found, j = _first_local_min_after(R_raw, i_max, bound)
         Rm, tm = _refine_extremum(t, R_raw, Rd, j)
         return jnp.where(found, Rm, jnp.nan), jnp.where(found, tm, jnp.nan)
 
@@ -103,6 +104,74 @@ class Trajectory(eqx.Module):
         }
 
 
+# The steps buffer is `max_steps` long (1e5 by default) while a run takes ~1e3 steps: the
+# searches below visit only the leading `bound` entries, in blocks, so that their cost follows
+# the steps taken (a full-length search was ~5 ms per member of a sweep at max_steps = 2e5).
+_BLOCK = 512
+
+
+def _blocks(x, bound):
+    """Entries `[b * _BLOCK, (b + 1) * _BLOCK)` of `x` as a function of `b`, and the number
+    of blocks covering `[0, bound)`; short arrays are one block."""
+    n = x.shape[0]
+    size = min(n, _BLOCK)
+    n_blocks = (jnp.asarray(bound, jnp.int32) + size - 1) // size
+
+    def block(b, fill=jnp.inf):
+        idx = jnp.asarray(b, jnp.int32) * size + jnp.arange(size, dtype=jnp.int32)
+        return idx, jnp.take(x, idx, mode="fill", fill_value=fill)
+
+    return block, n_blocks
+
+
+def _first_argmax(R, bound):
+    """`argmax` of the finite entries of `R[:bound]` (first occurrence; 0 when none)."""
+    R = jax.lax.stop_gradient(R)
+    block, n_blocks = _blocks(R, bound)
+
+    def body(b, carry):
+        best, i_best = carry
+        idx, v = block(b, fill=-jnp.inf)
+        v = jnp.where(jnp.isfinite(v), v, -jnp.inf)
+        k = jnp.argmax(v)
+        better = v[k] > best
+        return jnp.where(better, v[k], best), jnp.where(better, idx[k], i_best)
+
+    init = (jnp.asarray(-jnp.inf, R.dtype), jnp.asarray(0, jnp.int32))
+    return jax.lax.fori_loop(0, n_blocks, body, init)[1]
+
+
+def _first_local_min_after(R_raw, i_max, bound):
+    """`(found, j)`: the first `j > i_max`, `j < len(R) - 1`, with `R[j] <= R[j-1]` and
+    `R[j] < R[j+1]` (non-finite entries count as +inf), searched in `[0, bound]`."""
+    R_raw = jax.lax.stop_gradient(R_raw)
+    n = R_raw.shape[0]
+    R = jnp.where(jnp.isfinite(R_raw), R_raw, jnp.inf)
+    block, n_blocks = _blocks(R, jnp.minimum(jnp.asarray(bound) + 1, n))
+    size = min(n, _BLOCK)
+
+    def is_min(b):
+        idx, v = block(b)
+        prev = jnp.take(R, jnp.maximum(idx - 1, 0), mode="fill", fill_value=jnp.inf)
+        nxt = jnp.take(R, idx + 1, mode="fill", fill_value=jnp.inf)
+        hit = (idx > i_max) & (idx < n - 1) & (v <= prev) & (v < nxt)
+        return jnp.any(hit), idx[jnp.argmax(hit)]
+
+    def cond(carry):
+        b, found, _ = carry
+        return (~found) & (b < n_blocks)
+
+    def body(carry):
+        b, _, _ = carry
+        found, j = is_min(b)
+        return b + 1, found, j
+
+    b0 = (jnp.asarray(i_max, jnp.int32) + 1) // size
+    init = (b0, jnp.asarray(False), jnp.asarray(0, jnp.int32))
+    _, found, j = jax.lax.while_loop(cond, body, init)
+    return found, j
+
+
 def _hermite_stationary(t0, t1, R0, R1, v0, v1):
     """Stationary point of the cubic Hermite interpolant on [t0, t1]; returns (s in [0,1], R)."""
     h = t1 - t0
@@ -112,8 +181,9 @@ def _hermite_stationary(t0, t1, R0, R1, v0, v1):
     b = -3 * R0 + 3 * R1 - 2 * m0 - m1
     # p'(s) = 3a s^2 + 2b s + m0 = 0
     qa, qb, qc = 3 * a, 2 * b, m0
-    disc = jnp.maximum(qb**2 - 4 * qa * qc, 0.0)
-    sq = jnp.sqrt(disc)
+    disc = qb**2 - 4 * qa * qc
+    pos = disc > 0
+    sq = jnp.where(pos, jnp.sqrt(jnp.where(pos, disc, 1.0)), 0.0)  # no inf derivative at 0
     # Numerically stable roots.
     q = -0.5 * (qb + jnp.where(qb >= 0, sq, -sq))
     safe_q = jnp.where(q == 0, 1.0, q)
@@ -123,7 +193,10 @@ def _hermite_stationary(t0, t1, R0, R1, v0, v1):
     in1 = (r1 >= 0) & (r1 <= 1)
     in2 = (r2 >= 0) & (r2 <= 1)
     s = jnp.where(in1, r1, jnp.where(in2, r2, jnp.nan))
-    p = a * s**3 + b * s**2 + m0 * s + R0
+    # p at a finite stand-in where there is no root: a NaN here, even in a branch the caller
+    # discards with `where`, would make the derivative NaN (0 * NaN).
+    s_ok = jnp.where(jnp.isfinite(s), s, 0.0)
+    p = a * s_ok**3 + b * s_ok**2 + m0 * s_ok + R0
     return s, p
 
 
@@ -138,6 +211,7 @@ def _refine_extremum(t, R, Rd, i):
     sr, pr = _hermite_stationary(t[hi_l], t[hi_r], R[hi_l], R[hi_r], Rd[hi_l], Rd[hi_r])
     use_left = (Rd[i] * Rd[lo_l] <= 0) & jnp.isfinite(sl) & (lo_l < lo_r)
     use_right = (Rd[i] * Rd[hi_r] <= 0) & jnp.isfinite(sr) & (hi_l < hi_r)
+    sl, sr = (jnp.where(jnp.isfinite(x), x, 0.0) for x in (sl, sr))  # finite derivatives
     t_ref = jnp.where(
         use_left,
         t[lo_l] + sl * (t[lo_r] - t[lo_l]),
