@@ -1,12 +1,6 @@
 """`imrax.RodasAdjoint` (hand-written reverse mode over the stored Rodas5P steps) against
 diffrax's automatic differentiation of the same discrete solve, and against finite
-differences.
-
-Marked slow (run with `pytest -m slow`): in three clean-clone runs of the default suite with
-these tests in it (and RodasAdjoint the default for Rodas5P), the process later crashed in
-XLA's compiler (segmentation fault, always at a `sweep` test that does not use it); without
-them the suite passed. The cause is not isolated, so RodasAdjoint is opt-in and experimental
-(see docs/performance.md)."""
+differences."""
 
 import diffrax
 import jax
@@ -15,8 +9,6 @@ import numpy as np
 import pytest
 
 import imrax
-
-pytestmark = pytest.mark.slow
 
 T_END = 12e-6
 RODAS = imrax.RodasAdjoint()

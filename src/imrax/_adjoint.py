@@ -16,7 +16,6 @@ differentiating through diffrax's loop, the step-size controller or the saving.
 
 from __future__ import annotations
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -26,13 +25,8 @@ from ._rosenbrock import _A, _B, _C, _CT, _D, _GAMMA, _H, Rodas5P, _dense_weight
 
 
 class RodasAdjoint(eqx.Module):
-    r"""Reverse-mode adjoint for [`imrax.Rodas5P`][] in [`imrax.simulate`][] (opt-in,
-    experimental: `simulate(..., solver=imrax.Rodas5P(), adjoint=imrax.RodasAdjoint())`).
-
-    **Experimental.** In three clean-clone runs of the test suite with its tests in the
-    default run, the Python process later crashed inside XLA's compiler (a segmentation
-    fault at an unrelated test); its own tests pass. The cause is not isolated, so it is
-    not the default and its tests are marked slow (`tests/test_adjoint.py`).
+    r"""Reverse-mode adjoint for [`imrax.Rodas5P`][] in [`imrax.simulate`][] (the default
+    there for that solver).
 
     Gives the derivative of the discrete solution (that of differentiating every accepted
     step, with the step sizes held constant, as diffrax does) with no step replayed: it
@@ -59,19 +53,16 @@ def _dense_weight_derivatives(s):
     return jnp.asarray(_B) + (1 - 2 * s) * q + s * (1 - s) * dq
 
 
-def solve(vjp_arg, static, run):
-    """Solve with `run(bubble, ts, y0, dense)` -> `(sol, outputs)`; reverse mode by hand."""
-    return _solve(vjp_arg, static, run)
-
-
 @eqx.filter_custom_vjp
-def _solve(vjp_arg, static, run):
+def solve(vjp_arg, static, run):
+    """Solve with `run(bubble, ts, y0, dense)` -> `(sol, outputs)`; reverse mode by hand
+    (`_solve_fwd`, `_solve_bwd`)."""
     bubble_dyn, ts, y0 = vjp_arg
     _, out = run(eqx.combine(bubble_dyn, static), ts, y0, False)
     return out
 
 
-@_solve.def_fwd
+@solve.def_fwd
 def _solve_fwd(perturbed, vjp_arg, static, run):
     del perturbed
     bubble_dyn, ts, y0 = vjp_arg
@@ -80,7 +71,7 @@ def _solve_fwd(perturbed, vjp_arg, static, run):
     return out, (interp.ts, interp.ts_size, interp.infos["y0"], interp.infos["ks"])
 
 
-@_solve.def_bwd
+@solve.def_bwd
 def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
     bubble_dyn, ts, y_init = vjp_arg
     # Only the parameters being differentiated get cotangents (fewer, cheaper products).

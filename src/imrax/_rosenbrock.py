@@ -197,9 +197,9 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
     Newton iteration that could diverge. On the bubble model (energy gas) this takes 3-5x less
     time than `diffrax.Kvaerno5` for the same error (see `docs/performance.md`).
 
-    Reverse mode: `diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)` (the default
-    of `imrax.simulate` for this solver), or the experimental [`imrax.RodasAdjoint`][] (the
-    same gradient, 1.8x faster). With recomputing checkpoints the replayed steps are not
+    Reverse mode: [`imrax.RodasAdjoint`][] (the default of `imrax.simulate` for this
+    solver), or `diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)` (the same
+    gradient, 1.8x slower). With recomputing checkpoints the replayed steps are not
     bit-identical and the gradient can be wrong.
 
     Derivatives are those of the discrete solution: the step is differentiable in $y_0$ and in

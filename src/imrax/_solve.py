@@ -110,10 +110,11 @@ def simulate(
     - `dt0`: first step [s]; default 1e-4 of the shortest forcing feature (or of `t_end`).
     - `pcoeff`, `icoeff`: PID controller coefficients.
     - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint()` (reverse mode), and
-      `RecursiveCheckpointAdjoint(checkpoints=max_steps)` (every step stored: memory grows
-      with `max_steps` under `jax.grad`) for `Rodas5P`, whose gradient is wrong with
-      recomputing checkpoints. [`imrax.RodasAdjoint`][] (Rodas5P only, experimental)
-      gives the same gradient 1.8x faster. Use `diffrax.ForwardMode()` for `jax.jacfwd`.
+      [`imrax.RodasAdjoint`][] for `Rodas5P` (its accepted steps stored and transposed by
+      hand: memory `9 n max_steps` numbers under `jax.grad`; the same gradient as diffrax's
+      automatic derivative with every step stored, 1.8x faster; Rodas5P's gradient is
+      wrong with diffrax's recomputing checkpoints). Use `diffrax.ForwardMode()` for
+      `jax.jacfwd`.
     - `save_steps`: also record `(t, R, Rdot)` at every accepted step (a buffer of
       `max_steps`), so that R_max and the collapse times are located to the solver's own
       resolution rather than the save grid's. Turn off in large sweeps to save memory.
@@ -155,13 +156,12 @@ def simulate(
         if sparsity is not None:
             solver = dataclasses.replace(solver, sparsity=sparsity)
     if adjoint is None:
-        # Rodas5P's recomputed steps are not bit-identical to the first pass, so the binomial
-        # checkpointing of the default adjoint can replay a different accept/reject sequence
-        # and return a wrong gradient (0.28 relative error on the 0.3 % energy scene, see
-        # docs/performance.md); storing every step avoids the replay (and is faster).
-        # `imrax.RodasAdjoint` (opt-in, experimental) is faster still.
-        adjoint = (diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
-                   if isinstance(solver, Rodas5P) else diffrax.RecursiveCheckpointAdjoint())
+        # Rodas5P: its own adjoint, over the stored accepted steps. (Its recomputed steps
+        # are not bit-identical to the first pass, so the binomial checkpointing of diffrax's
+        # default adjoint can replay a different accept/reject sequence and return a wrong
+        # gradient: 0.28 relative error on the 0.3 % energy scene, docs/performance.md.)
+        adjoint = (RodasAdjoint() if isinstance(solver, Rodas5P)
+                   else diffrax.RecursiveCheckpointAdjoint())
     if isinstance(adjoint, RodasAdjoint) and not isinstance(solver, Rodas5P):
         raise ValueError("`adjoint=imrax.RodasAdjoint()` needs `solver=imrax.Rodas5P()`; for "
                          "other solvers use a diffrax adjoint (the default).")
