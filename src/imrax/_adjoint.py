@@ -91,13 +91,12 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
     # max_steps-sized buffers).
     if ys_bar is None:
         ys_bar = jnp.zeros((ts.shape[0], n), dtype=dtype)
-    ys_bar = jnp.where(jnp.isfinite(ys_bar), ys_bar, 0.0)
     k_of = jnp.searchsorted(dts, ts, side="left") - 1
     k_of = jnp.where(k_of < n_acc, k_of, max_steps)  # after the last step: no cotangent
     y_init_bar = jnp.sum(jnp.where((k_of < 0)[:, None], ys_bar, 0.0), axis=0)
-    if steps_bar is not None:  # (max_steps, m): the first m components after each step
-        steps_bar = jnp.where(jnp.isfinite(steps_bar), steps_bar, 0.0)
-    lam0 = zeros_n if ylast_bar is None else jnp.where(jnp.isfinite(ylast_bar), ylast_bar, 0.0)
+    # Cotangents pass through as they come (a NaN stays a NaN, as in diffrax's derivative).
+    # steps_bar: (max_steps, m), for the first m components after each step.
+    lam0 = zeros_n if ylast_bar is None else ylast_bar
 
     def f(t, y, dyn):
         return eqx.combine(dyn, fixed, static).vector_field(t, y, None)
