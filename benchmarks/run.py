@@ -410,9 +410,12 @@ def run_gradients(rtols, repeats, quick):
     # (solver, adjoint): "rodas" = imrax.RodasAdjoint (simulate's default for Rodas5P: the
     # stored steps transposed by hand), "checkpoints" = diffrax's automatic derivative with
     # every step stored, "recompute" = diffrax's default binomial checkpointing.
-    variants = [("Rodas5P", "rodas"), ("Rodas5P-frozenJ", "rodas"), ("Rodas5P", "checkpoints")]
+    # (The quick plan keeps the two rows of the default adjoint: it ran 9 min on a clean
+    # clone with a third, against its 10-minute budget.)
+    variants = [("Rodas5P", "rodas"), ("Rodas5P-frozenJ", "rodas")]
     if not quick:
-        variants += [("Rodas5P-denseJ", "rodas"), ("Rodas5P-frozenJ", "checkpoints"),
+        variants += [("Rodas5P", "checkpoints"),
+                     ("Rodas5P-denseJ", "rodas"), ("Rodas5P-frozenJ", "checkpoints"),
                      ("Rodas5P", "recompute"), ("Kvaerno5", "recompute"),
                      ("Kvaerno5", "checkpoints")]
     u0 = jnp.ones(4)
@@ -483,21 +486,26 @@ def run_vmap(configs, batches, repeats, sweep_full=True):
                              first_call_wall=fw))
             log(f"  vmap {gas} {solver} batch {n:5d}: per solve cpu {bc/n*1e3:7.2f} ms "
                 f"(x{bc/n/sc:.3f} of single {sc*1e3:.1f} ms), wall {bw/n*1e3:7.2f} ms")
-        # The public ensemble API on the same batch (chunked, on every device).
+        # The public ensemble API on the same batch (chunked, on every device), at the
+        # benchmark's step budget and at 16384: its steps buffer (for R_max and the collapse)
+        # is `max_steps` long per member, and costs ~20 ns per slot per member.
         n = max(batches) if sweep_full else min(max(batches), 64)
         Gs = G0 * np.linspace(0.8, 1.2, n)
-        kw = dict(solver=solver_of(solver), rtol=rtol, atol=atol, ts=TS, max_steps=MAX_STEPS)
-        imrax.sweep.run(b, T_END, parameters={"shear_modulus": Gs}, chunk_size=min(n, 64), **kw)
-        w, c = time.perf_counter(), time.process_time()
-        out = imrax.sweep.run(b, T_END, parameters={"shear_modulus": Gs},
-                              chunk_size=min(n, 64), **kw)
-        sw_, sc_ = time.perf_counter() - w, time.process_time() - c
-        rows.append(dict(gel=gel, gas=gas, solver=solver, rtol=rtol, batch=n, api="imrax.sweep.run",
-                         chunk_size=min(n, 64), n_devices=out.n_devices, batch_cpu=sc_,
-                         batch_wall=sw_, per_solve_cpu=sc_ / n, per_solve_wall=sw_ / n,
-                         per_solve_over_single_cpu=sc_ / n / sc, ok=int(out.ok.sum())))
-        log(f"  imrax.sweep.run {gas} batch {n} (chunks of 64): per solve cpu "
-            f"{sc_/n*1e3:.2f} ms (x{sc_/n/sc:.3f})")
+        for ms in (MAX_STEPS, 16_384):
+            kw = dict(solver=solver_of(solver), rtol=rtol, atol=atol, ts=TS, max_steps=ms)
+            imrax.sweep.run(b, T_END, parameters={"shear_modulus": Gs}, chunk_size=min(n, 64),
+                            **kw)
+            w, c = time.perf_counter(), time.process_time()
+            out = imrax.sweep.run(b, T_END, parameters={"shear_modulus": Gs},
+                                  chunk_size=min(n, 64), **kw)
+            sw_, sc_ = time.perf_counter() - w, time.process_time() - c
+            rows.append(dict(gel=gel, gas=gas, solver=solver, rtol=rtol, batch=n,
+                             api="imrax.sweep.run", max_steps=ms, chunk_size=min(n, 64),
+                             n_devices=out.n_devices, batch_cpu=sc_, batch_wall=sw_,
+                             per_solve_cpu=sc_ / n, per_solve_wall=sw_ / n,
+                             per_solve_over_single_cpu=sc_ / n / sc, ok=int(out.ok.sum())))
+            log(f"  imrax.sweep.run {gas} batch {n} (chunks of 64, max_steps {ms}): per solve "
+                f"cpu {sc_/n*1e3:.2f} ms (x{sc_/n/sc:.3f})")
     return rows
 
 

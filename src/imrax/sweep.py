@@ -244,7 +244,11 @@ def run(
       there is more than one chunk. Only process 0 prints.
     - `save_temperature`: keep the gas temperature field (memory: `B * n_save * nodes`).
     - `**simulate_kwargs`: passed to [`imrax.simulate`][] (`solver`, `rtol`, `atol`,
-      `max_steps`, ...); `throw` is always `False` here.
+      `max_steps`, ...); `throw` is always `False` here. R_max and the collapse are
+      located on each member's accepted steps, a buffer of `max_steps` entries: keep
+      `max_steps` near what the runs need (measured, 64 polytropic members on one CPU core:
+      2.4 ms per member at `max_steps=16384`, 6.7 ms at 2e5, 1.9 ms for the solve alone),
+      or pass `save_steps=False` to locate them on the save times instead.
 
     **Returns:** a [`imrax.sweep.SweepResult`][]. Failed members (a solver failure, or an
     invalid value such as a negative modulus or NaN) are flagged in `ok`/`result` and
