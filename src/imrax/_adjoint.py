@@ -83,7 +83,6 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
     dtype = y_init.dtype
     max_steps = y0s.shape[0]
     n_acc = ts_size - 1  # accepted steps
-    zeros_n = jnp.zeros(n, dtype=dtype)
 
     # Cotangents of the saved values: a save time s in (t_k, t_{k+1}] was interpolated in
     # step k as y_k + sum_j w_j(theta) K_j; the saves of step k are the contiguous run
@@ -96,7 +95,7 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
     y_init_bar = jnp.sum(jnp.where((k_of < 0)[:, None], ys_bar, 0.0), axis=0)
     # Cotangents pass through as they come (a NaN stays a NaN, as in diffrax's derivative).
     # steps_bar: (max_steps, m), for the first m components after each step.
-    lam0 = zeros_n if ylast_bar is None else ylast_bar
+    lam0 = jnp.zeros(n, dtype=dtype) if ylast_bar is None else ylast_bar
 
     def f(t, y, dyn):
         return eqx.combine(dyn, fixed, static).vector_field(t, y, None)

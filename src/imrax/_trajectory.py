@@ -77,23 +77,25 @@ class Trajectory(eqx.Module):
         """`(R_max, t_Rmax)`: the largest radius, located on the solver steps (or the save
         times when steps were not recorded) and refined by a cubic Hermite interpolant of
         `(R, Rdot)` within the step."""
-        (t, R, Rd), bound = self._series()
-        i = _first_argmax(R, bound)
-        return _refine_extremum(t, R, Rd, i)
+        return self._extrema()[:2]
 
     def first_collapse(self):
         """`(R_min, t_collapse)`: the first local minimum of R after R_max (NaN when there is
         none inside the run), located and refined like `max_radius`."""
-        (t, R_raw, Rd), bound = self._series()
-        i_max = _first_argmax(R_raw, bound)
-        found, j = _first_local_min_after(R_raw, i_max, bound)
-        Rm, tm = _refine_extremum(t, R_raw, Rd, j)
-        return jnp.where(found, Rm, jnp.nan), jnp.where(found, tm, jnp.nan)
+        return self._extrema()[2:]
+
+    def _extrema(self):
+        """`(R_max, t_Rmax, R_min, t_collapse)`, with one search for the maximum."""
+        (t, R, Rd), bound = self._series()
+        i_max = _first_argmax(R, bound)
+        found, j = _first_local_min_after(R, i_max, bound)
+        R_max, t_max = _refine_extremum(t, R, Rd, i_max)
+        Rm, tm = _refine_extremum(t, R, Rd, j)
+        return R_max, t_max, jnp.where(found, Rm, jnp.nan), jnp.where(found, tm, jnp.nan)
 
     def summary(self) -> dict:
         """Host-side dict: R_max, t_Rmax, first-collapse time and radius, outcome, steps."""
-        Rmax, tmax = self.max_radius()
-        Rmin, tc = self.first_collapse()
+        Rmax, tmax, Rmin, tc = self._extrema()
         return {
             "R_max_m": float(Rmax),
             "t_Rmax_s": float(tmax),
@@ -112,7 +114,7 @@ _BLOCK = 512
 
 def _blocks(x, bound):
     """Entries `[b * _BLOCK, (b + 1) * _BLOCK)` of `x` as a function of `b`, and the number
-    of blocks covering `[0, bound)`; short arrays are one block."""
+    of blocks covering `[0, bound)`, and the block size; short arrays are one block."""
     n = x.shape[0]
     size = min(n, _BLOCK)
     n_blocks = (jnp.asarray(bound, jnp.int32) + size - 1) // size
@@ -121,13 +123,13 @@ def _blocks(x, bound):
         idx = jnp.asarray(b, jnp.int32) * size + jnp.arange(size, dtype=jnp.int32)
         return idx, jnp.take(x, idx, mode="fill", fill_value=fill)
 
-    return block, n_blocks
+    return block, n_blocks, size
 
 
 def _first_argmax(R, bound):
     """`argmax` of the finite entries of `R[:bound]` (first occurrence; 0 when none)."""
     R = jax.lax.stop_gradient(R)
-    block, n_blocks = _blocks(R, bound)
+    block, n_blocks, _ = _blocks(R, bound)
 
     def body(b, carry):
         best, i_best = carry
@@ -143,12 +145,11 @@ def _first_argmax(R, bound):
 
 def _first_local_min_after(R_raw, i_max, bound):
     """`(found, j)`: the first `j > i_max`, `j < len(R) - 1`, with `R[j] <= R[j-1]` and
-    `R[j] < R[j+1]` (non-finite entries count as +inf), searched in `[0, bound]`."""
+    `R[j] < R[j+1]` (non-finite entries count as +inf), searched in `[0, bound)`."""
     R_raw = jax.lax.stop_gradient(R_raw)
     n = R_raw.shape[0]
     R = jnp.where(jnp.isfinite(R_raw), R_raw, jnp.inf)
-    block, n_blocks = _blocks(R, jnp.minimum(jnp.asarray(bound) + 1, n))
-    size = min(n, _BLOCK)
+    block, n_blocks, size = _blocks(R, bound)
 
     def is_min(b):
         idx, v = block(b)

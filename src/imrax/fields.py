@@ -453,8 +453,7 @@ def phase_durations(trajectory, *, onset_factor: float = 2.0) -> PhaseDurations:
 
     **Returns:** a [`imrax.fields.PhaseDurations`][].
     """
-    R_max, t_max = trajectory.max_radius()
-    _, t_c = trajectory.first_collapse()
+    R_max, t_max, _, t_c = trajectory._extrema()
     t_on = growth_onset(trajectory, onset_factor=onset_factor)
     tr = rayleigh_collapse_time(R_max, trajectory.bubble.medium)
     growth = t_max - t_on

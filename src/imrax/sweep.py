@@ -140,8 +140,7 @@ def _member_fn(bubble, t_end, ts, values, *, n_save, save_temperature, kwargs):
     """Solve one member (all arguments may be tracers); returns a dict of outputs."""
     b = with_parameters(bubble, **values) if values else bubble
     tr = simulate(b, t_end, ts=ts, n_save=n_save, throw=False, **dict(kwargs))
-    R_max, t_Rmax = tr.max_radius()
-    R_min, t_c = tr.first_collapse()
+    R_max, t_Rmax, R_min, t_c = tr._extrema()  # one search for the maximum
     ok = tr.ok
     nan = jnp.nan
     out = dict(
