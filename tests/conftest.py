@@ -1,9 +1,22 @@
 import gc
+import os
 
-import jax
-import pytest
+# Before jax and equinox are imported (equinox reads it once): equinox's runtime checks as
+# NaN, as the `imrax` command runs them, so that programs can be exported to the cache.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+
+from imrax import _cache  # noqa: E402
+
+# The suite uses the program cache as the command does (`imrax.cache`: exported programs and
+# JAX's compilation cache, in IMRAX_CACHE_DIR or the user cache directory), so a program
+# traced by one test module is loaded, not traced again, by the next; IMRAX_NO_CACHE=1 runs
+# the suite without it.
+_cache.enable()
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -14,4 +27,5 @@ def _free_compiled_code():
     process did, three times out of three, with `imrax.RodasAdjoint` the default."""
     yield
     jax.clear_caches()
+    _cache.forget()
     gc.collect()

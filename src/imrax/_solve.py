@@ -13,6 +13,7 @@ import numpy as np
 from ._adjoint import RodasAdjoint
 from ._adjoint import solve as rodas_adjoint_solve
 from ._bubble import Bubble
+from ._cache import cached
 from ._checks import _concrete, check_positive
 from ._results import RESULTS
 from ._rosenbrock import Rodas5P
@@ -232,9 +233,19 @@ class _Run(eqx.Module):
         return sol, out
 
 
-@eqx.filter_jit
-def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max_steps,
-              pcoeff, icoeff, adjoint, save_steps):
+def _simulate(bubble, t_end, ts, dt0, breaks, **static):
+    """The jitted solve (cached between processes, `imrax.cache`) and its `Trajectory`."""
+    out = _simulate_arrays(bubble, t_end, ts, dt0, breaks, **static)
+    # The result code travels as its integer; put it back into the enumeration item.
+    result = jax.tree_util.tree_map(lambda _: out.pop("result"), RESULTS.successful)
+    return Trajectory(bubble=bubble, result=result, **out)
+
+
+@cached(name="imrax.simulate")
+def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max_steps,
+                     pcoeff, icoeff, adjoint, save_steps):
+    """Arrays of the `Trajectory` in plain containers (a dict, tuples), so that an exported
+    program carries its own output structure."""
     global TRACE_COUNT
     TRACE_COUNT += 1
     T = bubble.scales.time
@@ -305,6 +316,6 @@ def _simulate(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max
                  jnp.where(good, bubble.scales.velocity * sy[:, 1], jnp.nan))
     else:
         steps = None
-    stats = out["stats"]
-    return Trajectory(t=ts, R=R, Rdot=Rd, p_b=p, T=T_field, y=y_nodes, bubble=bubble,
-                      result=res, t_final=t_final, stats=stats, steps=steps)
+    (code,) = jax.tree_util.tree_leaves(res)
+    return dict(t=ts, R=R, Rdot=Rd, p_b=p, T=T_field, y=y_nodes, result=code,
+                t_final=t_final, stats=dict(out["stats"]), steps=steps)

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._cache import cached
 from ._results import RESULTS
 
 
@@ -95,7 +96,7 @@ class Trajectory(eqx.Module):
 
     def summary(self) -> dict:
         """Host-side dict: R_max, t_Rmax, first-collapse time and radius, outcome, steps."""
-        Rmax, tmax, Rmin, tc = self._extrema()
+        Rmax, tmax, Rmin, tc = _extrema_of(self)
         return {
             "R_max_m": float(Rmax),
             "t_Rmax_s": float(tmax),
@@ -104,6 +105,13 @@ class Trajectory(eqx.Module):
             "result": self.message,
             "num_steps": int(self.stats["num_steps"]),
         }
+
+
+@cached(name="imrax.Trajectory.extrema")
+def _extrema_of(traj):
+    """`Trajectory._extrema` as one program (eagerly it is ~50 small dispatches and
+    compiles: 2 s of a 3 s command)."""
+    return traj._extrema()
 
 
 # The steps buffer is `max_steps` long (1e5 by default) while a run takes ~1e3 steps: the

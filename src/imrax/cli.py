@@ -67,9 +67,12 @@ def build_parser():
         "inertial microcavitation rheometry, in JAX.",
         epilog="Run 'imrax COMMAND --help' for the options of a command.",
     )
+    p.add_argument("--no-cache", action="store_true",
+                   help="do not read or write the program cache (also: IMRAX_NO_CACHE=1; "
+                   "location: IMRAX_CACHE_DIR, default the user cache directory)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    from .presets import PRESETS
+    from ._table1 import PRESETS
 
     s = sub.add_parser(
         "simulate",
@@ -101,39 +104,64 @@ def build_parser():
     s.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     s.set_defaults(func=_cmd_simulate)
 
-    try:
-        from . import reproduce as _reproduce
+    r = sub.add_parser("reproduce", help="regenerate the paper's figures",
+                       description="Regenerate every figure of Mancia et al. (2021) and "
+                       "the transition-distance table from the package alone.")
+    r.add_argument("--out", required=True, metavar="DIR",
+                   help="folder for the PNG figures, transition_distances.csv and "
+                   "summary.json")
+    r.add_argument("--quick", action="store_true",
+                   help="coarser figures (same simulations), for previews")
+    r.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    r.set_defaults(func=_lazy("imrax.reproduce", "run"))
 
-        r = sub.add_parser("reproduce", help="regenerate the paper's figures",
-                           description="Regenerate every figure of Mancia et al. (2021) and "
-                           "the transition-distance table from the package alone.")
-        _reproduce.add_arguments(r)
-        r.set_defaults(func=_reproduce.run)
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        from .rheometry import cli_fit as _fit
+    from .rheometry import cli_fit as _fit  # argparse only: the inversion stack loads in run
 
-        f = sub.add_parser("fit", help="fit gel properties to a measured R(t) record",
-                           description="Fit G, alpha, mu and R0 to a radius-vs-time CSV "
-                           "(header t_s,R_m).")
-        _fit.add_arguments(f)
-        f.set_defaults(func=_fit.run)
-    except ImportError:  # pragma: no cover
-        pass
+    f = sub.add_parser("fit", help="fit gel properties to a measured R(t) record",
+                       description="Fit G, alpha, mu and R0 to a radius-vs-time CSV "
+                       "(header t_s,R_m).")
+    _fit.add_arguments(f)
+    f.set_defaults(func=_fit.run)
     return p
 
 
+def _lazy(module: str, name: str):
+    """A command function imported when the command runs (not when the parser is built)."""
+
+    def run(args):
+        import importlib
+
+        return getattr(importlib.import_module(module), name)(args)
+
+    return run
+
+
+def _setup(no_cache: bool) -> None:
+    """Environment of every command, set before jax and equinox are imported: equinox's
+    runtime checks as NaN (imrax reports failures through typed results; host callbacks
+    cannot be exported), float64, and the program cache unless switched off."""
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
+    import jax
+
+    # float64 is the caller's choice; the CLI is a caller, and makes it once for every command.
+    jax.config.update("jax_enable_x64", True)
+    from . import _cache
+
+    if no_cache or _cache.disabled_by_environment():
+        _cache.disable()
+    else:
+        _cache.enable()
+
+
 def main(argv=None):
+    # Before anything imports equinox (it reads EQX_ON_ERROR once, at import).
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
-    import jax
-
-    # float64 is the caller's choice; the CLI is a caller, and makes it once for every command.
-    jax.config.update("jax_enable_x64", True)
+    _setup(getattr(args, "no_cache", False))
     try:
         return args.func(args)
     except (UserError, ValueError, FileNotFoundError, RuntimeError, KeyError) as e:

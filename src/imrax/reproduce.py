@@ -538,16 +538,6 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
     return summary
 
 
-def add_arguments(parser) -> None:
-    """Add the `reproduce` options to an argparse (sub)parser."""
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="folder for the PNG figures, transition_distances.csv and "
-                        "summary.json")
-    parser.add_argument("--quick", action="store_true",
-                        help="coarser figures (same simulations), for previews")
-    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
-
-
 def run(args) -> int:
     """Run `main` from parsed arguments (the `imrax reproduce` command, which switches
     float64 on); returns the exit status (2 if outputs exist)."""

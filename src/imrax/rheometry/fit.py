@@ -32,6 +32,7 @@ import optax
 import optimistix as optx
 
 from .data import RadiusData
+from .. import _cache
 from .losses import (
     Misfit,
     counts,
@@ -187,7 +188,7 @@ def _data_peak_time(t, R, w):
     return float(t[i])
 
 
-@eqx.filter_jit
+@_cache.cached(name="imrax.rheometry.evaluate")
 def _evaluate(z, misfit):
     tr = misfit.trajectory(z)
     r = misfit.residuals_of_radius(tr.R)
@@ -404,12 +405,12 @@ def _lm_core(z0, misfit, rtol, atol, max_steps, decrement_tol, identified_se):
     return sol.value, f_info.residual, J, sol.stats["num_steps"], sol.result._value
 
 
-@eqx.filter_jit
+@_cache.cached(name="imrax.rheometry.lm_single")
 def _lm_single(z0, misfit, *cfg):
     return _lm_core(z0, misfit, *cfg)
 
 
-@eqx.filter_jit
+@_cache.cached(name="imrax.rheometry.lm_batch")
 def _lm_batch(z0, misfit, *cfg):
     return jax.vmap(lambda z: _lm_core(z, misfit, *cfg))(z0)
 
@@ -421,7 +422,12 @@ def _lm_message(code):
 
 def _compile_seconds(fn, *args):
     """Trace + compile `fn` for these arguments ahead of time; returns seconds (0 when the
-    executable is already cached in this process)."""
+    executable is already cached in this process). With the program cache on, this is
+    loading (or exporting) the program and compiling it (`imrax.cache`)."""
+    seconds = fn.prepare(*args)
+    if seconds is not None:
+        return seconds
+    fn = fn.jitted
     dynamic, static = eqx.partition(args, eqx.is_array)
     s_leaves, s_def = jax.tree_util.tree_flatten(static)
     try:
@@ -489,11 +495,17 @@ def _fit_lm_impl(misfit, init, *, rtol, atol, max_steps, decrement_tol, identifi
     z_in = z0 if batched else z0[0]
     args = (z_in, misfit, float(rtol), float(atol), int(max_steps), float(decrement_tol),
             float(identified_se))
+    served = _cache.stats["served"]
     with errors_as_nan():
         compile_time += _compile_seconds(fn, *args)
         z, r, J, n, code = jax.block_until_ready(fn(*args))
     wall = time.perf_counter() - t_start
     ev = counts()
+    if _cache.stats["served"] > served and ev["jacobians"] == 0:
+        # A cached program counts nothing (no host callbacks): each LM iteration is one
+        # forward-mode Jacobian, which carries its forward solve.
+        steps = int(np.sum(np.asarray(n)))
+        ev = {**ev, "solves": ev["solves"] + steps, "jacobians": steps}
     z, r, J, n, code = (np.atleast_2d(np.asarray(z)), np.atleast_2d(np.asarray(r)),
                         np.asarray(J), np.atleast_1d(np.asarray(n)),
                         np.atleast_1d(np.asarray(code)))

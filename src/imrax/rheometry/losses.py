@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _cache
 from .._bubble import Bubble
 from .._solve import simulate
 from ..gel import NeoHookean, QuadraticKelvinVoigt
@@ -64,6 +65,14 @@ def _bump(kind):
     return cb
 
 
+def _count(kind, x):
+    """Count one execution of `kind` when `x` is computed (a host callback), except in a
+    program traced for the program cache, which cannot hold callbacks (`imrax.cache`):
+    the fit then derives its counts from the iterations."""
+    if not _cache.exporting():
+        jax.debug.callback(_bump(kind), x)
+
+
 def counts() -> dict:
     """How many forward solves (`"solves"`), forward-mode Jacobians (`"jacobians"`, each
     one solve carrying one tangent per parameter) and reverse-mode gradients
@@ -87,7 +96,7 @@ def _count_gradient_fwd(z):
 
 
 def _count_gradient_bwd(_, ct):
-    jax.debug.callback(_bump("gradients"), ct)
+    _count("gradients", ct)
     return (ct,)
 
 
@@ -446,7 +455,7 @@ def residuals(z, misfit: Misfit):
     (reverse mode through diffrax by recursive checkpointing)."""
     z = _count_gradient(jnp.asarray(z, dtype=float))
     r = _raw_residuals(z, misfit)
-    jax.debug.callback(_bump("solves"), r)
+    _count("solves", r)
     return r
 
 
@@ -471,8 +480,8 @@ def value_and_jacobian(z, misfit: Misfit):
     # drop that frame from the linearisation rather than poison the optimiser.
     bad_row = ~jnp.all(jnp.isfinite(cols), axis=1)
     cols = jnp.where(bad_row[:, None], 0.0, cols)
-    jax.debug.callback(_bump("jacobians"), r[0])
-    jax.debug.callback(_bump("solves"), r[0])
+    _count("jacobians", r[0])
+    _count("solves", r[0])
     return r[0], cols
 
 
@@ -482,7 +491,7 @@ def residuals_fwd(z, misfit: Misfit):
     or `jax.jacfwd` the Jacobian comes from [`imrax.rheometry.value_and_jacobian`][]
     (forward mode, computed once per point)."""
     r = _raw_residuals(z, misfit)
-    jax.debug.callback(_bump("solves"), r)
+    _count("solves", r)
     return r
 
 
