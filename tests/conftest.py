@@ -4,6 +4,13 @@ import os
 # Before jax and equinox are imported (equinox reads it once): equinox's runtime checks as
 # NaN, as the `imrax` command runs them, so that programs can be exported to the cache.
 os.environ.setdefault("EQX_ON_ERROR", "nan")
+# One XLA thread per process: the suite runs one worker per core (pytest-xdist, `-n auto` in
+# pyproject.toml), and a single solve is a chain of small operations that ran ~2x faster on
+# this 2-core machine without XLA's intra-op threads (README, docs/performance.md).
+_flags = os.environ.get("XLA_FLAGS", "")
+if "xla_cpu_multi_thread_eigen" not in _flags:
+    os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_multi_thread_eigen=false "
+                               "intra_op_parallelism_threads=1").strip()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -38,6 +38,8 @@ def _loss_factory(bubble, solver, n_save=41, use_steps=True):
 DIFFRAX = diffrax.RecursiveCheckpointAdjoint(checkpoints=4096)  # every step stored
 
 
+# ~60 s and ~40 s: `slow`; the default run checks the same adjoint on the polytropic gas.
+@pytest.mark.slow
 @pytest.mark.parametrize("frozen", [False, True], ids=["exact", "frozen-J"])
 def test_energy_gas_gradient_equals_diffrax_autodiff(frozen):
     """Energy-equation gas (coloured Jacobian, bordered-tridiagonal inverse), gradient in
@@ -71,6 +73,7 @@ def test_polytropic_gradient_equals_diffrax_and_finite_differences():
     np.testing.assert_allclose(g_ours, g_fd, rtol=2e-3, atol=1e-4 * np.max(np.abs(g_fd)))
 
 
+@pytest.mark.slow  # ~20 s; the per-member gradient is checked by the tests above
 def test_vmapped_gradients_equal_one_at_a_time():
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
 

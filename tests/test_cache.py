@@ -8,6 +8,7 @@ import sys
 import warnings
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -77,50 +78,100 @@ def test_new_traced_values_reuse_the_entry(cache_dir):
     assert not np.allclose(np.asarray(r1.R), np.asarray(r2.R))
 
 
-@pytest.mark.parametrize("change", [
-    dict(n_save=42),                       # a static output size
-    dict(solver="Kvaerno5"),               # another solver
-    dict(save_steps=False),                # another saving option
-    dict(gas="isothermal"),                # another component type
-    dict(max_steps=5000),                  # another step budget (buffer shape)
-])
-def test_static_setting_changes_the_key(cache_dir, change):
+def _sim_key(bubble, **kw):
+    args, options = _solve._arguments(bubble, T_END, **{**_DEFAULTS, **kw})
+    return _solve._simulate_arrays.key(*args, **options)
+
+
+_DEFAULTS = dict(ts=None, n_save=2001, solver=None, rtol=1e-6, atol=1e-8, max_steps=100_000,
+                 dt0=None, pcoeff=0.3, icoeff=0.3, adjoint=None, save_steps=True)
+
+
+def test_every_static_setting_is_in_the_key_and_traced_values_are_not():
+    """A different key is a different file: no static change can load another's program."""
     b = _bubble()
-    imrax.simulate(b, T_END, **KW)
-    kw = {**KW, **{k: v for k, v in change.items() if k != "gas"}}
-    bb = imrax.preset("agarose-0.3-qlkv", gas=change["gas"]) if "gas" in change else b
-    built0 = _cache.stats["built"]
-    imrax.simulate(bb, T_END, **kw)
-    assert _cache.stats["built"] == built0 + 1
+    base = _sim_key(b, **KW)
+    changed = {
+        "n_save": _sim_key(b, **{**KW, "n_save": 42}),
+        "solver": _sim_key(b, **{**KW, "solver": "Kvaerno5"}),
+        "save_steps": _sim_key(b, **{**KW, "save_steps": False}),
+        "max_steps": _sim_key(b, **{**KW, "max_steps": 5000}),
+        "pcoeff": _sim_key(b, **{**KW, "pcoeff": 0.2}),
+        "gas": _sim_key(imrax.preset("agarose-0.3-qlkv", gas="isothermal"), **KW),
+        "grid": _sim_key(imrax.preset("agarose-0.3-qlkv", n_points=12), **KW),
+        "grid2": _sim_key(imrax.preset("agarose-0.3-qlkv", n_points=13), **KW),
+        "gel": _sim_key(imrax.preset("agarose-0.3-nh", gas="polytropic"), **KW),
+        "wall": _sim_key(imrax.preset("agarose-0.3-qlkv", gas="polytropic", wall="rp"), **KW),
+        "convention": _sim_key(imrax.preset("agarose-0.3-qlkv", gas="polytropic",
+                                            wall="km-imr"), **KW),
+        "save times": _sim_key(b, **{**KW, "n_save": None, "ts": np.linspace(0, T_END, 41)}),
+    }
+    keys = [base, *changed.values()]
+    assert None not in keys
+    assert len(set(keys)) == len(keys), changed
+    # Traced values (parameters, end time, tolerances) share the entry.
+    same = [_sim_key(imrax.with_parameters(b, shear_modulus=2e3, viscosity=0.3), **KW),
+            _sim_key(b, **{**KW, "rtol": 1e-7, "atol": 1e-9}),
+            _sim_key(imrax.preset("agarose-1.0-qlkv", gas="polytropic"), **KW)]
+    assert set(same) == {base}
+
+
+def test_version_platform_or_source_change_changes_every_key(monkeypatch):
+    b = _bubble()
+    base = _sim_key(b, **KW)
+    real_version = _cache._version
+    real_env = _cache._environment
+    for patch in ("imrax", "jax", "equinox", "source", "x64"):
+        real_env.cache_clear()
+        with monkeypatch.context() as m:
+            if patch in ("imrax", "jax", "equinox"):
+                m.setattr(_cache, "_version",
+                          lambda n, p=patch: "999.0" if n == p else real_version(n))
+            elif patch == "source":
+                m.setattr(_cache, "_source_hash", lambda: "edited-checkout")
+            else:
+                m.setattr(_cache, "_environment", lambda x64, backend: real_env(not x64, backend))
+            assert _sim_key(b, **KW) != base, patch
+    real_env.cache_clear()
+    assert _sim_key(b, **KW) == base
+
+
+@_cache.cached(name="tests.toy")
+def _toy(x, *, power):
+    return {"y": jnp.sum(x**power), "x": x}
+
+
+def test_a_stale_entry_is_not_loaded(cache_dir, monkeypatch):
+    """An entry written under another imrax version stays on disk and is not read."""
+    x = jnp.linspace(0.0, 1.0, 5)
+    _toy(x, power=2)
+    assert len(_programs(cache_dir)) == 1
+    _cache.forget()
+    real = _cache._version
+    monkeypatch.setattr(_cache, "_version", lambda n: "999.0" if n == "imrax" else real(n))
+    _cache._environment.cache_clear()
+    loaded0, built0 = _cache.stats["loaded"], _cache.stats["built"]
+    assert float(_toy(x, power=2)["y"]) == pytest.approx(float(jnp.sum(x**2)))
+    assert (_cache.stats["loaded"], _cache.stats["built"]) == (loaded0, built0 + 1)
     assert len(_programs(cache_dir)) == 2
-
-
-def test_version_or_source_change_never_loads_a_stale_program(cache_dir, monkeypatch):
-    b = _bubble()
-    imrax.simulate(b, T_END, **KW)
-    first = _programs(cache_dir)
-    for patch in ("version", "source"):
-        _cache.forget()
-        _cache._environment.cache_clear()
-        if patch == "version":
-            real = _cache._version
-            monkeypatch.setattr(_cache, "_version",
-                                lambda n: "999.0" if n == "imrax" else real(n))
-        else:
-            monkeypatch.setattr(_cache, "_source_hash", lambda: "edited-checkout")
-        loaded0, built0 = _cache.stats["loaded"], _cache.stats["built"]
-        imrax.simulate(b, T_END, **KW)
-        assert _cache.stats["loaded"] == loaded0        # the old entry was not read
-        assert _cache.stats["built"] == built0 + 1      # a new one was made
     monkeypatch.undo()
     _cache._environment.cache_clear()
-    assert len(_programs(cache_dir)) == len(first) + 2
+
+
+def test_static_argument_selects_its_own_program(cache_dir):
+    x = jnp.arange(4.0)
+    assert float(_toy(x, power=2)["y"]) == 14.0
+    assert float(_toy(x, power=3)["y"]) == 36.0      # not the power-2 program
+    _cache.forget()
+    assert float(_toy(x, power=3)["y"]) == 36.0      # ... nor when both are read from disk
+    assert float(_toy(x, power=2)["y"]) == 14.0
+    assert len(_programs(cache_dir)) == 2
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip", "empty", "foreign"])
 def test_damaged_entry_is_ignored_with_one_warning_and_rebuilt(cache_dir, damage):
-    b = _bubble()
-    good = imrax.simulate(b, T_END, **KW)
+    x = jnp.linspace(0.0, 2.0, 7)
+    good = _toy(x, power=2)
     (path,) = _programs(cache_dir)
     raw = path.read_bytes()
     if damage == "truncate":
@@ -136,30 +187,26 @@ def test_damaged_entry_is_ignored_with_one_warning_and_rebuilt(cache_dir, damage
     rejected0 = _cache.stats["rejected"]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        again = imrax.simulate(b, T_END, **KW)
+        again = _toy(x, power=2)
+        _cache.forget()
+        _toy(x, power=2)                                  # the rebuilt entry: no warning
     msgs = [str(w.message) for w in caught if "imrax.cache" in str(w.message)]
-    assert len(msgs) == 1 and "rebuilding" in msgs[0]
+    assert len(msgs) == 1 and "rebuilding" in msgs[0], msgs
     assert _cache.stats["rejected"] == rejected0 + 1
-    np.testing.assert_array_equal(np.asarray(good.R), np.asarray(again.R))
-    assert path.read_bytes()[:8] == b"IMRAXEXP" and len(path.read_bytes()) > 1000
-    _cache.forget()                                      # the rebuilt entry loads cleanly
-    loaded0 = _cache.stats["loaded"]
-    imrax.simulate(b, T_END, **KW)
-    assert _cache.stats["loaded"] == loaded0 + 1
+    np.testing.assert_array_equal(np.asarray(good["y"]), np.asarray(again["y"]))
+    assert path.read_bytes()[:8] == b"IMRAXEXP"
 
 
 def test_transformed_calls_bypass_the_cache_and_stay_differentiable(cache_dir):
-    b = _bubble()
-
-    def final_radius(G):
-        return imrax.simulate(imrax.with_parameters(b, shear_modulus=G), T_END,
-                              **{**KW, "solver": "Kvaerno5"}).R[-1]
-
-    g = jax.grad(final_radius)(440.0)
-    h = 1.0
-    fd = (final_radius(440.0 + h) - final_radius(440.0 - h)) / (2 * h)
-    assert np.isfinite(float(g))
-    assert float(g) == pytest.approx(float(fd), rel=1e-3)
+    x = jnp.linspace(0.5, 1.5, 3)
+    served0, bypassed0 = _cache.stats["served"], _cache.stats["bypassed"]
+    g = jax.grad(lambda v: _toy(v, power=3)["y"])(x)
+    np.testing.assert_allclose(np.asarray(g), 3 * np.asarray(x) ** 2, rtol=1e-14)
+    v = jax.vmap(lambda v: _toy(v, power=2)["y"])(jnp.stack([x, 2 * x]))
+    np.testing.assert_allclose(np.asarray(v), [np.sum(x**2), np.sum(4 * x**2)], rtol=1e-14)
+    assert _cache.stats["served"] == served0
+    assert _cache.stats["bypassed"] >= bypassed0 + 2
+    assert _programs(cache_dir) == []
 
 
 def test_environment_switches_it_off(monkeypatch, tmp_path):
@@ -173,29 +220,27 @@ def test_environment_switches_it_off(monkeypatch, tmp_path):
 
 def test_cli_second_process_loads_instead_of_tracing(tmp_path):
     """Two `imrax simulate` processes on one cache: the first writes, the second only reads
-    (and prints the same numbers); `--no-cache` and IMRAX_NO_CACHE write nothing."""
+    (and prints the same numbers); `--no-cache` writes nothing."""
     env = {**os.environ, "IMRAX_CACHE_DIR": str(tmp_path / "c")}
     env.pop("IMRAX_NO_CACHE", None)
     env.pop("EQX_ON_ERROR", None)
     cmd = [sys.executable, "-m", "imrax", "simulate", "--gas", "polytropic", "--t-end",
            "4e-6", "--n-save", "41", "--solver", "Rodas5P"]
-    outs = []
+    outs, stamp = [], []
     for _ in range(2):
         p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
         assert p.returncode == 0, p.stderr
         assert "imrax.cache" not in p.stderr
         outs.append(p.stdout)
-    assert outs[0] == outs[1]
-    files = sorted((tmp_path / "c" / "programs").glob("*.bin"))
-    assert len(files) == 2                    # the solve and the summary's extrema
-    stamp = [f.stat().st_mtime_ns for f in files]
-    p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+        files = sorted((tmp_path / "c" / "programs").glob("*.bin"))
+        assert len(files) == 2                # the solve and the summary's extrema
+        if not stamp:
+            stamp = [f.stat().st_mtime_ns for f in files]
     assert [f.stat().st_mtime_ns for f in files] == stamp   # read, not rewritten
-    assert p.stdout == outs[0]
-    for extra, env_var in (["--no-cache"], {}), ([], {"IMRAX_NO_CACHE": "1"}):
-        env_off = {**env, "IMRAX_CACHE_DIR": str(tmp_path / "off"), **env_var}
-        p = subprocess.run(cmd[:3] + extra + cmd[3:], env=env_off, capture_output=True,
-                           text=True, timeout=300)
-        assert p.returncode == 0, p.stderr
-        assert p.stdout == outs[0]
-        assert not (tmp_path / "off").exists()
+    assert outs[0] == outs[1]
+    env_off = {**env, "IMRAX_CACHE_DIR": str(tmp_path / "off")}
+    p = subprocess.run(cmd[:3] + ["--no-cache"] + cmd[3:], env=env_off, capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout == outs[0]                 # the fresh trace prints the same numbers
+    assert not (tmp_path / "off").exists()

@@ -55,3 +55,25 @@ def test_unknown_preset_via_subprocess():
     p = subprocess.run([sys.executable, "-m", "imrax", "simulate", "--preset", "nope"],
                        capture_output=True, text=True)
     assert p.returncode == 2 and "invalid choice" in p.stderr
+
+
+def test_imports_are_lazy():
+    """Building the CLI parser imports neither jax nor the inversion stack nor matplotlib;
+    building and solving a scene does not import the inversion stack or matplotlib."""
+    code = (
+        "import sys\n"
+        "import imrax.cli\n"
+        "imrax.cli.build_parser()\n"
+        "heavy = ('jax', 'equinox', 'diffrax', 'optax', 'matplotlib', 'imrax.rheometry.fit')\n"
+        "assert not [m for m in heavy if m in sys.modules], [m for m in heavy if m in sys.modules]\n"
+        "import jax; jax.config.update('jax_enable_x64', True)\n"
+        "import imrax\n"
+        "b = imrax.preset('agarose-0.3-qlkv', gas='polytropic')\n"
+        "heavy = ('optax', 'matplotlib', 'imrax.rheometry.fit', 'imrax.rheometry.data')\n"
+        "assert not [m for m in heavy if m in sys.modules], [m for m in heavy if m in sys.modules]\n"
+        "assert callable(imrax.simulate) and imrax.rheometry.fit.__module__ == 'imrax.rheometry.fit'\n"
+        "assert 'optax' in sys.modules\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr

@@ -96,7 +96,7 @@ def test_trajectory_extrema_on_steps_equal_full_search():
 
 
 
-@pytest.mark.parametrize("solver", ["Kvaerno5", "Rodas5P"])
+@pytest.mark.parametrize("solver", ["Kvaerno5", pytest.param("Rodas5P", marks=pytest.mark.slow)])
 def test_extremum_gradients_match_central_differences(solver):
     """d R_max / dG and d t_collapse / dG through the refined extrema of the steps buffer:
     finite and equal to central differences (a NaN from the refinement's unused branch once

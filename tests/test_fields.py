@@ -434,11 +434,9 @@ def test_reproduce_refuses_to_overwrite(tmp_path):
     (tmp_path / "summary.json").write_text("{}")
     with pytest.raises(FileExistsError, match="force"):
         reproduce.main(str(tmp_path), quick=True, verbose=False)
-    import argparse
+    from imrax.cli import build_parser
 
-    p = argparse.ArgumentParser()
-    reproduce.add_arguments(p)
-    assert reproduce.run(p.parse_args(["--out", str(tmp_path)])) == 2
+    assert reproduce.run(build_parser().parse_args(["reproduce", "--out", str(tmp_path)])) == 2
     assert (tmp_path / "summary.json").read_text() == "{}"
 
 

@@ -154,6 +154,7 @@ def test_tolerance_convergence():
     assert errs[2] < 1e-6
 
 
+@pytest.mark.slow  # ~20 s; vmap = loop is also checked by test_sweep, retracing by test_recompile
 def test_vmap_equals_loop_and_no_recompile():
     base = imrax.preset("agarose-1.0-qlkv", gas="polytropic")
     Gs = jnp.array([5e3, 7.5e3, 10e3])
@@ -183,7 +184,9 @@ def _scalar_of_R(theta, adjoint):
     return jnp.mean(tr.R) / 1e-4
 
 
-@pytest.mark.parametrize("mode", ["reverse", "forward"])
+# Forward mode (~23 s) is `slow`: the fit's forward-mode Jacobian is checked against finite
+# differences in the default run by test_rheometry_fit.
+@pytest.mark.parametrize("mode", ["reverse", pytest.param("forward", marks=pytest.mark.slow)])
 def test_gradients_match_finite_differences(mode):
     theta = jnp.array([7.5e3, 0.028, 0.15, 1.3e-6])
     if mode == "reverse":

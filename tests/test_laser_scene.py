@@ -176,6 +176,7 @@ def test_presets_and_flat_names():
     assert float(v.gas.vapor_partial_pressure) == pytest.approx(3116.7757, rel=1e-6)
 
 
+@pytest.mark.slow  # ~30 s: two laser solves with vapour and their gradient
 def test_vapor_pressure_is_one_parameter():
     """`with_parameters(vapor_pressure=...)` moves the initial state's and the condensing
     vapour's pressure together: the same bubble as `laser_bubble(vapor=...)`; and its

@@ -107,7 +107,13 @@ def test_notebook_uses_public_api(nb_path):
     assert "IMRAX_NOTEBOOK_SMALL" in src, "the notebook must honour the small-size switch"
 
 
-@pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+#: Executed by the default run; the others (40-60 s each) are `slow` (`pytest -m slow`).
+DEFAULT_RUN = ("04_ensembles",)
+
+
+@pytest.mark.parametrize("nb_path", [
+    p if p.stem in DEFAULT_RUN else pytest.param(p, marks=pytest.mark.slow) for p in NOTEBOOKS
+], ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(nb_path, kernel_dir):
     nb, elapsed = _execute(nb_path, kernel_dir)
     print(f"{nb_path.name}: executed in {elapsed:.1f} s")

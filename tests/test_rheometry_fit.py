@@ -148,6 +148,7 @@ def noisy_nh():
     return name, d, m, init, res
 
 
+@pytest.mark.slow  # ~50 s: both optimisers to convergence
 def test_lm_and_optax_reach_the_same_optimum(noisy_nh):
     name, d, m, init, lm = noisy_nh
     opt = rh.fit_optax(m, init, max_steps=150)

@@ -97,6 +97,7 @@ def test_derivatives_are_those_of_the_discrete_solution():
     np.testing.assert_allclose(g_rev, g_fd, rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.slow  # ~15 s: an opt-in approximation, not the default gradient
 def test_frozen_jacobian_gradient_is_approximate_but_close():
     def solve(p, solver):
         def vf(t, y, args):
@@ -129,6 +130,7 @@ def test_bubble_agrees_with_kvaerno5():
     assert int(a.stats["num_steps"]) < int(k.stats["num_steps"])
 
 
+@pytest.mark.slow  # ~22 s; RodasAdjoint vs diffrax and central differences: test_adjoint
 def test_simulate_default_adjoint_gradient_equals_forward_mode():
     """Through `imrax.simulate`, the default reverse-mode gradient of a Rodas5P solve equals
     the forward-mode one. (With diffrax's recomputing checkpoints it did not: replayed steps

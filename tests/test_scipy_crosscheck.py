@@ -8,7 +8,10 @@ from imrax.presets import TABLE_I
 from scipy_reference import solve_reference
 
 
-@pytest.mark.parametrize("name", list(imrax.presets.PRESETS))
+# Two cases in the default run (one per gel, both models); the other two are `slow`.
+@pytest.mark.parametrize("name", [
+    n if n in ("agarose-0.3-qlkv", "agarose-1.0-nh") else pytest.param(n, marks=pytest.mark.slow)
+    for n in imrax.presets.PRESETS])
 def test_table1_cases_match_scipy_radau(name):
     gel, model = name.rsplit("-", 1)
     G, a, mu, R0 = TABLE_I[(gel, model)]

@@ -69,6 +69,7 @@ def test_polytropic_is_dense():
     assert imrax.preset("agarose-0.3-qlkv", gas="polytropic").jacobian_sparsity() is None
 
 
+@pytest.mark.slow  # ~45 s: dense and coloured Jacobians, solve and gradient (energy gas)
 def test_sparse_solve_and_gradient_equal_dense():
     b = imrax.preset("agarose-0.3-qlkv", n_points=12)
     sp = b.jacobian_sparsity()

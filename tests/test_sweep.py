@@ -207,6 +207,7 @@ def _two_processes(tmp_path, cfg):
     return [np.load(out) for out in outs]
 
 
+@pytest.mark.slow  # ~18 s: two processes under jax.distributed; sharding: the test above
 def test_two_process_distributed_equals_single_process_small(tmp_path):
     """Two local CPU processes (2 devices each) share one sweep through jax.distributed;
     every process gets the whole result, equal to the single-process one."""

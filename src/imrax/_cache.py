@@ -294,7 +294,8 @@ def cached(fn=None, *, name: str | None = None):
 
     The wrapper has `prepare(*args, **kwargs)`: load or build and compile the program for
     these arguments ahead of the call; returns the seconds it took (0 when it was ready),
-    or `None` when the call would not be served from the cache."""
+    or `None` when the call would not be served from the cache; and `key(*args, **kwargs)`,
+    the entry's key."""
     if fn is None:
         return functools.partial(cached, name=name)
     jitted = eqx.filter_jit(fn)
@@ -332,8 +333,16 @@ def cached(fn=None, *, name: str | None = None):
         entry, _, seconds = lookup(args, kwargs)
         return None if entry is None else seconds
 
+    def key(*args, **kwargs):
+        """The entry's key for these arguments (`None`: would not be cached)."""
+        dyn, layout = _split(args, kwargs)
+        if any(isinstance(x, jax.core.Tracer) for x in dyn):
+            return None
+        return _key(qual, layout, [_spec(x) for x in dyn])
+
     wrapper.jitted = jitted
     wrapper.prepare = prepare
+    wrapper.key = key
     return wrapper
 
 

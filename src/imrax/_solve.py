@@ -124,6 +124,19 @@ def simulate(
     **Returns:** an [`imrax.Trajectory`][]. On failure `result` names the reason and the
     samples after the failure time are NaN; nothing fails silently.
     """
+    args, options = _arguments(bubble, t_end, ts=ts, n_save=n_save, solver=solver, rtol=rtol,
+                              atol=atol, max_steps=max_steps, dt0=dt0, pcoeff=pcoeff,
+                              icoeff=icoeff, adjoint=adjoint, save_steps=save_steps)
+    out = _simulate(*args, **options)
+    if throw:
+        out.raise_if_failed()
+    return out
+
+
+def _arguments(bubble, t_end, *, ts, n_save, solver, rtol, atol, max_steps, dt0, pcoeff,
+               icoeff, adjoint, save_steps):
+    """Validate `simulate`'s arguments; returns the positional arguments and the options of
+    the jitted solve `_simulate` (the program cache keys on both, `imrax._cache`)."""
     _check_x64()
     if not isinstance(bubble, Bubble):
         raise ValueError(f"`bubble` must be an imrax.Bubble, got {type(bubble).__name__}.")
@@ -167,12 +180,14 @@ def simulate(
         raise ValueError("`adjoint=imrax.RodasAdjoint()` needs `solver=imrax.Rodas5P()`; for "
                          "other solvers use a diffrax adjoint (the default).")
     breaks = bubble.forcing.breakpoints()
-    out = _simulate(
+    args = (
         bubble,
         jnp.asarray(t_end, dtype=float),
         None if ts is None else jnp.asarray(ts, dtype=float),
         None if dt0 is None else jnp.asarray(dt0, dtype=float),
         None if breaks is None or len(breaks) == 0 else jnp.asarray(breaks, dtype=float),
+    )
+    options = dict(
         n_save=n_save,
         solver=solver,
         # Traced, not static: a new tolerance reuses the compiled solve.
@@ -184,9 +199,7 @@ def simulate(
         adjoint=adjoint,
         save_steps=bool(save_steps),
     )
-    if throw:
-        out.raise_if_failed()
-    return out
+    return args, options
 
 
 class _Run(eqx.Module):

@@ -115,7 +115,7 @@ def build_parser():
     r.add_argument("--force", action="store_true", help="overwrite existing outputs")
     r.set_defaults(func=_lazy("imrax.reproduce", "run"))
 
-    from .rheometry import cli_fit as _fit  # argparse only: the inversion stack loads in run
+    from . import _cli_fit as _fit  # argparse only: the inversion stack loads in run
 
     f = sub.add_parser("fit", help="fit gel properties to a measured R(t) record",
                        description="Fit G, alpha, mu and R0 to a radius-vs-time CSV "

@@ -1,71 +1,58 @@
-"""The rheometry-inversion API: measured data, losses, fits and uncertainty.
+"""The rheometry-inversion API: measured data, losses, fits and uncertainty."""
 
-Names are imported on first use (PEP 562): `imrax.rheometry.cli_fit` (the `imrax fit`
-options) loads without the inversion stack.
-"""
-
-import importlib
-
-#: public name -> submodule that defines it.
-_LAZY = {
-    "crop_free_oscillation": "data",
-    "find_collapses": "data",
-    "from_arrays": "data",
-    "load_bdt_yang_trial": "data",
-    "load_collapse_table": "data",
-    "load_csv": "data",
-    "load_meta": "data",
-    "load_nondimensional": "data",
-    "RadiusData": "data",
-    "real_data_dir": "data",
-    "AbstractTransform": "transforms",
-    "AffineTransform": "transforms",
-    "LogTransform": "transforms",
-    "ParameterSpace": "transforms",
-    "SoftplusTransform": "transforms",
-    "collapse_times": "losses",
-    "counts": "losses",
-    "loss": "losses",
-    "make_misfit": "losses",
-    "Misfit": "losses",
-    "reset_counts": "losses",
-    "residuals": "losses",
-    "residuals_fwd": "losses",
-    "simulate_record": "losses",
-    "value_and_jacobian": "losses",
-    "default_initial": "fit",
-    "evaluate": "fit",
-    "fit": "fit",
-    "fit_lm": "fit",
-    "fit_multistart": "fit",
-    "fit_optax": "fit",
-    "fit_schedule": "fit",
-    "FitResult": "fit",
-    "guess_offset": "fit",
-    "lbfgs": "fit",
-    "LevenbergMarquardt": "fit",
-    "laplace": "uncertainty",
-    "student_t_quantile": "uncertainty",
-    "Uncertainty": "uncertainty",
-    "compare_models": "compare",
-    "format_comparison": "compare",
-    "information_criteria": "compare",
-    "model_curve": "compare",
-    "plot_fit": "compare",
-}
-
-__all__ = sorted(_LAZY)
-
-
-def __getattr__(name):
-    try:
-        module = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'imrax.rheometry' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return __all__
+from .data import (
+    crop_free_oscillation as crop_free_oscillation,
+    find_collapses as find_collapses,
+    from_arrays as from_arrays,
+    load_bdt_yang_trial as load_bdt_yang_trial,
+    load_collapse_table as load_collapse_table,
+    load_csv as load_csv,
+    load_meta as load_meta,
+    load_nondimensional as load_nondimensional,
+    RadiusData as RadiusData,
+    real_data_dir as real_data_dir,
+)
+from .transforms import (
+    AbstractTransform as AbstractTransform,
+    AffineTransform as AffineTransform,
+    LogTransform as LogTransform,
+    ParameterSpace as ParameterSpace,
+    SoftplusTransform as SoftplusTransform,
+)
+from .losses import (
+    collapse_times as collapse_times,
+    counts as counts,
+    loss as loss,
+    make_misfit as make_misfit,
+    Misfit as Misfit,
+    reset_counts as reset_counts,
+    residuals as residuals,
+    residuals_fwd as residuals_fwd,
+    simulate_record as simulate_record,
+    value_and_jacobian as value_and_jacobian,
+)
+from .fit import (
+    default_initial as default_initial,
+    evaluate as evaluate,
+    fit as fit,
+    fit_lm as fit_lm,
+    fit_multistart as fit_multistart,
+    fit_optax as fit_optax,
+    fit_schedule as fit_schedule,
+    FitResult as FitResult,
+    guess_offset as guess_offset,
+    lbfgs as lbfgs,
+    LevenbergMarquardt as LevenbergMarquardt,
+)
+from .uncertainty import (
+    laplace as laplace,
+    student_t_quantile as student_t_quantile,
+    Uncertainty as Uncertainty,
+)
+from .compare import (
+    compare_models as compare_models,
+    format_comparison as format_comparison,
+    information_criteria as information_criteria,
+    model_curve as model_curve,
+    plot_fit as plot_fit,
+)

@@ -424,10 +424,11 @@ def _compile_seconds(fn, *args):
     """Trace + compile `fn` for these arguments ahead of time; returns seconds (0 when the
     executable is already cached in this process). With the program cache on, this is
     loading (or exporting) the program and compiling it (`imrax.cache`)."""
-    seconds = fn.prepare(*args)
-    if seconds is not None:
-        return seconds
-    fn = fn.jitted
+    if hasattr(fn, "prepare"):  # an `imrax._cache.cached` program
+        seconds = fn.prepare(*args)
+        if seconds is not None:
+            return seconds
+        fn = fn.jitted
     dynamic, static = eqx.partition(args, eqx.is_array)
     s_leaves, s_def = jax.tree_util.tree_flatten(static)
     try:

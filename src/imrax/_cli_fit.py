@@ -1,6 +1,8 @@
 """`imrax fit DATA.csv --model qlkv|nh --out fit.json [--plot fit.png] [--force]`.
 
-Fits a model to a radius-vs-time record, prints a table of estimates with standard errors,
+The options are defined here, outside `imrax.rheometry`, so that building the CLI parser does
+not import the inversion stack (it is imported when the command runs). Fits a model to a
+radius-vs-time record, prints a table of estimates with standard errors,
 95 % intervals and correlations, and writes them as JSON. Existing output files are only
 overwritten with `--force` (checked before the fit starts).
 """
@@ -49,7 +51,7 @@ def add_arguments(parser) -> None:
 
 
 def _parse_init(items):
-    from .transforms import canonical_name
+    from .rheometry.transforms import canonical_name
 
     out = {}
     for item in items or []:
@@ -86,9 +88,9 @@ def run(args) -> int:
     for path in (args.out, args.plot):
         if path and os.path.exists(path) and not args.force:
             raise ValueError(f"{path} exists; pass --force to overwrite it")
-    from . import compare as _compare
-    from .data import load_csv
-    from .fit import default_initial, fit
+    from .rheometry import compare as _compare
+    from .rheometry.data import load_csv
+    from .rheometry.fit import default_initial, fit
 
     data = load_csv(args.data, time_column=args.time_column, radius_column=args.radius_column,
                     time_unit=args.time_unit, radius_unit=args.radius_unit)
