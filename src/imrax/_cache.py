@@ -119,7 +119,9 @@ def enable(path=None, *, compilation_cache: bool = True) -> Path | None:
 
         (root / "xla").mkdir(parents=True, exist_ok=True)
         cc.set_cache_dir(str(root / "xla"))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+        # Every executable, however small: a command's eager operations (argument
+        # conversions, the result's flags) each cost ~40 ms to compile and ~1 ms to load.
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         cc.reset_cache()
     with _lock:
         _state["dir"] = root

@@ -4,34 +4,24 @@ from __future__ import annotations
 
 import dataclasses
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._adjoint import RodasAdjoint
-from ._adjoint import solve as rodas_adjoint_solve
 from ._bubble import Bubble
 from ._cache import cached
 from ._checks import _concrete, check_positive
 from ._results import RESULTS
-from ._rosenbrock import Rodas5P
 from ._trajectory import Trajectory
 
-_SOLVERS = {
-    "Kvaerno3": diffrax.Kvaerno3,
-    "Kvaerno4": diffrax.Kvaerno4,
-    "Kvaerno5": diffrax.Kvaerno5,
-    "KenCarp3": diffrax.KenCarp3,
-    "KenCarp4": diffrax.KenCarp4,
-    "KenCarp5": diffrax.KenCarp5,
-    "ImplicitEuler": diffrax.ImplicitEuler,
-    "Tsit5": diffrax.Tsit5,
-    "Dopri5": diffrax.Dopri5,
-    "Dopri8": diffrax.Dopri8,
-    "Rodas5P": Rodas5P,
-}
+# diffrax (and imrax's Rodas5P, built on it) are imported where a solve is traced, not here:
+# a program loaded from the cache (`imrax.cache`) runs without them, which saves ~0.45 s of
+# every `imrax simulate`. A solver named by string stays a string until the trace.
+
+#: Solver names accepted by `simulate(solver=...)`; the KenCarp (IMEX) names are rejected.
+_SOLVER_NAMES = ("Kvaerno3", "Kvaerno4", "Kvaerno5", "KenCarp3", "KenCarp4", "KenCarp5",
+                 "ImplicitEuler", "Tsit5", "Dopri5", "Dopri8", "Rodas5P")
 
 #: Incremented each time `simulate` is traced (a recompilation counter for tests).
 TRACE_COUNT = 0
@@ -40,20 +30,68 @@ TRACE_COUNT = 0
 _DTMIN_ULPS = 1.0
 
 
+def _solver_spec(solver):
+    """Validate `solver` (None, a name or a diffrax solver) without building it: a name
+    comes back as the name (None as "Kvaerno5"), a solver object as itself."""
+    if solver is None:
+        return "Kvaerno5"
+    if isinstance(solver, str):
+        if solver not in _SOLVER_NAMES:
+            raise ValueError(f"`solver` must be one of {sorted(_SOLVER_NAMES)} or a diffrax "
+                             f"solver, got {solver!r}.")
+        if solver.startswith("KenCarp"):
+            raise ValueError("`solver`: IMEX KenCarp solvers need a split term; use a Kvaerno "
+                             "solver.")
+        return solver
+    return _as_solver(solver)
+
+
 def _as_solver(solver):
+    """The diffrax solver object of `solver` (None, a name or a diffrax solver)."""
+    import diffrax
+
+    from ._rosenbrock import Rodas5P
+
     if solver is None:
         return diffrax.Kvaerno5()
     if isinstance(solver, str):
-        if solver not in _SOLVERS:
-            raise ValueError(
-                f"`solver` must be one of {sorted(_SOLVERS)} or a diffrax solver, got {solver!r}."
-            )
-        solver = _SOLVERS[solver]()
+        _solver_spec(solver)
+        return Rodas5P() if solver == "Rodas5P" else getattr(diffrax, solver)()
     if not isinstance(solver, diffrax.AbstractSolver):
         raise ValueError(f"`solver` must be a diffrax solver or its name, got {solver!r}.")
     if isinstance(solver, (diffrax.KenCarp3, diffrax.KenCarp4, diffrax.KenCarp5)):
         raise ValueError("`solver`: IMEX KenCarp solvers need a split term; use a Kvaerno solver.")
     return solver
+
+
+def _is_rodas(solver) -> bool:
+    if isinstance(solver, str):
+        return solver == "Rodas5P"
+    from ._rosenbrock import Rodas5P
+
+    return isinstance(solver, Rodas5P)
+
+
+def _resolve(solver, adjoint, bubble):
+    """The solver and adjoint objects of a solve (at trace time): names built, Rodas5P given
+    the bubble's Jacobian pattern, the default adjoint chosen."""
+    import diffrax
+
+    from ._adjoint import RodasAdjoint
+
+    solver = _as_solver(solver)
+    if _is_rodas(solver) and solver.sparsity is None:
+        sparsity = bubble.jacobian_sparsity()
+        if sparsity is not None:
+            solver = dataclasses.replace(solver, sparsity=sparsity)
+    if adjoint is None:
+        # Rodas5P: its own adjoint, over the stored accepted steps. (Its recomputed steps
+        # are not bit-identical to the first pass, so the binomial checkpointing of diffrax's
+        # default adjoint can replay a different accept/reject sequence and return a wrong
+        # gradient: 0.28 relative error on the 0.3 % energy scene, docs/performance.md.)
+        adjoint = (RodasAdjoint() if _is_rodas(solver)
+                   else diffrax.RecursiveCheckpointAdjoint())
+    return solver, adjoint
 
 
 def _check_x64():
@@ -164,21 +202,13 @@ def _arguments(bubble, t_end, *, ts, n_save, solver, rtol, atol, max_steps, dt0,
                 raise ValueError("`ts` must lie within [0, t_end].")
     if dt0 is not None:
         check_positive(dt0, "dt0", " s")
-    solver = _as_solver(solver)
-    if isinstance(solver, Rodas5P) and solver.sparsity is None:
-        sparsity = bubble.jacobian_sparsity()
-        if sparsity is not None:
-            solver = dataclasses.replace(solver, sparsity=sparsity)
-    if adjoint is None:
-        # Rodas5P: its own adjoint, over the stored accepted steps. (Its recomputed steps
-        # are not bit-identical to the first pass, so the binomial checkpointing of diffrax's
-        # default adjoint can replay a different accept/reject sequence and return a wrong
-        # gradient: 0.28 relative error on the 0.3 % energy scene, docs/performance.md.)
-        adjoint = (RodasAdjoint() if isinstance(solver, Rodas5P)
-                   else diffrax.RecursiveCheckpointAdjoint())
-    if isinstance(adjoint, RodasAdjoint) and not isinstance(solver, Rodas5P):
-        raise ValueError("`adjoint=imrax.RodasAdjoint()` needs `solver=imrax.Rodas5P()`; for "
-                         "other solvers use a diffrax adjoint (the default).")
+    solver = _solver_spec(solver)
+    if adjoint is not None:
+        from ._adjoint import RodasAdjoint
+
+        if isinstance(adjoint, RodasAdjoint) and not _is_rodas(solver):
+            raise ValueError("`adjoint=imrax.RodasAdjoint()` needs `solver=imrax.Rodas5P()`; "
+                             "for other solvers use a diffrax adjoint (the default).")
     breaks = bubble.forcing.breakpoints()
     args = (
         bubble,
@@ -214,6 +244,10 @@ class _Run(eqx.Module):
     save_steps: bool = eqx.field(static=True)
 
     def __call__(self, bubble, ts, y0, dense):
+        import diffrax
+
+        from ._adjoint import RodasAdjoint
+
         def event_fn(t, y, args, **kwargs):
             g = bubble.guards(y)
             return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
@@ -259,8 +293,14 @@ def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, at
                      pcoeff, icoeff, adjoint, save_steps):
     """Arrays of the `Trajectory` in plain containers (a dict, tuples), so that an exported
     program carries its own output structure."""
+    import diffrax
+
+    from ._adjoint import RodasAdjoint
+    from ._adjoint import solve as rodas_adjoint_solve
+
     global TRACE_COUNT
     TRACE_COUNT += 1
+    solver, adjoint = _resolve(solver, adjoint, bubble)
     T = bubble.scales.time
     if ts is None:
         ts = jnp.linspace(0.0, t_end, n_save)

@@ -153,9 +153,20 @@ def _setup(no_cache: bool) -> None:
         _cache.enable()
 
 
+def _single_threaded_xla() -> None:
+    """One XLA thread, unless the user set XLA's threading: a command runs one solve (or a
+    fit's one solve at a time), a chain of small operations that runs faster on a CPU without
+    XLA's intra-op thread pool (docs/performance.md). Set XLA_FLAGS to override."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_multi_thread_eigen" not in flags and "intra_op_parallelism" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false "
+                                   "intra_op_parallelism_threads=1").strip()
+
+
 def main(argv=None):
-    # Before anything imports equinox (it reads EQX_ON_ERROR once, at import).
+    # Before anything imports equinox (it reads EQX_ON_ERROR once, at import) or jax.
     os.environ.setdefault("EQX_ON_ERROR", "nan")
+    _single_threaded_xla()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
