@@ -171,6 +171,17 @@ def simulate(
     return out
 
 
+def _f64(x):
+    """`x` as a float64 array: a NumPy array when concrete (no eager jax dispatch, ~25 ms
+    of a cached command each), else a jax array."""
+    if isinstance(x, jax.core.Tracer) or any(isinstance(v, jax.core.Tracer)
+                                             for v in jax.tree_util.tree_leaves(x)):
+        return jnp.asarray(x, dtype=float)
+    if isinstance(x, jax.Array):
+        return jnp.asarray(x, dtype=float)
+    return np.asarray(x, dtype=np.float64)
+
+
 def _arguments(bubble, t_end, *, ts, n_save, solver, rtol, atol, max_steps, dt0, pcoeff,
                icoeff, adjoint, save_steps):
     """Validate `simulate`'s arguments; returns the positional arguments and the options of
@@ -212,17 +223,17 @@ def _arguments(bubble, t_end, *, ts, n_save, solver, rtol, atol, max_steps, dt0,
     breaks = bubble.forcing.breakpoints()
     args = (
         bubble,
-        jnp.asarray(t_end, dtype=float),
-        None if ts is None else jnp.asarray(ts, dtype=float),
-        None if dt0 is None else jnp.asarray(dt0, dtype=float),
-        None if breaks is None or len(breaks) == 0 else jnp.asarray(breaks, dtype=float),
+        _f64(t_end),
+        None if ts is None else _f64(ts),
+        None if dt0 is None else _f64(dt0),
+        None if breaks is None or len(breaks) == 0 else _f64(breaks),
     )
     options = dict(
         n_save=n_save,
         solver=solver,
         # Traced, not static: a new tolerance reuses the compiled solve.
-        rtol=jnp.asarray(rtol, dtype=float),
-        atol=jnp.asarray(atol, dtype=float),
+        rtol=_f64(rtol),
+        atol=_f64(atol),
         max_steps=max_steps,
         pcoeff=float(pcoeff),
         icoeff=float(icoeff),

@@ -57,7 +57,7 @@ def _cmd_simulate(args):
     print(f"steps           {s['num_steps']}")
     if args.out:
         print(f"wrote           {args.out}")
-    return 0 if bool(tr.ok) else 1
+    return 0 if s["result"] == "successful" else 1
 
 
 def build_parser():

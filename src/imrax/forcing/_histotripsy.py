@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from .._checks import check_finite, check_positive, _concrete
 from ._base import AbstractForcing
@@ -30,7 +31,9 @@ class HistotripsyPulse(AbstractForcing):
 
     def __post_init__(self):
         if self.delay is None:
-            self.delay = jnp.pi / (2 * jnp.pi * jnp.asarray(self.frequency))
+            f = _concrete(self.frequency)  # host arithmetic when concrete: no eager dispatch
+            self.delay = (jnp.pi / (2 * jnp.pi * jnp.asarray(self.frequency)) if f is None
+                          else jnp.asarray(np.pi / (2 * np.pi * f)))
 
     def __check_init__(self):
         check_finite(self.amplitude, "amplitude")
