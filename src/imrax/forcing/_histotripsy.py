@@ -32,8 +32,10 @@ class HistotripsyPulse(AbstractForcing):
     def __post_init__(self):
         if self.delay is None:
             f = _concrete(self.frequency)  # host arithmetic when concrete: no eager dispatch
-            self.delay = (jnp.pi / (2 * jnp.pi * jnp.asarray(self.frequency)) if f is None
-                          else jnp.asarray(np.pi / (2 * np.pi * f)))
+            if f is None or f.ndim:
+                self.delay = jnp.pi / (2 * jnp.pi * jnp.asarray(self.frequency))
+            else:  # a Python float, so weakly typed like a given delay (no new trace)
+                self.delay = jnp.asarray(float(np.pi / (2 * np.pi * f)))
 
     def __check_init__(self):
         check_finite(self.amplitude, "amplitude")
