@@ -303,16 +303,19 @@ def cached(fn=None, *, name: str | None = None):
     jitted = eqx.filter_jit(fn)
     qual = name or f"{fn.__module__}.{fn.__qualname__}"
 
+    def describe(args, kwargs):
+        """(key, dynamic arguments, layout, specs); key None when not cacheable."""
+        dyn, layout = _split(args, kwargs)
+        if any(isinstance(x, jax.core.Tracer) for x in dyn):
+            return None, dyn, layout, None
+        specs = [_spec(x) for x in dyn]
+        return _key(qual, layout, specs), dyn, layout, specs
+
     def lookup(args, kwargs):
         """(compiled program or None, dynamic arguments, seconds spent getting it)."""
         if _state["dir"] is None or not _state["exported"]:
             return None, None, 0.0
-        dyn, layout = _split(args, kwargs)
-        if any(isinstance(x, jax.core.Tracer) for x in dyn):
-            stats["bypassed"] += 1
-            return None, None, 0.0
-        specs = [_spec(x) for x in dyn]
-        key = _key(qual, layout, specs)
+        key, dyn, layout, specs = describe(args, kwargs)
         if key is None or key in _uncacheable:
             stats["bypassed"] += 1
             return None, None, 0.0
@@ -337,10 +340,7 @@ def cached(fn=None, *, name: str | None = None):
 
     def key(*args, **kwargs):
         """The entry's key for these arguments (`None`: would not be cached)."""
-        dyn, layout = _split(args, kwargs)
-        if any(isinstance(x, jax.core.Tracer) for x in dyn):
-            return None
-        return _key(qual, layout, [_spec(x) for x in dyn])
+        return describe(args, kwargs)[0]
 
     wrapper.jitted = jitted
     wrapper.prepare = prepare

@@ -51,18 +51,10 @@ def add_arguments(parser) -> None:
 
 
 def _parse_init(items):
+    from .cli import parse_assignments
     from .rheometry.transforms import canonical_name
 
-    out = {}
-    for item in items or []:
-        if "=" not in item:
-            raise ValueError(f"--init expects NAME=VALUE, got {item!r} (e.g. --init G=1e3)")
-        k, v = item.split("=", 1)
-        try:
-            out[canonical_name(k.strip())] = float(v)
-        except ValueError:
-            raise ValueError(f"--init {k}: {v!r} is not a number") from None
-    return out
+    return {canonical_name(k): v for k, v in parse_assignments(items, "--init", "G=1e3").items()}
 
 
 def _parse_window(text):

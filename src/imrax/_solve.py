@@ -174,12 +174,12 @@ def simulate(
 def _f64(x):
     """`x` as a float64 array: a NumPy array when concrete (no eager jax dispatch, ~25 ms
     of a cached command each), else a jax array."""
-    if isinstance(x, jax.core.Tracer) or any(isinstance(v, jax.core.Tracer)
-                                             for v in jax.tree_util.tree_leaves(x)):
+    if isinstance(x, jax.Array):  # tracers included
         return jnp.asarray(x, dtype=float)
-    if isinstance(x, jax.Array):
+    try:
+        return np.asarray(x, dtype=np.float64)
+    except jax.errors.TracerArrayConversionError:  # e.g. a list holding tracers
         return jnp.asarray(x, dtype=float)
-    return np.asarray(x, dtype=np.float64)
 
 
 def _arguments(bubble, t_end, *, ts, n_save, solver, rtol, atol, max_steps, dt0, pcoeff,

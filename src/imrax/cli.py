@@ -14,17 +14,24 @@ class UserError(Exception):
     """An error in what the user asked for: printed as one line, exit status 2."""
 
 
-def _parse_set(items):
+def parse_assignments(items, option: str, example: str) -> dict:
+    """`NAME=VALUE` options (`--set`, `--init`) as `{name: float}`; a malformed item is a
+    `UserError` naming the option and the item."""
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise UserError(f"--set expects NAME=VALUE, got {item!r} (e.g. --set shear_modulus=100e3)")
+            raise UserError(f"{option} expects NAME=VALUE, got {item!r} (e.g. {option} "
+                            f"{example})")
         k, v = item.split("=", 1)
         try:
             out[k.strip()] = float(v)
         except ValueError:
-            raise UserError(f"--set {k}: {v!r} is not a number") from None
+            raise UserError(f"{option} {k}: {v!r} is not a number") from None
     return out
+
+
+def _parse_set(items):
+    return parse_assignments(items, "--set", "shear_modulus=100e3")
 
 
 def _check_out(path, force):
