@@ -265,9 +265,15 @@ def _build(fn, layout, specs):
     _exporting.depth += 1
     try:
         jitted = jax.jit(flat)
-        # LAPACK and other custom calls carry no cross-version compatibility guarantee,
-        # which jax.export checks for; an entry is only ever loaded by the same jax, jaxlib
-        # and platform (they are in its key), so that guarantee is not needed here.
+        try:
+            return jax.export.export(jitted)(*specs)
+        except ValueError as e:
+            if "custom call" not in str(e):
+                raise
+        # Custom calls without a cross-version compatibility guarantee (LAPACK kernels on
+        # older jaxlibs), which jax.export checks for: an entry is only ever loaded by the
+        # same jax, jaxlib and platform (they are in its key), so that guarantee is not
+        # needed here. (Tried first without: finding the targets costs a second lowering.)
         text = jitted.trace(*specs).lower().as_text()
         checks = [jax.export.DisabledSafetyCheck.custom_call(t)
                   for t in sorted(set(re.findall(r"custom_call @([\w.$-]+)", text)))]

@@ -421,7 +421,7 @@ def make_misfit(
             R_arr = jnp.concatenate([R_arr, jnp.full(n_pad, float(data.R[-1]))])
             base_w = jnp.concatenate([base_w, jnp.zeros(n_pad)])
             w = jnp.concatenate([w, jnp.zeros(n_pad)])
-    from .._solve import _as_solver
+    from .._solve import _solver_spec
 
     return Misfit(
         bubble=bubble,
@@ -436,7 +436,7 @@ def make_misfit(
         rtol=float(rtol),
         atol=float(atol),
         max_steps=int(max_steps),
-        solver=_as_solver(solver),
+        solver=_solver_spec(solver),  # a name stays a name (built at trace, `simulate`)
         penalty=float(penalty),
     )
 

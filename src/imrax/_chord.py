@@ -1,0 +1,79 @@
+"""The root finder of the implicit (Kvaerno, implicit Euler) solves: diffrax's `VeryChord`
+with the stage Jacobian built as a matrix.
+
+diffrax's `VeryChord` linearises the stage relation with `jax.linearize` and lets lineax
+materialise the linear map for its LU factorisation. Tracing that is most of the cost of
+tracing a Kvaerno step (the Jacobian is traced in three places per step, and the step four
+times per solve). Here the Jacobian is one `jax.jacfwd`, or, given the bubble's sparsity
+pattern, one forward-mode product per colour (`_rosenbrock._sparse_jacobian`), and LU
+factorises that matrix. The iteration, its tolerances (diffrax fills them in from the step
+controller) and its convergence test are diffrax's own.
+
+Measured (agarose-0.3-qlkv, energy gas, 40 us, one thread, docs/cold_start.md): trace and
+lowering of the solve 4.6 -> 1.9 s, XLA compilation 3.8 -> 3.2 s, the solve 1.12 -> 0.99 s;
+R_max equal to 1e-15 (same steps, same accept/reject sequence).
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+
+from ._rosenbrock import _sparse_jacobian
+
+try:  # the state type is diffrax's (private) one: the solver loop expects it
+    from diffrax._root_finder._verychord import _VeryChordState
+except ImportError:  # pragma: no cover - another diffrax: its stock root finder is used
+    _VeryChordState = None
+
+#: Whether the matrix-Jacobian root finder can be used with the installed diffrax
+#: (`tests/test_chord.py` checks that it is).
+AVAILABLE = _VeryChordState is not None and hasattr(diffrax, "VeryChord")
+
+
+class MatrixChord(diffrax.VeryChord):
+    """`diffrax.VeryChord` whose Jacobian is a matrix from compressed forward-mode products.
+
+    - `sparsity`: the vector field's structural nonzeros (`Bubble.jacobian_sparsity()`, the
+      diagonal is added for the stage relation), or `None` for a dense `jax.jacfwd`.
+    """
+
+    sparsity: tuple | None = eqx.field(default=None, static=True)
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        if "init_state" in options:
+            return super().init(fn, y, args, options, f_struct, aux_struct, tags)
+
+        def relation(z):
+            return fn(z, args)[0]
+
+        if self.sparsity is None or jnp.ndim(y) != 1:
+            J = jax.jacfwd(relation)(y)
+        else:
+            pattern = tuple(tuple(sorted(set(cols) | {i})) for i, cols in
+                            enumerate(self.sparsity))
+            J = _sparse_jacobian(relation, y, pattern)
+        operator = lx.MatrixLinearOperator(jax.lax.stop_gradient(J))
+        factors = jax.lax.stop_gradient(self.linear_solver.init(operator, options={}))
+        dtype = lx.internal.complex_to_real_dtype(y.dtype)
+        return _VeryChordState(
+            linear_state=(operator, factors),
+            diff=jnp.full(y.shape, jnp.inf, y.dtype),
+            diffsize=jnp.array(jnp.inf, dtype=dtype),
+            diffsize_prev=jnp.array(1.0, dtype=dtype),
+            result=optx.RESULTS.successful,
+            step=jnp.array(0),
+        )
+
+
+def root_finder(sparsity):
+    """The implicit solvers' root finder for a bubble of Jacobian pattern `sparsity` (tolerances
+    from the step controller, as diffrax's default), or None where unavailable."""
+    if not AVAILABLE:
+        return None
+    return diffrax.with_stepsize_controller_tols(MatrixChord)(linear_solver=lx.LU(),
+                                                             sparsity=sparsity)
