@@ -129,6 +129,17 @@ def build_parser():
                        "(header t_s,R_m).")
     _fit.add_arguments(f)
     f.set_defaults(func=_fit.run)
+
+    from . import _cli_design as _design
+
+    d = sub.add_parser("design", help="what a planned series of records can identify",
+                       description="Cramer-Rao standard errors of the gel's properties for a "
+                       "planned histotripsy series (pulse amplitudes, records per amplitude, "
+                       "frame rate, noise), before any data exist.",
+                       epilog="example: imrax design --preset agarose-1.0-qlkv "
+                       "--amplitudes=-20e6,-24e6,-30e6 --frame-rate 4e6 --noise 0.015")
+    _design.add_arguments(d)
+    d.set_defaults(func=_design.run)
     return p
 
 
