@@ -38,8 +38,8 @@ def test_jacobian_is_the_stage_relations(sparse):
     finder = _chord.MatrixChord(rtol=1e-6, atol=1e-9,
                                 sparsity=b.jacobian_sparsity() if sparse else None)
     z = jnp.linspace(-1.0, 1.0, y0.size)
-    state = finder.init(fn, z, None, {}, None, None, frozenset())
-    J = state.linear_state[0].as_matrix()
+    J = jax.jit(lambda q: finder.init(fn, q, None, {}, None, None, frozenset())
+                .linear_state[0].as_matrix())(z)
     J_ref = jax.jacfwd(lambda q: fn(q, None)[0])(z)
     assert b.jacobian_sparsity() is not None  # the energy gas declares its pattern
     np.testing.assert_allclose(J, J_ref, rtol=1e-13, atol=1e-15)
@@ -54,6 +54,8 @@ def test_named_solver_gets_it_objects_do_not():
     assert type(given.root_finder) is diffrax.VeryChord
 
 
+@pytest.mark.slow  # 30 s (diffrax's own root finder traces 2.4x longer); the default run
+# checks the matrix exactly (above) and every energy-gas solve against SciPy (test_scipy_*)
 def test_solution_agrees_with_diffrax_verychord():
     """Same scene, same tolerances: the default (named) Kvaerno5 against `diffrax.Kvaerno5()`
     with diffrax's root finder agree to the solver tolerance over growth and collapse."""

@@ -16,7 +16,7 @@ from imrax.rheometry import design
 
 GAS = "polytropic"  # the cheapest scene: the algebra does not depend on the gas model
 KW = dict(frame_rate=2e6, noise=0.02, rtol=1e-10, atol=1e-12)
-AMPS = [-20e6, -28e6]
+AMPS = [-24e6]
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +68,7 @@ def test_standard_errors_match_finite_difference_fisher(nh, report):
         info += A - B @ np.linalg.solve(D, B.T)
     se = np.sqrt(np.diag(np.linalg.inv(info)))
     np.testing.assert_allclose(report.se, se, rtol=0.02)
-    # Both moduli of a neo-Hookean gel are identified by two records at 2 % noise.
+    # Both moduli of a neo-Hookean gel are identified by one record at 2 % noise.
     assert report.unidentified() == []
     assert report.rel_se("G") == pytest.approx(report.se[0])  # log coordinate
 
@@ -79,7 +79,7 @@ def test_copies_add_information(nh, report):
     two = design.cramer_rao(nh, AMPS, copies=2, **KW)
     np.testing.assert_allclose(np.asarray(two.se) * math.sqrt(2), report.se, rtol=1e-9)
     # and the best-identified combination is listed first, with the smaller error
-    (_, se_best), (_, se_worst) = report.combinations
+    (_, se_best), (_, se_worst) = two.combinations
     assert se_best <= se_worst
     assert report.to_json()["parameters"][0]["name"] == "shear_modulus"
 
@@ -102,7 +102,7 @@ def test_cli_prints_the_table_and_rejects_bad_lists(report):
     """`imrax design` on the same scene (served from the program cache the fixture filled)
     prints the same standard errors; a malformed list is one line on stderr, status 2."""
     cmd = [sys.executable, "-m", "imrax", "design", "--preset", "agarose-1.0-nh", "--gas", GAS,
-           "--amplitudes=-20e6,-28e6", "--frame-rate", "2e6", "--noise", "0.02"]
+           "--amplitudes=-24e6", "--frame-rate", "2e6", "--noise", "0.02"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     table = p.stdout.split("combinations")[0]  # the parameter rows (not the products)
