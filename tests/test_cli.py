@@ -77,3 +77,14 @@ def test_imports_are_lazy():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 0, p.stderr
+
+
+def test_negative_amplitude_lists_parse_without_equals():
+    """`--amplitudes -20e6,-30e6` reaches `imrax design` as the list (argparse alone would
+    take the negative list for an option); other arguments are untouched."""
+    from imrax import cli
+
+    argv = ["design", "--amplitudes", "-20e6,-30e6", "--noise", "0.02", "--set", "R0=1e-6"]
+    args = cli.build_parser().parse_args(cli._negative_lists(argv))
+    assert args.amplitudes == "-20e6,-30e6" and args.noise == 0.02
+    assert cli._negative_lists(["fit", "-", "--amplitudes"]) == ["fit", "-", "--amplitudes"]

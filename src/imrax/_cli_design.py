@@ -19,9 +19,8 @@ def add_arguments(parser) -> None:
                         help="gel and model to plan for, at its Table I values "
                         "(default %(default)s; change values with --set)")
     parser.add_argument("--amplitudes", required=True, metavar="P1,P2,...",
-                        help="pulse amplitudes in Pa, comma-separated, negative (tension); "
-                        "write --amplitudes=-20e6,-30e6 (with '=') so the minus is not "
-                        "read as an option")
+                        help="pulse amplitudes in Pa, comma-separated, negative (tension), "
+                        "e.g. --amplitudes -20e6,-24e6,-30e6")
     parser.add_argument("--copies", default="1", metavar="N[,N...]",
                         help="records per amplitude (one number, or one per amplitude; "
                         "each record has its own nucleus R0 and time offset; default 1)")

@@ -181,12 +181,32 @@ def _single_threaded_xla() -> None:
                                    "intra_op_parallelism_threads=1").strip()
 
 
+#: Options whose value is a list of numbers that may start with a minus sign.
+_NUMBER_LISTS = ("--amplitudes",)
+
+
+def _negative_lists(argv: list) -> list:
+    """`--amplitudes -20e6,-30e6` as `--amplitudes=-20e6,-30e6` (argparse would read the
+    negative list as an option and say only "expected one argument")."""
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if tok in _NUMBER_LISTS and nxt is not None and nxt[:1] == "-" and nxt[1:2].isdigit():
+            out.append(f"{tok}={nxt}")
+            i += 2
+        else:
+            out.append(tok)
+            i += 1
+    return out
+
+
 def main(argv=None):
     # Before anything imports equinox (it reads EQX_ON_ERROR once, at import) or jax.
     os.environ.setdefault("EQX_ON_ERROR", "nan")
     _single_threaded_xla()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_negative_lists(sys.argv[1:] if argv is None else list(argv)))
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
