@@ -204,7 +204,9 @@ def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "visco
     - `records`: a sequence of [`imrax.rheometry.RadiusData`][] (every frame counts; 0
       weights mask frames).
     - `model`: the [`imrax.Bubble`][] template, e.g. an [`imrax.scenes.laser_bubble`][];
-      the values of the fitted parameters in it are ignored.
+      the values of the fitted parameters in it are ignored. Or one template per record (of
+      the same structure), for records whose known conditions differ: a histotripsy series,
+      each record with its own pulse amplitude.
     - `shared`: flat names (or aliases `G`, `alpha`, `mu`) of the shared parameters.
     - `local`: flat names of the per-record ones (default `R0`, `start_radius`,
       `t_offset`).
@@ -225,8 +227,14 @@ def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "visco
     for i, d in enumerate(records):
         if not isinstance(d, RadiusData):
             raise ValueError(f"`records[{i}]` must be a RadiusData, got {type(d).__name__}.")
-    if not isinstance(model, Bubble):
-        raise ValueError(f"`model` must be an imrax.Bubble template, got {model!r}.")
+    models = list(model) if isinstance(model, (list, tuple)) else [model] * len(records)
+    if len(models) != len(records):
+        raise ValueError(f"`model` holds {len(models)} templates for {len(records)} records: "
+                         "give one template, or one per record.")
+    for i, m in enumerate(models):
+        if not isinstance(m, Bubble):
+            raise ValueError(f"`model` must be an imrax.Bubble template (or one per record), "
+                             f"got {m!r}" + (f" at {i}." if len(models) > 1 else "."))
     shared = tuple(canonical_name(n) for n in shared)
     local = tuple(canonical_name(n) for n in local)
     overlap = set(shared) & set(local)
@@ -250,7 +258,7 @@ def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "visco
             scale = (float(d.R_max) / noise[i]) ** 2
             p = RadiusData(p.t, p.R, p.weights * scale, name=p.name, source=p.source)
         misfits.append(make_misfit(
-            p, model, fit=shared + local, transforms=transforms, window=(None, t_last),
+            p, models[i], fit=shared + local, transforms=transforms, window=(None, t_last),
             offset_scale=float(np.median(dts)), rtol=rtol, atol=atol, max_steps=max_steps,
             solver=solver, penalty=penalty))
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *misfits)
