@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 
 def add_arguments(parser) -> None:
@@ -30,10 +31,11 @@ def add_arguments(parser) -> None:
                         help="radius noise as a fraction of each record's R_max "
                         "(default 0.015)")
     parser.add_argument("--window", default="first_collapse",
-                        help="frames used: first_collapse (default) or an end time in s")
+                        help="frames used: first_collapse (default; a bubble that relaxes "
+                        "without collapsing: until it is back near R0) or an end time in s")
     parser.add_argument("--gas", default="energy",
                         choices=["energy", "reduced", "polytropic", "isothermal"],
-                        help="gas model (default energy equation; 'reduced' is ~4x cheaper)")
+                        help="gas model (default energy equation; 'reduced' solves ~5x faster)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE",
                         help="parameter value to plan for, SI units (e.g. --set "
                         "shear_modulus=5e3 --set R0=1e-6; repeatable)")
@@ -68,6 +70,9 @@ def run(args) -> int:
         except ValueError:
             raise UserError(f"--window: {window!r} is neither 'first_collapse' nor a time "
                             "in s") from None
+    print(f"imrax design: {len(amps)} amplitude(s); a model's first design compiles its "
+          "Jacobian (30-40 s), later ones load it from the program cache", file=sys.stderr,
+          flush=True)
     import imrax
     from imrax.rheometry import design
 
