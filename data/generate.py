@@ -47,10 +47,10 @@ RTOL, ATOL = 1e-8, 1e-10
 PRESETS = ("agarose-0.3-nh", "agarose-0.3-qlkv", "agarose-1.0-nh", "agarose-1.0-qlkv")
 
 
-def make_record(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict]:
-    """One record: camera times [s], measured radii [m] (NaN where not detected), truth."""
-    bubble = imrax.preset(name, gas="energy", n_points=25)
-    t_offset = float(rng.uniform(*OFFSET_RANGE))
+def film(bubble, t_offset: float, rng: np.random.Generator):
+    """What the camera records of `bubble` (also used by `data/generate_series.py`): camera
+    times [s], measured radii [m] (NaN where not detected), true R_max, noise sigma and the
+    detection mask. Draws the `N_FRAMES` noise values from `rng`."""
     t_cam = FRAME_INTERVAL * np.arange(N_FRAMES)
     t_sim = np.clip(t_cam + t_offset, 0.0, None)
     tr = imrax.simulate(bubble, float(t_sim[-1]), ts=t_sim, rtol=RTOL, atol=ATOL,
@@ -60,7 +60,14 @@ def make_record(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.nda
     sigma = NOISE * R_max
     noisy = R_true + sigma * rng.standard_normal(N_FRAMES)
     detected = R_true >= DETECTION_SIGMAS * sigma
-    R_meas = np.where(detected, noisy, np.nan)
+    return t_cam, np.where(detected, noisy, np.nan), R_max, sigma, detected
+
+
+def make_record(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict]:
+    """One record: camera times [s], measured radii [m] (NaN where not detected), truth."""
+    bubble = imrax.preset(name, gas="energy", n_points=25)
+    t_offset = float(rng.uniform(*OFFSET_RANGE))
+    t_cam, R_meas, R_max, sigma, detected = film(bubble, t_offset, rng)
     gel, model = name.rsplit("-", 1)
     G, alpha, mu, R0 = imrax.presets.TABLE_I[(gel, model)]
     truth = {

@@ -41,16 +41,20 @@ import numpy as np  # noqa: E402
 
 import imrax  # noqa: E402
 
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+import generate as _single  # noqa: E402  (the single records' camera: data/generate.py)
+
 SEED = 20261216
 AMPLITUDES = (-12e6, -16e6, -20e6, -24e6, -30e6)
 COPIES = 2
 R0_LOG_SD = 0.25
-N_FRAMES = 256
-FRAME_INTERVAL = 0.2e-6  # 5 Mfps
-OFFSET_RANGE = (-2e-6, 0.0)
-NOISE = 0.01  # of R_max
-DETECTION_SIGMAS = 4.0
-RTOL, ATOL = 1e-8, 1e-10
+# The camera, clock, noise and solver settings of the single records (data/generate.py).
+N_FRAMES = _single.N_FRAMES
+FRAME_INTERVAL = _single.FRAME_INTERVAL  # 5 Mfps
+OFFSET_RANGE = _single.OFFSET_RANGE
+NOISE = _single.NOISE  # of R_max
+DETECTION_SIGMAS = _single.DETECTION_SIGMAS
+RTOL, ATOL = _single.RTOL, _single.ATOL
 PRESETS = ("agarose-0.3-nh", "agarose-0.3-qlkv", "agarose-1.0-nh", "agarose-1.0-qlkv")
 
 
@@ -61,19 +65,11 @@ def make_record(name, amplitude, rng):
     R0 = float(R0_table * np.exp(R0_LOG_SD * rng.standard_normal()))
     t_offset = float(rng.uniform(*OFFSET_RANGE))
     bubble = imrax.preset(name, gas="energy", n_points=25, amplitude=amplitude, R0=R0)
-    t_cam = FRAME_INTERVAL * np.arange(N_FRAMES)
-    t_sim = np.clip(t_cam + t_offset, 0.0, None)
-    tr = imrax.simulate(bubble, float(t_sim[-1]), ts=t_sim, rtol=RTOL, atol=ATOL,
-                        max_steps=200_000, throw=True)
-    R_true = np.asarray(tr.R)
-    R_max = float(R_true.max())
-    sigma = NOISE * R_max
-    noisy = R_true + sigma * rng.standard_normal(N_FRAMES)
-    detected = R_true >= DETECTION_SIGMAS * sigma
+    t_cam, R_meas, R_max, sigma, detected = _single.film(bubble, t_offset, rng)
     truth = {"amplitude_Pa": amplitude, "R0": R0, "t_offset": t_offset,
              "R_max_true_m": R_max, "noise_sigma_m": sigma,
              "frames_detected": int(detected.sum())}
-    return t_cam, np.where(detected, noisy, np.nan), truth
+    return t_cam, R_meas, truth
 
 
 def main(out_dir: pathlib.Path) -> None:
