@@ -78,7 +78,7 @@ def run(args) -> int:
 
     try:
         bubble = imrax.preset(args.preset, gas=args.gas, **_parse_set(args.set))
-        report = design.cramer_rao(bubble, amps, copies=copies if len(copies) > 1 else copies[0],
+        report = design.cramer_rao(bubble, amps, copies=copies,
                                    frame_rate=args.frame_rate, noise=args.noise, window=window)
     except ValueError as e:
         raise UserError(str(e)) from None

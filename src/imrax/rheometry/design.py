@@ -278,7 +278,7 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
     truth = {n: _value(model, n) for n in names if n != "t_offset"}
     truth["t_offset"] = 0.0
 
-    misfits, records = [], []
+    runs, J = [], []
     for a in amps:
         b = with_parameters(model, amplitude=a)
         dense = simulate(b, t_max, n_save=4001, rtol=rtol, atol=atol, max_steps=max_steps,
@@ -292,20 +292,15 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
         # dense solve's, interpolated, keep the record valid and the residuals near zero.
         R = np.interp(t, np.asarray(dense.t), np.asarray(dense.R))
         sigma = noise * R_max
-        misfits.append((b, from_arrays(t, R), sigma, R_max, t_end, rule))
-    stacked, J = [], []
-    for b, data, sigma, R_max, t_end, _ in misfits:
-        n = _BUCKET * math.ceil(data.t.size / _BUCKET)
-        m = make_misfit(data, b, fit=names, window="all", rtol=rtol, atol=atol,
-                        max_steps=max_steps, solver=solver, pad_to=n)
+        m = make_misfit(from_arrays(t, R), b, fit=names, window="all", rtol=rtol, atol=atol,
+                        max_steps=max_steps, solver=solver,
+                        pad_to=_BUCKET * math.ceil(t.size / _BUCKET))
         # Residuals in units of the noise: sqrt(w) (R - R_data) / R_scale with
         # w = (R_scale / sigma)^2 on the frames (0 on the padding).
         m = m.replace(weights=jnp.where(m.weights > 0, (m.R_scale / sigma) ** 2, 0.0))
-        zk = m.space.to_unconstrained({k: v for k, v in truth.items() if k in m.space.names})
-        stacked.append(m)
-        J.append(np.asarray(_jacobian(jnp.asarray(zk), m)))
-    z = np.asarray(stacked[0].space.to_unconstrained(
-        {k: v for k, v in truth.items() if k in stacked[0].space.names}))[None]
+        z = np.asarray(m.space.to_unconstrained(truth))
+        J.append(np.asarray(_jacobian(jnp.asarray(z), m)))
+        runs.append((t.size, sigma, R_max, t_end, rule))
     s = len(shared)
     info = np.zeros((s, s))
     schur = []
@@ -318,20 +313,20 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
         info += cp[k] * (A - B @ Dinv @ B.T)
     cov = _inverse(info)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    space = stacked[0].space
-    trs = {nm: space.transforms[space.index(nm)] for nm in names}
+    trs = {nm: m.space.transforms[m.space.index(nm)] for nm in names}
     log = tuple(isinstance(trs[nm], LogTransform) for nm in shared)
     # dx/dz at the truth: standard errors in SI units (first order)
-    dxdz = {nm: abs(float(trs[nm].derivative(z[0, i]))) for i, nm in enumerate(names)}
+    dxdz = {nm: abs(float(trs[nm].derivative(z[i]))) for i, nm in enumerate(names)}
     corr = cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) else \
         np.full_like(cov, np.nan)
+    records = []
     for k, (A, B, D, Dinv) in enumerate(schur):
         # A record's local block: D^-1 + D^-1 B' C B D^-1 (its own information plus what
         # the shared uncertainty leaves it).
         cl = Dinv + Dinv @ B.T @ cov @ B @ Dinv
-        b, data, sigma, R_max, t_end, rule = misfits[k]
+        n_frames, sigma, R_max, t_end, rule = runs[k]
         records.append(Record(
-            amplitude=amps[k], copies=int(cp[k]), n_frames=int(data.t.size), R_max=R_max,
+            amplitude=amps[k], copies=int(cp[k]), n_frames=int(n_frames), R_max=R_max,
             t_window=t_end, window_rule=rule, noise=sigma,
             local_se={nm: float(np.sqrt(max(cl[i, i], 0.0)))
                       * (1.0 if isinstance(trs[nm], LogTransform) else dxdz[nm])
