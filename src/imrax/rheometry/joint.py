@@ -488,7 +488,7 @@ def _gn_decrement(r, J, dof):
 
 def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 40,
               gn_tol: float = 0.05, ftol: float = 1e-10, lam0: float = 1e-2,
-              verbose: bool = False) -> JointFitResult:
+              verbose: bool = False, progress=None) -> JointFitResult:
     r"""Levenberg-Marquardt fit of a [`imrax.rheometry.joint.JointMisfit`][].
 
     **Arguments:**
@@ -504,6 +504,8 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     - `ftol`: or when an accepted step lowers the loss by less than this (relative).
     - `lam0`: initial Marquardt damping.
     - `verbose`: print the loss after each step.
+    - `progress`: a callable taking one line of text (e.g. one that writes to stderr),
+      called when compilation starts and after each iteration.
 
     **Returns:** a [`imrax.rheometry.joint.JointFitResult`][].
     """
@@ -540,6 +542,8 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     # to one length with `pad_to`) share one compiled residual and Jacobian
     jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
     c0 = time.perf_counter()
+    if progress is not None:
+        progress(f"compiling the fit of {jm.n_records} record(s), {jm.n_params} parameters")
     _joint_jacobian.lower(jnp.asarray(z), jm_c).compile()
     _joint_residuals.lower(jnp.asarray(z), jm_c).compile()
     compile_time = time.perf_counter() - c0
@@ -599,6 +603,10 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
         history.append(loss)
         lam = max(lam / 3.0, 1e-9)
         dec = _gn_decrement(r.ravel(), J, dof)
+        if progress is not None:
+            progress(f"iteration {len(history) - 1}: loss {loss:.6g}, step "
+                     f"{float(np.max(np.abs(dz))):.3g} (z), Gauss-Newton step left "
+                     f"{dec:.3g} s.e.")
         if rel < ftol:
             message = f"loss decrease below ftol ({rel:.2g}); Gauss-Newton step {dec:.3g} s.e."
             break
