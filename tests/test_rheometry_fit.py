@@ -96,7 +96,7 @@ def test_misfit_gradients_match_finite_differences():
     z = m.space.to_unconstrained(x) + jnp.array([0.2, -0.1, 0.15, -0.2, 0.7])
     loss = eqx.filter_jit(rh.loss)
     g = np.asarray(eqx.filter_jit(jax.grad(rh.loss))(z, m))
-    r, J = fitmod._jac_single(z, m)
+    r, J = fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
     J = np.asarray(J)
     h = 1e-4
     resid = eqx.filter_jit(rh.residuals)
@@ -121,7 +121,7 @@ def test_evaluation_counts_and_window():
     assert float(grow.t_window) == pytest.approx(float(d.t_Rmax))
     z = m.space.to_unconstrained({**_truth("agarose-1.0-nh"), "t_offset": -0.7e-6})
     rh.reset_counts()
-    fitmod._jac_single(z, m)
+    fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
     eqx.filter_jit(rh.residuals)(z, m)
     assert rh.counts() == {"solves": 2, "jacobians": 1, "gradients": 0}
     with pytest.raises(ValueError, match="collapse"):
@@ -284,7 +284,7 @@ def test_unidentified_direction_gets_a_wide_interval():
     d = _record(name, offset=-0.5e-6, noise=0.01, seed=5)
     m = rh.make_misfit(d, "qlkv", **FAST)
     z = m.space.to_unconstrained({**_truth(name), "t_offset": -0.5e-6})
-    _, J = fitmod._jac_single(z, m)
+    _, J = fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
     w = np.asarray(m.weights) > 0
     r = np.where(w, 0.01 * np.random.default_rng(5).standard_normal(w.size), 0.0)
     fake = fitmod._make_result(m, np.asarray(z), r, J, 1, True, "t", 0, 0, {}, None, "")
@@ -393,7 +393,7 @@ def test_energy_gradients_match_finite_differences():
     truth = _records()[name]
     x = {k: truth[k] for k in ("shear_modulus", "stiffening", "viscosity", "R0", "t_offset")}
     z = m.space.to_unconstrained(x) + jnp.array([0.2, -0.1, 0.15, -0.2, 0.7])
-    r, J = fitmod._jac_single(z, m)
+    r, J = fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
     g = np.asarray(eqx.filter_jit(jax.grad(rh.loss))(z, m))
     np.testing.assert_allclose(np.asarray(J).T @ np.asarray(r), g, rtol=1e-6, atol=1e-10)
     resid = eqx.filter_jit(rh.residuals)

@@ -31,18 +31,15 @@ import numpy as np
 import optax
 import optimistix as optx
 
-from .data import RadiusData
+from . import engine
 from .. import _cache
+from .data import RadiusData
+from .engine import LevenbergMarquardt
 from .losses import (
     Misfit,
-    counts,
     errors_as_nan,
-    loss,
     make_misfit,
     reset_counts,
-    residuals,
-    residuals_fwd,
-    value_and_jacobian,
     window_label,
 )
 from .transforms import LABELS, AffineTransform, ParameterSpace, canonical_name
@@ -150,12 +147,12 @@ class FitResult(eqx.Module):
 
 
 def _gn_decrement(r, J, n_frames, identified_se=1.0):
-    """Host-side `_identified_decrement` (inf when the Jacobian is not finite)."""
+    """Host-side `engine.identified_decrement` (inf when the Jacobian is not finite)."""
     J = np.asarray(J, dtype=np.float64)
     if not np.all(np.isfinite(J)):
         return math.inf
-    return float(_identified_decrement(jnp.asarray(r), jnp.asarray(J), n_frames,
-                                       identified_se))
+    return float(engine.identified_decrement(jnp.asarray(r), jnp.asarray(J), n_frames,
+                                             identified_se))
 
 
 # --------------------------------------------------------------------------------------
@@ -336,88 +333,7 @@ def _prepare(misfit: Misfit, init):
 
 
 # --------------------------------------------------------------------------------------
-# Levenberg-Marquardt (optimistix, forward-mode Jacobians)
-
-
-def _identified_decrement(r, J, n_frames, identified_se):
-    """Traceable: remaining Gauss-Newton step in standard errors, over the directions
-    whose standard error (in z) is below `identified_se`."""
-    p = J.shape[-1]
-    s2 = jnp.sum(r**2) / jnp.maximum(n_frames - p, 1)
-    U, sv, _ = jnp.linalg.svd(J, full_matrices=False)
-    proj = U.T @ r
-    se = jnp.sqrt(s2) / jnp.maximum(sv, 1e-300)
-    ident = se < identified_se
-    return jnp.sqrt(jnp.sum(jnp.where(ident, proj**2, 0.0)) / jnp.maximum(s2, 1e-300))
-
-
-class LevenbergMarquardt(optx.AbstractGaussNewton):
-    r"""optimistix's Levenberg-Marquardt (the same descent and trust region as
-    `optimistix.LevenbergMarquardt`: `DampedNewtonDescent` + `ClassicalTrustRegion`) with
-    one more, statistical, stopping rule: stop when the Gauss-Newton step still left is
-    below `decrement_tol` standard errors in every direction the data identify (standard
-    error in $z$ below `identified_se`). Directions the data do not identify (for QLKV at
-    large stretch, $G/\alpha$ at fixed $G\alpha$) would otherwise be crawled along for
-    many iterations at no gain.
-
-    **Arguments:**
-
-    - `rtol`, `atol`: optimistix's Cauchy termination tolerances.
-    - `decrement_tol`: the statistical stopping threshold (standard errors).
-    - `identified_se`: directions with a larger standard error (in $z$) are not waited for.
-    - `n_frames`: the number of frames with a positive weight (for the residual variance).
-    """
-
-    rtol: float
-    atol: float
-    norm: object
-    descent: optx.DampedNewtonDescent
-    search: optx.ClassicalTrustRegion
-    verbose: object
-    decrement_tol: float
-    identified_se: float
-
-    def __init__(self, rtol, atol, decrement_tol=0.1, identified_se=1.0):
-        self.rtol = rtol
-        self.atol = atol
-        self.norm = optx.max_norm
-        self.descent = optx.DampedNewtonDescent()
-        self.search = optx.ClassicalTrustRegion()
-        self.verbose = lambda **kw: None
-        self.decrement_tol = decrement_tol
-        self.identified_se = identified_se
-
-    def terminate(self, fn, y, args, options, state, tags):
-        base, result = super().terminate(fn, y, args, options, state, tags)
-        n = jnp.sum(args.weights > 0)
-        J = state.f_info.jac.as_matrix()
-        dec = _identified_decrement(state.f_info.residual, J, n, self.identified_se)
-        stat = jnp.invert(state.first_step) & (dec < self.decrement_tol)
-        return base | stat, result
-
-
-def _lm_core(z0, misfit, rtol, atol, max_steps, decrement_tol, identified_se):
-    solver = LevenbergMarquardt(rtol, atol, decrement_tol, identified_se)
-    sol = optx.least_squares(residuals_fwd, solver, z0, args=misfit, max_steps=max_steps,
-                             throw=False)
-    f_info = sol.state.f_info
-    J = f_info.jac.as_matrix()
-    return sol.value, f_info.residual, J, sol.stats["num_steps"], sol.result._value
-
-
-@_cache.cached(name="imrax.rheometry.lm_single")
-def _lm_single(z0, misfit, *cfg):
-    return _lm_core(z0, misfit, *cfg)
-
-
-@_cache.cached(name="imrax.rheometry.lm_batch")
-def _lm_batch(z0, misfit, *cfg):
-    return jax.vmap(lambda z: _lm_core(z, misfit, *cfg))(z0)
-
-
-def _lm_message(code):
-    names = list(optx.RESULTS._name_to_item)
-    return names[int(code)] if 0 <= int(code) < len(names) else f"code {int(code)}"
+# The engine's two solver families on one record
 
 
 def _compile_seconds(fn, *args):
@@ -461,8 +377,10 @@ def _precompile_evaluate(misfit, init):
 
 def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
            max_steps: int = 40, decrement_tol: float = 0.1,
-           identified_se: float = 1.0) -> FitResult:
-    r"""Levenberg-Marquardt fit (`optimistix.LevenbergMarquardt`, forward-mode Jacobians).
+           identified_se: float = 1.0, progress=None) -> FitResult:
+    r"""Levenberg-Marquardt fit of one record: the inversion engine
+    ([`imrax.rheometry.engine.solve`][]) with $K = 1$ and
+    [`imrax.rheometry.LevenbergMarquardt`][] (forward-mode Jacobians).
 
     **Arguments:**
 
@@ -475,48 +393,40 @@ def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
     - `max_steps`: iteration budget (each iteration: one forward-mode Jacobian).
     - `decrement_tol`, `identified_se`: the statistical stopping rule of
       [`imrax.rheometry.LevenbergMarquardt`][].
+    - `progress`: a callable taking one line of text (see the engine).
 
     **Returns:** a [`imrax.rheometry.FitResult`][].
     """
     if not isinstance(init, (dict, type(None))):
         raise ValueError("`fit_lm` takes one initial guess (a dict); use fit_multistart for "
                          "several.")
-    return _fit_lm_impl(misfit, init, rtol=rtol, atol=atol, max_steps=max_steps,
-                        decrement_tol=decrement_tol, identified_se=identified_se,
-                        batched=False)[0]
+    return _fit_impl(misfit, init, LevenbergMarquardt(rtol, atol, decrement_tol,
+                                                      identified_se),
+                     max_steps, "lm", decrement_tol, False, progress)[0]
 
 
-def _fit_lm_impl(misfit, init, *, rtol, atol, max_steps, decrement_tol, identified_se,
-                 batched):
+def _fit_impl(misfit, init, solver, max_steps, method, decrement_tol, batched, progress=None):
     t_start = time.perf_counter()
     reset_counts()
     compile_time = _precompile_evaluate(misfit, init)
     misfit, z0 = _prepare(misfit, init)
-    fn = _lm_batch if batched else _lm_single
-    z_in = z0 if batched else z0[0]
-    args = (z_in, misfit, float(rtol), float(atol), int(max_steps), float(decrement_tol),
-            float(identified_se))
-    served = _cache.stats["served"]
-    with errors_as_nan():
-        compile_time += _compile_seconds(fn, *args)
-        z, r, J, n, code = jax.block_until_ready(fn(*args))
+    sol = engine.solve(misfit, z0 if batched else z0[0], solver=solver, max_steps=max_steps,
+                       progress=progress)
     wall = time.perf_counter() - t_start
-    ev = counts()
-    if _cache.stats["served"] > served and ev["jacobians"] == 0:
-        # A cached program counts nothing (no host callbacks): each LM iteration is one
-        # forward-mode Jacobian, which carries its forward solve.
-        steps = int(np.sum(np.asarray(n)))
-        ev = {**ev, "solves": ev["solves"] + steps, "jacobians": steps}
-    z, r, J, n, code = (np.atleast_2d(np.asarray(z)), np.atleast_2d(np.asarray(r)),
-                        np.asarray(J), np.atleast_1d(np.asarray(n)),
-                        np.atleast_1d(np.asarray(code)))
-    if J.ndim == 2:
-        J = J[None]
+    least_squares = isinstance(solver, optx.AbstractLeastSquaresSolver)
+    z, r = np.atleast_2d(sol.z), np.atleast_2d(sol.residuals)
+    J = sol.jacobian if batched else sol.jacobian[None]
+    n, ok = np.atleast_1d(sol.n_steps), np.atleast_1d(sol.ok)
     results = []
     for k in range(z.shape[0]):
-        results.append(_make_result(misfit, z[k], r[k], J[k], int(n[k]),
-                                    int(code[k]) == 0, "lm", wall, compile_time, ev, None,
-                                    _lm_message(code[k])))
+        if least_squares:
+            opt_ok, message = bool(ok[k]), sol.message[k]
+        else:  # a minimiser: converged when the Gauss-Newton step left is small
+            opt_ok = _gn_decrement(r[k], J[k], misfit.n_frames) < decrement_tol
+            message = f"{sol.message[k]} after {int(n[k])} iterations"
+        results.append(_make_result(misfit, z[k], r[k], J[k], int(n[k]), opt_ok, method, wall,
+                                    compile_time + sol.compile_time, sol.evaluations, None,
+                                    message))
     return results
 
 
@@ -541,67 +451,17 @@ def _make_result(misfit, z, r, J, n_steps, opt_ok, method, wall, compile_time, e
                      message=message)
 
 
-# --------------------------------------------------------------------------------------
-# optax (reverse-mode gradients)
-
-
-def _make_optax_step(optimizer, reuse_linesearch_value: bool):
-    """One optax iteration. Optimisers with extra arguments (L-BFGS's line search) get the
-    loss value, gradient and loss function; when the line search caches the value and
-    gradient at the accepted point, they are reused instead of recomputed."""
-    if reuse_linesearch_value:
-        value_and_grad = optax.value_and_grad_from_state(loss)
-    else:
-        value_and_grad = jax.value_and_grad(loss)
-    extra = isinstance(optimizer, optax.GradientTransformationExtraArgs)
-
-    def step(z, state, misfit):
-        if reuse_linesearch_value:
-            value, grad = value_and_grad(z, misfit, state=state)
-        else:
-            value, grad = value_and_grad(z, misfit)
-        if extra:
-            updates, state = optimizer.update(grad, state, z, value=value, grad=grad,
-                                              value_fn=loss, misfit=misfit)
-        else:
-            updates, state = optimizer.update(grad, state, z)
-        return optax.apply_updates(z, updates), state, value, grad
-
-    return step
-
-
 def lbfgs(memory_size: int = 10):
     """`optax.lbfgs` (zoom line search): the default optimiser of
     [`imrax.rheometry.fit_optax`][]."""
     return optax.lbfgs(memory_size=memory_size)
 
 
-_STEP_CACHE: dict = {}
-
-
-def _optax_fns(optimizer, batched, z):
-    """Jitted `(step, init)` for `optimizer`, cached per optimiser object."""
-    key = (id(optimizer), batched)
-    if key not in _STEP_CACHE:
-        state = jax.eval_shape(optimizer.init, z[0] if batched else z)
-        reuse = optax.tree_utils.tree_get(state, "value", default=None) is not None
-        step = _make_optax_step(optimizer, reuse)
-        if batched:
-            step = jax.vmap(step, in_axes=(0, 0, None))
-            init = jax.vmap(optimizer.init)
-        else:
-            init = optimizer.init
-        _STEP_CACHE[key] = (eqx.filter_jit(step), eqx.filter_jit(init), optimizer)
-    return _STEP_CACHE[key][:2]
-
-
-_DEFAULT_OPTAX = {}
-
-
 def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100,
-              ftol: float = 1e-9, patience: int = 3,
-              decrement_tol: float = 0.1) -> FitResult:
-    r"""Gradient-based fit with an optax optimiser and reverse-mode gradients.
+              rtol: float = 1e-9, atol: float = 1e-12,
+              decrement_tol: float = 0.1, progress=None) -> FitResult:
+    r"""Gradient-based fit of one record with an optax optimiser and reverse-mode
+    gradients: the inversion engine with `optimistix.OptaxMinimiser`.
 
     **Arguments:**
 
@@ -610,89 +470,35 @@ def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100
       zoom line search, which needs loss values as well as gradients). First-order
       optimisers such as `optax.adam(1e-2)` also work, slowly.
     - `max_steps`: iteration budget.
-    - `ftol`, `patience`: stop when the best loss so far has not decreased by more than
-      `ftol` (relative) for `patience` iterations (use a larger `patience`, e.g. 20, for
-      first-order optimisers whose loss is not monotone).
+    - `rtol`, `atol`: optimistix's Cauchy termination (the step and the loss change both
+      below `atol + rtol * |value|`).
     - `decrement_tol`: after stopping, the Jacobian at the optimum (one forward-mode
       solve, for the uncertainty) gives the remaining Gauss-Newton step in standard errors;
       the fit counts as converged when it is below this.
+    - `progress`: a callable taking one line of text.
 
     **Returns:** a [`imrax.rheometry.FitResult`][].
     """
     if not isinstance(init, (dict, type(None))):
         raise ValueError("`fit_optax` takes one initial guess (a dict); use fit_multistart "
                          "for several.")
-    return _fit_optax_impl(misfit, init, optimizer=optimizer, max_steps=max_steps, ftol=ftol,
-                           patience=patience, decrement_tol=decrement_tol, batched=False)[0]
+    return _fit_impl(misfit, init, _optax_solver(optimizer, rtol, atol), max_steps,
+                     _optax_name(optimizer), decrement_tol, False, progress)[0]
 
 
-def _default_optimizer():
-    if "lbfgs" not in _DEFAULT_OPTAX:
-        _DEFAULT_OPTAX["lbfgs"] = lbfgs()
-    return _DEFAULT_OPTAX["lbfgs"]
+_DEFAULT_OPTAX = {}
 
 
-@eqx.filter_jit
-def _jac_single(z, misfit):
-    return value_and_jacobian(z, misfit)
+def _optax_solver(optimizer, rtol, atol):
+    if optimizer is None:
+        if "lbfgs" not in _DEFAULT_OPTAX:
+            _DEFAULT_OPTAX["lbfgs"] = lbfgs()
+        optimizer = _DEFAULT_OPTAX["lbfgs"]
+    return optx.OptaxMinimiser(optimizer, rtol=float(rtol), atol=float(atol))
 
 
-@eqx.filter_jit
-def _jac_batch(z, misfit):
-    return jax.vmap(value_and_jacobian, in_axes=(0, None))(z, misfit)
-
-
-def _fit_optax_impl(misfit, init, *, optimizer, max_steps, ftol, patience, decrement_tol,
-                    batched):
-    t_start = time.perf_counter()
-    reset_counts()
-    optimizer = _default_optimizer() if optimizer is None else optimizer
-    name = "lbfgs" if optimizer is _default_optimizer() else "optimizer"
-    compile_time = _precompile_evaluate(misfit, init)
-    misfit, z0 = _prepare(misfit, init)
-    z = z0 if batched else z0[0]
-    step, init_fn = _optax_fns(optimizer, batched, z)
-    state = init_fn(z)
-    with errors_as_nan():
-        compile_time += _compile_seconds(step, z, state, misfit)
-    history = []
-    best = None
-    stall = 0
-    n = 0
-    stopped = None
-    for n in range(1, max_steps + 1):
-        with errors_as_nan():
-            z_new, state, value, _ = step(z, state, misfit)
-        value = np.asarray(value)
-        v = float(np.max(value))
-        if not np.all(np.isfinite(np.asarray(z_new))):
-            stopped = "the optimiser produced a non-finite step"
-            break
-        history.append(value.tolist() if batched else float(value))
-        z = z_new
-        if best is not None and best - v <= ftol * max(abs(best), 1e-300):
-            stall += 1
-        else:
-            stall = 0
-        best = v if best is None else min(best, v)
-        if stall >= patience:
-            break
-    with errors_as_nan():
-        compile_time += _compile_seconds(_jac_batch if batched else _jac_single, z, misfit)
-        r, J = (_jac_batch if batched else _jac_single)(z, misfit)
-    wall = time.perf_counter() - t_start
-    ev = counts()
-    z, r, J = np.atleast_2d(np.asarray(z)), np.atleast_2d(np.asarray(r)), np.asarray(J)
-    if J.ndim == 2:
-        J = J[None]
-    out = []
-    for k in range(z.shape[0]):
-        dec = _gn_decrement(r[k], J[k], misfit.n_frames)
-        out.append(_make_result(misfit, z[k], r[k], J[k], n, dec < decrement_tol,
-                                f"optax-{name}", wall, compile_time, ev,
-                                [h[k] for h in history] if batched else history,
-                                stopped or f"stopped after {n} iterations"))
-    return out
+def _optax_name(optimizer):
+    return "optax-lbfgs" if optimizer is None else "optax-optimizer"
 
 
 # --------------------------------------------------------------------------------------
@@ -714,21 +520,22 @@ def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
     """
     inits = list(inits)
     if method == "lm":
-        results = _fit_lm_impl(misfit, inits, batched=True, **{
-            "rtol": kwargs.pop("rtol", 1e-8), "atol": kwargs.pop("atol", 1e-8),
-            "max_steps": kwargs.pop("max_steps", 40),
-            "decrement_tol": kwargs.pop("decrement_tol", 0.1),
-            "identified_se": kwargs.pop("identified_se", 1.0)})
+        dec = kwargs.pop("decrement_tol", 0.1)
+        solver = LevenbergMarquardt(kwargs.pop("rtol", 1e-8), kwargs.pop("atol", 1e-8), dec,
+                                    kwargs.pop("identified_se", 1.0))
+        steps = kwargs.pop("max_steps", 40)
     elif method == "optax":
-        results = _fit_optax_impl(misfit, inits, batched=True, **{
-            "optimizer": kwargs.pop("optimizer", None),
-            "max_steps": kwargs.pop("max_steps", 100), "ftol": kwargs.pop("ftol", 1e-9),
-            "patience": kwargs.pop("patience", 3),
-            "decrement_tol": kwargs.pop("decrement_tol", 0.1)})
+        dec = kwargs.pop("decrement_tol", 0.1)
+        opt = kwargs.pop("optimizer", None)
+        solver = _optax_solver(opt, kwargs.pop("rtol", 1e-9), kwargs.pop("atol", 1e-12))
+        steps = kwargs.pop("max_steps", 100)
+        method = _optax_name(opt)
     else:
         raise ValueError(f"`method` must be 'lm' or 'optax', got {method!r}.")
+    progress = kwargs.pop("progress", None)
     if kwargs:
         raise ValueError(f"unknown option(s) {sorted(kwargs)} for method {method!r}.")
+    results = _fit_impl(misfit, inits, solver, steps, method, dec, True, progress)
     pool = [r for r in results if r.converged] or results
     best = min(pool, key=lambda r: r.loss if np.isfinite(r.loss) else np.inf)
     return best, results

@@ -1,0 +1,346 @@
+r"""The inversion engine: one problem type, one optimisation loop.
+
+A problem is $K \ge 1$ records of one material
+([`imrax.rheometry.joint.JointMisfit`][]): shared parameters (the gel's), per-record ones
+(a nucleus radius, a time offset, ...), and one residual vector, the records' weighted
+residuals stacked. A single record is $K = 1$ with every parameter shared
+([`imrax.rheometry.engine.as_problem`][]).
+
+[`imrax.rheometry.engine.solve`][] minimises $\tfrac12\lVert r(z)\rVert^2$ with an
+optimistix solver object, inside one compiled program:
+
+- a least-squares solver (default [`imrax.rheometry.LevenbergMarquardt`][]: optimistix's
+  Levenberg-Marquardt with a statistical stopping rule) through `optimistix.least_squares`,
+  on [`imrax.rheometry.engine.problem_residuals`][], whose Jacobian is one vmapped
+  forward-mode solve per record carrying that record's $s + l$ tangents, assembled into
+  the block-sparse $(\sum_k n_k) \times (s + K l)$ matrix;
+- a minimiser (`optimistix.OptaxMinimiser` around an optax optimiser, such as L-BFGS, or
+  any `optimistix.AbstractMinimiser`) through `optimistix.minimise` on the loss, with
+  reverse-mode gradients through diffrax; the Jacobian at the optimum is computed once
+  afterwards, for the uncertainty.
+
+A batch of starts (shape `(B, P)`) is one `jax.vmap` of the same program (multi-start).
+Progress (iteration, loss) can be reported to the host after every iteration.
+"""
+
+from __future__ import annotations
+
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import optimistix as optx
+
+from .. import _cache
+from .losses import (Misfit, _count, _raw_residuals, counts, errors_as_nan, residuals,
+                     value_and_jacobian)
+
+__all__ = ["LevenbergMarquardt", "Solution", "as_problem", "problem_residuals",
+           "problem_loss", "solve"]
+
+
+# --------------------------------------------------------------------------------------
+# The problem's residuals and Jacobian
+
+
+def as_problem(misfit: Misfit):
+    """The single-record misfit as a problem with $K = 1$ (every parameter shared)."""
+    from .joint import JointMisfit
+
+    stacked = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], misfit)
+    return JointMisfit(stacked=stacked, shared=tuple(misfit.space.names), local=(),
+                       names=("",), n_records=1)
+
+
+def _per_record_residuals(problem, z):
+    zk = problem.per_record(z)
+    return jax.vmap(lambda zz, m: _raw_residuals(zz, m))(zk, problem.stacked)
+
+
+@eqx.filter_custom_jvp
+def problem_residuals(z, problem):
+    r"""The stacked residuals of every record, shape `(K n,)` (padded frames are 0). Under
+    `jax.jvp` / `jax.linearize` the Jacobian is one forward-mode solve per record with
+    $s + l$ tangents ([`imrax.rheometry.value_and_jacobian`][], vmapped over records),
+    computed once per point."""
+    r = _per_record_residuals(problem, z)
+    _count("solves", r)
+    return r.reshape(-1)
+
+
+@problem_residuals.def_jvp
+def _problem_residuals_jvp(primals, tangents):
+    z, problem = primals
+    tz, tp = tangents
+    if any(leaf is not None for leaf in jax.tree_util.tree_leaves(tp)):
+        raise NotImplementedError("problem_residuals differentiates only with respect to z.")
+    r, Jk = jax.vmap(value_and_jacobian)(problem.per_record(z), problem.stacked)
+    if tz is None:
+        return r.reshape(-1), jnp.zeros(r.size)
+    return r.reshape(-1), jnp.einsum("knp,kp->kn", Jk, problem.per_record(tz)).reshape(-1)
+
+
+def problem_loss(z, problem):
+    r"""$\tfrac12\lVert r(z)\rVert^2$, reverse-mode differentiable (through diffrax)."""
+    zk = problem.per_record(z)
+    r = jax.vmap(residuals)(zk, problem.stacked)
+    return 0.5 * jnp.sum(r**2)
+
+
+@eqx.filter_jit
+def _jacobian(z, problem):
+    """`(r, J)`: the stacked residuals and the full Jacobian `(K n, P)` at `z`."""
+    r, lin = jax.linearize(lambda zz: problem_residuals(zz, problem), z)
+    return r, jax.vmap(lin, out_axes=1)(jnp.eye(z.shape[-1]))
+
+
+# --------------------------------------------------------------------------------------
+# Levenberg-Marquardt with a statistical stop
+
+
+def identified_decrement(r, J, n_frames, identified_se=1.0):
+    """Traceable: the Gauss-Newton step left at the point, in standard errors, over the
+    directions whose standard error (in z) is below `identified_se`."""
+    p = J.shape[-1]
+    s2 = jnp.sum(r**2) / jnp.maximum(n_frames - p, 1)
+    U, sv, _ = jnp.linalg.svd(J, full_matrices=False)
+    proj = U.T @ r
+    se = jnp.sqrt(s2) / jnp.maximum(sv, 1e-300)
+    ident = se < identified_se
+    return jnp.sqrt(jnp.sum(jnp.where(ident, proj**2, 0.0)) / jnp.maximum(s2, 1e-300))
+
+
+def _quiet(**_):
+    return None
+
+
+class LevenbergMarquardt(optx.AbstractGaussNewton):
+    r"""optimistix's Levenberg-Marquardt (the same descent and trust region as
+    `optimistix.LevenbergMarquardt`: `DampedNewtonDescent` + `ClassicalTrustRegion`) with
+    one more, statistical, stopping rule: stop when the Gauss-Newton step still left is
+    below `decrement_tol` standard errors in every direction the data identify (standard
+    error in $z$ below `identified_se`). Directions the data do not identify (for QLKV at
+    large stretch, $G/\alpha$ at fixed $G\alpha$) would otherwise be crawled along for
+    many iterations at no gain.
+
+    **Arguments:**
+
+    - `rtol`, `atol`: optimistix's Cauchy termination tolerances.
+    - `decrement_tol`: the statistical stopping threshold (standard errors).
+    - `identified_se`: directions with a larger standard error (in $z$) are not waited for.
+    """
+
+    rtol: float
+    atol: float
+    norm: object
+    descent: optx.DampedNewtonDescent
+    search: optx.ClassicalTrustRegion
+    verbose: object
+    decrement_tol: float
+    identified_se: float
+
+    def __init__(self, rtol=1e-8, atol=1e-8, decrement_tol=0.1, identified_se=1.0):
+        self.rtol = rtol
+        self.atol = atol
+        self.norm = optx.max_norm
+        self.descent = optx.DampedNewtonDescent()
+        self.search = optx.ClassicalTrustRegion()
+        self.verbose = _quiet
+        self.decrement_tol = decrement_tol
+        self.identified_se = identified_se
+
+    def terminate(self, fn, y, args, options, state, tags):
+        base, result = super().terminate(fn, y, args, options, state, tags)
+        n = jnp.sum(args.stacked.weights > 0)
+        J = state.f_info.jac.as_matrix()
+        dec = identified_decrement(state.f_info.residual, J, n, self.identified_se)
+        stat = jnp.invert(state.first_step) & (dec < self.decrement_tol)
+        return base | stat, result
+
+
+# --------------------------------------------------------------------------------------
+# Progress
+
+
+_PROGRESS: list = []
+
+
+def _emit(loss):
+    if _PROGRESS:
+        fn, counter = _PROGRESS[-1]
+        counter[0] += 1
+        loss = np.asarray(loss)
+        fn(f"iteration {counter[0]}: loss {float(np.min(loss)):.6g}"
+           + (f" (best of {loss.size} starts)" if loss.size > 1 else ""))
+
+
+class _Reporting(eqx.Module):
+    """Wraps a solver: after each iteration the host hears the loss (dropped from
+    programs traced for the program cache, which cannot hold callbacks)."""
+
+    solver: object
+
+    def __getattr__(self, name):
+        return getattr(self.solver, name)
+
+    def init(self, *a, **k):
+        return self.solver.init(*a, **k)
+
+    def step(self, fn, y, args, options, state, tags):
+        out = self.solver.step(fn, y, args, options, state, tags)
+        new_state = out[1]
+        f = getattr(getattr(new_state, "f_info", None), "residual", None)
+        loss = 0.5 * jnp.sum(f**2) if f is not None else getattr(new_state, "f", jnp.nan)
+        if not _cache.exporting():
+            jax.debug.callback(_emit, loss)
+        return out
+
+    def terminate(self, *a, **k):
+        return self.solver.terminate(*a, **k)
+
+    def postprocess(self, *a, **k):
+        return self.solver.postprocess(*a, **k)
+
+
+class _ReportingLS(_Reporting, optx.AbstractLeastSquaresSolver):
+    pass
+
+
+class _ReportingMin(_Reporting, optx.AbstractMinimiser):
+    pass
+
+
+# --------------------------------------------------------------------------------------
+# The loop
+
+
+def _core(z0, problem, solver, max_steps):
+    if isinstance(solver, optx.AbstractLeastSquaresSolver):
+        sol = optx.least_squares(problem_residuals, solver, z0, args=problem,
+                                 max_steps=max_steps, throw=False)
+        z = sol.value
+        f_info = getattr(sol.state, "f_info", None)
+        if f_info is not None and hasattr(f_info, "jac"):
+            return (z, f_info.residual, f_info.jac.as_matrix(), sol.stats["num_steps"],
+                    sol.result._value)
+    else:
+        sol = optx.minimise(problem_loss, solver, z0, args=problem, max_steps=max_steps,
+                            throw=False)
+        z = sol.value
+    r, J = _jacobian(z, problem)
+    return z, r, J, sol.stats["num_steps"], sol.result._value
+
+
+@_cache.cached(name="imrax.rheometry.engine.solve")
+def _solve_one(z0, problem, solver, max_steps):
+    return _core(z0, problem, solver, max_steps)
+
+
+@_cache.cached(name="imrax.rheometry.engine.solve_batch")
+def _solve_batch(z0, problem, solver, max_steps):
+    return jax.vmap(lambda z: _core(z, problem, solver, max_steps))(z0)
+
+
+def _message(code):
+    names = list(optx.RESULTS._name_to_item)
+    return names[int(code)] if 0 <= int(code) < len(names) else f"code {int(code)}"
+
+
+class Solution(eqx.Module):
+    """What [`imrax.rheometry.engine.solve`][] returns (host arrays; a leading batch axis
+    for a batch of starts).
+
+    - `z`: the optimum, `(P,)`; `residuals`: `(K n,)`; `jacobian`: `(K n, P)`.
+    - `n_steps`, `ok` (the solver stopped by its own test), `message`.
+    - `wall_time`, `compile_time`: seconds (the whole solve; tracing and compiling or
+      loading the program).
+    - `evaluations`: `{"solves", "jacobians", "gradients"}` executed since the last
+      [`imrax.rheometry.reset_counts`][].
+    """
+
+    z: np.ndarray
+    residuals: np.ndarray
+    jacobian: np.ndarray
+    n_steps: np.ndarray
+    ok: np.ndarray
+    message: tuple
+    wall_time: float
+    compile_time: float
+    evaluations: dict
+
+
+def _prepare_solver(solver, progress):
+    if solver is None:
+        solver = LevenbergMarquardt()
+    elif isinstance(solver, optax.GradientTransformation):
+        solver = optx.OptaxMinimiser(solver, rtol=1e-9, atol=1e-12)
+    if not isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
+        raise ValueError("`solver` must be an optimistix least-squares solver or minimiser, "
+                         f"or an optax optimiser; got {solver!r}.")
+    if progress is not None:
+        wrap = (_ReportingLS if isinstance(solver, optx.AbstractLeastSquaresSolver)
+                else _ReportingMin)
+        solver = wrap(solver)
+    return solver
+
+
+def solve(problem, z0, *, solver=None, max_steps: int = 40, progress=None) -> Solution:
+    r"""Minimise $\tfrac12\lVert r(z)\rVert^2$ of `problem` from `z0`.
+
+    **Arguments:**
+
+    - `problem`: a [`imrax.rheometry.joint.JointMisfit`][] (or a single
+      [`imrax.rheometry.Misfit`][], made $K = 1$).
+    - `z0`: the start in unconstrained coordinates, shape `(P,)`, or `(B, P)` for a batch
+      of starts solved at once (`jax.vmap`).
+    - `solver`: an optimistix least-squares solver (default
+      [`imrax.rheometry.LevenbergMarquardt`][]), an optimistix minimiser, or an optax
+      optimiser (wrapped in `optimistix.OptaxMinimiser`).
+    - `max_steps`: the iteration budget.
+    - `progress`: a callable taking one line of text, told when the program is built and
+      after every iteration.
+
+    **Returns:** a [`imrax.rheometry.engine.Solution`][].
+    """
+    if isinstance(problem, Misfit):
+        problem = as_problem(problem)
+    t0 = time.perf_counter()
+    solver = _prepare_solver(solver, progress)
+    z0 = jnp.asarray(z0, dtype=float)
+    batched = z0.ndim == 2
+    fn = _solve_batch if batched else _solve_one
+    args = (z0, problem, solver, int(max_steps))
+    served = _cache.stats["served"]
+    if progress is not None:
+        progress(f"building the fit program ({problem.n_records} record(s), "
+                 f"{problem.n_params} parameters"
+                 + (f", {z0.shape[0]} starts" if batched else "") + ")")
+        _PROGRESS.append((progress, [0]))
+    try:
+        with errors_as_nan():
+            from .fit import _compile_seconds
+
+            compile_time = _compile_seconds(fn, *args)
+            if progress is not None:
+                progress(f"program ready ({compile_time:.1f} s); iterating")
+            z, r, J, n, code = jax.block_until_ready(fn(*args))
+    finally:
+        if progress is not None:
+            _PROGRESS.pop()
+    ev = counts()
+    if _cache.stats["served"] > served and ev["jacobians"] == 0:
+        # a cached program counts nothing (no host callbacks): each iteration of a
+        # least-squares solver is one forward-mode Jacobian of every record, which carries
+        # its forward solve
+        steps = int(np.sum(np.asarray(n)))
+        ev = {**ev, "solves": ev["solves"] + steps * problem.n_records,
+              "jacobians": steps * problem.n_records}
+    code = np.asarray(code)
+    return Solution(z=np.asarray(z), residuals=np.asarray(r), jacobian=np.asarray(J),
+                    n_steps=np.asarray(n), ok=code == 0,
+                    message=tuple(_message(c) for c in np.atleast_1d(code)),
+                    wall_time=time.perf_counter() - t0, compile_time=float(compile_time),
+                    evaluations=ev)
