@@ -56,3 +56,12 @@ from .compare import (
     model_curve as model_curve,
     plot_fit as plot_fit,
 )
+from .series import (
+    check_amplitudes as check_amplitudes,
+    failed_records as failed_records,
+    fit_series as fit_series,
+    is_manifest as is_manifest,
+    load_manifest as load_manifest,
+    series_start as series_start,
+    SeriesRecord as SeriesRecord,
+)

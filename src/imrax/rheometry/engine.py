@@ -113,6 +113,16 @@ def identified_decrement(r, J, n_frames, identified_se=1.0):
     return jnp.sqrt(jnp.sum(jnp.where(ident, proj**2, 0.0)) / jnp.maximum(s2, 1e-300))
 
 
+def gn_decrement(r, J, n_frames, identified_se=1.0) -> float:
+    """Host-side [`imrax.rheometry.engine.identified_decrement`][] (inf when the Jacobian
+    is not finite)."""
+    J = np.asarray(J, dtype=np.float64)
+    if not np.all(np.isfinite(J)):
+        return float("inf")
+    return float(identified_decrement(jnp.asarray(r), jnp.asarray(J), n_frames,
+                                      identified_se))
+
+
 def _quiet(**_):
     return None
 

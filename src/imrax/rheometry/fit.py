@@ -34,7 +34,7 @@ import optimistix as optx
 from . import engine
 from .. import _cache
 from .data import RadiusData
-from .engine import LevenbergMarquardt
+from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
 from .losses import (
     Misfit,
     errors_as_nan,
@@ -144,15 +144,6 @@ class FitResult(eqx.Module):
             "best_viscous_combination": unc.best_viscous_combination(),
         }
         return out
-
-
-def _gn_decrement(r, J, n_frames, identified_se=1.0):
-    """Host-side `engine.identified_decrement` (inf when the Jacobian is not finite)."""
-    J = np.asarray(J, dtype=np.float64)
-    if not np.all(np.isfinite(J)):
-        return math.inf
-    return float(engine.identified_decrement(jnp.asarray(r), jnp.asarray(J), n_frames,
-                                             identified_se))
 
 
 # --------------------------------------------------------------------------------------

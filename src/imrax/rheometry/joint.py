@@ -11,13 +11,11 @@ parameters (material constants) and differ in the experiment's own ones:
 The residuals of record $k$ are those of [`imrax.rheometry.make_misfit`][] (one
 [`imrax.rheometry.Misfit`][] per record, stacked into one pytree with a leading record
 axis and evaluated with `jax.vmap`). Records of different lengths are padded with
-zero-weight frames. The Jacobian of all records is one vmapped forward-mode solve per
-record carrying $s + l$ tangents ($s$ shared, $l$ local parameters), assembled into the
-block-sparse $(\sum_k n_k) \times (s + K l)$ matrix.
-
-The optimiser is a Levenberg-Marquardt loop (Marquardt's diagonal scaling) driven from the
-host around two jitted functions, the residuals and the residuals-with-Jacobian, started
-from the best point of a coarse grid ([`imrax.rheometry.joint.grid_start`][]). The
+zero-weight frames. The fit is the inversion engine's ([`imrax.rheometry.engine`][]):
+one program, Levenberg-Marquardt by default, the Jacobian of all records one vmapped
+forward-mode solve per record carrying $s + l$ tangents ($s$ shared, $l$ local
+parameters) in the block-sparse $(\sum_k n_k) \times (s + K l)$ matrix. Laser records
+start from the best point of a coarse grid ([`imrax.rheometry.joint.grid_start`][]). The
 uncertainty is that of a single fit, [`imrax.rheometry.laplace`][] applied to the full
 parameter vector: with $\hat\sigma^2 = \sum r^2/(N - P)$, $\mathrm{Cov}(z) = \hat\sigma^2
 (J^TJ)^{-1}$ in the unconstrained coordinates, delta-method standard errors and
@@ -42,7 +40,11 @@ import numpy as np
 
 from .._bubble import Bubble
 from .data import RadiusData, crop_free_oscillation, find_collapses
-from .losses import Misfit, make_misfit, value_and_jacobian
+import optimistix as optx
+
+from . import engine
+from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
+from .losses import Misfit, make_misfit, reset_counts
 from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
 
 __all__ = [
@@ -269,30 +271,8 @@ def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "visco
 
 @eqx.filter_jit
 def _joint_residuals(z, jm: JointMisfit):
-    zk = jm.per_record(z)
-
-    def one(zz, m):
-        tr = m.trajectory(zz)
-        return m.residuals_of_radius(tr.R)
-
-    return jax.vmap(one)(zk, jm.stacked)
-
-
-@eqx.filter_jit
-def _joint_jacobian(z, jm: JointMisfit):
-    zk = jm.per_record(z)
-    r, Jk = jax.vmap(value_and_jacobian)(zk, jm.stacked)  # (K, n), (K, n, s + l)
-    return r, Jk
-
-
-def _assemble(Jk, s: int, l: int):
-    """Block-sparse full Jacobian (K n, s + K l) from the per-record ones (K, n, s + l)."""
-    K, n, _ = Jk.shape
-    J = np.zeros((K * n, s + K * l))
-    for k in range(K):
-        J[k * n:(k + 1) * n, :s] = Jk[k, :, :s]
-        J[k * n:(k + 1) * n, s + k * l:s + (k + 1) * l] = Jk[k, :, s:]
-    return J
+    """The residuals of every record, shape `(K, n)`."""
+    return engine._per_record_residuals(jm, z)
 
 
 # --------------------------------------------------------------------------------------
@@ -309,13 +289,15 @@ class JointFitResult(eqx.Module):
     - `residuals`: shape `(K, n)` (padded frames are 0).
     - `jacobian`: the full Jacobian at the optimum, shape `(K n, P)`.
     - `loss`: $\\tfrac12\\sum r^2$.
-    - `n_steps`: accepted plus rejected Levenberg-Marquardt steps.
-    - `converged`: the remaining Gauss-Newton step is below `gn_tol` standard errors and
-      every solve reached the end of its window.
+    - `n_steps`: the optimiser's iterations.
+    - `converged`: the optimiser stopped by its own test (for the default
+      Levenberg-Marquardt: the Gauss-Newton step left is below `decrement_tol` standard
+      errors, or the Cauchy test) and every solve reached the end of its window.
     - `gn_decrement`: the remaining Gauss-Newton step, in standard errors.
     - `wall_time`, `compile_time`: seconds (whole fit; tracing and compiling).
-    - `history`: the loss after each accepted step.
-    - `message`: outcome in words.
+    - `history`: kept for compatibility (empty).
+    - `message`: outcome in words (names any record whose solve failed).
+    - `evaluations`: `{"solves", "jacobians", "gradients"}` (per record).
     """
 
     misfit: JointMisfit
@@ -330,6 +312,7 @@ class JointFitResult(eqx.Module):
     compile_time: float
     history: list
     message: str
+    evaluations: dict = dataclasses.field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
@@ -472,24 +455,15 @@ class _FitView(eqx.Module):
     z: np.ndarray
 
 
-def _gn_decrement(r, J, dof):
-    s2 = float(r @ r) / max(dof, 1)
-    if s2 == 0:
-        return 0.0
-    U, sv, _ = np.linalg.svd(J, full_matrices=False)
-    keep = sv > sv[0] * 1e-10
-    proj = U[:, keep].T @ r
-    return float(np.sqrt(proj @ proj / s2))
-
-
 # --------------------------------------------------------------------------------------
-# Levenberg-Marquardt
+# The fit
 
 
 def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 40,
-              gn_tol: float = 0.05, ftol: float = 1e-10, lam0: float = 1e-2,
-              verbose: bool = False, progress=None) -> JointFitResult:
-    r"""Levenberg-Marquardt fit of a [`imrax.rheometry.joint.JointMisfit`][].
+              solver=None, decrement_tol: float = 0.05, rtol: float = 1e-8,
+              atol: float = 1e-8, progress=None) -> JointFitResult:
+    r"""Fit a [`imrax.rheometry.joint.JointMisfit`][]: the inversion engine
+    ([`imrax.rheometry.engine.solve`][]) on all records at once.
 
     **Arguments:**
 
@@ -497,15 +471,13 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     - `init_shared`: `{name: value}` of the shared parameters (aliases accepted).
     - `init_local`: a list (one per record) of `{name: value}` of the local ones; a
       missing `t_offset` starts at 0 (the frame of $R_\max$ at the simulation's start).
-    - `max_steps`: the step budget (accepted and rejected steps; each accepted step costs
-      one vmapped forward-mode Jacobian, each trial one vmapped solve).
-    - `gn_tol`: stop when the remaining Gauss-Newton step is below this many standard
-      errors.
-    - `ftol`: or when an accepted step lowers the loss by less than this (relative).
-    - `lam0`: initial Marquardt damping.
-    - `verbose`: print the loss after each step.
+    - `max_steps`: the iteration budget (each iteration: one vmapped forward-mode
+      Jacobian of every record).
+    - `solver`: an optimistix solver or an optax optimiser (see the engine); default
+      [`imrax.rheometry.LevenbergMarquardt`][] with `rtol`, `atol` and the statistical stop
+      at `decrement_tol` standard errors.
     - `progress`: a callable taking one line of text (e.g. one that writes to stderr),
-      called when compilation starts and after each iteration.
+      told when the program is built and after each iteration.
 
     **Returns:** a [`imrax.rheometry.joint.JointFitResult`][].
     """
@@ -533,99 +505,38 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
             tr = jm.transform(n, k)
             tr.check(d[n], n)
             z0.append(float(tr.inverse(jnp.asarray(d[n], dtype=float))))
-    z = np.asarray(z0, dtype=np.float64)
-    s, l = len(jm.shared), len(jm.local)
-    dof = max(jm.n_frames - jm.n_params, 1)
-
+    if solver is None:
+        solver = LevenbergMarquardt(rtol, atol, decrement_tol)
     # the records' names are static fields, so they would key the compilation cache: the
-    # jitted functions see an anonymous copy, and fits of records of one shape (e.g. padded
-    # to one length with `pad_to`) share one compiled residual and Jacobian
+    # engine sees an anonymous copy, and fits of records of one shape (e.g. padded to one
+    # length with `pad_to`) share one compiled program
     jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
-    c0 = time.perf_counter()
-    if progress is not None:
-        progress(f"compiling the fit of {jm.n_records} record(s), {jm.n_params} parameters")
-    _joint_jacobian.lower(jnp.asarray(z), jm_c).compile()
-    _joint_residuals.lower(jnp.asarray(z), jm_c).compile()
-    compile_time = time.perf_counter() - c0
-
-    def jac(zz):
-        r, Jk = _joint_jacobian(jnp.asarray(zz), jm_c)
-        r = np.asarray(r)
-        return r, _assemble(np.asarray(Jk), s, l)
-
-    def res(zz):
-        return np.asarray(_joint_residuals(jnp.asarray(zz), jm_c))
-
-    r, J = jac(z)
+    reset_counts()
+    sol = engine.solve(jm_c, np.asarray(z0), solver=solver, max_steps=max_steps,
+                       progress=progress)
+    K = jm.n_records
+    r = sol.residuals.reshape(K, -1)
+    J = sol.jacobian
     loss = 0.5 * float(np.sum(r**2))
-    history = [loss]
-    lam = lam0
-    steps = 0
-    message = "max_steps reached"
-    dec = _gn_decrement(r.ravel(), J, dof)
-    while steps < max_steps:
-        if dec < gn_tol:
-            message = f"converged: remaining Gauss-Newton step {dec:.3g} standard errors"
-            break
-        rf = r.ravel()
-        g = J.T @ rf
-        A = J.T @ J
-        D = np.maximum(np.diag(A), 1e-12 * max(np.max(np.diag(A)), 1e-300))
-        accepted = False
-        while steps < max_steps:
-            steps += 1
-            try:
-                dz = np.linalg.solve(A + lam * np.diag(D), -g)
-            except np.linalg.LinAlgError:
-                lam *= 10
-                continue
-            # no single step moves a log-parameter by more than a factor e^2
-            big = np.max(np.abs(dz))
-            if big > 2.0:
-                dz *= 2.0 / big
-            r_new = res(z + dz)
-            loss_new = 0.5 * float(np.sum(r_new**2))
-            if verbose:
-                print(f"  step {steps}: lam={lam:.2e} loss {loss:.6g} -> {loss_new:.6g}")
-            if np.isfinite(loss_new) and loss_new < loss:
-                accepted = True
-                break
-            lam *= 4.0
-            if lam > 1e12:
-                break
-        if not accepted:
-            message = "no step lowers the loss (damping exhausted)"
-            break
-        rel = (loss - loss_new) / max(loss, 1e-300)
-        z = z + dz
-        r, J = jac(z)
-        loss = 0.5 * float(np.sum(r**2))
-        history.append(loss)
-        lam = max(lam / 3.0, 1e-9)
-        dec = _gn_decrement(r.ravel(), J, dof)
-        if progress is not None:
-            progress(f"iteration {len(history) - 1}: loss {loss:.6g}, step "
-                     f"{float(np.max(np.abs(dz))):.3g} (z), Gauss-Newton step left "
-                     f"{dec:.3g} s.e.")
-        if rel < ftol:
-            message = f"loss decrease below ftol ({rel:.2g}); Gauss-Newton step {dec:.3g} s.e."
-            break
-    if dec < gn_tol and not message.startswith("converged"):
-        message = f"converged: remaining Gauss-Newton step {dec:.3g} standard errors"
+    dof = max(jm.n_frames - jm.n_params, 1)
+    dec = _gn_decrement(r.ravel(), J, jm.n_frames)
+    message = f"{sol.message[0]}; Gauss-Newton step left {dec:.3g} s.e."
     w = np.asarray(jm.stacked.weights) > 0
     pen = np.sqrt(np.asarray(jm.stacked.weights)) * float(jm.stacked.penalty)
-    failed = bool(np.any(w & np.isclose(np.abs(r), pen) & (np.abs(r) > 0)))
-    if failed:
-        message += "; a solve failed before its window's end at the optimum"
+    bad = np.any(w & np.isclose(np.abs(r), pen) & (np.abs(r) > 0), axis=1)
+    if np.any(bad):
+        message += ("; the solve failed before its window's end at the optimum for "
+                    + ", ".join(jm.names[k] for k in np.flatnonzero(bad)))
     # a fit to solver precision (noise-free synthetic data) has no meaningful decrement
     exact = np.sqrt(2 * loss / dof) < 1e-6
-    if exact and not message.startswith("converged"):
-        message = f"converged: residual RMS {np.sqrt(2 * loss / dof):.2g} (exact fit)"
-    converged = bool((dec < max(gn_tol, 0.5) or exact) and not failed and np.isfinite(loss))
-    return JointFitResult(misfit=jm, z=z, residuals=r, jacobian=J, loss=loss,
-                          n_steps=steps, converged=converged, gn_decrement=dec,
+    ok = bool(sol.ok) if isinstance(solver, optx.AbstractLeastSquaresSolver) else (
+        dec < max(decrement_tol, 0.5))
+    converged = bool((ok or exact) and not np.any(bad) and np.isfinite(loss))
+    return JointFitResult(misfit=jm, z=sol.z, residuals=r, jacobian=J, loss=loss,
+                          n_steps=int(sol.n_steps), converged=converged, gn_decrement=dec,
                           wall_time=time.perf_counter() - t_start,
-                          compile_time=compile_time, history=history, message=message)
+                          compile_time=sol.compile_time, history=[], message=message,
+                          evaluations=sol.evaluations)
 
 
 # --------------------------------------------------------------------------------------
