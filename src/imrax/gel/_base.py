@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -14,9 +15,16 @@ class AbstractGel(eqx.Module):
     The wall equation needs the stress integral
     $J = \int_R^\infty 3\tau_{rr}/r\,dr = J_E(R) - 4\mu\dot R/R$, and the field post-processing
     needs the local radial deviatoric stresses. With $x = R_0/R$ and hoop stretch $\lambda$.
+
+    A gel declares what a rheometry fit estimates of it: `fitted`, the names of its
+    material parameters (fields), and `initial`, a generic starting value of each (SI
+    units). A gel without `fitted` cannot be fitted (the fit says so, rather than fitting
+    a guess of its parameters).
     """
 
     viscosity: eqx.AbstractVar[jnp.ndarray]
+    fitted: ClassVar[tuple[str, ...] | None] = None
+    initial: ClassVar[dict] = {}
 
     @abc.abstractmethod
     def elastic_integral(self, R, R0):

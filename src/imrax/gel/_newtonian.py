@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax.numpy as jnp
 
@@ -18,6 +20,8 @@ class Newtonian(AbstractGel):
     """
 
     viscosity: jnp.ndarray = eqx.field(default=1e-3, converter=jnp.asarray)
+    fitted: ClassVar[tuple[str, ...]] = ("viscosity",)
+    initial: ClassVar[dict] = {"viscosity": 0.1}
 
     def __check_init__(self):
         check_nonnegative(self.viscosity, "viscosity", " Pa s")

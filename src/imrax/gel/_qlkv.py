@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax.numpy as jnp
 
@@ -44,6 +46,8 @@ class QuadraticKelvinVoigt(AbstractGel):
     shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
     stiffening: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "stiffening", "viscosity")
+    initial: ClassVar[dict] = {"shear_modulus": 2e3, "stiffening": 0.02, "viscosity": 0.1}
 
     def __init__(self, shear_modulus, stiffening, viscosity):
         self.shear_modulus = shear_modulus
@@ -81,6 +85,8 @@ class NeoHookean(AbstractGel):
 
     shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "viscosity")
+    initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1}
 
     def __init__(self, shear_modulus, viscosity):
         self.shear_modulus = shear_modulus

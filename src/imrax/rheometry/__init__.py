@@ -1,5 +1,11 @@
 """The rheometry-inversion API: measured data, losses, fits and uncertainty."""
 
+from .events import (
+    collapse_times as collapse_times,
+    free_oscillation_record as free_oscillation_record,
+    guess_equilibrium_radius as guess_equilibrium_radius,
+    pad_record as pad_record,
+)
 from .data import (
     crop_free_oscillation as crop_free_oscillation,
     find_collapses as find_collapses,
@@ -20,7 +26,6 @@ from .transforms import (
     SoftplusTransform as SoftplusTransform,
 )
 from .losses import (
-    collapse_times as collapse_times,
     counts as counts,
     loss as loss,
     make_misfit as make_misfit,

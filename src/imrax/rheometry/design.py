@@ -38,7 +38,7 @@ from .._cache import cached
 from .._checks import _concrete
 from .._solve import simulate
 from ..presets import parameter_names, with_parameters
-from .data import from_arrays
+from .records import from_arrays
 from .losses import default_parameters, make_misfit, value_and_jacobian
 from .transforms import LABELS, LogTransform, canonical_name
 

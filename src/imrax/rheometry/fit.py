@@ -31,17 +31,12 @@ import numpy as np
 import optax
 import optimistix as optx
 
-from . import engine
 from .. import _cache
-from .data import RadiusData
+from . import engine
 from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
-from .losses import (
-    Misfit,
-    errors_as_nan,
-    make_misfit,
-    reset_counts,
-    window_label,
-)
+from .events import window_label
+from .losses import Misfit, errors_as_nan, make_misfit, reset_counts
+from .records import RadiusData
 from .transforms import LABELS, AffineTransform, ParameterSpace, canonical_name
 
 
@@ -280,20 +275,27 @@ def _recentre_offset(misfit: Misfit, t0: float) -> Misfit:
     return misfit.replace(space=ParameterSpace(space.names, tuple(trs)))
 
 
-def default_initial(model: str) -> dict:
-    """A generic starting point (SI units) for soft hydrogels: $G$ = 2 kPa, $\\alpha$ =
-    0.02 (QLKV), $\\mu$ = 0.1 Pa s, $R_0$ = 0.5 um. The time offset is then set by
-    [`imrax.rheometry.guess_offset`][]."""
-    out = {"shear_modulus": 2e3, "viscosity": 0.1, "R0": 0.5e-6}
-    if model == "qlkv":
-        out["stiffening"] = 0.02
-    return out
+def default_initial(model) -> dict:
+    """A generic starting point (SI units) for soft hydrogels: the gel's declared `initial`
+    values ($G$ = 2 kPa, $\\alpha$ = 0.02 for QLKV, $\\mu$ = 0.1 Pa s) and $R_0$ = 0.5 um.
+    `model` is `"qlkv"`, `"nh"` or an [`imrax.Bubble`][] template. The time offset is then
+    set by [`imrax.rheometry.guess_offset`][]."""
+    from ..gel import NeoHookean, QuadraticKelvinVoigt
+
+    if isinstance(model, str):
+        gels = {"qlkv": QuadraticKelvinVoigt, "nh": NeoHookean}
+        if model not in gels:
+            raise ValueError(f"`model` must be 'qlkv', 'nh' or an imrax.Bubble, got {model!r}.")
+        gel = gels[model]
+    else:
+        gel = type(model.gel)
+    return {**gel.initial, "R0": 0.5e-6}
 
 
 def _prepare(misfit: Misfit, init):
     """Initial guesses -> (misfit with the offset origin set, z0 array of shape (k, p))."""
     if init is None:
-        init = default_initial(misfit.model)
+        init = default_initial(misfit.bubble)
     batch = [init] if isinstance(init, dict) else list(init)
     if not batch:
         raise ValueError("`init` must be a dict of initial values or a non-empty list of them.")
@@ -647,7 +649,7 @@ def fit(data: RadiusData, model="qlkv", *, method: str = "lm", init=None,
 
 def _fit_once(misfit, init, method, multistart, seed, options):
     if init is None:
-        init = default_initial(misfit.model)
+        init = default_initial(misfit.bubble)
     if multistart > 1:
         rng = np.random.default_rng(seed)
         inits = [dict(init)]

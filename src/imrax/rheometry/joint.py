@@ -39,12 +39,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._bubble import Bubble
-from .data import RadiusData, crop_free_oscillation, find_collapses
+from .events import free_oscillation_record, guess_equilibrium_radius, pad_record
+from .records import RadiusData
 import optimistix as optx
 
 from . import engine
 from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
-from .losses import Misfit, make_misfit, reset_counts
+from .losses import Misfit, gel_parameters, make_misfit, reset_counts
 from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
 
 __all__ = [
@@ -66,69 +67,6 @@ LOCAL_DEFAULT = ("R0", "start_radius", "t_offset")
 
 _LABELS = {**LABELS, "R0": "R_eq", "start_radius": "R_max", "ambient_pressure": "p_inf"}
 _UNITS = {**UNITS, "start_radius": "m", "ambient_pressure": "Pa"}
-
-
-# --------------------------------------------------------------------------------------
-# The window rule and record preparation
-
-
-def free_oscillation_record(data: RadiusData, n_collapses: int = 3, *, depth=0.5,
-                            prominence=0.02) -> RadiusData:
-    r"""Crop a LIC record to its free oscillation and put $t = 0$ at the frame of $R_\max$.
-
-    The rule: keep the frames from the frame of $R_\max$ (inclusive) through the
-    `n_collapses`-th collapse after it (inclusive), the collapses being those of
-    [`imrax.rheometry.find_collapses`][] with `depth` and `prominence`; when fewer
-    collapses are found, through the last one found; when none is found, the whole record
-    after $R_\max$. See [`imrax.rheometry.crop_free_oscillation`][].
-
-    **Arguments:**
-
-    - `data`: the record (SI units).
-    - `n_collapses`: the largest number of collapses kept (default 3).
-    - `depth`, `prominence`: passed to the collapse finder.
-
-    **Returns:** the cropped, shifted [`imrax.rheometry.RadiusData`][].
-    """
-    if isinstance(n_collapses, bool) or not isinstance(n_collapses, (int, np.integer)) \
-            or n_collapses < 1:
-        raise ValueError(f"`n_collapses` must be a positive integer, got {n_collapses!r}.")
-    found = find_collapses(data, depth=depth, prominence=prominence).size
-    k = min(int(n_collapses), found) if found else None
-    out = crop_free_oscillation(data, n_collapses=k, depth=depth, prominence=prominence)
-    return out.shift(-float(out.t_Rmax))
-
-
-def guess_equilibrium_radius(data: RadiusData, fraction: float = 0.2) -> float:
-    r"""A starting value for $R_{eq}$ [m]: the median radius over the last `fraction` of
-    the frames after $R_\max$ (pass the whole record: its tail is closest to rest)."""
-    t = np.asarray(data.t)
-    R = np.asarray(data.R)
-    w = np.asarray(data.weights) > 0
-    i_max = int(np.argmax(np.where(w, R, -np.inf)))
-    idx = np.flatnonzero(w & (np.arange(t.size) > i_max))
-    if idx.size < 3:
-        return float(R[i_max]) / 8.0
-    tail = idx[-max(3, int(round(fraction * idx.size))):]
-    return float(np.median(R[tail]))
-
-
-def pad_record(data: RadiusData, n: int) -> RadiusData:
-    """Append zero-weight frames (at the last radius, one frame interval apart) up to `n`
-    frames, so that records of different lengths can be stacked. Padded frames never
-    count: they have zero weight and lie after the window's end."""
-    m = len(data)
-    if n < m:
-        raise ValueError(f"cannot pad a record of {m} frames to {n}.")
-    if n == m:
-        return data
-    t = np.asarray(data.t, dtype=np.float64)
-    dt = float(np.median(np.diff(t)))
-    t_pad = t[-1] + dt * np.arange(1, n - m + 1)
-    return RadiusData(np.concatenate([t, t_pad]),
-                      np.concatenate([np.asarray(data.R), np.full(n - m, float(data.R[-1]))]),
-                      np.concatenate([np.asarray(data.weights), np.zeros(n - m)]),
-                      name=data.name, source=data.source)
 
 
 # --------------------------------------------------------------------------------------
@@ -690,12 +628,6 @@ def laser_template(model: str = "nh", *, gas="energy", n_points: int = 12, vapor
                         n_points=n_points, wall=wall)
 
 
-def _gel_names(model: str) -> tuple[str, ...]:
-    return {"nh": ("shear_modulus", "viscosity"),
-            "qlkv": ("shear_modulus", "stiffening", "viscosity"),
-            "newtonian": ("viscosity",)}[model]
-
-
 def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
               n_points: int = 12, vapor=False, medium=None, wall="km", init=None,
               R_eq_init=None, noise=None, transforms=None, rtol: float = 1e-6,
@@ -745,7 +677,7 @@ def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
     tmpl = laser_template(model, gas=gas, n_points=n_points, vapor=vapor, medium=medium,
                           wall=wall)
     wins = records if windowed else [free_oscillation_record(d, n_collapses) for d in records]
-    shared = _gel_names(model)
+    shared = gel_parameters(tmpl)
     jm = make_joint_misfit(wins, tmpl, shared=shared, noise=noise, transforms=transforms,
                            rtol=rtol, atol=atol, max_steps=solver_max_steps, pad_to=pad_to)
     if R_eq_init is None:

@@ -43,7 +43,8 @@ from .._bubble import Bubble
 from .._solve import simulate
 from ..gel import NeoHookean, QuadraticKelvinVoigt
 from ..presets import parameter_names, preset, with_parameters
-from .data import RadiusData, find_collapses
+from .events import _window_weights
+from .records import RadiusData
 from .transforms import (
     AbstractTransform,
     AffineTransform,
@@ -142,15 +143,22 @@ def _model_of(bubble: Bubble) -> str:
     return type(bubble.gel).__name__
 
 
+def gel_parameters(bubble: Bubble) -> tuple[str, ...]:
+    """The material parameters the bubble's gel declares for a fit (its class's
+    `fitted`), e.g. $G$, $\\alpha$, $\\mu$ for QLKV."""
+    names = getattr(type(bubble.gel), "fitted", None)
+    if not names:
+        raise ValueError(
+            f"the gel {type(bubble.gel).__name__} does not declare its fitted parameters: "
+            "give its class `fitted = (field names, ...)` and `initial = {name: value}`, or "
+            "pass `fit=` naming them.")
+    return tuple(names)
+
+
 def default_parameters(bubble: Bubble) -> tuple[str, ...]:
-    """The parameters fitted by default: $G$, $\\alpha$ (QLKV only), $\\mu$, $R_0$ and the
-    time offset."""
-    model = _model_of(bubble)
-    if model == "qlkv":
-        return ("shear_modulus", "stiffening", "viscosity", "R0", "t_offset")
-    if model == "nh":
-        return ("shear_modulus", "viscosity", "R0", "t_offset")
-    return ("viscosity", "R0", "t_offset")
+    """The parameters fitted by default: the gel's declared ones
+    ([`imrax.rheometry.losses.gel_parameters`][]), $R_0$ and the time offset."""
+    return gel_parameters(bubble) + ("R0", "t_offset")
 
 
 class Misfit(eqx.Module):
@@ -242,89 +250,6 @@ _FIELDS = ("bubble", "t", "R", "space", "weights", "base_weights", "t_window", "
 
 def _fields(m: Misfit) -> dict:
     return {f: getattr(m, f) for f in _FIELDS}
-
-
-_COLLAPSE_WINDOWS = {"first_collapse": 1, "second_collapse": 2, "third_collapse": 3}
-
-
-def collapse_times(data: RadiusData, *, depth: float = 0.5) -> np.ndarray:
-    r"""Record times [s] of the collapses after $R_\max$.
-
-    The collapses found by [`imrax.rheometry.find_collapses`][] (local minima followed by
-    a rebound). When none is found but the radius falls below `depth` $\cdot R_\max$
-    after the maximum, the record ends during the first collapse (a histotripsy bubble
-    collapses to below the camera's resolution and is lost from view): the first
-    collapse is then the frame of smallest radius after the maximum.
-    """
-    t = np.asarray(data.t, dtype=np.float64)
-    coll = find_collapses(data, depth=depth)
-    if coll.size:
-        return t[coll]
-    valid = np.flatnonzero(np.asarray(data.weights) > 0)
-    R = np.asarray(data.R, dtype=np.float64)[valid]
-    i_max = int(np.argmax(R))
-    if i_max < R.size - 1:
-        j = i_max + 1 + int(np.argmin(R[i_max + 1:]))
-        if R[j] < depth * R[i_max]:
-            return t[valid[j]][None]
-    return np.zeros(0)
-
-
-def _named_window(data: RadiusData, window: str):
-    t = np.asarray(data.t, dtype=np.float64)
-    if window == "max_radius":
-        t_max = float(data.t_Rmax)
-        return t_max, f"growth up to R_max (t <= {t_max:.6g} s)"
-    if window not in _COLLAPSE_WINDOWS:
-        raise ValueError(
-            f"`window`={window!r} is not known: use 'max_radius', 'first_collapse', "
-            "'second_collapse', 'third_collapse', 'all', a time t_max [s] or a pair "
-            "(t_min, t_max)."
-        )
-    k = _COLLAPSE_WINDOWS[window]
-    tc = collapse_times(data)
-    if tc.size < k:
-        raise ValueError(
-            f"`window`={window!r}: only {tc.size} collapse(s) found in {data._label()} "
-            f"(frames span t = {t[0]:g} .. {t[-1]:g} s); pass window='all' or an explicit "
-            "(t_min, t_max)."
-        )
-    t_max = float(tc[k - 1])
-    return t_max, f"up to collapse {k} (t <= {t_max:.6g} s)"
-
-
-def window_label(misfit) -> str:
-    """A short description of the misfit's window, e.g. `'t <= 2.53e-05 s (49 frames)'`."""
-    return f"t <= {float(misfit.t_window):.6g} s ({misfit.n_frames} frames)"
-
-
-def _window_weights(data: RadiusData, window):
-    """Window mask times the record's weights, the window end, and a label."""
-    t = np.asarray(data.t, dtype=np.float64)
-    w = np.asarray(data.weights, dtype=np.float64)
-    t_min, t_max = -np.inf, np.inf
-    if window is None or window == "all":
-        label = "all frames"
-    elif isinstance(window, str):
-        t_max, label = _named_window(data, window)
-    elif np.ndim(window) == 0:
-        t_max = float(window)
-        label = f"t <= {t_max:.6g} s"
-    else:
-        if len(window) != 2:
-            raise ValueError(f"`window` must be a pair (t_min, t_max), got {window!r}.")
-        t_min = -np.inf if window[0] is None else float(window[0])
-        t_max = np.inf if window[1] is None else float(window[1])
-        label = f"{t_min:.6g} <= t <= {t_max:.6g} s"
-    mask = (t >= t_min) & (t <= t_max)
-    n = int(np.count_nonzero(mask & (w > 0)))
-    if n < 5:
-        raise ValueError(
-            f"the window ({label}) holds {n} frame(s) with a positive weight; at least 5 "
-            "are needed: widen the window."
-        )
-    t_win = float(np.max(t[mask]))
-    return jnp.asarray(np.where(mask, w, 0.0)), jnp.asarray(t_win), label
 
 
 def make_misfit(

@@ -1,0 +1,304 @@
+r"""Events of a record: collapses, the peak, windows and padding.
+
+Host-side (NumPy) functions of a [`imrax.rheometry.RadiusData`][] that find where things
+happen in a record (its collapses, the time of its maximum radius) and cut or pad it
+accordingly (the windows a misfit fits, the free-oscillation window of laser records,
+zero-weight padding for records stacked in one program).
+"""
+
+
+import jax.numpy as jnp
+import numpy as np
+
+from .records import RadiusData, _positive_scalar
+
+__all__ = ["collapse_times", "crop_free_oscillation", "find_collapses",
+           "free_oscillation_record", "guess_equilibrium_radius", "pad_record",
+           "window_label"]
+
+
+def find_collapses(data: RadiusData, *, depth=0.5, prominence=0.02) -> np.ndarray:
+    r"""Find the collapses (local minima of $R$) after the maximum radius.
+
+    Host-side, on the frames with a positive weight. A frame $i$ after the frame of
+    $R_\max$ is a collapse when
+
+    1. it is a local minimum: lower than the frame before and than the next frame that
+       differs from it (a flat bottom counts once, at its first frame);
+    2. it is deep: $R_i <$ `depth` $\cdot R_\max$ (rejects wiggles near the peak);
+    3. it is separated from the previous collapse by a rebound: between the two, $R$
+       rises at least `prominence` $\cdot R_\max$ above the higher of the two minima;
+       otherwise the two are one collapse, placed at the lower one (rejects a noisy
+       double bottom);
+    4. it is followed by a rebound of at least `prominence` $\cdot R_\max$ (rejects a
+       dip cut off by the end of the record).
+
+    On the soft-PA record `A_E2_002` this gives rows 60, 84, 97, 110, 123, 134 as the
+    first six collapses, the `tloc1..6` of its metadata.
+
+    **Arguments:**
+
+    - `data`: the record.
+    - `depth`: the largest collapse radius, as a fraction of $R_\max$.
+    - `prominence`: the smallest rebound between collapses, as a fraction of $R_\max$.
+
+    **Returns:**
+
+    The collapse frame indices into `data` (0-based, increasing), as a numpy int array.
+    """
+    depth = _positive_scalar(depth, "depth", "-")
+    prominence = _positive_scalar(prominence, "prominence", "-")
+    frames = np.flatnonzero(np.asarray(data.weights) > 0)
+    R = np.asarray(data.R, dtype=np.float64)[frames]
+    n = R.size
+    i_max = int(np.argmax(R))
+    R_max = R[i_max]
+    rise = prominence * R_max
+
+    candidates = []
+    i = i_max + 1
+    while i < n - 1:
+        if R[i] < R[i - 1]:
+            j = i
+            while j + 1 < n and R[j + 1] == R[i]:
+                j += 1
+            if j + 1 < n and R[j + 1] > R[i] and R[i] < depth * R_max:
+                candidates.append(i)
+            i = j + 1
+        else:
+            i += 1
+
+    kept: list[int] = []
+    for c in candidates:
+        if kept:
+            k = kept[-1]
+            rebound = R[k : c + 1].max() - max(R[k], R[c])
+            if rebound < rise:
+                if R[c] < R[k]:
+                    kept[-1] = c
+                continue
+        kept.append(c)
+    if kept and R[kept[-1] :].max() - R[kept[-1]] < rise:
+        kept.pop()
+    return frames[np.asarray(kept, dtype=np.int64)]
+
+
+def crop_free_oscillation(
+    data: RadiusData,
+    n_collapses: int | None = None,
+    t_after_max=None,
+    *,
+    depth=0.5,
+    prominence=0.02,
+) -> RadiusData:
+    r"""Crop a laser-induced cavitation record to its free oscillation.
+
+    The window rule: a laser-induced bubble is driven (by the plasma) while it grows, and
+    oscillates freely from its maximum radius on. So the window starts at the frame of
+    $R_\max$ (inclusive; frames before it are removed), and ends at the last frame, or
+
+    - at the `n_collapses`-th collapse after $R_\max$ (inclusive), the collapses being
+      found by [`imrax.rheometry.find_collapses`][] (local minima deeper than
+      `depth`$\cdot R_\max$ and separated by rebounds of at least
+      `prominence`$\cdot R_\max$); and/or
+    - at time $t_{R_\max}$ + `t_after_max`,
+
+    whichever comes first. Times are not shifted: use `.shift(-data.t_Rmax)` for that.
+
+    **Arguments:**
+
+    - `data`: the record.
+    - `n_collapses`: how many collapses to keep (`1` fits the first collapse only);
+        `None` for no limit.
+    - `t_after_max`: the longest time kept after $R_\max$ [s]; `None` for no limit.
+    - `depth`, `prominence`: passed to [`imrax.rheometry.find_collapses`][].
+
+    **Returns:**
+
+    The cropped [`imrax.rheometry.RadiusData`][].
+
+    **Raises:**
+
+    `ValueError` if `n_collapses` is not a positive integer or exceeds the number of
+    collapses found, if `t_after_max` is not a positive finite number, or if fewer than 5
+    valid frames remain.
+    """
+    t = np.asarray(data.t, dtype=np.float64)
+    R_masked = np.where(np.asarray(data.weights) > 0, np.asarray(data.R), -np.inf)
+    i_max = int(np.argmax(R_masked))
+    keep = np.zeros(t.shape, dtype=bool)
+    keep[i_max:] = True
+    if n_collapses is not None:
+        if (
+            isinstance(n_collapses, bool)
+            or not isinstance(n_collapses, (int, np.integer))
+            or n_collapses < 1
+        ):
+            raise ValueError(
+                f"`n_collapses` must be a positive integer or None, got {n_collapses!r}."
+            )
+        collapses = find_collapses(data, depth=depth, prominence=prominence)
+        if n_collapses > collapses.size:
+            raise ValueError(
+                f"`n_collapses`={n_collapses} but only {collapses.size} collapse(s) were "
+                f"found after R_max in {data._label()}: pass n_collapses <= "
+                f"{collapses.size}, or loosen `depth` / `prominence`."
+            )
+        keep[int(collapses[n_collapses - 1]) + 1 :] = False
+    if t_after_max is not None:
+        dt = _positive_scalar(t_after_max, "t_after_max", "s")
+        keep &= t <= t[i_max] + dt
+    return data._subset(
+        keep,
+        f"crop_free_oscillation(n_collapses={n_collapses!r}, t_after_max={t_after_max!r})",
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Windows of a misfit
+
+
+_COLLAPSE_WINDOWS = {"first_collapse": 1, "second_collapse": 2, "third_collapse": 3}
+
+
+def collapse_times(data: RadiusData, *, depth: float = 0.5) -> np.ndarray:
+    r"""Record times [s] of the collapses after $R_\max$.
+
+    The collapses found by [`imrax.rheometry.find_collapses`][] (local minima followed by
+    a rebound). When none is found but the radius falls below `depth` $\cdot R_\max$
+    after the maximum, the record ends during the first collapse (a histotripsy bubble
+    collapses to below the camera's resolution and is lost from view): the first
+    collapse is then the frame of smallest radius after the maximum.
+    """
+    t = np.asarray(data.t, dtype=np.float64)
+    coll = find_collapses(data, depth=depth)
+    if coll.size:
+        return t[coll]
+    valid = np.flatnonzero(np.asarray(data.weights) > 0)
+    R = np.asarray(data.R, dtype=np.float64)[valid]
+    i_max = int(np.argmax(R))
+    if i_max < R.size - 1:
+        j = i_max + 1 + int(np.argmin(R[i_max + 1:]))
+        if R[j] < depth * R[i_max]:
+            return t[valid[j]][None]
+    return np.zeros(0)
+
+
+def _named_window(data: RadiusData, window: str):
+    t = np.asarray(data.t, dtype=np.float64)
+    if window == "max_radius":
+        t_max = float(data.t_Rmax)
+        return t_max, f"growth up to R_max (t <= {t_max:.6g} s)"
+    if window not in _COLLAPSE_WINDOWS:
+        raise ValueError(
+            f"`window`={window!r} is not known: use 'max_radius', 'first_collapse', "
+            "'second_collapse', 'third_collapse', 'all', a time t_max [s] or a pair "
+            "(t_min, t_max)."
+        )
+    k = _COLLAPSE_WINDOWS[window]
+    tc = collapse_times(data)
+    if tc.size < k:
+        raise ValueError(
+            f"`window`={window!r}: only {tc.size} collapse(s) found in {data._label()} "
+            f"(frames span t = {t[0]:g} .. {t[-1]:g} s); pass window='all' or an explicit "
+            "(t_min, t_max)."
+        )
+    t_max = float(tc[k - 1])
+    return t_max, f"up to collapse {k} (t <= {t_max:.6g} s)"
+
+
+def window_label(misfit) -> str:
+    """A short description of the misfit's window, e.g. `'t <= 2.53e-05 s (49 frames)'`."""
+    return f"t <= {float(misfit.t_window):.6g} s ({misfit.n_frames} frames)"
+
+
+def _window_weights(data: RadiusData, window):
+    """Window mask times the record's weights, the window end, and a label."""
+    t = np.asarray(data.t, dtype=np.float64)
+    w = np.asarray(data.weights, dtype=np.float64)
+    t_min, t_max = -np.inf, np.inf
+    if window is None or window == "all":
+        label = "all frames"
+    elif isinstance(window, str):
+        t_max, label = _named_window(data, window)
+    elif np.ndim(window) == 0:
+        t_max = float(window)
+        label = f"t <= {t_max:.6g} s"
+    else:
+        if len(window) != 2:
+            raise ValueError(f"`window` must be a pair (t_min, t_max), got {window!r}.")
+        t_min = -np.inf if window[0] is None else float(window[0])
+        t_max = np.inf if window[1] is None else float(window[1])
+        label = f"{t_min:.6g} <= t <= {t_max:.6g} s"
+    mask = (t >= t_min) & (t <= t_max)
+    n = int(np.count_nonzero(mask & (w > 0)))
+    if n < 5:
+        raise ValueError(
+            f"the window ({label}) holds {n} frame(s) with a positive weight; at least 5 "
+            "are needed: widen the window."
+        )
+    t_win = float(np.max(t[mask]))
+    return jnp.asarray(np.where(mask, w, 0.0)), jnp.asarray(t_win), label
+
+
+# --------------------------------------------------------------------------------------
+# The free-oscillation window of laser records, and padding
+
+
+def free_oscillation_record(data: RadiusData, n_collapses: int = 3, *, depth=0.5,
+                            prominence=0.02) -> RadiusData:
+    r"""Crop a LIC record to its free oscillation and put $t = 0$ at the frame of $R_\max$.
+
+    The rule: keep the frames from the frame of $R_\max$ (inclusive) through the
+    `n_collapses`-th collapse after it (inclusive), the collapses being those of
+    [`imrax.rheometry.find_collapses`][] with `depth` and `prominence`; when fewer
+    collapses are found, through the last one found; when none is found, the whole record
+    after $R_\max$. See [`imrax.rheometry.crop_free_oscillation`][].
+
+    **Arguments:**
+
+    - `data`: the record (SI units).
+    - `n_collapses`: the largest number of collapses kept (default 3).
+    - `depth`, `prominence`: passed to the collapse finder.
+
+    **Returns:** the cropped, shifted [`imrax.rheometry.RadiusData`][].
+    """
+    if isinstance(n_collapses, bool) or not isinstance(n_collapses, (int, np.integer)) \
+            or n_collapses < 1:
+        raise ValueError(f"`n_collapses` must be a positive integer, got {n_collapses!r}.")
+    found = find_collapses(data, depth=depth, prominence=prominence).size
+    k = min(int(n_collapses), found) if found else None
+    out = crop_free_oscillation(data, n_collapses=k, depth=depth, prominence=prominence)
+    return out.shift(-float(out.t_Rmax))
+
+
+def guess_equilibrium_radius(data: RadiusData, fraction: float = 0.2) -> float:
+    r"""A starting value for $R_{eq}$ [m]: the median radius over the last `fraction` of
+    the frames after $R_\max$ (pass the whole record: its tail is closest to rest)."""
+    t = np.asarray(data.t)
+    R = np.asarray(data.R)
+    w = np.asarray(data.weights) > 0
+    i_max = int(np.argmax(np.where(w, R, -np.inf)))
+    idx = np.flatnonzero(w & (np.arange(t.size) > i_max))
+    if idx.size < 3:
+        return float(R[i_max]) / 8.0
+    tail = idx[-max(3, int(round(fraction * idx.size))):]
+    return float(np.median(R[tail]))
+
+
+def pad_record(data: RadiusData, n: int) -> RadiusData:
+    """Append zero-weight frames (at the last radius, one frame interval apart) up to `n`
+    frames, so that records of different lengths can be stacked. Padded frames never
+    count: they have zero weight and lie after the window's end."""
+    m = len(data)
+    if n < m:
+        raise ValueError(f"cannot pad a record of {m} frames to {n}.")
+    if n == m:
+        return data
+    t = np.asarray(data.t, dtype=np.float64)
+    dt = float(np.median(np.diff(t)))
+    t_pad = t[-1] + dt * np.arange(1, n - m + 1)
+    return RadiusData(np.concatenate([t, t_pad]),
+                      np.concatenate([np.asarray(data.R), np.full(n - m, float(data.R[-1]))]),
+                      np.concatenate([np.asarray(data.weights), np.zeros(n - m)]),
+                      name=data.name, source=data.source)
