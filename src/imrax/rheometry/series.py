@@ -40,6 +40,8 @@ __all__ = [
     "fit_series",
     "is_manifest",
     "load_manifest",
+    "plot_series",
+    "series_curves",
     "series_start",
 ]
 
@@ -487,3 +489,133 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
                     "residual; check their amplitudes, or drop them)")
     return eqx.tree_at(lambda r: (r.wall_time, r.message), res,
                        (res.wall_time + t_start, message))
+
+
+# --------------------------------------------------------------------------------------
+# Curves and the figure
+
+
+def series_curves(result, n: int = 2001):
+    r"""The fitted model of every record of a series fit, on the records' clocks.
+
+    One batched solve of all records ([`imrax.sweep.run`][]: each record's template with
+    the fitted gel, its $R_0$ and its amplitude), saved at `n` times of the simulation clock
+    from the pulse's start to the latest record's end.
+
+    **Arguments:**
+
+    - `result`: the [`imrax.rheometry.joint.JointFitResult`][] of
+      [`imrax.rheometry.series.fit_series`][].
+    - `n`: the number of save times.
+
+    **Returns:** a list of `(t, R)` per record [s, m]: the record's clock, from shortly
+    before its first frame to shortly after its last.
+    """
+    from imrax import sweep
+
+    p = result.params()
+    K = result.misfit.n_records
+    ms = [result.misfit.record(k) for k in range(K)]
+    t0 = np.array([p["records"][k].get("t_offset", 0.0) for k in range(K)])
+    first = np.array([float(np.asarray(m.t)[np.asarray(m.weights) > 0][0]) for m in ms])
+    last = np.array([float(m.t_window) for m in ms])
+    span = last - first
+    t_end = float(np.max(last + 0.05 * span + t0))
+    ts = np.linspace(0.0, max(t_end, 1e-9), int(n))
+    values = {name: np.full(K, v) for name, v in p["shared"].items()}
+    values["R0"] = np.array([p["records"][k]["R0"] for k in range(K)])
+    values["amplitude"] = np.array([float(np.asarray(m.bubble.forcing.amplitude))
+                                    for m in ms])
+    out = sweep.run(ms[0].bubble, t_end, parameters=values, ts=ts, rtol=ms[0].rtol,
+                    atol=ms[0].atol, max_steps=max(ms[0].max_steps, 50_000),
+                    save_steps=False, progress=False)
+    curves = []
+    for k in range(K):
+        tr = ts - t0[k]
+        keep = (tr >= first[k] - 0.05 * span[k]) & (tr <= last[k] + 0.05 * span[k])
+        curves.append((tr[keep], out.R[k][keep]))
+    return curves
+
+
+def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
+                ncols: int | None = None):
+    """Draw every record of a series fit: data, fitted curve and residuals, one panel each.
+
+    **Arguments:**
+
+    - `result`: the [`imrax.rheometry.joint.JointFitResult`][] of
+      [`imrax.rheometry.series.fit_series`][].
+    - `path`: image file to write (e.g. `fit.png`); `None` to only return the figure.
+    - `amplitudes`: the records' amplitudes [Pa] for the panel titles (default: read from
+      the fitted templates).
+    - `title`: the figure's title (default: the model and the shared estimates).
+    - `ncols`: panels per row (default up to 5).
+
+    **Returns:** the matplotlib figure.
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.gridspec import GridSpec
+
+    K = result.misfit.n_records
+    names = list(result.misfit.names)
+    ms = [result.misfit.record(k) for k in range(K)]
+    if amplitudes is None:
+        amplitudes = [float(np.asarray(m.bubble.forcing.amplitude)) for m in ms]
+    curves = series_curves(result)
+    bad = set(failed_records(result))
+    rms = np.asarray(result.record_sigma())
+    p = result.params()
+    ncols = int(ncols or (K if K <= 5 else min(5, math.ceil(K / 2))))
+    nrows = math.ceil(K / ncols)
+    fig = plt.figure(figsize=(3.3 * ncols, 3.5 * nrows + 0.6))
+    gs = GridSpec(2 * nrows, ncols, figure=fig, height_ratios=[3, 1.1] * nrows,
+                  hspace=0.08, wspace=0.28)
+    for k in range(K):
+        row, col = divmod(k, ncols)
+        ax = fig.add_subplot(gs[2 * row, col])
+        axr = fig.add_subplot(gs[2 * row + 1, col], sharex=ax)
+        m = ms[k]
+        w = np.asarray(m.weights) > 0
+        t, R = np.asarray(m.t)[w], np.asarray(m.R)[w]
+        scale = float(m.R_scale)
+        ax.plot(t * 1e6, R * 1e6, "o", ms=2.5, color="k", label="data")
+        tc, Rc = curves[k]
+        ax.plot(tc * 1e6, Rc * 1e6, "-", lw=1.2, color="C0", label="fit")
+        res_um = np.asarray(result.residuals[k])[w] * scale * 1e6
+        axr.plot(t * 1e6, res_um, ".", ms=2.5, color="C0")
+        sig = float(rms[k]) * scale * 1e6
+        axr.axhspan(-2 * sig, 2 * sig, color="0.9", zorder=0)
+        axr.axhline(0, color="k", lw=0.6)
+        lim = max(4 * sig, float(np.max(np.abs(res_um))) * 1.1 if res_um.size else 1.0)
+        axr.set_ylim(-lim, lim)
+        label = f"{names[k]}, {amplitudes[k] / 1e6:.3g} MPa"
+        ax.set_title(label + ("  SOLVE FAILED" if names[k] in bad else ""), fontsize=8.5,
+                     color="red" if names[k] in bad else "k")
+        ax.text(0.97, 0.95, f"R0 {p['records'][k]['R0'] * 1e6:.3g} um\n"
+                f"rms {sig:.2g} um", transform=ax.transAxes, ha="right", va="top",
+                fontsize=7.5)
+        ax.tick_params(labelbottom=False, labelsize=7.5)
+        axr.tick_params(labelsize=7.5)
+        if col == 0:
+            ax.set_ylabel("R [um]", fontsize=8.5)
+            axr.set_ylabel("resid. [um]", fontsize=8.5)
+        if row == nrows - 1 or k + ncols >= K:
+            axr.set_xlabel("t [us] (record clock)", fontsize=8.5)
+        if k == 0:
+            ax.legend(fontsize=7.5, loc="center right")
+    if title is None:
+        from .transforms import LABELS
+
+        gel = ", ".join(f"{LABELS.get(n, n)} = {v:.4g}" for n, v in p["shared"].items())
+        model = type(ms[0].bubble.gel).__name__
+        title = f"{model} series fit of {K} record(s): {gel}"
+    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(left=0.07 if ncols > 2 else 0.12, right=0.98, bottom=0.08, top=0.9)
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
