@@ -1,9 +1,14 @@
-"""`imrax fit DATA.csv --model qlkv|nh --out fit.json [--plot fit.png] [--force]`.
+"""`imrax fit DATA.csv --model qlkv|nh --out fit.json [--plot fit.png] [--force]`, and
+`imrax fit MANIFEST.csv ...` (or `imrax fit A.csv B.csv ... --amplitudes P1,P2,...`) for a
+histotripsy pressure series.
 
 The options are defined here, outside `imrax.rheometry`, so that building the CLI parser does
 not import the inversion stack (it is imported when the command runs). Fits a model to a
 radius-vs-time record, prints a table of estimates with standard errors,
-95 % intervals and correlations, and writes them as JSON. Existing output files are only
+95 % intervals and correlations, and writes them as JSON. A series (a manifest with the header
+`file,amplitude_Pa`, or several records with their amplitudes) is fitted jointly
+([`imrax.rheometry.series.fit_series`][]): a shared table of the gel's parameters and a
+per-record table of each record's R0, time offset and residual. Existing output files are only
 overwritten with `--force` (checked before the fit starts).
 """
 
@@ -12,32 +17,48 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 
 
 def add_arguments(parser) -> None:
     """Add the `fit` subcommand's arguments to an `argparse` parser."""
-    parser.add_argument("data", help="CSV record with header t_s,R_m (SI units unless "
-                        "--time-unit / --radius-unit say otherwise)")
+    parser.add_argument("data", nargs="+", metavar="DATA",
+                        help="CSV record with header t_s,R_m (SI units unless "
+                        "--time-unit / --radius-unit say otherwise); or a series manifest "
+                        "(header file,amplitude_Pa: each record's CSV, relative to the "
+                        "manifest, and its pulse amplitude in Pa; further columns are kept); "
+                        "or several records with --amplitudes")
+    parser.add_argument("--amplitudes", metavar="P1,P2,...",
+                        help="series of several record files: their pulse amplitudes in Pa, "
+                        "comma-separated, in the files' order, e.g. --amplitudes "
+                        "-20e6,-24e6,-30e6")
     parser.add_argument("--model", default="qlkv", choices=["qlkv", "nh", "both"],
                         help="gel model: quadratic-law Kelvin-Voigt, neo-Hookean, or both "
-                        "(fits both and compares them by AIC/BIC; default %(default)s)")
-    parser.add_argument("--method", default="lm", choices=["lm", "optax"],
+                        "(fits both and compares them by AIC/BIC; one record only; default "
+                        "%(default)s)")
+    parser.add_argument("--method", default=None, choices=["lm", "optax"],
                         help="Levenberg-Marquardt (forward-mode Jacobians) or optax L-BFGS "
-                        "(reverse-mode gradients) (default %(default)s)")
+                        "(reverse-mode gradients) (default lm; a series: lm)")
     parser.add_argument("--gas", default="energy", choices=["energy", "polytropic", "isothermal"],
                         help="gas model of the fit (default: energy equation)")
     parser.add_argument("--points", type=int, default=25,
                         help="grid points of the energy equation (default 25)")
-    parser.add_argument("--window", default="first_collapse",
+    parser.add_argument("--window", default=None,
                         help="frames fitted: first_collapse (default), max_radius, "
-                        "second_collapse, all, or an end time in s on the record's clock")
+                        "second_collapse, all, or an end time in s on the record's clock "
+                        "(a series fits every frame of every record)")
     parser.add_argument("--init", action="append", metavar="NAME=VALUE",
                         help="initial value in SI units, e.g. --init G=1e3 --init R0=0.3e-6 "
-                        "(names: G, alpha, mu, R0, t_offset; repeatable)")
+                        "(names: G, alpha, mu, R0, t_offset; repeatable; in a series R0 and "
+                        "t_offset start every record there instead of at the start scan's "
+                        "values)")
     parser.add_argument("--multistart", type=int, default=1,
-                        help="number of starts (vmapped; default 1)")
+                        help="number of starts (vmapped; default 1; one record only)")
     parser.add_argument("--max-steps", type=int, default=None,
-                        help="iteration budget of the optimiser")
+                        help="iteration budget of the optimiser (a series: default 60)")
+    parser.add_argument("--pad-to", type=int, default=None, metavar="N",
+                        help="a series: frames each record is padded to (default the "
+                        "longest record rounded up to a multiple of 64)")
     parser.add_argument("--rtol", type=float, default=1e-5,
                         help="relative tolerance of the forward solves (default 1e-5)")
     parser.add_argument("--time-column", default="t_s", help="time column (default t_s)")
@@ -48,6 +69,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", help="JSON file to write the results to")
     parser.add_argument("--plot", help="image file (e.g. fit.png): data, fit and residuals")
     parser.add_argument("--force", action="store_true", help="overwrite --out / --plot")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress lines on stderr (start scan, compilation, "
+                        "iterations)")
 
 
 def _parse_init(items):
@@ -80,6 +104,21 @@ def run(args) -> int:
     for path in (args.out, args.plot):
         if path and os.path.exists(path) and not args.force:
             raise ValueError(f"{path} exists; pass --force to overwrite it")
+    from .rheometry.series import is_manifest
+
+    files = list(args.data)
+    if len(files) > 1 or args.amplitudes is not None or is_manifest(files[0]):
+        return _run_series(args, files)
+    args.data = files[0]
+    if args.method is None:
+        args.method = "lm"
+    if args.window is None:
+        args.window = "first_collapse"
+    return _run_single(args)
+
+
+def _run_single(args) -> int:
+    """One record: the fit of `imrax.rheometry.fit` (unchanged behaviour)."""
     from .rheometry import compare as _compare
     from .rheometry.data import load_csv
     from .rheometry.fit import default_initial, fit
@@ -126,3 +165,180 @@ def run(args) -> int:
         _compare.plot_fit(first, args.plot, others=others, title=os.path.basename(args.data))
         print(f"wrote           {args.plot}")
     return 0 if all(r.converged for r in results.values()) else 1
+
+
+# --------------------------------------------------------------------------------------
+# A series: a manifest, or several records with --amplitudes
+
+
+def _series_records(args, files):
+    """The series' `SeriesRecord`s and a label of where they came from."""
+    from ._cli_design import _numbers
+    from .cli import UserError
+    from .rheometry.data import load_csv
+    from .rheometry.series import SeriesRecord, check_amplitudes, is_manifest, load_manifest
+
+    read = dict(time_column=args.time_column, radius_column=args.radius_column,
+                time_unit=args.time_unit, radius_unit=args.radius_unit)
+    manifests = [f for f in files if is_manifest(f)]
+    if manifests:
+        if len(files) > 1:
+            raise UserError(f"{manifests[0]} is a series manifest: give one manifest, or "
+                            "record files with --amplitudes, not both")
+        if args.amplitudes is not None:
+            raise UserError(f"--amplitudes: {files[0]} is a manifest, which lists each "
+                            "record's amplitude (column amplitude_Pa); drop --amplitudes")
+        return load_manifest(files[0], **read), files[0]
+    if args.amplitudes is None:
+        raise UserError(f"{len(files)} record files: give each one's pulse amplitude in Pa "
+                        "with --amplitudes P1,P2,... (or list them in a manifest with the "
+                        "header file,amplitude_Pa)")
+    amps = _numbers(args.amplitudes, "--amplitudes")
+    if len(amps) != len(files):
+        raise UserError(f"--amplitudes: {len(amps)} value(s) for {len(files)} record file(s): "
+                        "give one amplitude in Pa per file, in the files' order")
+    check_amplitudes(amps, [f"--amplitudes value {i + 1} ({f})" for i, f in enumerate(files)])
+    seen = {}
+    for i, f in enumerate(files):
+        key = os.path.normcase(os.path.abspath(f))
+        if key in seen:
+            raise UserError(f"record file {f} is given twice (positions {seen[key] + 1} and "
+                            f"{i + 1}): list each record once")
+        seen[key] = i
+    stems = [os.path.splitext(os.path.basename(f))[0] for f in files]
+    names = [s if stems.count(s) == 1 else f for s, f in zip(stems, files)]
+    recs = []
+    for f, a, n in zip(files, amps, names):
+        recs.append(SeriesRecord(data=load_csv(f, name=n, **read), amplitude=float(a), name=n,
+                                 file=os.path.abspath(f)))
+    return recs, f"{len(files)} record files"
+
+
+def _rows_with_rel(rows, level):
+    """`JointFitResult.table()` rows in the single fit's JSON shape (`rel_se` for the
+    log-scaled parameters, i.e. all but the time offset)."""
+    out = []
+    for r in rows:
+        rel = None if r["name"] == "t_offset" or not r["value"] else r["se"] / abs(r["value"])
+        out.append({"name": r["name"], "label": r["label"], "unit": r["unit"],
+                    "value": r["value"], "se": r["se"], "rel_se": rel, "lower": r["lower"],
+                    "upper": r["upper"], "level": level, "identified": r["identified"]})
+    return out
+
+
+def _series_report(res, recs, level=0.95):
+    """`(shared rows, per-record dicts)` of a series fit, in SI units."""
+    from .rheometry.series import failed_records
+
+    rows = res.table(level)
+    shared = _rows_with_rel([r for r in rows if r["record"] is None], level)
+    bad = set(failed_records(res))
+    sig = res.record_sigma()
+    records = []
+    for k, rec in enumerate(recs):
+        name = res.misfit.names[k]
+        m = res.misfit.record(k)
+        scale = float(m.R_scale)
+        local = _rows_with_rel([r for r in rows if r["record"] == name], level)
+        records.append({
+            "name": name, "file": rec.file, "amplitude_Pa": rec.amplitude,
+            "metadata": dict(rec.metadata), "n_frames": int(len(rec.data)),
+            "parameters": local, **{r["name"] + ("_m" if r["name"] == "R0" else "_s"):
+                                    r["value"] for r in local},
+            "residual_rms_m": float(sig[k]) * scale, "residual_rms_rel": float(sig[k]),
+            "R_max_m": scale, "solve_failed": name in bad})
+    return shared, records
+
+
+def _format_series(res, shared, records) -> str:
+    pct = "95 % interval"
+    lines = ["shared parameters:",
+             f"  {'parameter':<14} {'value':>12} {'std err':>11} {'rel':>8}   "
+             f"{pct:<27} identified"]
+    for r in shared:
+        label = f"{r['label']} [{r['unit']}]" if r["unit"] not in ("", "-") else r["label"]
+        rel = "" if r["rel_se"] is None else f"{100 * r['rel_se']:7.2f}%"
+        lines.append(f"  {label:<14} {r['value']:12.5g} {r['se']:11.3g} {rel:>8}   "
+                     f"[{r['lower']:11.4g}, {r['upper']:11.4g}]  "
+                     f"{'yes' if r['identified'] else 'NO'}")
+    width = max([6] + [len(r["name"]) for r in records])
+    lines += ["", "records:",
+              f"  {'record':<{width}} {'p_A [MPa]':>9} {'R0 [um]':>9} {'s.e.':>8} "
+              f"{'t_offset [us]':>13} {'s.e. [us]':>9} {'frames':>6} {'rms [um]':>8}"]
+    for r in records:
+        p = {row["name"]: row for row in r["parameters"]}
+        R0, t0 = p.get("R0"), p.get("t_offset")
+        cells = [f"  {r['name']:<{width}} {r['amplitude_Pa'] / 1e6:9.4g}"]
+        cells.append(f"{R0['value'] * 1e6:9.4g} {100 * R0['rel_se']:7.1f}%" if R0 else
+                     f"{'':9} {'':8}")
+        cells.append(f"{t0['value'] * 1e6:13.4f} {t0['se'] * 1e6:9.3g}" if t0 else
+                     f"{'':13} {'':9}")
+        cells.append(f"{r['n_frames']:6d} {r['residual_rms_m'] * 1e6:8.3f}")
+        lines.append(" ".join(cells) + ("   SOLVE FAILED" if r["solve_failed"] else ""))
+    return "\n".join(lines)
+
+
+def _run_series(args, files) -> int:
+    from .cli import UserError
+
+    if args.model == "both":
+        raise UserError("--model both compares the models on one record; fit a series with "
+                        "--model qlkv or --model nh")
+    for opt, bad in (("--method optax", args.method == "optax"),
+                     ("--window", args.window is not None),
+                     ("--multistart", args.multistart != 1)):
+        if bad:
+            raise UserError(f"{opt} is for one record; a series is fitted by "
+                            "Levenberg-Marquardt over every frame of every record from its "
+                            "start scan")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise UserError(f"--max-steps must be a positive integer, got {args.max_steps}")
+    recs, where = _series_records(args, files)
+    init = _parse_init(args.init)
+    from .rheometry.series import failed_records, fit_series, plot_series
+
+    progress = None if args.quiet else (
+        lambda line: print(f"imrax fit: {line}", file=sys.stderr, flush=True))
+    n_frames = sum(len(r.data) for r in recs)
+    amps = [r.amplitude for r in recs]
+    print(f"series          {where} ({len(recs)} records, {n_frames} frames; amplitudes "
+          f"{min(amps) / 1e6:.4g} to {max(amps) / 1e6:.4g} MPa)")
+    res = fit_series(recs, model=args.model, gas=args.gas, n_points=args.points, init=init,
+                     rtol=args.rtol, max_steps=60 if args.max_steps is None else args.max_steps,
+                     pad_to=args.pad_to, progress=progress)
+    shared, records = _series_report(res, recs)
+    local = ", ".join(res.misfit.local) if hasattr(res.misfit, "local") else "R0, t_offset"
+    print(f"model           {args.model} (gas={args.gas}); shared "
+          f"{', '.join(r['label'] for r in shared)}; per record {local}")
+    print(f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
+          f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)")
+    print(f"residual        {100 * res.sigma:.3f} % of each record's R_max (rms, all records)")
+    print(_format_series(res, shared, records))
+    summary = res.summary()
+    out = {
+        "kind": "series", "model": args.model, "gas": args.gas, "n_points": args.points,
+        "data": [os.path.abspath(f) for f in files], "n_records": len(recs),
+        "n_frames": int(res.n_frames), "parameters": shared, "records": records,
+        "failed_records": failed_records(res), "loss": float(res.loss),
+        "sigma_rel": float(res.sigma), "iterations": int(res.n_steps),
+        "converged": bool(res.converged), "wall_time_s": float(res.wall_time),
+        "compile_time_s": float(res.compile_time), "message": res.message,
+        "correlation": summary.get("correlation"),
+        "best_elastic_combination": summary.get("best_elastic_combination"),
+    }
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(_finite(out), f, indent=2)
+        print(f"wrote           {args.out}")
+    if args.plot:
+        plot_series(res, args.plot, amplitudes=amps,
+                    title=f"{os.path.basename(files[0]) if len(files) == 1 else where}: "
+                    f"{args.model} fit, " + ", ".join(f"{r['label']} = {r['value']:.4g}"
+                                                      for r in shared))
+        print(f"wrote           {args.plot}")
+    bad = out["failed_records"]
+    if bad:
+        print(f"imrax fit: error: the solve of record(s) {', '.join(bad)} failed at the "
+              "optimum (their frames carry the penalty residual): check their amplitudes, "
+              "or drop them from the series", file=sys.stderr)
+    return 0 if res.converged and not bad else 1

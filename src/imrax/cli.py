@@ -124,9 +124,17 @@ def build_parser():
 
     from . import _cli_fit as _fit  # argparse only: the inversion stack loads in run
 
-    f = sub.add_parser("fit", help="fit gel properties to a measured R(t) record",
+    f = sub.add_parser("fit", help="fit gel properties to a measured R(t) record or a "
+                       "pressure series",
                        description="Fit G, alpha, mu and R0 to a radius-vs-time CSV "
-                       "(header t_s,R_m).")
+                       "(header t_s,R_m); or fit a histotripsy pressure series jointly (a "
+                       "manifest CSV with the header file,amplitude_Pa, or several records "
+                       "with --amplitudes): the gel's parameters shared, each record's R0 "
+                       "and time offset its own.",
+                       epilog="examples: imrax fit data/agarose-0.3-qlkv.csv --out fit.json; "
+                       "imrax fit data/series/agarose-1.0-qlkv/manifest.csv --model qlkv "
+                       "--out fit.json --plot fit.png; imrax fit a.csv b.csv --amplitudes "
+                       "-20e6,-30e6")
     _fit.add_arguments(f)
     f.set_defaults(func=_fit.run)
 
