@@ -238,6 +238,35 @@ def test_multistart_vmap_matches_single_fit(noisy_nh):
     np.testing.assert_array_less(np.abs(best.z - single.z), 0.05 * unc.se_z)
 
 
+def test_one_record_is_the_engine_with_k_1_and_a_joint_fit_agrees(noisy_nh):
+    """A single-record fit is the inversion engine's problem with one record: the same
+    residuals and Jacobian; and a joint fit of that record alone (G, mu shared; R0 and
+    the offset per record) reaches the same optimum with the same standard errors."""
+    from imrax.rheometry import engine, joint
+
+    name, d, m, init, single = noisy_nh
+    r, J = engine._jacobian(jnp.asarray(single.z), engine.as_problem(single.misfit))
+    np.testing.assert_allclose(np.asarray(r), single.residuals, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(J), single.jacobian, rtol=1e-9, atol=1e-12)
+    win = d.window(t_max=float(m.t_window))
+    jm = joint.make_joint_misfit([win], m.bubble, shared=("G", "mu"),
+                                 local=("R0", "t_offset"), solver="Tsit5", rtol=1e-9,
+                                 atol=1e-11, pad_to=128)
+    lines = []
+    res = joint.fit_joint(jm, {"G": init["shear_modulus"], "mu": init["viscosity"]},
+                          [{"R0": init["R0"], "t_offset": single.params["t_offset"] + 0.2 * DT}],
+                          decrement_tol=0.01, progress=lines.append)
+    assert res.converged, res.message
+    assert any(line.startswith("iteration") for line in lines), lines
+    unc = single.uncertainty()
+    rows = {row["name"]: row for row in res.table()}
+    for k in ("shear_modulus", "viscosity", "R0", "t_offset"):
+        se = float(unc.se[unc.index(k)])
+        assert abs(rows[k]["value"] - single.params[k]) < 0.05 * se, k
+        assert rows[k]["se"] == pytest.approx(se, rel=0.02), k
+    assert res.n_frames == single.n_frames
+
+
 # --------------------------------------------------------------------------------------
 # Uncertainty
 

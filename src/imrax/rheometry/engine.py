@@ -193,8 +193,17 @@ class _Reporting(eqx.Module):
 
     solver: object
 
-    def __getattr__(self, name):
-        return getattr(self.solver, name)
+    @property
+    def rtol(self):
+        return self.solver.rtol
+
+    @property
+    def atol(self):
+        return self.solver.atol
+
+    @property
+    def norm(self):
+        return self.solver.norm
 
     def init(self, *a, **k):
         return self.solver.init(*a, **k)
@@ -311,7 +320,10 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, progress=None) -> So
       optimiser (wrapped in `optimistix.OptaxMinimiser`).
     - `max_steps`: the iteration budget.
     - `progress`: a callable taking one line of text, told when the program is built and
-      after every iteration.
+      after every iteration. The iteration reports are host callbacks, which a program
+      in imrax's program cache cannot hold, so with `progress` the program is traced
+      (seconds) instead of loaded; without it, it is served from the cache when that is
+      on.
 
     **Returns:** a [`imrax.rheometry.engine.Solution`][].
     """
@@ -322,6 +334,10 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, progress=None) -> So
     z0 = jnp.asarray(z0, dtype=float)
     batched = z0.ndim == 2
     fn = _solve_batch if batched else _solve_one
+    if progress is not None:
+        # iteration reports are host callbacks, which an exported program cannot hold:
+        # trace this program (JAX's compilation cache still serves its executable)
+        fn = fn.jitted
     args = (z0, problem, solver, int(max_steps))
     served = _cache.stats["served"]
     if progress is not None:

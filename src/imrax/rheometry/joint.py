@@ -398,8 +398,8 @@ class _FitView(eqx.Module):
 
 
 def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 40,
-              solver=None, decrement_tol: float = 0.05, rtol: float = 1e-8,
-              atol: float = 1e-8, progress=None) -> JointFitResult:
+              solver=None, decrement_tol: float = 0.05, identified_se: float = 1e4,
+              rtol: float = 1e-8, atol: float = 1e-8, progress=None) -> JointFitResult:
     r"""Fit a [`imrax.rheometry.joint.JointMisfit`][]: the inversion engine
     ([`imrax.rheometry.engine.solve`][]) on all records at once.
 
@@ -413,7 +413,10 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
       Jacobian of every record).
     - `solver`: an optimistix solver or an optax optimiser (see the engine); default
       [`imrax.rheometry.LevenbergMarquardt`][] with `rtol`, `atol` and the statistical stop
-      at `decrement_tol` standard errors.
+      at `decrement_tol` standard errors over the directions whose standard error (in z)
+      is below `identified_se` (default 1e4: every direction but null ones, so that a
+      joint fit follows a poorly identified valley, such as QLKV's G-alpha one, to its
+      lowest loss; a single record's `fit_lm` stops at 1).
     - `progress`: a callable taking one line of text (e.g. one that writes to stderr),
       told when the program is built and after each iteration.
 
@@ -444,7 +447,7 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
             tr.check(d[n], n)
             z0.append(float(tr.inverse(jnp.asarray(d[n], dtype=float))))
     if solver is None:
-        solver = LevenbergMarquardt(rtol, atol, decrement_tol)
+        solver = LevenbergMarquardt(rtol, atol, decrement_tol, identified_se)
     # the records' names are static fields, so they would key the compilation cache: the
     # engine sees an anonymous copy, and fits of records of one shape (e.g. padded to one
     # length with `pad_to`) share one compiled program
@@ -457,7 +460,7 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     J = sol.jacobian
     loss = 0.5 * float(np.sum(r**2))
     dof = max(jm.n_frames - jm.n_params, 1)
-    dec = _gn_decrement(r.ravel(), J, jm.n_frames)
+    dec = _gn_decrement(r.ravel(), J, jm.n_frames, identified_se)
     message = f"{sol.message[0]}; Gauss-Newton step left {dec:.3g} s.e."
     w = np.asarray(jm.stacked.weights) > 0
     pen = np.sqrt(np.asarray(jm.stacked.weights)) * float(jm.stacked.penalty)
