@@ -558,7 +558,7 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
     if path is not None:
         matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
-    from matplotlib.gridspec import GridSpec
+    from matplotlib.gridspec import GridSpec, GridSpecFromSubplotSpec
 
     K = result.misfit.n_records
     names = list(result.misfit.names)
@@ -571,13 +571,14 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
     p = result.params()
     ncols = int(ncols or (K if K <= 5 else min(5, math.ceil(K / 2))))
     nrows = math.ceil(K / ncols)
-    fig = plt.figure(figsize=(3.3 * ncols, 3.5 * nrows + 0.6))
-    gs = GridSpec(2 * nrows, ncols, figure=fig, height_ratios=[3, 1.1] * nrows,
-                  hspace=0.08, wspace=0.28)
+    fig = plt.figure(figsize=(3.3 * ncols, 3.7 * nrows + 0.6))
+    outer = GridSpec(nrows, ncols, figure=fig, hspace=0.32, wspace=0.28)
     for k in range(K):
         row, col = divmod(k, ncols)
-        ax = fig.add_subplot(gs[2 * row, col])
-        axr = fig.add_subplot(gs[2 * row + 1, col], sharex=ax)
+        cell = GridSpecFromSubplotSpec(2, 1, subplot_spec=outer[row, col],
+                                       height_ratios=[3, 1.1], hspace=0.06)
+        ax = fig.add_subplot(cell[0])
+        axr = fig.add_subplot(cell[1], sharex=ax)
         m = ms[k]
         w = np.asarray(m.weights) > 0
         t, R = np.asarray(m.t)[w], np.asarray(m.R)[w]
@@ -603,18 +604,19 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
         if col == 0:
             ax.set_ylabel("R [um]", fontsize=8.5)
             axr.set_ylabel("resid. [um]", fontsize=8.5)
-        if row == nrows - 1 or k + ncols >= K:
-            axr.set_xlabel("t [us] (record clock)", fontsize=8.5)
+        axr.set_xlabel("t [us] (record clock)", fontsize=8)
         if k == 0:
-            ax.legend(fontsize=7.5, loc="center right")
+            ax.legend(fontsize=7.5, loc="best")
     if title is None:
         from .transforms import LABELS
 
         gel = ", ".join(f"{LABELS.get(n, n)} = {v:.4g}" for n, v in p["shared"].items())
-        model = type(ms[0].bubble.gel).__name__
+        model = {"QuadraticKelvinVoigt": "QLKV", "NeoHookean": "neo-Hookean"}.get(
+            type(ms[0].bubble.gel).__name__, type(ms[0].bubble.gel).__name__)
         title = f"{model} series fit of {K} record(s): {gel}"
     fig.suptitle(title, fontsize=10)
-    fig.subplots_adjust(left=0.07 if ncols > 2 else 0.12, right=0.98, bottom=0.08, top=0.9)
+    fig.subplots_adjust(left=0.07 if ncols > 2 else 0.12, right=0.98,
+                        bottom=0.1 if nrows == 1 else 0.07, top=0.88 if nrows == 1 else 0.92)
     if path is not None:
         fig.savefig(path, dpi=120)
         plt.close(fig)
