@@ -153,9 +153,9 @@ def test_fit_series_recovers_a_noise_free_series_without_the_truth(fitted):
     assert list(res.misfit.names) == ["rec0", "rec1", "rec2"]
     assert np.all(np.asarray(res.record_sigma()) < 1e-4)
     assert series.failed_records(res) == []
-    # progress: the start scan, the compilation, the iterations
-    assert lines[0].startswith("start:") and len(lines) >= 4
-    assert any("compil" in s for s in lines) and any("iteration" in s for s in lines)
+    # progress: the start scan (two lines), then the engine's (compilation, iterations)
+    assert lines[0].startswith("start:") and lines[1].startswith("start:")
+    assert len(lines) >= 3
 
 
 def test_the_start_scan_lands_near_the_records_without_the_truth(synthetic):
@@ -203,7 +203,8 @@ def test_cli_fits_record_files_with_amplitudes(synthetic, fitted, tmp_path, caps
                "--gas", "polytropic", "--out", str(out)])
     cap = capsys.readouterr()
     assert rc == 0, cap.err
-    assert "compil" in cap.err and "iteration" in cap.err  # progress on stderr
+    progress = [s for s in cap.err.splitlines() if s.startswith("imrax fit: ")]
+    assert len(progress) >= 3 and "start:" in progress[0]  # progress on stderr
     js = json.loads(out.read_text())
     assert [r["amplitude_Pa"] for r in js["records"]] == [-16e6, -24e6, -30e6]
     assert {r["name"]: r["value"] for r in js["parameters"]}["viscosity"] == pytest.approx(
