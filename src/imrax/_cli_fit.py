@@ -176,10 +176,15 @@ def _series_records(args, files):
     from ._cli_design import _numbers
     from .cli import UserError
     from .rheometry.data import load_csv
-    from .rheometry.series import SeriesRecord, check_amplitudes, is_manifest, load_manifest
+    from .rheometry.series import (
+        SeriesRecord,
+        check_amplitudes,
+        is_manifest,
+        load_manifest,
+    )
 
-    read = dict(time_column=args.time_column, radius_column=args.radius_column,
-                time_unit=args.time_unit, radius_unit=args.radius_unit)
+    read = {"time_column": args.time_column, "radius_column": args.radius_column,
+            "time_unit": args.time_unit, "radius_unit": args.radius_unit}
     manifests = [f for f in files if is_manifest(f)]
     if manifests:
         if len(files) > 1:
@@ -242,7 +247,7 @@ def _series_report(res, recs, level=0.95):
         local = _rows_with_rel([r for r in rows if r["record"] == name], level)
         records.append({
             "name": name, "file": rec.file, "amplitude_Pa": rec.amplitude,
-            "metadata": dict(rec.metadata), "n_frames": int(len(rec.data)),
+            "metadata": dict(rec.metadata), "n_frames": len(rec.data),
             "parameters": local, **{r["name"] + ("_m" if r["name"] == "R0" else "_s"):
                                     r["value"] for r in local},
             "residual_rms_m": float(sig[k]) * scale, "residual_rms_rel": float(sig[k]),
@@ -253,8 +258,8 @@ def _series_report(res, recs, level=0.95):
 def _format_series(res, shared, records) -> str:
     pct = "95 % interval"
     lines = ["shared parameters:",
-             f"  {'parameter':<14} {'value':>12} {'std err':>11} {'rel':>8}   "
-             f"{pct:<27} identified"]
+             (f"  {'parameter':<14} {'value':>12} {'std err':>11} {'rel':>8}   "
+              f"{pct:<27} identified")]
     for r in shared:
         label = f"{r['label']} [{r['unit']}]" if r["unit"] not in ("", "-") else r["label"]
         rel = "" if r["rel_se"] is None else f"{100 * r['rel_se']:7.2f}%"
@@ -263,8 +268,8 @@ def _format_series(res, shared, records) -> str:
                      f"{'yes' if r['identified'] else 'NO'}")
     width = max([6] + [len(r["name"]) for r in records])
     lines += ["", "records:",
-              f"  {'record':<{width}} {'p_A [MPa]':>9} {'R0 [um]':>9} {'s.e.':>8} "
-              f"{'t_offset [us]':>13} {'s.e. [us]':>9} {'frames':>6} {'rms [um]':>8}"]
+              (f"  {'record':<{width}} {'p_A [MPa]':>9} {'R0 [um]':>9} {'s.e.':>8} "
+               f"{'t_offset [us]':>13} {'s.e. [us]':>9} {'frames':>6} {'rms [um]':>8}")]
     for r in records:
         p = {row["name"]: row for row in r["parameters"]}
         R0, t0 = p.get("R0"), p.get("t_offset")
