@@ -203,7 +203,10 @@ def test_joint_fit_of_one_record_matches_fit_lm_and_laplace():
                                   "t_offset"), window="all")
     res_s = fit_lm(m, init)
     assert res_j.converged and res_s.converged
-    assert res_j.loss == pytest.approx(res_s.loss, rel=1e-4)
+    # the joint fit's stop waits for every direction, fit_lm's for the identified ones: the
+    # joint loss is as low or a hair lower
+    assert res_j.loss <= res_s.loss * (1 + 1e-6)
+    assert res_j.loss == pytest.approx(res_s.loss, rel=5e-4)
     uj, us = res_j.uncertainty(), res_s.uncertainty()
     # the same optimum and the same uncertainty, to well within one standard error (G is
     # weakly identified, so its optimum is flat: compare in units of its standard error)

@@ -127,6 +127,29 @@ def _quiet(**_):
     return None
 
 
+class MarquardtDescent(optx.DampedNewtonDescent):
+    r"""Levenberg-Marquardt's damped Gauss-Newton step with Marquardt's scaling:
+    $(J^TJ + \lambda\,\mathrm{diag}(J^TJ))\,\delta = -J^Tr$, $\lambda$ = `damping` /
+    step size (optimistix's `DampedNewtonDescent` damps with $\lambda I$). The damping is
+    then the same for every parameter in units of how well the data determine it, which
+    matters along a long, poorly identified valley (QLKV's $G$-$\alpha$); the normal
+    equations are solved directly (a handful of parameters, float64)."""
+
+    damping: float = 1e-2
+
+    def step(self, step_size, state):
+        f_info = state.f_info
+        J = f_info.jac.as_matrix()
+        r = f_info.residual
+        tiny = step_size <= jnp.finfo(step_size.dtype).eps
+        lam = jnp.where(tiny, 1e30, self.damping / jnp.where(tiny, 1.0, step_size))
+        A = J.T @ J
+        d = jnp.diag(A)
+        d = jnp.maximum(d, 1e-12 * jnp.maximum(jnp.max(d), 1e-300))
+        diff = jnp.linalg.solve(A + lam * jnp.diag(d), J.T @ r)
+        return -diff, optx.RESULTS.successful
+
+
 class LevenbergMarquardt(optx.AbstractGaussNewton):
     r"""optimistix's Levenberg-Marquardt (the same descent and trust region as
     `optimistix.LevenbergMarquardt`: `DampedNewtonDescent` + `ClassicalTrustRegion`) with
@@ -141,31 +164,38 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
     - `rtol`, `atol`: optimistix's Cauchy termination tolerances.
     - `decrement_tol`: the statistical stopping threshold (standard errors).
     - `identified_se`: directions with a larger standard error (in $z$) are not waited for.
+    - `good_ratio`: the trust region widens (the damping falls by 3.5x) after a step whose
+      actual loss reduction is at least this fraction of the predicted one (optimistix's
+      default 0.99 widens it only after near-perfect steps; the joint fits use 0.5).
+    - `marquardt`: damp with Marquardt's scaling ([`imrax.rheometry.engine.MarquardtDescent`][],
+      the joint fits' choice) instead of optimistix's $\lambda I$.
     """
 
     rtol: float
     atol: float
     norm: object
-    descent: optx.DampedNewtonDescent
+    descent: optx.DampedNewtonDescent | MarquardtDescent
     search: optx.ClassicalTrustRegion
     verbose: object
     decrement_tol: float
     identified_se: float
 
-    def __init__(self, rtol=1e-8, atol=1e-8, decrement_tol=0.1, identified_se=1.0):
+    def __init__(self, rtol=1e-8, atol=1e-8, decrement_tol=0.1, identified_se=1.0,
+                 good_ratio=0.99, marquardt=False):
         self.rtol = rtol
         self.atol = atol
         self.norm = optx.max_norm
-        self.descent = optx.DampedNewtonDescent()
-        self.search = optx.ClassicalTrustRegion()
+        self.descent = MarquardtDescent() if marquardt else optx.DampedNewtonDescent()
+        self.search = optx.ClassicalTrustRegion(high_cutoff=good_ratio)
         self.verbose = _quiet
         self.decrement_tol = decrement_tol
         self.identified_se = identified_se
 
     def terminate(self, fn, y, args, options, state, tags):
         base, result = super().terminate(fn, y, args, options, state, tags)
-        n = jnp.sum(args.stacked.weights > 0)
-        J = state.f_info.jac.as_matrix()
+        problem, scale = args
+        n = jnp.sum(problem.stacked.weights > 0)
+        J = state.f_info.jac.as_matrix() * scale  # the Jacobian in z (the solver sees z * scale)
         dec = identified_decrement(state.f_info.residual, J, n, self.identified_se)
         stat = jnp.invert(state.first_step) & (dec < self.decrement_tol)
         return base | stat, result
@@ -236,31 +266,51 @@ class _ReportingMin(_Reporting, optx.AbstractMinimiser):
 # The loop
 
 
-def _core(z0, problem, solver, max_steps):
+def _scaled_residuals(u, args):
+    problem, scale = args
+    return problem_residuals(u / scale, problem)
+
+
+def _scaled_loss(u, args):
+    problem, scale = args
+    return problem_loss(u / scale, problem)
+
+
+def _core(z0, problem, solver, max_steps, scaled):
+    if scaled:
+        # Marquardt's scaling, fixed at the start: the solver works in u = z * |J_j|, in
+        # which every column of the Jacobian has unit norm, so that optimistix's
+        # (identity) damping treats well and poorly determined parameters alike
+        _, J0 = _jacobian(z0, problem)
+        norms = jnp.sqrt(jnp.sum(jnp.where(jnp.isfinite(J0), J0, 0.0) ** 2, axis=0))
+        scale = jnp.where(norms > 1e-12 * jnp.max(norms), norms, 1.0)
+    else:
+        scale = jnp.ones_like(z0)
+    args = (problem, scale)
     if isinstance(solver, optx.AbstractLeastSquaresSolver):
-        sol = optx.least_squares(problem_residuals, solver, z0, args=problem,
+        sol = optx.least_squares(_scaled_residuals, solver, z0 * scale, args=args,
                                  max_steps=max_steps, throw=False)
-        z = sol.value
+        z = sol.value / scale
         f_info = getattr(sol.state, "f_info", None)
         if f_info is not None and hasattr(f_info, "jac"):
-            return (z, f_info.residual, f_info.jac.as_matrix(), sol.stats["num_steps"],
-                    sol.result._value)
+            return (z, f_info.residual, f_info.jac.as_matrix() * scale,
+                    sol.stats["num_steps"], sol.result._value)
     else:
-        sol = optx.minimise(problem_loss, solver, z0, args=problem, max_steps=max_steps,
-                            throw=False)
-        z = sol.value
+        sol = optx.minimise(_scaled_loss, solver, z0 * scale, args=args,
+                            max_steps=max_steps, throw=False)
+        z = sol.value / scale
     r, J = _jacobian(z, problem)
     return z, r, J, sol.stats["num_steps"], sol.result._value
 
 
 @_cache.cached(name="imrax.rheometry.engine.solve")
-def _solve_one(z0, problem, solver, max_steps):
-    return _core(z0, problem, solver, max_steps)
+def _solve_one(z0, problem, solver, max_steps, scaled):
+    return _core(z0, problem, solver, max_steps, scaled)
 
 
 @_cache.cached(name="imrax.rheometry.engine.solve_batch")
-def _solve_batch(z0, problem, solver, max_steps):
-    return jax.vmap(lambda z: _core(z, problem, solver, max_steps))(z0)
+def _solve_batch(z0, problem, solver, max_steps, scaled):
+    return jax.vmap(lambda z: _core(z, problem, solver, max_steps, scaled))(z0)
 
 
 def _message(code):
@@ -306,7 +356,8 @@ def _prepare_solver(solver, progress):
     return solver
 
 
-def solve(problem, z0, *, solver=None, max_steps: int = 40, progress=None) -> Solution:
+def solve(problem, z0, *, solver=None, max_steps: int = 40, scaled: bool = False,
+          progress=None) -> Solution:
     r"""Minimise $\tfrac12\lVert r(z)\rVert^2$ of `problem` from `z0`.
 
     **Arguments:**
@@ -319,6 +370,10 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, progress=None) -> So
       [`imrax.rheometry.LevenbergMarquardt`][]), an optimistix minimiser, or an optax
       optimiser (wrapped in `optimistix.OptaxMinimiser`).
     - `max_steps`: the iteration budget.
+    - `scaled`: Marquardt's scaling, fixed at the start (one more Jacobian): the solver
+      works in coordinates in which every column of the start's Jacobian has unit norm,
+      which speeds a Levenberg-Marquardt fit whose parameters differ widely in how well
+      the data determine them (the joint fits use it).
     - `progress`: a callable taking one line of text, told when the program is built and
       after every iteration. The iteration reports are host callbacks, which a program
       in imrax's program cache cannot hold, so with `progress` the program is traced
@@ -338,7 +393,7 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, progress=None) -> So
         # iteration reports are host callbacks, which an exported program cannot hold:
         # trace this program (JAX's compilation cache still serves its executable)
         fn = fn.jitted
-    args = (z0, problem, solver, int(max_steps))
+    args = (z0, problem, solver, int(max_steps), bool(scaled))
     served = _cache.stats["served"]
     if progress is not None:
         progress(f"building the fit program ({problem.n_records} record(s), "

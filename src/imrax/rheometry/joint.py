@@ -39,13 +39,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._bubble import Bubble
-from .events import free_oscillation_record, guess_equilibrium_radius, pad_record
-from .records import RadiusData
-import optimistix as optx
-
 from . import engine
 from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
+from .events import free_oscillation_record, guess_equilibrium_radius, pad_record
 from .losses import Misfit, gel_parameters, make_misfit, reset_counts
+from .records import RadiusData
 from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
 
 __all__ = [
@@ -228,9 +226,9 @@ class JointFitResult(eqx.Module):
     - `jacobian`: the full Jacobian at the optimum, shape `(K n, P)`.
     - `loss`: $\\tfrac12\\sum r^2$.
     - `n_steps`: the optimiser's iterations.
-    - `converged`: the optimiser stopped by its own test (for the default
-      Levenberg-Marquardt: the Gauss-Newton step left is below `decrement_tol` standard
-      errors, or the Cauchy test) and every solve reached the end of its window.
+    - `converged`: the Gauss-Newton step left at the optimum is below 0.5 standard errors
+      (or the fit is exact to solver precision) and every solve reached the end of its
+      window.
     - `gn_decrement`: the remaining Gauss-Newton step, in standard errors.
     - `wall_time`, `compile_time`: seconds (whole fit; tracing and compiling).
     - `history`: kept for compatibility (empty).
@@ -397,7 +395,7 @@ class _FitView(eqx.Module):
 # The fit
 
 
-def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 40,
+def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 100,
               solver=None, decrement_tol: float = 0.05, identified_se: float = 1e4,
               rtol: float = 1e-8, atol: float = 1e-8, progress=None) -> JointFitResult:
     r"""Fit a [`imrax.rheometry.joint.JointMisfit`][]: the inversion engine
@@ -412,7 +410,9 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     - `max_steps`: the iteration budget (each iteration: one vmapped forward-mode
       Jacobian of every record).
     - `solver`: an optimistix solver or an optax optimiser (see the engine); default
-      [`imrax.rheometry.LevenbergMarquardt`][] with `rtol`, `atol` and the statistical stop
+      [`imrax.rheometry.LevenbergMarquardt`][] (Marquardt's scaling, the trust region
+      widened after every step that gains half the predicted loss; the start's Jacobian
+      columns normalised) with `rtol`, `atol` and the statistical stop
       at `decrement_tol` standard errors over the directions whose standard error (in z)
       is below `identified_se` (default 1e4: every direction but null ones, so that a
       joint fit follows a poorly identified valley, such as QLKV's G-alpha one, to its
@@ -447,14 +447,15 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
             tr.check(d[n], n)
             z0.append(float(tr.inverse(jnp.asarray(d[n], dtype=float))))
     if solver is None:
-        solver = LevenbergMarquardt(rtol, atol, decrement_tol, identified_se)
+        solver = LevenbergMarquardt(rtol, atol, decrement_tol, identified_se, good_ratio=0.5,
+                                    marquardt=True)
     # the records' names are static fields, so they would key the compilation cache: the
     # engine sees an anonymous copy, and fits of records of one shape (e.g. padded to one
     # length with `pad_to`) share one compiled program
     jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
     reset_counts()
     sol = engine.solve(jm_c, np.asarray(z0), solver=solver, max_steps=max_steps,
-                       progress=progress)
+                       scaled=True, progress=progress)
     K = jm.n_records
     r = sol.residuals.reshape(K, -1)
     J = sol.jacobian
@@ -470,9 +471,10 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
                     + ", ".join(jm.names[k] for k in np.flatnonzero(bad)))
     # a fit to solver precision (noise-free synthetic data) has no meaningful decrement
     exact = np.sqrt(2 * loss / dof) < 1e-6
-    ok = bool(sol.ok) if isinstance(solver, optx.AbstractLeastSquaresSolver) else (
-        dec < max(decrement_tol, 0.5))
-    converged = bool((ok or exact) and not np.any(bad) and np.isfinite(loss))
+    # converged: the Gauss-Newton step left is small (optimistix's Cauchy test alone also
+    # passes when a heavily damped step stalls short of the optimum)
+    converged = bool((dec < max(decrement_tol, 0.5) or exact) and not np.any(bad)
+                     and np.isfinite(loss))
     return JointFitResult(misfit=jm, z=sol.z, residuals=r, jacobian=J, loss=loss,
                           n_steps=int(sol.n_steps), converged=converged, gn_decrement=dec,
                           wall_time=time.perf_counter() - t_start,

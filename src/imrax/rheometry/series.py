@@ -49,8 +49,14 @@ __all__ = [
 R0_SCAN = tuple(float(x) for x in np.geomspace(0.02e-6, 20e-6, 13))
 
 _MODELS = ("qlkv", "nh")
-_GEL = {"qlkv": ("shear_modulus", "stiffening", "viscosity"),
-        "nh": ("shear_modulus", "viscosity")}
+
+
+def _gel_names(model: str) -> tuple[str, ...]:
+    """The fitted parameters the model's gel declares (`AbstractGel.fitted`)."""
+    from ..gel import NeoHookean, QuadraticKelvinVoigt
+
+    return {"qlkv": QuadraticKelvinVoigt, "nh": NeoHookean}[model].fitted
+
 _AMPLITUDE = "amplitude_Pa"
 _AMPLITUDE_LIKE = re.compile(r"^amplitude", re.IGNORECASE)
 # a number followed by a unit, e.g. "-12 MPa", "-1.2e7Pa", "-12MPa"
@@ -302,7 +308,7 @@ def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=
     amps = np.asarray(amplitudes, dtype=np.float64).reshape(-1)
     values = {k: v for k, v in default_initial(model).items() if k != "R0"}
     values.update({canonical_name(k): float(v) for k, v in (gel or {}).items()
-                   if canonical_name(k) in _GEL[model]})
+                   if canonical_name(k) in _gel_names(model)})
     base = imrax.preset(f"agarose-0.3-{model}", gas="polytropic", **values)
     uniq = np.unique(amps)
     grid = np.asarray(R0_grid, dtype=np.float64)
@@ -445,7 +451,7 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
                          "frames).")
     say = progress if progress is not None else (lambda line: None)
 
-    shared = _GEL[model]
+    shared = _gel_names(model)
     init = {canonical_name(k): float(v) for k, v in (init or {}).items()}
     unknown = sorted(set(init) - set(shared) - {"R0", "t_offset"})
     if unknown:
