@@ -116,7 +116,7 @@ def qlkv_from_nh(data, nh, *, transforms, grid_G, **kwargs):
 
     from imrax.rheometry.joint import fit_laser
 
-    p = nh.params()
+    p = nh.sections()
     G, mu = p["shared"]["shear_modulus"], p["shared"]["viscosity"]
     nested = fit_laser(data, "qlkv", init={"shear_modulus": G, "stiffening": 0.0,
                                            "viscosity": mu},

@@ -101,11 +101,11 @@ def main(argv=None):
     if args.no_joint:
         return singles, None
     ok = [r for r in singles if r.converged]
-    init = {"shear_modulus": float(np.median([r.params()["shared"]["shear_modulus"]
+    init = {"shear_modulus": float(np.median([r.sections()["shared"]["shear_modulus"]
                                               for r in ok])),
-            "viscosity": float(np.exp(np.median([np.log(r.params()["shared"]["viscosity"])
+            "viscosity": float(np.exp(np.median([np.log(r.sections()["shared"]["viscosity"])
                                                  for r in ok])))}
-    local = [r.params()["records"][0] for r in singles]
+    local = [r.sections()["records"][0] for r in singles]
     t0 = time.perf_counter()
     joint = fit_laser(recs, "nh", gas="energy", n_points=args.points, transforms=tr,
                       init=init, local_init=local, pad_to=pad, max_steps=80)
@@ -215,7 +215,7 @@ def _collapse_check(singles, points):
 
     bubbles, t_data, t_R = [], [], []
     for r in singles:
-        p = r.params()
+        p = r.sections()
         rec = p["records"][0]
         m = r.misfit.record(0)
         w = np.asarray(m.weights) > 0
@@ -259,7 +259,7 @@ def _panel(res):
     w = np.asarray(m.weights) > 0
     t, R = np.asarray(m.t)[w], np.asarray(m.R)[w]
     ts, Rs = res.simulated(0)
-    p = res.params()["shared"]
+    p = res.sections()["shared"]
     return {"name": res.misfit.names[0].split("/")[-1], "t": t, "R": R, "ts": ts, "Rs": Rs,
             "resid": np.asarray(res.residuals[0])[w] * float(m.R_scale),
             "G": p["shear_modulus"], "mu": p["viscosity"]}

@@ -86,11 +86,11 @@ def main(argv=None):
 
     # joint: start from the singles
     shared = singles[0].misfit.shared
-    init = {"shear_modulus": max(float(np.median([r.params()["shared"]["shear_modulus"]
+    init = {"shear_modulus": max(float(np.median([r.sections()["shared"]["shear_modulus"]
                                                   for r in singles])), 0.0),
-            "viscosity": float(np.exp(np.mean([np.log(r.params()["shared"]["viscosity"])
+            "viscosity": float(np.exp(np.mean([np.log(r.sections()["shared"]["viscosity"])
                                                for r in singles])))}
-    local = [r.params()["records"][0] for r in singles]
+    local = [r.sections()["records"][0] for r in singles]
     t0 = time.perf_counter()
     joint = fit_laser(recs, args.model, gas="energy", n_points=args.points, noise=noise,
                       init=init, local_init=local, pad_to=pad, transforms=TRANSFORMS)
@@ -129,7 +129,7 @@ def _plot_singles(singles, noise, path):
         ts, Rs = res.simulated(0)
         axes[0, k].plot(t * 1e6, R * 1e6, "o", ms=3, color="k", label="mean of 2 views")
         axes[0, k].plot(ts * 1e6, Rs * 1e6, "-", color="C3", lw=1.2, label="fit alone")
-        p = res.params()["shared"]
+        p = res.sections()["shared"]
         axes[0, k].set_title(f"{res.misfit.names[0]}\nG={p['shear_modulus'] / 1e3:.2f} kPa, "
                              f"mu={p['viscosity']:.3f} Pa s", fontsize=8)
         r_um = np.asarray(res.residuals[0])[w] * noise[k] * 1e6

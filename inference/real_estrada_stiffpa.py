@@ -50,7 +50,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         if model == "qlkv" and "nh" in out:
             # QLKV from the NH optimum (alpha = 0) and from a small grid about it
-            G = max(out["nh"].params()["shared"]["shear_modulus"], 300.0)
+            G = max(out["nh"].sections()["shared"]["shear_modulus"], 300.0)
             res = _report.qlkv_from_nh(data, out["nh"], transforms=QLKV_TRANSFORMS,
                                        grid_G=(G / 3, G), gas="energy",
                                        n_points=args.points, vapor=args.vapor)

@@ -61,7 +61,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         if model == "qlkv" and "nh" in results:
             # from the NH optimum (alpha = 0) and from a small grid about it
-            G = max(results["nh"].params()["shared"]["shear_modulus"], 100.0)
+            G = max(results["nh"].sections()["shared"]["shear_modulus"], 100.0)
             res = _report.qlkv_from_nh(data, results["nh"], transforms=TRANSFORMS,
                                        grid_G=(G, 3 * G), gas="energy",
                                        n_points=args.points, vapor=vapor)

@@ -304,7 +304,7 @@ def test_joint_fit_recovers_synthetic_records():
                           R_eq_init=[28e-6, 25e-6], max_steps=30, n_starts=1,
                           grid={"shear_modulus": (1e3, 5e3), "viscosity": (0.08, 0.25)},
                           R_eq_factors=(0.85, 1.0, 1.2, 1.45))
-    p = res.params()
+    p = res.sections()
     assert res.converged, res.message
     assert p["shared"]["shear_modulus"] == pytest.approx(truth["G"], rel=2e-3)
     assert p["shared"]["viscosity"] == pytest.approx(truth["mu"], rel=2e-3)

@@ -225,7 +225,7 @@ def test_joint_fit_of_one_record_matches_fit_lm_and_laplace():
 @pytest.mark.slow
 def test_estrada_nh_fit_small():
     res = joint.fit_laser(_estrada(), "nh", gas="energy", n_points=6)
-    p = res.params()
+    p = res.sections()
     assert res.converged, res.message
     assert res.sigma < 0.02  # RMS below 2 % of R_max over three collapses
     assert 0.08 < p["shared"]["viscosity"] < 0.17
@@ -243,7 +243,7 @@ def test_estrada_nh_fit_small():
 def test_softpa_fitted_R_eq_agrees_with_meta():
     meta = load_meta(REAL / "softpa_franck_da" / "A_E2_002_meta.csv")
     res = joint.fit_laser(_softpa(), "nh", gas="energy", n_points=6)
-    R_eq = res.params()["records"][0]["R0"]
+    R_eq = res.sections()["records"][0]["R0"]
     assert R_eq == pytest.approx(float(meta["Req_m"]), rel=0.10)
 
 
@@ -262,7 +262,7 @@ def test_peg_G_consistent_with_zero_small():
     G = res.table()[0]
     assert res.converged, res.message
     assert G["lower"] <= 0.0 <= G["upper"]
-    assert 0.005 < res.params()["shared"]["viscosity"] < 0.5
+    assert 0.005 < res.sections()["shared"]["viscosity"] < 0.5
 
 
 @needs_real

@@ -241,7 +241,8 @@ def test_multistart_vmap_matches_single_fit(noisy_nh):
 def test_one_record_is_the_engine_with_k_1_and_a_joint_fit_agrees(noisy_nh):
     """A single-record fit is the inversion engine's problem with one record: the same
     residuals and Jacobian; and a joint fit of that record alone (G, mu shared; R0 and
-    the offset per record) reaches the same optimum with the same standard errors."""
+    the offset per record) reaches the same optimum with the same standard errors, in the
+    same result type with the same shared and per-record sections."""
     from imrax.rheometry import engine, joint
 
     name, d, m, init, single = noisy_nh
@@ -265,6 +266,13 @@ def test_one_record_is_the_engine_with_k_1_and_a_joint_fit_agrees(noisy_nh):
         assert abs(rows[k]["value"] - single.params[k]) < 0.05 * se, k
         assert rows[k]["se"] == pytest.approx(se, rel=0.02), k
     assert res.n_frames == single.n_frames
+    # one result type, the same sections: the material shared, the record's own apart
+    assert type(res) is type(single) is rh.FitResult
+    assert set(single.shared) == set(res.shared) == {"shear_modulus", "viscosity"}
+    assert set(single.records[0]) == set(res.records[0]) == {"R0", "t_offset"}
+    assert [r["record"] is None for r in single.table()] == [True, True, False, False]
+    for k, v in single.shared.items():
+        assert res.shared[k] == pytest.approx(v, rel=0.05 * unc.se[unc.index(k)] / v)
 
 
 # --------------------------------------------------------------------------------------

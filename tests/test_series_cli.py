@@ -144,7 +144,7 @@ def fitted(synthetic):
 def test_fit_series_recovers_a_noise_free_series_without_the_truth(fitted):
     res, lines = fitted
     assert res.converged, res.message
-    p = res.params()
+    p = res.sections()
     assert p["shared"]["shear_modulus"] == pytest.approx(TRUTH["shear_modulus"], rel=2e-3)
     assert p["shared"]["viscosity"] == pytest.approx(TRUTH["viscosity"], rel=2e-3)
     for k in range(3):

@@ -44,7 +44,8 @@ from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
 from .events import free_oscillation_record, guess_equilibrium_radius, pad_record
 from .losses import Misfit, gel_parameters, make_misfit, reset_counts
 from .records import RadiusData
-from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
+from .result import FitResult
+from .transforms import canonical_name
 
 __all__ = [
     "JointFitResult",
@@ -63,8 +64,6 @@ __all__ = [
 #: Per-record parameters of the laser scene.
 LOCAL_DEFAULT = ("R0", "start_radius", "t_offset")
 
-_LABELS = {**LABELS, "R0": "R_eq", "start_radius": "R_max", "ambient_pressure": "p_inf"}
-_UNITS = {**UNITS, "start_radius": "m", "ambient_pressure": "Pa"}
 
 
 # --------------------------------------------------------------------------------------
@@ -211,184 +210,8 @@ def _joint_residuals(z, jm: JointMisfit):
     return engine._per_record_residuals(jm, z)
 
 
-# --------------------------------------------------------------------------------------
-# Result and uncertainty
-
-
-class JointFitResult(eqx.Module):
-    """The outcome of [`imrax.rheometry.joint.fit_joint`][] (host-side values, SI units).
-
-    **Fields:**
-
-    - `misfit`: the [`imrax.rheometry.joint.JointMisfit`][].
-    - `z`: the optimum in unconstrained coordinates, shape `(P,)`.
-    - `residuals`: shape `(K, n)` (padded frames are 0).
-    - `jacobian`: the full Jacobian at the optimum, shape `(K n, P)`.
-    - `loss`: $\\tfrac12\\sum r^2$.
-    - `n_steps`: the optimiser's iterations.
-    - `converged`: the Gauss-Newton step left at the optimum is below 0.5 standard errors
-      (or the fit is exact to solver precision) and every solve reached the end of its
-      window.
-    - `gn_decrement`: the remaining Gauss-Newton step, in standard errors.
-    - `wall_time`, `compile_time`: seconds (whole fit; tracing and compiling).
-    - `history`: kept for compatibility (empty).
-    - `message`: outcome in words (names any record whose solve failed).
-    - `evaluations`: `{"solves", "jacobians", "gradients"}` (per record).
-    """
-
-    misfit: JointMisfit
-    z: np.ndarray
-    residuals: np.ndarray
-    jacobian: np.ndarray
-    loss: float
-    n_steps: int
-    converged: bool
-    gn_decrement: float
-    wall_time: float
-    compile_time: float
-    history: list
-    message: str
-    evaluations: dict = dataclasses.field(default_factory=dict)
-
-    @property
-    def n_frames(self) -> int:
-        return self.misfit.n_frames
-
-    @property
-    def dof(self) -> int:
-        return max(self.n_frames - self.misfit.n_params, 1)
-
-    @property
-    def sigma(self) -> float:
-        r"""$\hat\sigma = \sqrt{\sum r^2/(N - P)}$, in the residuals' units."""
-        return float(np.sqrt(2 * self.loss / self.dof))
-
-    def record_sigma(self) -> np.ndarray:
-        """The residual RMS of each record, in the residuals' units (shape `(K,)`)."""
-        w = np.asarray(self.misfit.stacked.weights) > 0
-        return np.sqrt(np.sum(self.residuals**2, axis=1) / np.maximum(w.sum(axis=1), 1))
-
-    def params(self) -> dict:
-        """`{"shared": {name: value}, "records": [{name: value}, ...]}` (physical units)."""
-        zk = np.asarray(self.misfit.per_record(jnp.asarray(self.z)))
-        out = {"shared": {}, "records": []}
-        for k in range(self.misfit.n_records):
-            x = self.misfit.record(k).space.to_physical(jnp.asarray(zk[k]))
-            x = {n: float(v) for n, v in x.items()}
-            if k == 0:
-                out["shared"] = {n: x[n] for n in self.misfit.shared}
-            out["records"].append({n: x[n] for n in self.misfit.local})
-        return out
-
-    @property
-    def space(self) -> ParameterSpace:
-        """The [`imrax.rheometry.ParameterSpace`][] of the full vector `z`: shared names as
-        they are, local ones suffixed with the record, e.g. `R0[trial_01]`."""
-        names, trs = [], []
-        for name, k in self.misfit.full_names():
-            names.append(name if k is None else f"{name}[{self.misfit.names[k]}]")
-            trs.append(self.misfit.transform(name, k))
-        return ParameterSpace(tuple(names), tuple(trs))
-
-    def uncertainty(self, level: float = 0.95):
-        r"""The Gauss-Newton / Laplace [`imrax.rheometry.Uncertainty`][] of the full
-        parameter vector: the same computation as for a single fit
-        ([`imrax.rheometry.laplace`][]: $\hat\sigma^2 (J^TJ)^{-1}$ with $\hat\sigma^2 =
-        \sum r^2/(N - P)$, Student-$t$ intervals mapped through the transforms,
-        delta-method standard errors)."""
-        from .uncertainty import laplace
-
-        view = _FitView(misfit=_MisfitView(space=self.space, n_frames=self.n_frames),
-                        residuals=np.asarray(self.residuals).ravel(),
-                        jacobian=np.asarray(self.jacobian), z=np.asarray(self.z))
-        return laplace(view, level=level)
-
-    def correlation(self) -> np.ndarray:
-        """The correlation matrix of the full parameter vector."""
-        return np.asarray(self.uncertainty().corr)
-
-    def table(self, level: float = 0.95) -> list[dict]:
-        """One row per fitted parameter: `name`, `label`, `record` (None for shared),
-        `value`, `se` (delta method), `lower`, `upper` (the `level` interval mapped through
-        the transform), `unit`, `identified`."""
-        unc = self.uncertainty(level)
-        rows = []
-        for i, (name, k) in enumerate(self.misfit.full_names()):
-            rows.append({"name": name, "label": _LABELS.get(name, name),
-                         "record": None if k is None else self.misfit.names[k],
-                         "value": float(unc.estimate[i]), "se": float(unc.se[i]),
-                         "lower": float(unc.lower[i]), "upper": float(unc.upper[i]),
-                         "unit": _UNITS.get(name, ""), "identified": unc.identified(
-                             unc.names[i])})
-        return rows
-
-    def summary(self, level: float = 0.95) -> dict:
-        """A JSON-ready dict: the table, the correlation matrix, sigma, loss, iterations,
-        wall time, convergence."""
-        unc = self.uncertainty(level)
-        corr = np.asarray(unc.corr)
-        return {
-            "records": list(self.misfit.names),
-            "shared": [_LABELS.get(n, n) for n in self.misfit.shared],
-            "local": [_LABELS.get(n, n) for n in self.misfit.local],
-            "n_frames": self.n_frames,
-            "n_params": self.misfit.n_params,
-            "parameters": self.table(level),
-            "correlation": {"names": list(unc.names), "matrix": np.round(corr, 6).tolist()},
-            "best_elastic_combination": _safe(unc.best_elastic_combination),
-            "sigma": self.sigma,
-            "record_sigma": self.record_sigma().tolist(),
-            "loss": self.loss,
-            "iterations": self.n_steps,
-            "converged": self.converged,
-            "gn_decrement": self.gn_decrement,
-            "wall_time_s": self.wall_time,
-            "compile_time_s": self.compile_time,
-            "message": self.message,
-        }
-
-    def simulated(self, k: int, t=None, n: int = 1201):
-        """`(t_record, R)` of the fitted model for record `k` on the record's clock, at
-        `t` [s] (default `n` points over the window), for plots."""
-        m = self.misfit.record(k)
-        zk = np.asarray(self.misfit.per_record(jnp.asarray(self.z)))[k]
-        # traced, so that a fitted value outside a constructor's range (e.g. a G < 0 fitted
-        # on a linear scale) is evaluated as the fit did instead of rejected
-        bubble, t0 = eqx.filter_jit(lambda mm, zz: mm.bubble_and_offset(zz))(m, jnp.asarray(zk))
-        t0 = float(t0)
-        t_win = float(m.t_window)
-        if t is None:
-            t = np.linspace(max(float(m.t[0]), -t0), t_win, n)
-        t = np.asarray(t, dtype=np.float64)
-        from .._solve import simulate
-
-        ts = np.clip(t + t0, 0.0, None)
-        tr = eqx.filter_jit(lambda bb, tt: simulate(bb, tt[-1], ts=tt, rtol=m.rtol, atol=m.atol,
-                                                    max_steps=max(m.max_steps, 50_000)).R)(
-            bubble, jnp.asarray(ts))
-        return t, np.asarray(tr)
-
-
-def _safe(fn):
-    """`fn()`, or None when it overflows (an unbounded interval)."""
-    try:
-        return fn()
-    except (OverflowError, ValueError, np.linalg.LinAlgError):
-        return None
-
-
-class _MisfitView(eqx.Module):
-    space: ParameterSpace
-    n_frames: int = eqx.field(static=True)
-
-
-class _FitView(eqx.Module):
-    """What [`imrax.rheometry.laplace`][] reads from a fit."""
-
-    misfit: _MisfitView
-    residuals: np.ndarray
-    jacobian: np.ndarray
-    z: np.ndarray
+#: The result of a joint fit is the one [`imrax.rheometry.FitResult`][] (several records).
+JointFitResult = FitResult
 
 
 # --------------------------------------------------------------------------------------
@@ -397,7 +220,7 @@ class _FitView(eqx.Module):
 
 def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 100,
               solver=None, decrement_tol: float = 0.05, identified_se: float = 1e4,
-              rtol: float = 1e-8, atol: float = 1e-8, progress=None) -> JointFitResult:
+              rtol: float = 1e-8, atol: float = 1e-8, progress=None) -> FitResult:
     r"""Fit a [`imrax.rheometry.joint.JointMisfit`][]: the inversion engine
     ([`imrax.rheometry.engine.solve`][]) on all records at once.
 
@@ -420,7 +243,7 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     - `progress`: a callable taking one line of text (e.g. one that writes to stderr),
       told when the program is built and after each iteration.
 
-    **Returns:** a [`imrax.rheometry.joint.JointFitResult`][].
+    **Returns:** a [`imrax.rheometry.FitResult`][].
     """
     t_start = time.perf_counter()
     init_shared = {canonical_name(k): v for k, v in init_shared.items()}
@@ -475,11 +298,18 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     # passes when a heavily damped step stalls short of the optimum)
     converged = bool((dec < max(decrement_tol, 0.5) or exact) and not np.any(bad)
                      and np.isfinite(loss))
-    return JointFitResult(misfit=jm, z=sol.z, residuals=r, jacobian=J, loss=loss,
-                          n_steps=int(sol.n_steps), converged=converged, gn_decrement=dec,
-                          wall_time=time.perf_counter() - t_start,
-                          compile_time=sol.compile_time, history=[], message=message,
-                          evaluations=sol.evaluations)
+    zk = np.asarray(jm.per_record(jnp.asarray(sol.z)))
+    params = {}
+    for k in range(K):
+        x = jm.record(k).space.to_physical(jnp.asarray(zk[k]))
+        params.update({n: float(x[n]) for n in jm.shared})
+        params.update({f"{n}[{jm.names[k]}]": float(x[n]) for n in jm.local})
+    return FitResult(misfit=jm, z=sol.z, params=params, residuals=r, jacobian=J, loss=loss,
+                     n_steps=int(sol.n_steps), converged=converged, gn_decrement=dec,
+                     method="lm" if isinstance(solver, LevenbergMarquardt) else "engine",
+                     wall_time=time.perf_counter() - t_start,
+                     compile_time=sol.compile_time, evaluations=sol.evaluations,
+                     history=None, message=message)
 
 
 # --------------------------------------------------------------------------------------
@@ -638,7 +468,7 @@ def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
               R_eq_init=None, noise=None, transforms=None, rtol: float = 1e-6,
               atol: float = 1e-8, solver_max_steps: int = 20_000, windowed=False,
               grid=None, R_eq_factors=R_EQ_FACTORS, n_starts: int = 3, local_init=None,
-              pad_to=None, **lm_options) -> JointFitResult:
+              pad_to=None, **lm_options) -> FitResult:
     r"""Fit the laser scene to one or several LIC records of one material.
 
     The records are cropped by the window rule of
@@ -674,7 +504,7 @@ def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
     - `pad_to`: see [`imrax.rheometry.joint.make_joint_misfit`][].
     - `**lm_options`: passed to [`imrax.rheometry.joint.fit_joint`][].
 
-    **Returns:** a [`imrax.rheometry.joint.JointFitResult`][].
+    **Returns:** a [`imrax.rheometry.FitResult`][].
     """
     if isinstance(records, RadiusData):
         records = [records]

@@ -392,7 +392,7 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
     - `progress`: a callable taking one line of text (e.g. printing to stderr), called at
       the start scan, at compilation and after each iteration.
 
-    **Returns:** a [`imrax.rheometry.joint.JointFitResult`][]; its `wall_time` includes the
+    **Returns:** a [`imrax.rheometry.FitResult`][]; its `wall_time` includes the
     start scan. A record whose solve failed at the optimum is named in its `message` (and
     by [`imrax.rheometry.series.failed_records`][]); the fit is then not `converged`.
 
@@ -510,7 +510,7 @@ def series_curves(result, n: int = 2001):
 
     **Arguments:**
 
-    - `result`: the [`imrax.rheometry.joint.JointFitResult`][] of
+    - `result`: the [`imrax.rheometry.FitResult`][] of
       [`imrax.rheometry.series.fit_series`][].
     - `n`: the number of save times.
 
@@ -519,7 +519,7 @@ def series_curves(result, n: int = 2001):
     """
     from imrax import sweep
 
-    p = result.params()
+    p = result.sections()
     K = result.misfit.n_records
     ms = [result.misfit.record(k) for k in range(K)]
     t0 = np.array([p["records"][k].get("t_offset", 0.0) for k in range(K)])
@@ -549,7 +549,7 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
 
     **Arguments:**
 
-    - `result`: the [`imrax.rheometry.joint.JointFitResult`][] of
+    - `result`: the [`imrax.rheometry.FitResult`][] of
       [`imrax.rheometry.series.fit_series`][].
     - `path`: image file to write (e.g. `fit.png`); `None` to only return the figure.
     - `amplitudes`: the records' amplitudes [Pa] for the panel titles (default: read from
@@ -574,7 +574,7 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
     curves = series_curves(result)
     bad = set(failed_records(result))
     rms = np.asarray(result.record_sigma())
-    p = result.params()
+    p = result.sections()
     ncols = int(ncols or (K if K <= 5 else min(5, math.ceil(K / 2))))
     nrows = math.ceil(K / ncols)
     fig = plt.figure(figsize=(3.3 * ncols, 3.7 * nrows + 0.6))

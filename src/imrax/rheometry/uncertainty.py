@@ -30,7 +30,7 @@ import jax.scipy.special as jsp
 import numpy as np
 
 from ..presets import with_parameters
-from .transforms import LABELS, UNITS, LogTransform, canonical_name
+from .transforms import LABELS, UNITS, LogTransform, ParameterSpace, canonical_name
 
 
 def student_t_quantile(p: float, dof: float) -> float:
@@ -277,12 +277,14 @@ def laplace(fit, *, level: float = 0.95, sigma: float | None = None) -> Uncertai
     """
     if not 0 < level < 1:
         raise ValueError(f"`level` must lie in (0, 1), got {level!r}.")
-    space = fit.misfit.space
+    # one record or several: the full parameter vector, every record's residuals
+    space = getattr(fit, "space", None) or fit.misfit.space
     names = space.names
-    r = np.asarray(fit.residuals, dtype=np.float64)
+    r = np.asarray(fit.residuals, dtype=np.float64).ravel()
     J = np.asarray(fit.jacobian, dtype=np.float64)
     z = np.asarray(fit.z, dtype=np.float64)
     n = fit.misfit.n_frames
+    misfit = fit.misfit if hasattr(fit.misfit, "space") else _SpaceView(space=space)
     p = len(names)
     dof = n - p
     if dof < 1:
@@ -318,4 +320,10 @@ def laplace(fit, *, level: float = 0.95, sigma: float | None = None) -> Uncertai
                        se=dxdz * se_z, lower=lower, upper=upper, corr=corr,
                        sigma=math.sqrt(s2), dof=int(dof), quantile=float(q),
                        level=float(level), singular_values=sv, log_params=log_params,
-                       misfit=fit.misfit)
+                       misfit=misfit)
+
+
+class _SpaceView(eqx.Module):
+    """What an [`imrax.rheometry.Uncertainty`][] reads of a several-record fit's problem."""
+
+    space: ParameterSpace
