@@ -39,8 +39,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--method", default=None, choices=["lm", "optax"],
                         help="Levenberg-Marquardt (forward-mode Jacobians) or optax L-BFGS "
                         "(reverse-mode gradients) (default lm; a series: lm)")
-    parser.add_argument("--gas", default="energy", choices=["energy", "polytropic", "isothermal"],
-                        help="gas model of the fit (default: energy equation)")
+    parser.add_argument("--gas", default="energy",
+                        choices=["energy", "reduced", "polytropic", "isothermal"],
+                        help="gas model of the fit (default: energy equation; reduced: "
+                        "Preston's reduced-order heat transfer, 2.5-2.8x faster, R(t) within "
+                        "4e-4 of R_max of the energy equation, docs/performance.md)")
     parser.add_argument("--points", type=int, default=25,
                         help="grid points of the energy equation (default 25)")
     parser.add_argument("--window", default=None,

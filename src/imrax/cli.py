@@ -92,7 +92,8 @@ def build_parser():
     s.add_argument("--preset", default="agarose-0.3-qlkv", choices=PRESETS,
                    help="gel and model of Table I (default: %(default)s)")
     s.add_argument("--t-end", type=float, default=40e-6, help="end time in s (default 40e-6)")
-    s.add_argument("--gas", default="energy", choices=["energy", "polytropic", "isothermal"],
+    s.add_argument("--gas", default="energy",
+                   choices=["energy", "reduced", "polytropic", "isothermal"],
                    help="gas model (default: energy equation)")
     s.add_argument("--points", type=int, default=25,
                    help="grid points of the energy equation (default 25)")
