@@ -41,6 +41,22 @@ def test_manifest_reads_records_amplitudes_and_metadata(tmp_path, monkeypatch):
     assert series.is_manifest(path) and not series.is_manifest(sub / "a.csv")
 
 
+def test_a_manifest_frequency_sets_that_records_pulse(tmp_path):
+    path = _folder(tmp_path, "file,amplitude_Pa,frequency_Hz\na.csv,-12e6,1.5e6\n"
+                             "b.csv,-24e6,\n")
+    recs = series.load_manifest(path)
+    pulses = series._pulses(recs)
+    assert pulses == [{"frequency": 1.5e6}, {}]
+    t = series._templates("nh", [r.amplitude for r in recs], "polytropic", 1, pulses)
+    default = imrax.preset("agarose-0.3-nh", gas="polytropic").forcing.frequency
+    assert float(t[0].forcing.frequency) == 1.5e6 != float(default)
+    assert float(t[1].forcing.frequency) == float(default)
+    assert float(t[0].forcing.amplitude) == -12e6 and float(t[1].forcing.amplitude) == -24e6
+    bad = _folder(tmp_path, "file,amplitude_Pa,frequency_Hz\na.csv,-12e6,-3\n")
+    with pytest.raises(ValueError, match="frequency_Hz"):
+        series._pulses(series.load_manifest(bad))
+
+
 @pytest.mark.parametrize(
     "manifest, needles",
     [

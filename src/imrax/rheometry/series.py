@@ -265,11 +265,37 @@ def load_manifest(path, *, time_column: str = "t_s", radius_column="R_m",
 # The start
 
 
-def _templates(model: str, amplitudes, gas: str, n_points: int):
+#: Manifest columns of known pulse metadata that set a record's forcing (SI units).
+PULSE_COLUMNS = {"frequency_Hz": "frequency"}
+
+
+def _templates(model: str, amplitudes, gas: str, n_points: int, pulses=None):
+    """One template per record: the model at the record's amplitude, and at its other
+    known pulse values (`pulses[k]`: `{flat name: value}`, e.g. its frequency)."""
     import imrax
 
     base = imrax.preset(f"agarose-0.3-{model}", gas=gas, n_points=n_points)
-    return [imrax.with_parameters(base, amplitude=float(a)) for a in amplitudes]
+    pulses = pulses or [{}] * len(amplitudes)
+    return [imrax.with_parameters(base, amplitude=float(a), **p)
+            for a, p in zip(amplitudes, pulses)]
+
+
+def _pulses(records) -> list[dict]:
+    """Each record's known pulse values from its manifest metadata (`PULSE_COLUMNS`)."""
+    out = []
+    for r in records:
+        meta = r.metadata if isinstance(r, SeriesRecord) else {}
+        p = {}
+        for column, name in PULSE_COLUMNS.items():
+            v = meta.get(column)
+            if v is None:
+                continue
+            if not (isinstance(v, float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"record {r.name!r}: `{column}` must be a positive number, "
+                                 f"got {v!r}.")
+            p[name] = v
+        out.append(p)
+    return out
 
 
 def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=R0_SCAN,
@@ -365,7 +391,8 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
     r"""Fit a histotripsy pressure series jointly, starting without the truth.
 
     Each record $k$ gets the template `imrax.preset("agarose-0.3-<model>", gas=gas,
-    n_points=n_points)` at its own amplitude. Shared: $G$, $\alpha$, $\mu$ (QLKV) or $G$,
+    n_points=n_points)` at its own amplitude (and, for a `SeriesRecord` whose manifest row
+    has a `frequency_Hz`, at its own pulse frequency: `PULSE_COLUMNS`). Shared: $G$, $\alpha$, $\mu$ (QLKV) or $G$,
     $\mu$ (neo-Hookean); per record: $R_0$ and the time offset $t_0$ (the simulation time
     of the record's $t = 0$). Every frame of every record is fitted (residuals in units of
     each record's $R_\max$). The gel starts at [`imrax.rheometry.default_initial`][]
@@ -480,7 +507,7 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
         say(f"start: done in {t_start:.1f} s; R0 from {min(d['R0'] for d in local0):.3g} to "
             f"{max(d['R0'] for d in local0):.3g} m")
 
-    templates = _templates(model, amps, gas, n_points)
+    templates = _templates(model, amps, gas, n_points, _pulses(records))
     jm = joint.make_joint_misfit(data, templates, shared=shared, local=("R0", "t_offset"),
                                  rtol=rtol, atol=atol, max_steps=solver_max_steps,
                                  pad_to=int(pad_to))
