@@ -47,6 +47,10 @@ def main(argv=None):
     ap.add_argument("--noise", type=float, default=0.015)
     ap.add_argument("--draws", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--start", default="truth", choices=["truth", "off"],
+                    help="start the fits at the truth, or off it (G 2x, alpha 0.5x, mu 0.7x, "
+                    "R0 1.3x, offset 0.2 us): the same optima show that the stop does not "
+                    "pull the fits toward their start")
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     cache.enable()
@@ -79,8 +83,13 @@ def main(argv=None):
         jm = joint.make_joint_misfit(records, models, shared=names, local=("R0", "t_offset"),
                                      noise=sigmas, rtol=1e-7, atol=1e-9, pad_to=n_pad)
         t0 = time.perf_counter()
-        res = joint.fit_joint(jm, truth, [{"R0": R0, "t_offset": 0.0}] * len(records),
-                              max_steps=40)
+        if args.start == "truth":
+            start, local = truth, {"R0": R0, "t_offset": 0.0}
+        else:
+            factor = {"shear_modulus": 2.0, "stiffening": 0.5, "viscosity": 0.7}
+            start = {n: v * factor.get(n, 1.0) for n, v in truth.items()}
+            local = {"R0": 1.3 * R0, "t_offset": 0.2e-6}
+        res = joint.fit_joint(jm, start, [local] * len(records), max_steps=60)
         walls.append(time.perf_counter() - t0)
         rows = {row["name"]: row for row in res.table() if row["record"] is None}
         est.append([math.log(rows[n]["value"]) for n in names])
@@ -93,7 +102,7 @@ def main(argv=None):
     scatter = est.std(axis=0, ddof=1)
     bias = est.mean(axis=0) - np.log([truth[n] for n in names])
     cover = np.mean(np.asarray(inside), axis=0)
-    out = {"preset": args.preset, "gas": args.gas, "amplitudes": amps,
+    out = {"preset": args.preset, "gas": args.gas, "start": args.start, "amplitudes": amps,
            "frame_rate": args.frame_rate, "noise": args.noise, "draws": args.draws,
            "seed": args.seed, "converged": int(np.sum(conv)), "fit_wall_s_median":
            float(np.median(walls)), "parameters": []}
