@@ -313,6 +313,34 @@ def _solve_batch(z0, problem, solver, max_steps, scaled):
     return jax.vmap(lambda z: _core(z, problem, solver, max_steps, scaled))(z0)
 
 
+def _compile_seconds(fn, *args):
+    """Trace + compile `fn` for these arguments ahead of time; returns seconds (0 when the
+    executable is already cached in this process). With the program cache on, this is
+    loading (or exporting) the program and compiling it (`imrax.cache`)."""
+    if hasattr(fn, "prepare"):  # an `imrax._cache.cached` program
+        seconds = fn.prepare(*args)
+        if seconds is not None:
+            return seconds
+        fn = fn.jitted
+    dynamic, static = eqx.partition(args, eqx.is_array)
+    s_leaves, s_def = jax.tree_util.tree_flatten(static)
+    try:
+        hash(tuple(s_leaves))
+    except TypeError:
+        s_leaves = [repr(x) for x in s_leaves]
+    key = (id(fn), s_def, tuple(s_leaves), jax.tree_util.tree_structure(dynamic),
+           tuple((a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(dynamic)))
+    if key in _COMPILED:
+        return 0.0
+    t = time.perf_counter()
+    fn.lower(*args).compile()
+    _COMPILED.add(key)
+    return time.perf_counter() - t
+
+
+_COMPILED: set = set()
+
+
 def _message(code):
     names = list(optx.RESULTS._name_to_item)
     return names[int(code)] if 0 <= int(code) < len(names) else f"code {int(code)}"
@@ -402,8 +430,6 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, scaled: bool = False
         _PROGRESS.append((progress, [0]))
     try:
         with errors_as_nan():
-            from .fit import _compile_seconds
-
             compile_time = _compile_seconds(fn, *args)
             if progress is not None:
                 progress(f"program ready ({compile_time:.1f} s); iterating")

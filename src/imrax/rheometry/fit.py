@@ -25,7 +25,6 @@ import math
 import time
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
@@ -33,7 +32,7 @@ import optimistix as optx
 
 from .. import _cache
 from . import engine
-from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
+from .engine import LevenbergMarquardt, _compile_seconds, gn_decrement as _gn_decrement
 from .losses import Misfit, errors_as_nan, make_misfit, reset_counts
 from .records import RadiusData
 from .result import FitResult
@@ -226,34 +225,6 @@ def _prepare(misfit: Misfit, init):
 
 # --------------------------------------------------------------------------------------
 # The engine's two solver families on one record
-
-
-def _compile_seconds(fn, *args):
-    """Trace + compile `fn` for these arguments ahead of time; returns seconds (0 when the
-    executable is already cached in this process). With the program cache on, this is
-    loading (or exporting) the program and compiling it (`imrax.cache`)."""
-    if hasattr(fn, "prepare"):  # an `imrax._cache.cached` program
-        seconds = fn.prepare(*args)
-        if seconds is not None:
-            return seconds
-        fn = fn.jitted
-    dynamic, static = eqx.partition(args, eqx.is_array)
-    s_leaves, s_def = jax.tree_util.tree_flatten(static)
-    try:
-        hash(tuple(s_leaves))
-    except TypeError:
-        s_leaves = [repr(x) for x in s_leaves]
-    key = (id(fn), s_def, tuple(s_leaves), jax.tree_util.tree_structure(dynamic),
-           tuple((a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(dynamic)))
-    if key in _COMPILED:
-        return 0.0
-    t = time.perf_counter()
-    fn.lower(*args).compile()
-    _COMPILED.add(key)
-    return time.perf_counter() - t
-
-
-_COMPILED: set = set()
 
 
 def _precompile_evaluate(misfit, init):
