@@ -55,8 +55,15 @@ def as_problem(misfit: Misfit):
                        names=("",), n_records=1)
 
 
+def _unstack(problem):
+    """The one record of a problem with K = 1 (no vmap of one: less to trace)."""
+    return jax.tree_util.tree_map(lambda x: x[0], problem.stacked)
+
+
 def _per_record_residuals(problem, z):
     zk = problem.per_record(z)
+    if problem.n_records == 1:
+        return _raw_residuals(zk[0], _unstack(problem))[None]
     return jax.vmap(lambda zz, m: _raw_residuals(zz, m))(zk, problem.stacked)
 
 
@@ -77,7 +84,12 @@ def _problem_residuals_jvp(primals, tangents):
     tz, tp = tangents
     if any(leaf is not None for leaf in jax.tree_util.tree_leaves(tp)):
         raise NotImplementedError("problem_residuals differentiates only with respect to z.")
-    r, Jk = jax.vmap(value_and_jacobian)(problem.per_record(z), problem.stacked)
+    zk = problem.per_record(z)
+    if problem.n_records == 1:
+        r, J1 = value_and_jacobian(zk[0], _unstack(problem))
+        r, Jk = r[None], J1[None]
+    else:
+        r, Jk = jax.vmap(value_and_jacobian)(zk, problem.stacked)
     if tz is None:
         return r.reshape(-1), jnp.zeros(r.size)
     return r.reshape(-1), jnp.einsum("knp,kp->kn", Jk, problem.per_record(tz)).reshape(-1)
