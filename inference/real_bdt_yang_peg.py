@@ -109,10 +109,66 @@ def main(argv=None):
     t0 = time.perf_counter()
     joint = fit_laser(recs, "nh", gas="energy", n_points=args.points, transforms=tr,
                       init=init, local_init=local, pad_to=pad, max_steps=80)
+    joint = _escape(joint, recs, tr, pad, args.points)
     _report.print_table("PEG-8k jointly (NH, shared G and mu)", joint,
                         extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s")
     _report.save_json("real_bdt_yang_peg_joint.json", joint.summary())
     return singles, joint
+
+
+def _escape(joint, recs, tr, pad, points, rounds=2):
+    """The joint misfit has a minimum for every trial whose collapses are matched a frame or
+    two off: at the joint optimum, move each trial's time offset over -3..+3 us and its
+    R_eq by x 0.85, 1, 1.15 (every other parameter held; one batched evaluation of the joint
+    residuals per candidate); where a trial's best candidate fits it clearly better (RMS
+    below 0.9x its RMS in the joint fit), restart the joint fit with that trial there, and
+    keep the restart if its loss is lower."""
+    import jax.numpy as jnp
+
+    from imrax.rheometry.joint import _joint_residuals
+
+    offsets = np.linspace(-3e-6, 3e-6, 25)
+    factors = (0.85, 1.0, 1.15)
+    for _ in range(rounds):
+        jm = joint.misfit
+        names = jm.full_names()
+        z = np.asarray(joint.z)
+        cands = []
+        for o in offsets:
+            for f in factors:
+                zc = z.copy()
+                for i, (n, k) in enumerate(names):
+                    if n == "t_offset":
+                        zc[i] = float(jm.transform(n, k).inverse(jnp.asarray(o)))
+                    elif n == "R0":
+                        zc[i] = z[i] + np.log(f)
+                cands.append(zc)
+        r = np.asarray(jax.vmap(lambda zz: _joint_residuals(zz, jm))(jnp.asarray(cands)))
+        w = np.asarray(jm.stacked.weights) > 0
+        rms = np.sqrt(np.sum(np.where(np.isfinite(r), r, 1e6) ** 2, axis=2)
+                      / np.maximum(w.sum(axis=1), 1))  # (candidates, K)
+        now = joint.record_sigma()
+        local = joint.records
+        moved = []
+        for k in range(len(recs)):
+            c = int(np.argmin(rms[:, k]))
+            if rms[c, k] < 0.9 * now[k]:
+                o, f = offsets[c // len(factors)], factors[c % len(factors)]
+                local[k] = {**local[k], "R0": local[k]["R0"] * f, "t_offset": float(o)}
+                moved.append(f"{recs[k].name.split('/')[-1]} ({now[k]:.4f} -> "
+                             f"{rms[c, k]:.4f})")
+        if not moved:
+            print("  no trial fits clearly better elsewhere at the joint optimum", flush=True)
+            break
+        t0 = time.perf_counter()
+        again = fit_laser(recs, "nh", gas="energy", n_points=points, transforms=tr,
+                          init=joint.shared, local_init=local, pad_to=pad, max_steps=80)
+        print(f"  restart with {', '.join(moved)} moved: loss {joint.loss:.6g} -> "
+              f"{again.loss:.6g} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        if not again.loss < joint.loss:
+            break
+        joint = again
+    return joint
 
 
 def _summary(singles):
