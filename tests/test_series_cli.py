@@ -263,3 +263,34 @@ def test_a_record_that_cannot_be_solved_is_named(synthetic, fitted, tmp_path, ca
     assert main(["fit", str(bad), "--model", "nh", "--gas", "polytropic"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "rec2" in err[-1] and err[-1].startswith("imrax fit: error")
+
+
+@pytest.mark.slow  # ~40 s: one joint fit with a third per-record parameter
+def test_a_per_record_amplitude_scale_recovers_a_hydrophone_error():
+    """The engine's per-record parameters can include the pulse amplitude (a hydrophone's
+    calibration error): record 2 was driven 5 % harder than its recorded amplitude, and the
+    joint fit, started at the recorded amplitudes, finds it (noise-free, polytropic gas)."""
+    from imrax.rheometry import AffineTransform, joint
+
+    base = imrax.preset("agarose-1.0-nh", gas="polytropic")
+    true, known = [-20e6, -31.5e6], [-20e6, -30e6]
+    t = 0.2e-6 * np.arange(100)
+    recs = []
+    for k, a in enumerate(true):
+        R = rh.simulate_record(imrax.with_parameters(base, amplitude=a), t, offset=-0.5e-6,
+                               solver="Tsit5", rtol=1e-9, atol=1e-11)
+        keep = R > 0.01 * R.max()
+        recs.append(rh.from_arrays(t[keep], R[keep], name=f"r{k}"))
+    models = [imrax.with_parameters(base, amplitude=a) for a in known]
+    jm = joint.make_joint_misfit(recs, models, shared=("G", "mu"),
+                                 local=("R0", "t_offset", "amplitude"),
+                                 transforms={"amplitude": AffineTransform(0.0, 1e6)},
+                                 solver="Tsit5", rtol=1e-9, atol=1e-11, pad_to=128)
+    res = joint.fit_joint(jm, {"G": 25e3, "mu": 0.12},
+                          [{"R0": 1.3e-6, "t_offset": -0.5e-6, "amplitude": a} for a in known])
+    assert res.converged, res.message
+    assert res.shared["shear_modulus"] == pytest.approx(31e3, rel=1e-5)
+    assert res.shared["viscosity"] == pytest.approx(0.15, rel=1e-5)
+    for rec, a in zip(res.records, true):
+        assert rec["amplitude"] == pytest.approx(a, rel=1e-6)
+        assert rec["R0"] == pytest.approx(1.3e-6, rel=1e-5)
