@@ -57,6 +57,18 @@ def test_a_manifest_frequency_sets_that_records_pulse(tmp_path):
         series._pulses(series.load_manifest(bad))
 
 
+def test_a_bubble_template_is_a_series_model():
+    """fit_series takes an imrax.Bubble as its model: each record gets that template at its
+    amplitude, the gel's declared parameters are the shared ones."""
+    b = imrax.preset("agarose-1.0-qlkv", gas="polytropic")
+    t = series._templates(b, [-12e6, -30e6], "energy", 25)
+    assert [float(x.forcing.amplitude) for x in t] == [-12e6, -30e6]
+    assert type(t[0].gas) is type(b.gas)  # its own gas, not `gas=`
+    assert float(t[1].gel.shear_modulus) == float(b.gel.shear_modulus)
+    assert series._gel_names(b) == ("shear_modulus", "stiffening", "viscosity")
+    assert series._gel_names(imrax.preset("agarose-1.0-nh")) == ("shear_modulus", "viscosity")
+
+
 @pytest.mark.parametrize(
     "manifest, needles",
     [

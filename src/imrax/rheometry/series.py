@@ -30,6 +30,7 @@ import time
 import equinox as eqx
 import numpy as np
 
+from .._bubble import Bubble
 from .data import RadiusData, load_csv
 
 __all__ = [
@@ -51,11 +52,23 @@ R0_SCAN = tuple(float(x) for x in np.geomspace(0.02e-6, 20e-6, 13))
 _MODELS = ("qlkv", "nh")
 
 
-def _gel_names(model: str) -> tuple[str, ...]:
+def _gel_names(model) -> tuple[str, ...]:
     """The fitted parameters the model's gel declares (`AbstractGel.fitted`)."""
     from ..gel import NeoHookean, QuadraticKelvinVoigt
+    from .losses import gel_parameters
 
+    if isinstance(model, Bubble):
+        return gel_parameters(model)
     return {"qlkv": QuadraticKelvinVoigt, "nh": NeoHookean}[model].fitted
+
+
+def _base(model, **kwargs):
+    """The model's template: an `imrax.Bubble` as given, or the Table I preset of a name."""
+    import imrax
+
+    if isinstance(model, Bubble):
+        return model
+    return imrax.preset(f"agarose-0.3-{model}", **kwargs)
 
 _AMPLITUDE = "amplitude_Pa"
 _AMPLITUDE_LIKE = re.compile(r"^amplitude", re.IGNORECASE)
@@ -274,7 +287,7 @@ def _templates(model: str, amplitudes, gas: str, n_points: int, pulses=None):
     known pulse values (`pulses[k]`: `{flat name: value}`, e.g. its frequency)."""
     import imrax
 
-    base = imrax.preset(f"agarose-0.3-{model}", gas=gas, n_points=n_points)
+    base = _base(model, gas=gas, n_points=n_points)
     pulses = pulses or [{}] * len(amplitudes)
     return [imrax.with_parameters(base, amplitude=float(a), **p)
             for a, p in zip(amplitudes, pulses)]
@@ -314,7 +327,8 @@ def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=
 
     - `records`: the [`imrax.rheometry.RadiusData`][] records.
     - `amplitudes`: their pulse amplitudes [Pa].
-    - `model`: `"qlkv"` or `"nh"`.
+    - `model`: `"qlkv"` or `"nh"`, or an [`imrax.Bubble`][] template (scanned with its
+      own gas).
     - `gel`: `{name: value}` of the gel (aliases accepted); default
       [`imrax.rheometry.default_initial`][].
     - `R0_grid`: the nucleus sizes scanned [m].
@@ -335,7 +349,8 @@ def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=
     values = {k: v for k, v in default_initial(model).items() if k != "R0"}
     values.update({canonical_name(k): float(v) for k, v in (gel or {}).items()
                    if canonical_name(k) in _gel_names(model)})
-    base = imrax.preset(f"agarose-0.3-{model}", gas="polytropic", **values)
+    base = (imrax.with_parameters(model, **values) if isinstance(model, Bubble)
+            else _base(model, gas="polytropic", **values))
     uniq = np.unique(amps)
     grid = np.asarray(R0_grid, dtype=np.float64)
     t_end = 1.2 * max(float(d.t[-1]) for d in records) + 10e-6
@@ -406,7 +421,9 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
       [`imrax.rheometry.series.SeriesRecord`][]s (then `amplitudes` may be omitted). Their
       names label the per-record parameters and must differ.
     - `amplitudes`: the pulse amplitude of each record [Pa] (negative: tension).
-    - `model`: `"qlkv"` or `"nh"`.
+    - `model`: `"qlkv"` or `"nh"` (the Table I template), or an [`imrax.Bubble`][]
+      template (its gel's declared parameters are shared; its own gas, wall, medium and
+      pulse shape; `gas` and `n_points` are then ignored).
     - `gas`, `n_points`: the gas model of the fit (see [`imrax.preset`][]).
     - `init`: starting gel values `{name: value}` (aliases `G`, `alpha`, `mu`); `R0` or
       `t_offset` here start every record there instead of at the scan's values.
@@ -456,8 +473,9 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
     except (TypeError, ValueError) as e:
         raise ValueError(str(e) if "amplitudes" in str(e) else
                          f"`amplitudes`: {e}") from None
-    if model not in _MODELS:
-        raise ValueError(f"`model` must be one of {list(_MODELS)}, got {model!r}.")
+    if not isinstance(model, Bubble) and model not in _MODELS:
+        raise ValueError(f"`model` must be one of {list(_MODELS)} or an imrax.Bubble "
+                         f"template, got {model!r}.")
     names = [d.name or f"record {i}" for i, d in enumerate(data)]
     for i, n in enumerate(names):
         if names.index(n) != i:
