@@ -33,7 +33,8 @@ import optimistix as optx
 from .. import _cache
 from . import engine
 from .engine import LevenbergMarquardt, _compile_seconds, gn_decrement as _gn_decrement
-from .losses import Misfit, errors_as_nan, make_misfit, reset_counts
+from .losses import (Misfit, errors_as_nan, gel_class, make_misfit, reset_counts,
+                     unreached_frames)
 from .records import RadiusData
 from .result import FitResult
 from .transforms import AffineTransform, ParameterSpace, canonical_name
@@ -178,16 +179,8 @@ def default_initial(model) -> dict:
     values ($G$ = 2 kPa, $\\alpha$ = 0.02 for QLKV, $\\mu$ = 0.1 Pa s) and $R_0$ = 0.5 um.
     `model` is `"qlkv"`, `"nh"` or an [`imrax.Bubble`][] template. The time offset is then
     set by [`imrax.rheometry.guess_offset`][]."""
-    from ..gel import NeoHookean, QuadraticKelvinVoigt
 
-    if isinstance(model, str):
-        gels = {"qlkv": QuadraticKelvinVoigt, "nh": NeoHookean}
-        if model not in gels:
-            raise ValueError(f"`model` must be 'qlkv', 'nh' or an imrax.Bubble, got {model!r}.")
-        gel = gels[model]
-    else:
-        gel = type(model.gel)
-    return {**gel.initial, "R0": 0.5e-6}
+    return {**gel_class(model).initial, "R0": 0.5e-6}
 
 
 def _prepare(misfit: Misfit, init):
@@ -301,9 +294,7 @@ def _make_result(misfit, z, r, J, n_steps, opt_ok, method, wall, compile_time, e
     params = {k: float(v) for k, v in misfit.space.to_physical(jnp.asarray(z)).items()}
     loss_val = 0.5 * float(r @ r)
     dec = _gn_decrement(r, J, misfit.n_frames)
-    failed_frames = bool(np.any(np.isclose(np.abs(r), np.sqrt(np.asarray(misfit.weights))
-                                           * misfit.penalty) & (np.asarray(misfit.weights) > 0)
-                                & (np.abs(r) > 0)))
+    failed_frames = bool(np.any(unreached_frames(r, misfit.weights, misfit.penalty)))
     converged = bool(opt_ok and not failed_frames and np.isfinite(loss_val))
     if failed_frames:
         message = f"{message}; the solve at the optimum failed before the window's end"

@@ -42,7 +42,7 @@ from .._bubble import Bubble
 from . import engine
 from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
 from .events import free_oscillation_record, guess_equilibrium_radius, pad_record
-from .losses import Misfit, gel_parameters, make_misfit, reset_counts
+from .losses import Misfit, gel_parameters, make_misfit, reset_counts, unreached_frames
 from .records import RadiusData
 from .result import FitResult
 from .transforms import canonical_name
@@ -286,9 +286,7 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     dof = max(jm.n_frames - jm.n_params, 1)
     dec = _gn_decrement(r.ravel(), J, jm.n_frames, identified_se)
     message = f"{sol.message[0]}; Gauss-Newton step left {dec:.3g} s.e."
-    w = np.asarray(jm.stacked.weights) > 0
-    pen = np.sqrt(np.asarray(jm.stacked.weights)) * float(jm.stacked.penalty)
-    bad = np.any(w & np.isclose(np.abs(r), pen) & (np.abs(r) > 0), axis=1)
+    bad = np.any(unreached_frames(r, jm.stacked.weights, jm.stacked.penalty), axis=1)
     if np.any(bad):
         message += ("; the solve failed before its window's end at the optimum for "
                     + ", ".join(jm.names[k] for k in np.flatnonzero(bad)))

@@ -155,6 +155,24 @@ def gel_parameters(bubble: Bubble) -> tuple[str, ...]:
     return tuple(names)
 
 
+def gel_class(model):
+    """The gel class of a model name (`"qlkv"`, `"nh"`) or of an `imrax.Bubble` template."""
+    if isinstance(model, Bubble):
+        return type(model.gel)
+    gels = {"qlkv": QuadraticKelvinVoigt, "nh": NeoHookean}
+    if model not in gels:
+        raise ValueError(f"`model` must be 'qlkv', 'nh' or an imrax.Bubble, got {model!r}.")
+    return gels[model]
+
+
+def unreached_frames(residuals, weights, penalty) -> np.ndarray:
+    """Host-side: the weighted frames whose residual is the penalty a solve that failed
+    before the window's end leaves (same shape as `residuals`)."""
+    r = np.abs(np.asarray(residuals, dtype=np.float64))
+    w = np.asarray(weights, dtype=np.float64)
+    return (w > 0) & np.isclose(r, np.sqrt(w) * float(penalty)) & (r > 0)
+
+
 def default_parameters(bubble: Bubble) -> tuple[str, ...]:
     """The parameters fitted by default: the gel's declared ones
     ([`imrax.rheometry.losses.gel_parameters`][]), $R_0$ and the time offset."""

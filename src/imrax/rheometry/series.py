@@ -32,6 +32,7 @@ import numpy as np
 
 from .._bubble import Bubble
 from .data import RadiusData, load_csv
+from .losses import unreached_frames
 
 __all__ = [
     "R0_SCAN",
@@ -54,12 +55,11 @@ _MODELS = ("qlkv", "nh")
 
 def _gel_names(model) -> tuple[str, ...]:
     """The fitted parameters the model's gel declares (`AbstractGel.fitted`)."""
-    from ..gel import NeoHookean, QuadraticKelvinVoigt
-    from .losses import gel_parameters
+    from .losses import gel_class, gel_parameters
 
     if isinstance(model, Bubble):
         return gel_parameters(model)
-    return {"qlkv": QuadraticKelvinVoigt, "nh": NeoHookean}[model].fitted
+    return gel_class(model).fitted
 
 
 def _base(model, **kwargs):
@@ -391,10 +391,8 @@ def failed_records(result) -> list[str]:
     names = []
     for k, name in enumerate(result.misfit.names):
         m = result.misfit.record(k)
-        w = np.asarray(m.weights)
-        pen = np.sqrt(w) * float(m.penalty)
-        bad = (w > 0) & np.isclose(np.abs(r[k]), pen) & (np.abs(r[k]) > 0)
-        if np.any(bad) or not np.all(np.isfinite(r[k])):
+        if np.any(unreached_frames(r[k], m.weights, m.penalty)) or \
+                not np.all(np.isfinite(r[k])):
             names.append(name)
     return names
 
