@@ -4,11 +4,25 @@ a new model structure does."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import imrax
 import imrax._solve as solve_mod
+from imrax import _cache
 
 KW = dict(solver="Rodas5P", rtol=1e-6, atol=1e-8, n_save=51)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _traced_not_loaded():
+    """Trace counts need traces: with the program cache on, a second run of the suite (the
+    cache warm from the first) loads these programs instead of tracing them. The cache's
+    own behaviour is tested in test_cache.py."""
+    folder = _cache.directory()
+    _cache.disable()
+    yield
+    if folder is not None:
+        _cache.enable(folder)
 
 
 def test_new_parameter_values_do_not_retrace():
