@@ -69,6 +69,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--time-unit", default="s", help="unit of the time column: s, ms, us")
     parser.add_argument("--radius-unit", default="m", help="unit of the radius column: m, mm, "
                         "um")
+    parser.add_argument("--uncertainty", default="laplace", choices=["laplace", "profile"],
+                        help="how the intervals are computed: laplace (the curvature at the "
+                        "optimum; instant) or profile (the others re-fitted along a grid of "
+                        "each parameter and of the best-identified elastic combination: "
+                        "honest along curved valleys and for unidentified parameters; "
+                        "seconds to minutes). Default laplace")
+    parser.add_argument("--uncertainty-plot", metavar="PNG",
+                        help="with --uncertainty profile: image file of the profiles")
     parser.add_argument("--out", help="JSON file to write the results to")
     parser.add_argument("--plot", help="image file (e.g. fit.png): data, fit and residuals")
     parser.add_argument("--force", action="store_true", help="overwrite --out / --plot")
@@ -104,7 +112,9 @@ def _finite(x):
 
 def run(args) -> int:
     """Run the `fit` subcommand; returns the exit status (0 when the fit converged)."""
-    for path in (args.out, args.plot):
+    if args.uncertainty_plot and args.uncertainty == "laplace":
+        raise ValueError("--uncertainty-plot draws the profiles: add --uncertainty profile")
+    for path in (args.out, args.plot, args.uncertainty_plot):
         if path and os.path.exists(path) and not args.force:
             raise ValueError(f"{path} exists; pass --force to overwrite it")
     from .rheometry.series import is_manifest
@@ -133,7 +143,7 @@ def _run_single(args) -> int:
     options = {"rtol": args.rtol}
     if args.max_steps is not None:
         options["max_steps"] = args.max_steps
-    results = {}
+    results, profiles = {}, {}
     for model in models:
         init = {**default_initial(model), **{k: v for k, v in init_over.items()
                                               if not (model == "nh" and k == "stiffening")}}
@@ -150,8 +160,10 @@ def _run_single(args) -> int:
         print(f"residual        {res.sigma * float(res.misfit.R_scale) * 1e6:.3f} um rms "
               f"({100 * res.sigma:.2f} % of R_max)")
         print(unc.format())
+        if args.uncertainty == "profile":
+            profiles[model] = _profiles(res, args)
         print()
-    summary = {m: r.summary() for m, r in results.items()}
+    summary = {m: _with_intervals(r.summary(), profiles.get(m)) for m, r in results.items()}
     out = summary[models[0]] if len(models) == 1 else {"fits": summary}
     if len(models) > 1:
         cmp = _compare.compare_models(results)
@@ -167,7 +179,48 @@ def _run_single(args) -> int:
         others = {m: r for m, r in results.items() if m != models[0]}
         _compare.plot_fit(first, args.plot, others=others, title=os.path.basename(args.data))
         print(f"wrote           {args.plot}")
+    if args.uncertainty_plot:
+        _plot_profiles(profiles, args)
     return 0 if all(r.converged for r in results.values()) else 1
+
+
+def _profiles(res, args):
+    """Profile intervals of a fit (printed), `{label: Profile}`."""
+    from .rheometry.profile import format_profiles, profile_all
+
+    if not args.quiet:
+        print("imrax fit: profiling every parameter (a re-fit per grid point)",
+              file=sys.stderr, flush=True)
+    profs = profile_all(res)
+    print(format_profiles(profs))
+    return profs
+
+
+def _with_intervals(summary, profs):
+    """A fit's JSON summary with the interval method named (and the profile intervals in
+    the parameter rows when profiled)."""
+    if profs is None:
+        return {**summary, "interval_method": "laplace",
+                "parameters": [{**r, "interval": "laplace"} for r in summary["parameters"]]}
+    from .rheometry.profile import with_profile_intervals
+
+    return {**summary, "interval_method": "profile",
+            "parameters": with_profile_intervals(summary["parameters"], profs),
+            "profiles": {label: p.as_dict() for label, p in profs.items()}}
+
+
+def _plot_profiles(profiles, args):
+    from .rheometry.profile import plot_profiles
+
+    for model, profs in profiles.items():
+        path = args.uncertainty_plot
+        if len(profiles) > 1:
+            stem, ext = os.path.splitext(path)
+            path = f"{stem}-{model}{ext}"
+            if os.path.exists(path) and not args.force:
+                raise ValueError(f"{path} exists; pass --force to overwrite it")
+        plot_profiles(profs, path, title=f"{os.path.basename(str(args.data))}: {model}")
+        print(f"wrote           {path}")
 
 
 # --------------------------------------------------------------------------------------
@@ -259,7 +312,7 @@ def _series_report(res, recs, level=0.95):
 
 
 def _format_series(res, shared, records) -> str:
-    pct = "95 % interval"
+    pct = "95 % Laplace interval"
     lines = ["shared parameters:",
              (f"  {'parameter':<14} {'value':>12} {'std err':>11} {'rel':>8}   "
               f"{pct:<27} identified")]
@@ -322,6 +375,13 @@ def _run_series(args, files) -> int:
           f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)")
     print(f"residual        {100 * res.sigma:.3f} % of each record's R_max (rms, all records)")
     print(_format_series(res, shared, records))
+    profs = _profiles(res, args) if args.uncertainty == "profile" else None
+    if profs is not None:
+        from .rheometry.profile import with_profile_intervals
+
+        shared = with_profile_intervals(shared, profs)
+    else:
+        shared = [{**r, "interval": "laplace"} for r in shared]
     summary = res.summary()
     out = {
         "kind": "series", "model": args.model, "gas": args.gas, "n_points": args.points,
@@ -333,7 +393,10 @@ def _run_series(args, files) -> int:
         "compile_time_s": float(res.compile_time), "message": res.message,
         "correlation": summary.get("correlation"),
         "best_elastic_combination": summary.get("best_elastic_combination"),
+        "interval_method": args.uncertainty,
     }
+    if profs is not None:
+        out["profiles"] = {label: p.as_dict() for label, p in profs.items()}
     if args.out:
         with open(args.out, "w") as f:
             json.dump(_finite(out), f, indent=2)
@@ -344,6 +407,9 @@ def _run_series(args, files) -> int:
                     f"{args.model} fit, " + ", ".join(f"{r['label']} = {r['value']:.4g}"
                                                       for r in shared))
         print(f"wrote           {args.plot}")
+    if args.uncertainty_plot:
+        args.data = where
+        _plot_profiles({args.model: profs}, args)
     bad = out["failed_records"]
     if bad:
         print(f"imrax fit: error: the solve of record(s) {', '.join(bad)} failed at the "

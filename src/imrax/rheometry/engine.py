@@ -38,7 +38,7 @@ from .. import _cache
 from .losses import (Misfit, _count, _raw_residuals, counts, errors_as_nan, residuals,
                      value_and_jacobian)
 
-__all__ = ["LevenbergMarquardt", "Solution", "as_problem", "problem_residuals",
+__all__ = ["LevenbergMarquardt", "Solution", "Subspace", "as_problem", "problem_residuals",
            "problem_loss", "solve"]
 
 
@@ -102,10 +102,56 @@ def problem_loss(z, problem):
     return 0.5 * jnp.sum(r**2)
 
 
+class Subspace(eqx.Module):
+    r"""A problem restricted to an affine subspace of its parameters:
+    $z = z_0 + B w$, with $w$ the $Q$ free coordinates. A profile likelihood fixes one
+    combination $c^\top z$ at each of several values and re-fits the others: one
+    `Subspace` per value (the same basis $B$ spanning $c^\perp$, the origin $z_0$ moved
+    along $c$). Give `origin` a leading batch axis to solve several at once
+    ([`imrax.rheometry.engine.solve`][] with a batch of starts, one per origin).
+
+    **Fields:** `problem` (a [`imrax.rheometry.joint.JointMisfit`][]), `origin` `(P,)`
+    or `(B, P)`, `basis` `(P, Q)`."""
+
+    problem: object
+    origin: jax.Array
+    basis: jax.Array
+
+    @property
+    def stacked(self):
+        return self.problem.stacked
+
+    @property
+    def n_records(self) -> int:
+        return self.problem.n_records
+
+    @property
+    def n_params(self) -> int:
+        return int(self.basis.shape[1])
+
+    def full(self, w):
+        """The full parameter vector $z_0 + B w$."""
+        return self.origin + self.basis @ w
+
+
+def _residuals(z, problem):
+    """The residuals of a problem or of a problem on a subspace."""
+    if isinstance(problem, Subspace):
+        return problem_residuals(problem.full(z), problem.problem)
+    return problem_residuals(z, problem)
+
+
+def _loss(z, problem):
+    if isinstance(problem, Subspace):
+        return problem_loss(problem.full(z), problem.problem)
+    return problem_loss(z, problem)
+
+
 @eqx.filter_jit
 def _jacobian(z, problem):
-    """`(r, J)`: the stacked residuals and the full Jacobian `(K n, P)` at `z`."""
-    r, lin = jax.linearize(lambda zz: problem_residuals(zz, problem), z)
+    """`(r, J)`: the stacked residuals and the Jacobian `(K n, P)` at `z` (`(K n, Q)`, in
+    the free coordinates, for a [`imrax.rheometry.engine.Subspace`][])."""
+    r, lin = jax.linearize(lambda zz: _residuals(zz, problem), z)
     return r, jax.vmap(lin, out_axes=1)(jnp.eye(z.shape[-1]))
 
 
@@ -280,12 +326,12 @@ class _ReportingMin(_Reporting, optx.AbstractMinimiser):
 
 def _scaled_residuals(u, args):
     problem, scale = args
-    return problem_residuals(u / scale, problem)
+    return _residuals(u / scale, problem)
 
 
 def _scaled_loss(u, args):
     problem, scale = args
-    return problem_loss(u / scale, problem)
+    return _loss(u / scale, problem)
 
 
 def _core(z0, problem, solver, max_steps, scaled):
@@ -323,6 +369,17 @@ def _solve_one(z0, problem, solver, max_steps, scaled):
 @_cache.cached(name="imrax.rheometry.engine.solve_batch")
 def _solve_batch(z0, problem, solver, max_steps, scaled):
     return jax.vmap(lambda z: _core(z, problem, solver, max_steps, scaled))(z0)
+
+
+@_cache.cached(name="imrax.rheometry.engine.solve_subspaces")
+def _solve_subspaces(w0, problem, solver, max_steps, scaled):
+    """A batch of subspaces (one origin per start), one vmap."""
+
+    def one(w, origin):
+        sub = Subspace(problem=problem.problem, origin=origin, basis=problem.basis)
+        return _core(w, sub, solver, max_steps, scaled)
+
+    return jax.vmap(one)(w0, problem.origin)
 
 
 def _compile_seconds(fn, *args):
@@ -429,6 +486,12 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, scaled: bool = False
     z0 = jnp.asarray(z0, dtype=float)
     batched = z0.ndim == 2
     fn = _solve_batch if batched else _solve_one
+    if isinstance(problem, Subspace) and jnp.ndim(problem.origin) == 2:
+        if not batched or z0.shape[0] != problem.origin.shape[0]:
+            raise ValueError("a Subspace with a batch of origins takes one start per origin: "
+                             f"`z0` of shape ({problem.origin.shape[0]}, "
+                             f"{problem.n_params}), got {tuple(z0.shape)}.")
+        fn = _solve_subspaces
     if progress is not None:
         # iteration reports are host callbacks, which an exported program cannot hold:
         # trace this program (JAX's compilation cache still serves its executable)

@@ -240,7 +240,7 @@ class Uncertainty(eqx.Module):
         """A plain-text table of the parameters and the correlation matrix."""
         pct = f"{100 * self.level:g} %"
         lines = [f"{'parameter':<10} {'value':>12} {'std err':>11} {'rel':>8}   "
-                 f"{pct + ' interval':<27} identified"]
+                 f"{pct + ' Laplace interval':<27} identified"]
         for row in self.table():
             rel = "" if row["rel_se"] is None else f"{100 * row['rel_se']:7.2f}%"
             lines.append(

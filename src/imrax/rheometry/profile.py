@@ -1,0 +1,523 @@
+r"""Profile-likelihood intervals: honest where the misfit is not a parabola.
+
+The Laplace interval ([`imrax.rheometry.laplace`][]) reads the curvature of the misfit at
+its optimum. Along a curved valley (QLKV's $G$-$\alpha$) or near a bound it is too narrow
+on one side and too wide on the other. The profile interval reads the misfit itself: for a
+quantity $\psi = c^\top z$ (a parameter, or a log-linear combination such as
+$G\alpha^{0.87}\mu^{0.43}$, in the fit's unconstrained coordinates $z$) it fixes $\psi$ at
+each point of a grid and re-fits every other direction,
+
+$$D(\psi) = \frac{\min_{c^\top z = \psi} \lVert r(z)\rVert^2 - \lVert r(\hat z)\rVert^2}
+{\hat\sigma^2}, \qquad \hat\sigma^2 = \frac{\lVert r(\hat z)\rVert^2}{N - p},$$
+
+and the $100\,\ell$ % interval is where $D(\psi) \le t^2_{N-p}$, with $t_{N-p}$ the
+Student-$t$ quantile at $(1 + \ell)/2$ (for a misfit linear in $z$, $D$ is exactly
+$((\psi - \hat\psi)/s_\psi)^2$ and the interval is the Laplace one; the threshold is the
+$F_{1,N-p}$ quantile, which is the $\chi^2_1$ one, 3.84, for many frames). The re-fits
+are the inversion engine's Levenberg-Marquardt on the subspace $c^\top z = \psi$
+([`imrax.rheometry.engine.Subspace`][]), all grid points in one vmapped program, each
+started at the quadratic model's conditional optimum. The crossing of the threshold is
+interpolated in the signed root $\operatorname{sign}(\psi - \hat\psi)\sqrt{D}$, which is
+linear in $\psi$ for a parabola.
+
+The interval is the hull of the confidence set $\{\psi: D(\psi) \le t^2\}$: a second
+basin of the misfit (QLKV's $\alpha \to 0$, neo-Hookean, branch, which fits a record at
+large stretch about as well) widens it, where the Laplace interval, read at one optimum,
+cannot. The grid spans $\pm$`span` Laplace standard errors of $\psi$; a side whose
+confidence set reaches the grid's end is extended (`extend` times, doubling), never beyond
+`max_z` from the optimum in $z$ (a factor $e^{\pm 6.9} \approx 10^{\pm 3}$ for a log
+parameter): a side the set still reaches there is reported as not bounded by the data
+(`lower_bounded` / `upper_bounded` false), the honest answer for a parameter the record
+does not identify. A crossing between two grid points far apart in $D$ is resolved by
+more points between them. Re-fits that fail from the quadratic model's start are re-run
+from their converged neighbour nearer the optimum (continuation).
+
+```python
+prof = imrax.rheometry.profile(fit, "mu")              # one parameter
+prof = imrax.rheometry.profile(fit, "elastic")         # the best-identified G-alpha-R0 combination
+prof = imrax.rheometry.profile(fit, {"G": 1, "alpha": 0.87})
+print(prof.lower, prof.upper); prof.plot("profile.png")
+```
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from . import engine
+from .engine import LevenbergMarquardt, Subspace
+from .losses import Misfit
+from .transforms import LABELS, UNITS, LogTransform, canonical_name
+from .uncertainty import student_t_quantile
+
+__all__ = ["Profile", "profile", "profile_all"]
+
+
+class Profile(eqx.Module):
+    """A profile likelihood and its interval (host-side; SI units).
+
+    **Fields:**
+
+    - `label`: what was profiled (`"mu"`, or `"G alpha^0.870"`); `exponents`: `{name: e}`
+      of the quantity $\\psi = \\sum_k e_k z_k$ ($z$: the fit's unconstrained coordinates;
+      a log-linear combination for log parameters).
+    - `log`: whether $\\psi$ is a logarithm (the physical value is $e^\\psi$); otherwise it
+      is the parameter through its own transform.
+    - `psi`: the grid in $z$; `values`: the grid in physical units.
+    - `deviance`: $D(\\psi)$ at each grid point; `ok`: whether that re-fit converged.
+    - `threshold`: $t^2_{N-p}$ at `level`.
+    - `estimate`: the value at the optimum; `lower`, `upper`: the interval (physical
+      units); `lower_bounded`, `upper_bounded`: whether the data bound that side within
+      the explored range (when not, the bound given is the end of the range).
+    - `laplace`: `(lower, upper)`, the Laplace interval of the same quantity.
+    - `z`: the re-fitted full parameter vector at each grid point, `(n, p)`.
+    - `better_optimum`: a grid point whose misfit fell below the fit's (the fit had not
+      converged; the profile is measured from the lower value).
+    - `wall_time`: seconds.
+    """
+
+    label: str
+    exponents: dict
+    log: bool
+    psi: np.ndarray
+    values: np.ndarray
+    deviance: np.ndarray
+    ok: np.ndarray
+    threshold: float
+    level: float
+    estimate: float
+    lower: float
+    upper: float
+    lower_bounded: bool
+    upper_bounded: bool
+    laplace: tuple
+    z: np.ndarray
+    better_optimum: bool
+    wall_time: float
+
+    def as_dict(self) -> dict:
+        """JSON-ready: the interval, whether each side is bounded, the Laplace interval."""
+        return {"label": self.label, "exponents": dict(self.exponents),
+                "method": "profile", "level": self.level, "estimate": self.estimate,
+                "lower": self.lower, "upper": self.upper,
+                "lower_bounded": self.lower_bounded, "upper_bounded": self.upper_bounded,
+                "laplace_lower": self.laplace[0], "laplace_upper": self.laplace[1],
+                "grid_points": int(self.psi.size), "failed_points": int(np.sum(~self.ok)),
+                "wall_time_s": self.wall_time}
+
+    def contains(self, value: float) -> bool:
+        return bool(self.lower <= value <= self.upper)
+
+    def plot(self, path=None, ax=None):
+        """The signed root of the deviance against the value, the threshold and both
+        intervals; written to `path` if given. Returns the matplotlib figure."""
+        import matplotlib
+
+        if ax is None and path is not None:
+            matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig = None
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(5.2, 3.6), constrained_layout=True)
+        x = self.values
+        ok = self.ok
+        ax.plot(x[ok], self.deviance[ok], "o-", color="C0", ms=3, label="profile $D$")
+        if np.any(~ok):
+            ax.plot(x[~ok], self.deviance[~ok], "x", color="C3", label="re-fit not converged")
+        ax.axhline(self.threshold, color="0.4", lw=0.8, ls="--",
+                   label=f"threshold ({100 * self.level:g} %)")
+        ax.axvspan(self.lower, self.upper, color="C0", alpha=0.12, label="profile interval")
+        for v in self.laplace:
+            ax.axvline(v, color="C1", lw=1, ls=":")
+        ax.plot([], [], color="C1", ls=":", label="Laplace interval")
+        ax.axvline(self.estimate, color="k", lw=0.8)
+        # the explored range (a Laplace bound far outside it is named, not drawn); a log
+        # axis where it spans more than a decade
+        lo, hi = float(np.min(x)), float(np.max(x))
+        if self.log and hi / lo > 10:
+            ax.set_xscale("log")
+            pad = (hi / lo) ** 0.04
+            ax.set_xlim(lo / pad, hi * pad)
+        else:
+            pad = 0.04 * (hi - lo)
+            ax.set_xlim(lo - pad, hi + pad)
+        if self.laplace[0] < lo or self.laplace[1] > hi:
+            ax.text(0.02, 0.97, f"Laplace: [{self.laplace[0]:.3g}, {self.laplace[1]:.3g}]",
+                    transform=ax.transAxes, fontsize=7, va="top", color="C1")
+        unit = UNITS.get(self.label, "")
+        ax.set_xlabel(LABELS.get(self.label, self.label) + (f" [{unit}]" if unit else ""))
+        ax.set_ylabel(r"$D = \Delta\|r\|^2/\hat\sigma^2$")
+        top = max(3 * self.threshold, float(np.nanmin(
+            [np.nanmax(np.where(ok, self.deviance, np.nan)), 4 * self.threshold])))
+        ax.set_ylim(0, top)
+        ax.legend(fontsize=7, loc="upper right")
+        if fig is not None and path is not None:
+            fig.savefig(path, dpi=130)
+        return fig if fig is not None else ax.figure
+
+
+def _problem(fit):
+    return engine.as_problem(fit.misfit) if isinstance(fit.misfit, Misfit) else fit.misfit
+
+
+def _direction(fit, what, unc):
+    """`(c, label, exponents, log)`: the profiled quantity as a vector in z."""
+    names = fit.names
+    space = fit.space
+    log = {n for n, tr in zip(names, space.transforms) if isinstance(tr, LogTransform)}
+    if isinstance(what, str) and what in ("elastic", "viscous"):
+        comb = (unc.best_elastic_combination() if what == "elastic"
+                else unc.best_viscous_combination())
+        if comb is None:
+            raise ValueError(f"`what`={what!r}: this fit has no "
+                             f"{'shear modulus' if what == 'elastic' else 'viscosity'}.")
+        return _direction(fit, comb["exponents"], unc)[:1] + (
+            comb["label"], comb["exponents"], True)
+    if isinstance(what, str):
+        name = canonical_name(what)
+        if name not in names:
+            raise ValueError(f"`what`={what!r} was not fitted; fitted: {names}.")
+        c = np.zeros(len(names))
+        c[names.index(name)] = 1.0
+        return c, name, {name: 1.0}, name in log
+    if isinstance(what, dict) and what:
+        c = np.zeros(len(names))
+        exps = {}
+        for n, e in what.items():
+            name = canonical_name(n)
+            if name not in names:
+                raise ValueError(f"`what`: {n!r} was not fitted; fitted: {names}.")
+            if name not in log:
+                raise ValueError(f"`what`: {n!r} is not log-transformed; a combination is "
+                                 "log-linear (a product of powers of positive parameters).")
+            c[names.index(name)] = float(e)
+            exps[name] = float(e)
+        if len(exps) == 1 and abs(next(iter(exps.values())) - 1.0) < 1e-15:
+            return _direction(fit, next(iter(exps)), unc)
+        label = " ".join(LABELS.get(n, n) + ("" if abs(e - 1) < 1e-12 else f"^{e:.3f}")
+                         for n, e in exps.items())
+        return c, label, exps, True
+    raise ValueError("`what` must be a fitted parameter's name, 'elastic', 'viscous' or a "
+                     f"dict {{name: exponent}}; got {what!r}.")
+
+
+def _to_physical(fit, c, psi, log):
+    if log:
+        with np.errstate(over="ignore"):
+            return np.exp(psi)
+    k = int(np.flatnonzero(c)[0])
+    tr = fit.space.transforms[k]
+    return np.asarray(tr.forward(jnp.asarray(psi)))
+
+
+def _bracket(s, dev, thr, side):
+    """`(inside, outside)` indices on one side of the optimum: the outermost grid point
+    whose deviance is below `thr` (the confidence set is {D <= thr}, which a second basin
+    of the misfit can widen), and the next point outward (None: the set reaches the end
+    of the grid on that side)."""
+    on = np.flatnonzero(np.sign(s) == side)
+    on = on[np.argsort(np.abs(s[on]))]
+    below = [j for j in on if dev[j] < thr]
+    inside = below[-1] if below else int(np.argmin(np.abs(s)))
+    outer = [j for j in on if abs(s[j]) > abs(s[inside])]
+    return inside, (outer[0] if outer else None)
+
+
+def _crossing(s, root, inside, outside, q):
+    """Where the signed root crosses +-q between two grid points (linear interpolation)."""
+    a, b = abs(root[inside]), abs(root[outside])
+    if b == a:
+        return s[outside]
+    f = np.clip((q - a) / (b - a), 0.0, 1.0)
+    return s[inside] + f * (s[outside] - s[inside])
+
+
+def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None = None,
+            extend: int = 2, max_z: float = 6.9, max_steps: int = 30) -> Profile:
+    r"""The profile likelihood of one parameter or combination of a fit, and its interval.
+
+    **Arguments:**
+
+    - `fit`: a [`imrax.rheometry.FitResult`][] (one record or several).
+    - `what`: a fitted parameter (`"mu"`, `"G"`, `"R0[trial_01]"`), `"elastic"` (the
+      best-identified combination of $G$ with $\alpha$ and $R_0$), `"viscous"` ($\mu R_0^e$)
+      or `{name: exponent}` (a product of powers of log-transformed parameters).
+    - `level`: the interval's coverage.
+    - `n`: grid points of the first pass (odd: one at the optimum).
+    - `span`: the first pass covers $\pm$`span` Laplace standard errors (default
+      $1.6\,t_{N-p}$, so that a parabola crosses the threshold inside it).
+    - `extend`: passes that widen a side not yet bounded (each doubles that side's span).
+    - `max_z`: the largest excursion from the optimum in $z$ (6.9: a factor 1000 for a log
+      parameter).
+    - `max_steps`: Levenberg-Marquardt iterations per grid point.
+
+    **Returns:** a [`imrax.rheometry.profile.Profile`][].
+    """
+    import time
+
+    if not 0 < level < 1:
+        raise ValueError(f"`level` must lie in (0, 1), got {level!r}.")
+    if int(n) < 3:
+        raise ValueError(f"`n` must be at least 3 grid points, got {n!r}.")
+    if not max_z > 0:
+        raise ValueError(f"`max_z` must be positive, got {max_z!r}.")
+    t0 = time.perf_counter()
+    unc = fit.uncertainty(level)
+    c, label, exps, log = _direction(fit, what, unc)
+    z_hat = np.asarray(fit.z, dtype=np.float64)
+    p = z_hat.size
+    q = float(unc.quantile)
+    thr = q * q
+    if span is None:
+        span = 1.6 * q
+    se = float(np.sqrt(max(c @ unc.cov_z @ c, 0.0)))
+    cc = float(c @ c)
+    psi_hat = float(c @ z_hat)
+    # the free directions: an orthonormal basis of c's complement
+    _, _, Vt = np.linalg.svd(c[None, :])
+    B = Vt[1:].T  # (p, p - 1)
+    # the quadratic model (Gauss-Newton) of the misfit at the optimum, for the starts
+    J = np.asarray(fit.jacobian, dtype=np.float64)
+    H = J.T @ J
+    Hw = B.T @ H @ B
+    rss0 = float(2 * fit.loss)
+    s2 = rss0 / max(fit.dof, 1)
+    step_cap = max_z / max(np.sqrt(cc), 1e-300)  # |delta psi| that moves z by max_z
+    if not np.isfinite(se) or se <= 0:
+        se = step_cap / span
+    problem = _problem(fit)
+    # each re-fit stops when the Gauss-Newton step left is below 0.05 standard errors in
+    # every direction the data identify (it changes D by ~0.05^2); directions they do not
+    # identify (a standard error above 1 in z) change D by less, and are not waited for
+    solver = LevenbergMarquardt(rtol=1e-8, atol=1e-8, decrement_tol=0.05, identified_se=1.0)
+
+    batch = int(n) - 1  # every pass runs in batches of this size: one compiled program
+    # the quadratic model's conditional optimum moves only the directions of c's complement
+    # that the data identify (standard error below 1 in z): along an unidentified one it
+    # would start the re-fit far out, where the solve can fail
+    lam, V = np.linalg.eigh(Hw)
+    keep = lam > s2
+    Hinv = (V * np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)) @ V.T
+
+    def origin(offsets):
+        return z_hat[None, :] + offsets[:, None] * (c / cc)[None, :]
+
+    def predicted(offsets):
+        d = origin(offsets) - z_hat[None, :]
+        return -(Hinv @ (B.T @ H @ d.T)).T
+
+    def run(offsets, w0):
+        """Re-fit at psi_hat + offsets from `w0`: the misfit, full z and free coordinates
+        per point, and whether each re-fit converged."""
+        m = offsets.size
+        pad = -m % batch
+        offsets = np.concatenate([offsets, np.full(pad, offsets[-1])])
+        w0 = np.concatenate([w0, np.repeat(w0[-1:], pad, axis=0)])
+        origins = origin(offsets)
+        rss, ws, ok = [], [], []
+        for i in range(0, offsets.size, batch):
+            sub = Subspace(problem=problem, origin=jnp.asarray(origins[i:i + batch]),
+                           basis=jnp.asarray(B))
+            sol = engine.solve(sub, jnp.asarray(w0[i:i + batch]), solver=solver,
+                               max_steps=max_steps)
+            r = np.asarray(sol.residuals, dtype=np.float64).reshape(batch, -1)
+            rss.append(np.sum(r**2, axis=1))
+            ws.append(np.asarray(sol.z))
+            ok.append(np.asarray(sol.ok))
+        rss = np.concatenate(rss)[:m]
+        rss = np.where(np.isfinite(rss), rss, np.inf)
+        return rss, np.concatenate(ws)[:m], np.concatenate(ok)[:m]
+
+    def repair(offsets, rss, ws, ok):
+        """Re-run each failed re-fit from the converged neighbour nearer the optimum (a
+        continuation step), while that lowers its misfit."""
+        for _ in range(3):
+            bad = np.flatnonzero(~ok)
+            starts, idx = [], []
+            for j in bad:
+                side = np.sign(offsets[j])
+                inner = np.flatnonzero(ok & (np.sign(offsets) == side)
+                                       & (np.abs(offsets) < abs(offsets[j])))
+                if inner.size:
+                    k = inner[np.argmax(np.abs(offsets[inner]))]
+                    starts.append(ws[k])
+                else:
+                    starts.append(np.zeros(B.shape[1]))  # from the optimum itself
+                idx.append(j)
+            if not idx:
+                break
+            idx = np.asarray(idx)
+            r2, w2, ok2 = run(offsets[idx], np.asarray(starts))
+            better = r2 < rss[idx]
+            rss[idx] = np.where(better, r2, rss[idx])
+            ws[idx] = np.where(better[:, None], w2, ws[idx])
+            ok[idx] = np.where(better, ok2, ok[idx])
+            if not np.any(better & ok2):
+                break
+        return rss, ws, ok
+
+    def measure(offsets):
+        rss, ws, ok = run(offsets, predicted(offsets))
+        return repair(offsets, rss, ws, ok)
+
+    lim = min(span * se, step_cap)
+    offsets = np.linspace(-lim, lim, int(n) | 1)
+    offsets = offsets[np.abs(offsets) > 1e-15 * max(lim, 1.0)]
+    rss, ws, ok = measure(offsets)
+    offsets = np.concatenate([offsets, [0.0]])  # the optimum itself
+    rss = np.concatenate([rss, [rss0]])
+    ws = np.concatenate([ws, np.zeros((1, B.shape[1]))])
+    ok = np.concatenate([ok, [True]])
+
+    def add(more):
+        nonlocal offsets, rss, ws, ok
+        offsets = np.concatenate([offsets, more])
+        rss = np.concatenate([rss, np.full(more.size, np.inf)])
+        ws = np.concatenate([ws, predicted(more)])
+        ok = np.concatenate([ok, np.zeros(more.size, bool)])
+        # the new points start from the converged neighbours inward (continuation)
+        rss, ws, ok = repair(offsets, rss, ws, ok)
+
+    def deviance():
+        return np.maximum((rss - np.min(rss)) / s2, 0.0)
+
+    k = max(int(n) // 2, 3)
+    reach = {-1: lim, 1: lim}
+    for _ in range(int(extend)):  # widen a side whose confidence set reaches its end
+        new = []
+        for side in (-1, 1):
+            _, outside = _bracket(offsets, deviance(), thr, side)
+            if outside is None and reach[side] < step_cap:
+                far = min(2 * reach[side], step_cap)
+                new.append(side * np.linspace(reach[side], far, k + 1)[1:])
+                reach[side] = far
+        if not new:
+            break
+        add(np.concatenate(new))
+    for _ in range(2):  # resolve a crossing between two points far apart in D
+        new = []
+        dev = deviance()
+        for side in (-1, 1):
+            inside, outside = _bracket(offsets, dev, thr, side)
+            if outside is not None and np.sqrt(dev[outside]) - np.sqrt(dev[inside]) > 1.0:
+                new.append(np.linspace(offsets[inside], offsets[outside], k + 2)[1:-1])
+        if not new:
+            break
+        add(np.concatenate(new))
+    order = np.argsort(offsets)
+    offsets, rss, ws, ok = offsets[order], rss[order], ws[order], ok[order]
+    zs = origin(offsets) + ws @ B.T
+    best = float(np.min(rss))
+    better = best < rss0 * (1 - 1e-9)
+    dev = deviance()
+    root = np.sign(offsets) * np.sqrt(dev)
+    ends = {}
+    for side in (-1, 1):
+        inside, outside = _bracket(offsets, dev, thr, side)
+        ends[side] = (offsets[inside] if outside is None
+                      else _crossing(offsets, root, inside, outside, q), outside is not None)
+    (lo_s, lower_bounded), (hi_s, upper_bounded) = ends[-1], ends[1]
+    psi = psi_hat + offsets
+    vals = _to_physical(fit, c, psi, log)
+    lo, hi = _to_physical(fit, c, np.array([psi_hat + lo_s, psi_hat + hi_s]), log)
+    lap = _to_physical(fit, c, np.array([psi_hat - q * se, psi_hat + q * se]), log)
+    est = float(_to_physical(fit, c, np.array([psi_hat]), log)[0])
+    return Profile(label=label, exponents=exps, log=bool(log), psi=psi, values=vals,
+                   deviance=dev, ok=ok, threshold=thr, level=float(level), estimate=est,
+                   lower=float(min(lo, hi)), upper=float(max(lo, hi)),
+                   lower_bounded=bool(lower_bounded), upper_bounded=bool(upper_bounded),
+                   laplace=(float(min(lap)), float(max(lap))), z=zs,
+                   better_optimum=bool(better), wall_time=time.perf_counter() - t0)
+
+
+def profile_all(fit, *, names=None, level: float = 0.95, combinations=("elastic",),
+                **kwargs) -> dict:
+    """Profiles of the fitted parameters `names` (default: every one of a single record,
+    the shared ones of several) and of the named combinations that apply to the fit:
+    `{label: Profile}`. Keyword arguments go to [`imrax.rheometry.profile.profile`][]."""
+    if names is None:
+        names = fit.names if fit.n_records == 1 else tuple(fit.shared)
+    out = {}
+    for name in names:
+        out[name] = profile(fit, name, level=level, **kwargs)
+    unc = fit.uncertainty(level)
+    for comb in combinations:
+        if comb == "elastic" and unc.best_elastic_combination() is None:
+            continue
+        if comb == "viscous" and unc.best_viscous_combination() is None:
+            continue
+        prof = profile(fit, comb, level=level, **kwargs)
+        out[prof.label] = prof
+    return out
+
+
+def plot_profiles(profiles: dict, path=None, title: str | None = None):
+    """Every profile of [`imrax.rheometry.profile.profile_all`][] in one figure (a panel
+    each); written to `path` if given. Returns the figure."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    k = len(profiles)
+    cols = min(k, 3)
+    rows = -(-k // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.4 * rows),
+                             constrained_layout=True, squeeze=False)
+    for ax, prof in zip(axes.ravel(), profiles.values()):
+        prof.plot(ax=ax)
+        if not (prof.lower_bounded and prof.upper_bounded):
+            ax.set_title("not bounded by the data on the "
+                         + ("low" if not prof.lower_bounded else "")
+                         + (" and " if not (prof.lower_bounded or prof.upper_bounded) else "")
+                         + ("high" if not prof.upper_bounded else "") + " side", fontsize=8)
+    for ax in axes.ravel()[k:]:
+        ax.set_visible(False)
+    for ax in axes.ravel()[1:k]:
+        leg = ax.get_legend()
+        if leg is not None:
+            leg.remove()
+    if title:
+        fig.suptitle(title, fontsize=10)
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig
+
+
+def with_profile_intervals(rows: list, profiles: dict) -> list:
+    """Parameter rows (`Uncertainty.table()` / `FitResult.table()` shape) with the profile
+    interval in `lower` / `upper`, the Laplace one kept as `laplace_lower` /
+    `laplace_upper`, each row saying which it holds (`interval`)."""
+    out = []
+    for row in rows:
+        prof = profiles.get(row["name"])
+        if prof is None or row.get("record") is not None:
+            out.append({**row, "interval": "laplace"})
+            continue
+        out.append({**row, "interval": "profile", "lower": prof.lower, "upper": prof.upper,
+                    "lower_bounded": prof.lower_bounded, "upper_bounded": prof.upper_bounded,
+                    "laplace_lower": row["lower"], "laplace_upper": row["upper"]})
+    return out
+
+
+def format_profiles(profiles: dict) -> str:
+    """A plain-text table: each profiled quantity, its estimate, the profile interval
+    (">" / "<" where the data do not bound a side within the explored range) and the
+    Laplace interval."""
+    level = next(iter(profiles.values())).level if profiles else 0.95
+    lines = [f"profile-likelihood {100 * level:g} % intervals (the others re-fitted at each "
+             "point)",
+             f"  {'quantity':<28} {'value':>11}   {'profile interval':<27} "
+             f"{'Laplace interval':<27}"]
+    for label, p in profiles.items():
+        lo = f"{'<' if not p.lower_bounded else ''}{p.lower:.4g}"
+        hi = f"{'>' if not p.upper_bounded else ''}{p.upper:.4g}"
+        name = LABELS.get(label, label)
+        lines.append(f"  {name:<28} {p.estimate:11.5g}   [{lo:>11}, {hi:>11}]  "
+                     f"[{p.laplace[0]:11.4g}, {p.laplace[1]:11.4g}]"
+                     + ("" if p.ok.all() else f"  ({int(np.sum(~p.ok))} re-fits not converged)"))
+    return "\n".join(lines)

@@ -1,0 +1,145 @@
+"""Profile-likelihood intervals (`imrax.rheometry.profile`): the re-fits are constrained
+optima, the profile of a nearly linear misfit is the Laplace parabola, an unidentified
+parameter is reported unbounded, and the CLI carries the method into its table and JSON.
+
+Cheap forward model of `test_rheometry_fit` (polytropic gas, Tsit5) on records made here.
+"""
+
+from __future__ import annotations
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_rheometry_fit import FAST, _record, _truth
+
+from imrax import rheometry as rh
+from imrax.cli import main
+from imrax.rheometry import engine
+from imrax.rheometry.profile import format_profiles, plot_profiles, profile, profile_all
+
+NH = "agarose-1.0-nh"
+
+
+@pytest.fixture(scope="module")
+def nh_fit():
+    d = _record(NH, offset=-0.6e-6, noise=0.01, seed=3)
+    m = rh.make_misfit(d, "nh", **FAST)
+    init = {k: 1.2 * v for k, v in _truth(NH).items()}
+    res = rh.fit_lm(m, {**init, "t_offset": -0.6e-6}, decrement_tol=0.01)
+    assert res.converged, res.message
+    return res
+
+
+@pytest.fixture(scope="module")
+def nh_profiles(nh_fit):
+    return profile_all(nh_fit, combinations=())
+
+
+def test_the_refits_are_optima_on_their_constraint(nh_fit, nh_profiles):
+    """At every grid point: c.z equals the grid value, the misfit recomputed there is the
+    one the profile used, and the gradient J^T r is parallel to c (a constrained
+    optimum: no descent left along the free directions), checked with the engine's
+    Jacobian, not the solver's state."""
+    prof = nh_profiles["viscosity"]
+    k = nh_fit.names.index("viscosity")
+    problem = engine.as_problem(nh_fit.misfit)
+    rss_opt = 2 * nh_fit.loss
+    s2 = rss_opt / nh_fit.dof
+    assert prof.ok.all()
+    for j in range(0, prof.psi.size, 3):
+        z = prof.z[j]
+        assert z[k] == pytest.approx(prof.psi[j], abs=1e-12)
+        r, J = engine._jacobian(jnp.asarray(z), problem)
+        r, J = np.asarray(r), np.asarray(J)
+        # (a vmapped solve and a single one agree to the solver tolerance)
+        assert (r @ r - rss_opt) / s2 == pytest.approx(prof.deviance[j], rel=1e-5, abs=1e-5)
+        g = J.T @ r
+        g_free = np.delete(g, k)
+        # the free components are small against what one standard error would change
+        scale = np.sqrt(s2 * np.diag(J.T @ J))
+        assert np.all(np.abs(g_free) <= 0.2 * np.delete(scale, k)), (j, g_free, scale)
+
+
+def test_a_nearly_linear_misfit_profiles_as_the_laplace_parabola(nh_fit, nh_profiles):
+    """NH at 1 % noise is close to linear in z: D(psi) = ((psi - psi_hat)/s)^2 within
+    15 % within 2.5 standard errors, the interval within 5 % of its width of Laplace's, both sides
+    bounded, the optimum at D = 0."""
+    unc = nh_fit.uncertainty()
+    for name in nh_fit.names:
+        prof = nh_profiles[name]
+        k = unc.index(name)
+        s = unc.se_z[k]
+        psi_hat = nh_fit.z[k]
+        near = np.abs(prof.psi - psi_hat) < 2.5 * s
+        parabola = ((prof.psi - psi_hat) / s) ** 2
+        np.testing.assert_allclose(prof.deviance[near], parabola[near], rtol=0.15, atol=0.05)
+        assert prof.lower_bounded and prof.upper_bounded
+        assert prof.deviance.min() == 0.0 and not prof.better_optimum
+        width = unc.upper[k] - unc.lower[k]
+        assert abs(prof.lower - unc.lower[k]) < 0.05 * width, name
+        assert abs(prof.upper - unc.upper[k]) < 0.05 * width, name
+        assert prof.laplace == pytest.approx((unc.lower[k], unc.upper[k]), rel=1e-9)
+
+
+def test_profile_report_plot_and_bad_input(nh_fit, nh_profiles, tmp_path):
+    text = format_profiles(nh_profiles)
+    assert "profile interval" in text and "Laplace interval" in text and "mu" in text
+    png = tmp_path / "p.png"
+    plot_profiles(nh_profiles, png)
+    assert png.stat().st_size > 20_000
+    row = nh_profiles["viscosity"].as_dict()
+    assert row["method"] == "profile" and row["lower_bounded"] and row["failed_points"] == 0
+    for what, needle in (("nonsense", "`what`"), ({"t_offset": 1.0}, "log-transformed"),
+                         ({"stiffening": 1}, "not fitted"), (3, "`what`")):
+        with pytest.raises(ValueError, match=needle):
+            profile(nh_fit, what)
+    with pytest.raises(ValueError, match="`level`"):
+        profile(nh_fit, "mu", level=1.5)
+    with pytest.raises(ValueError, match="`n`"):
+        profile(nh_fit, "mu", n=2)
+
+
+@pytest.mark.slow
+def test_an_unidentified_parameter_is_reported_unbounded():
+    """QLKV at large stretch (0.3 % agarose, 1 % noise): G and alpha trade along a valley
+    the record does not close. The profile of G is not bounded on at least one side and
+    holds the truth; the viscosity stays bounded."""
+    name = "agarose-0.3-qlkv"
+    d = _record(name, offset=-0.5e-6, noise=0.01, seed=5)
+    m = rh.make_misfit(d, "qlkv", **FAST)
+    res = rh.fit_lm(m, {**_truth(name), "t_offset": -0.5e-6}, max_steps=60)
+    G = profile(res, "G")
+    assert not (G.lower_bounded and G.upper_bounded)
+    assert G.contains(_truth(name)["shear_modulus"])
+    mu = profile(res, "mu")
+    assert mu.lower_bounded and mu.upper_bounded and mu.contains(_truth(name)["viscosity"])
+
+
+def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
+    d = _record(NH, offset=-0.6e-6, noise=0.01, seed=3)
+    csv = tmp_path / "rec.csv"
+    np.savetxt(csv, np.column_stack([d.t, d.R]), delimiter=",", header="t_s,R_m",
+               comments="")
+    out, png = tmp_path / "fit.json", tmp_path / "prof.png"
+    start = ["--init", "G=37200", "--init", "mu=0.18", "--init", "R0=1.56e-6", "--init",
+             "t_offset=-0.6e-6", "--rtol", "1e-8"]
+    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *start,
+               "--uncertainty", "profile", "--uncertainty-plot", str(png), "--out", str(out),
+               "--quiet"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "profile-likelihood 95 % intervals" in cap.out and "Laplace interval" in cap.out
+    js = json.loads(out.read_text())
+    assert js["interval_method"] == "profile"
+    rows = {r["name"]: r for r in js["parameters"]}
+    mu = rows["viscosity"]
+    assert mu["interval"] == "profile" and mu["lower_bounded"] and mu["upper_bounded"]
+    assert mu["lower"] < mu["value"] < mu["upper"]
+    assert js["profiles"]["viscosity"]["upper"] == mu["upper"]
+    assert png.stat().st_size > 20_000
+    # laplace (the default) says so too; a profile plot without profiles is refused
+    assert main(["fit", str(csv), "--model", "nh", "--uncertainty-plot", str(tmp_path / "x.png")
+                 ]) == 2
+    assert "--uncertainty profile" in capsys.readouterr().err
