@@ -70,3 +70,4 @@ from .series import (
     series_start as series_start,
     SeriesRecord as SeriesRecord,
 )
+from . import posterior as posterior, profile as profile

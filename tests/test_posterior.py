@@ -1,0 +1,332 @@
+"""Tests of posterior sampling (`imrax.rheometry.posterior`).
+
+Exact targets: a residual function linear in z, whose posterior is Gaussian (known noise)
+or multivariate Student-t (noise marginalised) with known mean and covariance; priors
+alone (no data), whose draws must follow the prior through the change of variables; a
+truncated Gaussian (a region of NaN log density, which must be rejected). Then one small
+real fit (the cheap polytropic / Tsit5 model of test_rheometry_fit.py): the reverse-mode
+gradient of the log posterior against the fit's forward-mode Jacobian, and the posterior
+interval of an identified parameter against the Laplace interval.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.stats
+
+import imrax
+from imrax import rheometry as rh
+from imrax.rheometry import posterior as post
+from imrax.rheometry.transforms import AffineTransform, LogTransform, ParameterSpace
+
+DT = 0.2e-6
+
+
+def _linear_problem(seed=1, n=40):
+    """r(z) = A z - b with correlated columns (a-c correlation 0.99) and very different
+    scales; noise 0.5."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, 3)) @ np.diag([1.0, 5.0, 0.2])
+    A[:, 2] += A[:, 0]
+    b = A @ np.array([0.3, -1.0, 2.0]) + 0.5 * rng.standard_normal(n)
+    Aj, bj = jnp.asarray(A), jnp.asarray(b)
+    z_ls = np.linalg.lstsq(A, b, rcond=None)[0]
+    space = ParameterSpace(("a", "b", "c"), (AffineTransform(0.0, 1.0),) * 3)
+    return (lambda z: Aj @ z - bj), A, b, z_ls, space
+
+
+# --------------------------------------------------------------------------------------
+# Exact posteriors
+
+
+@pytest.mark.parametrize("known_sigma", [True, False])
+def test_linear_model_posterior_is_exact(known_sigma):
+    """Flat priors, r linear in z. Known sigma: the posterior is N(z_ls, s^2 (A^T A)^-1).
+    Unknown sigma (Jeffreys, marginalised, log L = -N/2 log S): multivariate t with N - p
+    degrees of freedom, covariance S_min/(N - p - 2) (A^T A)^-1. In coordinates whitened
+    by the exact covariance the draws have mean 0 and covariance I, within Monte-Carlo
+    error (ESS ~ 4000: standard error of a mean 0.016, of a variance ~0.03)."""
+    fn, A, b, z_ls, space = _linear_problem()
+    n, p = A.shape
+    flat = {k: post.Flat() for k in space.names}
+    if known_sigma:
+        res = post.sample_least_squares(fn, z_ls, space, priors=flat, sigma=0.5, chains=4,
+                                        draws=1000, warmup=200, seed=3)
+        cov = 0.25 * np.linalg.inv(A.T @ A)
+    else:
+        res = post.sample_least_squares(fn, z_ls, space, priors=flat, chains=4, draws=1000,
+                                        warmup=200, seed=4)
+        S = float(np.sum((A @ z_ls - b) ** 2))
+        cov = S / (n - p - 2) * np.linalg.inv(A.T @ A)
+    z = res.z.reshape(-1, p)
+    w = (z - z_ls) @ np.linalg.cholesky(np.linalg.inv(cov))
+    np.testing.assert_allclose(w.mean(axis=0), 0.0, atol=0.08)
+    np.testing.assert_allclose(np.cov(w.T), np.eye(p), atol=0.12)
+    assert res.divergences == 0
+    assert max(d[0] for d in res.diagnostics.values()) < 1.01
+    assert min(d[1] for d in res.diagnostics.values()) > 1000
+    # the reported Laplace intervals are the exact ones of this linear problem (Student-t
+    # or normal quantile times the standard error)
+    q = scipy.stats.norm.ppf(0.975) if known_sigma else scipy.stats.t.ppf(0.975, n - p)
+    s2 = 0.25 if known_sigma else float(np.sum((A @ z_ls - b) ** 2)) / (n - p)
+    se = np.sqrt(np.diag(s2 * np.linalg.inv(A.T @ A)))
+    lap = np.array([res.laplace[k][1:] for k in space.names])
+    np.testing.assert_allclose(lap, np.stack([z_ls - q * se, z_ls + q * se], 1), rtol=1e-9)
+
+
+def test_priors_alone_through_the_change_of_variables():
+    """No data (zero residuals, known sigma): the draws follow the priors. A LogUniform
+    prior on a log-transformed parameter gives ln x uniform; a Uniform prior on a
+    log-transformed parameter gives x uniform (density e^z in z: this fails without the
+    Jacobian ln|dx/dz|); a Normal prior on an affine one gives the normal. Checked by
+    deciles and by Kolmogorov-Smirnov distance (the bound 0.05 is ~3 standard errors for
+    ESS ~ 1000)."""
+    space = ParameterSpace(("g", "alpha", "t"),
+                           (LogTransform(), LogTransform(), AffineTransform(0.0, 2.0)))
+    priors = {"g": post.LogUniform(1e-3, 1e3), "alpha": post.Uniform(0.0, 1.0),
+              "t": post.Normal(1.0, 0.5)}
+    z0 = np.array([0.0, math.log(0.5), 0.5])
+
+    def zero(z):
+        return jnp.zeros(10) * z[0]
+
+    res = post.sample_least_squares(zero, z0, space, priors=priors, sigma=1.0, chains=4,
+                                    draws=1500, warmup=200, seed=0)
+    lg = np.log(np.ravel(res.draws["g"]))
+    al = np.ravel(res.draws["alpha"])
+    t = np.ravel(res.draws["t"])
+    assert lg.min() >= math.log(1e-3) and lg.max() <= math.log(1e3)
+    assert al.min() > 0 and al.max() <= 1
+    qs = np.linspace(0.1, 0.9, 9)
+    np.testing.assert_allclose(np.quantile(lg, qs), math.log(1e-3) + qs * math.log(1e6),
+                               atol=0.07 * math.log(1e6))
+    np.testing.assert_allclose(np.quantile(al, qs), qs, atol=0.07)
+    np.testing.assert_allclose(np.quantile(t, qs), scipy.stats.norm.ppf(qs, 1.0, 0.5),
+                               atol=0.07)
+    assert scipy.stats.kstest(al, "uniform").statistic < 0.05
+    assert scipy.stats.kstest(t, "norm", args=(1.0, 0.5)).statistic < 0.05
+    # without the data every log density in the trace is the log prior in z
+    np.testing.assert_allclose(
+        np.ravel(res.sample_stats["lp"]),
+        np.ravel(-math.log(math.log(1e6)) + np.log(al)
+                 + scipy.stats.norm.logpdf(t, 1.0, 0.5) + math.log(2.0)), atol=1e-9)
+
+
+def test_nonfinite_log_density_is_rejected():
+    """A residual function that is NaN for z > 0.5 (a failed solve): the sampler does not
+    crash, never returns a draw there, and the draws follow the Gaussian N(0, 1)
+    truncated at 0.5 (mean -phi(0.5)/Phi(0.5) = -0.509, variance 0.481)."""
+    space = ParameterSpace(("u",), (AffineTransform(0.0, 1.0),))
+
+    def fn(z):
+        r = jnp.full(4, z[0] / 2.0)  # sum r^2 = z^2: N(0, 1) with sigma = 1
+        return jnp.where(z[0] > 0.5, jnp.nan, r)
+
+    res = post.sample_least_squares(fn, np.array([-0.5]), space, priors={"u": post.Flat()},
+                                    sigma=1.0, chains=4, draws=1500, warmup=200, seed=1,
+                                    jacobian=np.full((4, 1), 0.5))
+    u = np.ravel(res.z)
+    assert np.all(u <= 0.5) and np.all(np.isfinite(res.sample_stats["lp"]))
+    b = 0.5
+    mean = -scipy.stats.norm.pdf(b) / scipy.stats.norm.cdf(b)
+    var = 1 - b * scipy.stats.norm.pdf(b) / scipy.stats.norm.cdf(b) - mean**2
+    assert abs(u.mean() - mean) < 0.06
+    assert abs(u.var() - var) < 0.06
+    assert res.divergences > 0  # trajectories into the NaN region were cut
+
+
+# --------------------------------------------------------------------------------------
+# Priors
+
+
+@pytest.mark.parametrize("prior,ref", [
+    (post.Uniform(-2.0, 3.0), scipy.stats.uniform(-2.0, 5.0)),
+    (post.LogUniform(1e-2, 1e4), scipy.stats.loguniform(1e-2, 1e4)),
+    (post.Normal(2.0, 0.3), scipy.stats.norm(2.0, 0.3)),
+    (post.LogNormal(5e-7, 0.4), scipy.stats.lognorm(0.4, scale=5e-7)),
+])
+def test_prior_densities_and_quantiles_match_scipy(prior, ref):
+    qs = np.array([0.01, 0.2, 0.5, 0.9, 0.999])
+    xs = np.array([prior.quantile(q) for q in qs])
+    np.testing.assert_allclose(xs, ref.ppf(qs), rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(prior.log_prob(jnp.asarray(xs))), ref.logpdf(xs),
+                               rtol=1e-9, atol=1e-9)
+    lo, hi = prior.support()
+    if math.isfinite(lo):
+        assert float(prior.log_prob(lo - 1e-3 * (hi - lo))) == -math.inf
+    if math.isfinite(hi):
+        assert float(prior.log_prob(hi * 1.001 + 1e-3)) == -math.inf
+    assert json.loads(json.dumps(prior.to_dict()))["type"] == type(prior).__name__
+    assert float(post.Flat().log_prob(3.0)) == 0.0 and not post.Flat().proper
+
+
+def test_bad_prior_input_names_the_argument():
+    with pytest.raises(ValueError, match="`hi`"):
+        post.Uniform(1.0, 1.0)
+    with pytest.raises(ValueError, match="`lo`.*positive"):
+        post.LogUniform(0.0, 1.0)
+    with pytest.raises(ValueError, match="`lo`.*finite"):
+        post.Uniform(-math.inf, 1.0)
+    with pytest.raises(ValueError, match="`sd`"):
+        post.Normal(0.0, -1.0)
+    with pytest.raises(ValueError, match="`median`"):
+        post.LogNormal(-1.0, 0.1)
+    with pytest.raises(ValueError, match="`sigma`"):
+        post.LogNormal(1.0, "x")
+    names = ("shear_modulus", "viscosity", "R0", "t_offset")
+    with pytest.raises(ValueError, match=r"`priors\['G'\]`"):
+        post.resolve_priors(names, {"G": (1.0, 1e5)})
+    with pytest.raises(ValueError, match="'stiffening', which is not fitted"):
+        post.resolve_priors(names, {"stiffening": post.Uniform(0, 1)})
+    with pytest.raises(ValueError, match="no default prior for 'amplitude'"):
+        post.resolve_priors(names + ("amplitude",))
+    with pytest.raises(ValueError, match="`priors` must be a dict"):
+        post.resolve_priors(names, [post.Flat()])
+
+
+def test_default_priors_and_overrides():
+    pri = post.resolve_priors(("shear_modulus", "stiffening", "viscosity", "R0", "t_offset"),
+                              {"G": post.LogUniform(10.0, 1e5), "mu": post.Flat()})
+    assert pri["shear_modulus"] == post.LogUniform(10.0, 1e5)
+    assert isinstance(pri["viscosity"], post.Flat)
+    assert pri["stiffening"] == post.Uniform(0.0, 1.0)
+    assert pri["R0"] == post.LogUniform(2e-9, 5e-6)
+    # a laser scene: R0 is R_eq (tens of um); several records: a base key applies to all,
+    # a record's own key wins
+    pri = post.resolve_priors(("shear_modulus", "viscosity", "R0[a]", "start_radius[a]",
+                               "R0[b]", "start_radius[b]", "t_offset[a]", "t_offset[b]"),
+                              {"R_max": post.LogUniform(1e-4, 1e-3),
+                               "R0[b]": post.LogUniform(1e-5, 1e-4)})
+    assert pri["R0[a]"] == post.LASER_R0_PRIOR and pri["R0[a]"].hi >= 68e-6 * 10
+    assert pri["R0[b]"] == post.LogUniform(1e-5, 1e-4)
+    assert pri["start_radius[a]"] == pri["start_radius[b]"] == post.LogUniform(1e-4, 1e-3)
+
+
+# --------------------------------------------------------------------------------------
+# A real fit (cheap forward model)
+
+
+@pytest.fixture(scope="module")
+def nh_fit():
+    """A noisy (1 % of R_max) NH record of the 1 % gel (as test_rheometry_fit's `noisy_nh`)
+    fitted with the polytropic gas and Tsit5 at rtol 1e-6 (the misfit's discretisation
+    error is then far below the noise and the gradient costs ~15 ms)."""
+    bubble = imrax.preset("agarose-1.0-nh", gas="polytropic")
+    t = DT * np.arange(128)
+    R = rh.simulate_record(bubble, t, offset=-0.7e-6, rtol=1e-10, atol=1e-12, solver="Tsit5")
+    sigma = 0.01 * R.max()
+    Rn = R + sigma * np.random.default_rng(2021).standard_normal(t.size)
+    keep = R > 4 * sigma
+    d = rh.from_arrays(t[keep], Rn[keep], name="agarose-1.0-nh")
+    m = rh.make_misfit(d, "nh", gas="polytropic", solver="Tsit5", rtol=1e-6, atol=1e-8,
+                       pad_to=128)
+    init = {"shear_modulus": 1.3 * 31e3, "viscosity": 0.7 * 0.15, "R0": 1.3 * 1.3e-6}
+    return rh.fit_lm(m, init, decrement_tol=0.01)
+
+
+def test_log_posterior_gradient_is_the_transposed_jacobian(nh_fit):
+    """Reverse-mode `jax.grad` of the log posterior through `problem_residuals` (whose
+    custom JVP is one forward-mode solve with p tangents) equals the analytic gradient
+    from the fit's forward-mode Jacobian: -(N/S) J^T r from the likelihood, plus the
+    priors' terms in z (LogUniform on a log parameter: 0; Flat on mu: d(z)/dz = 1;
+    Uniform on the offset: 0)."""
+    fit = nh_fit
+    space = fit.space
+    pri = post.resolve_priors(fit.names, {"mu": post.Flat()})
+    lp = post.LogPosterior(residual_fn=post._ProblemResiduals(rh.engine.as_problem(fit.misfit)),
+                           space=space, priors=tuple(pri[n] for n in fit.names),
+                           n_frames=fit.n_frames)
+    v, g = jax.jit(jax.value_and_grad(lambda z, f: f(z)))(jnp.asarray(fit.z), lp)
+    r, J = np.asarray(fit.residuals), np.asarray(fit.jacobian)
+    S = float(r @ r)
+    expect = -fit.n_frames / S * (J.T @ r)
+    expect[fit.names.index("viscosity")] += 1.0
+    np.testing.assert_allclose(np.asarray(g), expect, rtol=1e-6, atol=1e-8)
+    prior_const = sum(-math.log(math.log(p.hi / p.lo)) if isinstance(p, post.LogUniform)
+                      else -math.log(p.hi - p.lo) if isinstance(p, post.Uniform) else 0.0
+                      for p in pri.values())
+    # ln|dx/dz|: z for the log parameters (cancelling the LogUniform's 1/x), the frame
+    # interval for the offset
+    dt = float(space.transforms[fit.names.index("t_offset")].scale)
+    assert float(v) == pytest.approx(-0.5 * fit.n_frames * math.log(S) + prior_const
+                                     + float(fit.z[fit.names.index("viscosity")])
+                                     + math.log(dt), rel=1e-10)
+    # an optimum outside a prior is refused before any sampling, naming the parameter
+    with pytest.raises(ValueError, match="shear_modulus.*outside its prior"):
+        post.sample(fit, priors={"G": post.LogUniform(1.0, 1e3)})
+
+
+@pytest.mark.slow
+def test_real_fit_posterior_matches_laplace_where_identified(nh_fit):
+    """With 1 % noise every parameter of the NH record is identified and the likelihood
+    nearly Gaussian in mu: the posterior 95 % interval of mu (flat prior) agrees with the
+    Laplace interval within 20 % of its width, and the chains have mixed (R-hat < 1.05).
+    (4 chains x 1000 draws gave [0.1412, 0.1614] against Laplace's [0.1416, 0.1617]; the
+    posterior is skewed along the mu-R0 trade-off, whose whitened variance is ~2, so
+    shorter runs scatter by ~10 % of the width. ~2 min on one core.)"""
+    fit = nh_fit
+    res = post.sample(fit, priors={"mu": post.Flat()}, chains=4, draws=300, warmup=150,
+                      seed=0)
+    lap = fit.uncertainty()
+    k = lap.index("viscosity")
+    width = lap.upper[k] - lap.lower[k]
+    lo, hi = res.interval("mu")
+    assert abs(lo - lap.lower[k]) < 0.2 * width and abs(hi - lap.upper[k]) < 0.2 * width
+    assert max(d[0] for d in res.diagnostics.values()) < 1.05
+    # G and the offset, whose likelihood is nearly Gaussian too, agree as well
+    for name in ("shear_modulus", "t_offset"):
+        k = lap.index(name)
+        width = lap.upper[k] - lap.lower[k]
+        lo, hi = res.interval(name)
+        assert abs(lo - lap.lower[k]) < 0.2 * width and abs(hi - lap.upper[k]) < 0.2 * width
+
+
+def test_real_fit_posterior_outputs(nh_fit, tmp_path):
+    """A short posterior of the real fit (2 chains x 20 draws): every draw admissible with
+    a finite log density, and the outputs (JSON summary, InferenceData, corner plot) carry
+    the same draws and numbers."""
+    fit = nh_fit
+    res = post.sample(fit, priors={"mu": post.Flat()}, chains=2, draws=20, warmup=20, seed=1,
+                      max_tree_depth=4)
+    assert np.all(np.isfinite(res.sample_stats["lp"]))
+    for n in fit.names:
+        lo, hi = res.priors[n].support()
+        assert np.all((res.draws[n] >= lo) & (res.draws[n] <= hi))
+    # the draws in z and in physical units are the same points
+    x = fit.space.to_physical(jnp.asarray(res.z))
+    for n in fit.names:
+        np.testing.assert_allclose(np.asarray(x[n]), res.draws[n], rtol=1e-12)
+    lap = fit.uncertainty()
+    k = lap.index("viscosity")
+    lo, hi = res.interval("mu")
+    summ = json.loads(json.dumps(res.summary()))
+    row = {r["name"]: r for r in summ["parameters"]}["viscosity"]
+    assert row["lower"] == pytest.approx(lo) and row["prior"] == {"type": "Flat"}
+    assert row["laplace_lower"] == pytest.approx(lap.lower[k])
+    assert summ["gradients"] >= 2 * 40  # at least one leapfrog step per iteration and chain
+    assert summ["gradients"] > int(np.sum(res.sample_stats["n_steps"]))  # + the warm-up's
+    idata = res.to_inference_data()
+    assert idata.posterior["viscosity"].shape == (2, 20)
+    np.testing.assert_array_equal(idata.posterior["viscosity"].values, res.draws["viscosity"])
+    assert json.loads(idata.posterior.attrs["priors"])["viscosity"] == {"type": "Flat"}
+    assert int(idata.sample_stats["diverging"].sum()) == res.divergences
+    fig = res.plot_corner(tmp_path / "corner.png")
+    assert (tmp_path / "corner.png").stat().st_size > 10_000
+    # the diagonal shows each parameter's median and interval (dashed) and the Laplace
+    # interval (dotted) at the reported values (radii in um, times in us)
+    for i, name in enumerate(res.names):
+        ax = fig.axes[i * len(res.names) + i]
+        xs = sorted(line.get_xdata()[0] for line in ax.lines)
+        f = 1e6 if name in ("R0", "t_offset") else 1.0
+        expect = sorted([*res.interval(name), float(np.median(res.draws[name])),
+                         *res.laplace[name][1:]])
+        np.testing.assert_allclose(xs, f * np.array(expect), rtol=1e-12)
+        # the view spans the draws
+        x = f * np.ravel(res.draws[name])
+        assert ax.get_xlim()[0] <= x.min() and ax.get_xlim()[1] >= x.max()
