@@ -143,3 +143,33 @@ def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
     assert main(["fit", str(csv), "--model", "nh", "--uncertainty-plot", str(tmp_path / "x.png")
                  ]) == 2
     assert "--uncertainty profile" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cli_posterior_intervals_in_table_and_json(tmp_path, capsys):
+    """`--uncertainty posterior` (a short run): the table and JSON carry the posterior's
+    intervals, R-hat and prior per row beside the Laplace interval, and the corner plot."""
+    d = _record(NH, offset=-0.6e-6, noise=0.01, seed=3)
+    csv = tmp_path / "rec.csv"
+    np.savetxt(csv, np.column_stack([d.t, d.R]), delimiter=",", header="t_s,R_m",
+               comments="")
+    out, png = tmp_path / "fit.json", tmp_path / "corner.png"
+    start = ["--init", "G=37200", "--init", "mu=0.18", "--init", "R0=1.56e-6", "--init",
+             "t_offset=-0.6e-6", "--rtol", "1e-8"]
+    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *start,
+               "--uncertainty", "posterior", "--chains", "2", "--draws", "40", "--warmup",
+               "40", "--uncertainty-plot", str(png), "--out", str(out), "--quiet"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "posterior" in cap.out and "R-hat" in cap.out
+    js = json.loads(out.read_text())
+    assert js["interval_method"] == "posterior"
+    assert js["posterior"]["chains"] == 2 and js["posterior"]["draws"] == 40
+    mu = {r["name"]: r for r in js["parameters"]}["viscosity"]
+    assert mu["interval"] == "posterior" and mu["prior"]["type"] == "LogUniform"
+    assert mu["lower"] < mu["median"] < mu["upper"]
+    # the posterior and Laplace intervals of an identified parameter overlap
+    assert mu["lower"] < mu["laplace_upper"] and mu["laplace_lower"] < mu["upper"]
+    assert png.stat().st_size > 20_000
+    assert main(["fit", str(csv), "--uncertainty", "posterior", "--draws", "0"]) == 2
+    assert "--draws" in capsys.readouterr().err

@@ -69,14 +69,24 @@ def add_arguments(parser) -> None:
     parser.add_argument("--time-unit", default="s", help="unit of the time column: s, ms, us")
     parser.add_argument("--radius-unit", default="m", help="unit of the radius column: m, mm, "
                         "um")
-    parser.add_argument("--uncertainty", default="laplace", choices=["laplace", "profile"],
+    parser.add_argument("--uncertainty", default="laplace",
+                        choices=["laplace", "profile", "posterior"],
                         help="how the intervals are computed: laplace (the curvature at the "
-                        "optimum; instant) or profile (the others re-fitted along a grid of "
+                        "optimum; instant), profile (the others re-fitted along a grid of "
                         "each parameter and of the best-identified elastic combination: "
                         "honest along curved valleys and for unidentified parameters; "
-                        "seconds to minutes). Default laplace")
+                        "minutes) or posterior (NUTS with physical priors, R-hat and ESS "
+                        "reported; tens of minutes). Default laplace")
     parser.add_argument("--uncertainty-plot", metavar="PNG",
-                        help="with --uncertainty profile: image file of the profiles")
+                        help="with --uncertainty profile or posterior: image file of the "
+                        "profiles, or the corner plot")
+    parser.add_argument("--chains", type=int, default=4,
+                        help="--uncertainty posterior: chains (default 4)")
+    parser.add_argument("--draws", type=int, default=500,
+                        help="--uncertainty posterior: draws per chain after warm-up "
+                        "(default 500)")
+    parser.add_argument("--warmup", type=int, default=300,
+                        help="--uncertainty posterior: warm-up iterations (default 300)")
     parser.add_argument("--out", help="JSON file to write the results to")
     parser.add_argument("--plot", help="image file (e.g. fit.png): data, fit and residuals")
     parser.add_argument("--force", action="store_true", help="overwrite --out / --plot")
@@ -113,7 +123,11 @@ def _finite(x):
 def run(args) -> int:
     """Run the `fit` subcommand; returns the exit status (0 when the fit converged)."""
     if args.uncertainty_plot and args.uncertainty == "laplace":
-        raise ValueError("--uncertainty-plot draws the profiles: add --uncertainty profile")
+        raise ValueError("--uncertainty-plot draws the profiles or the posterior: add "
+                         "--uncertainty profile or --uncertainty posterior")
+    for opt in ("chains", "draws", "warmup"):
+        if getattr(args, opt) < 1:
+            raise ValueError(f"--{opt} must be a positive integer, got {getattr(args, opt)}")
     for path in (args.out, args.plot, args.uncertainty_plot):
         if path and os.path.exists(path) and not args.force:
             raise ValueError(f"{path} exists; pass --force to overwrite it")
@@ -162,6 +176,8 @@ def _run_single(args) -> int:
         print(unc.format())
         if args.uncertainty == "profile":
             profiles[model] = _profiles(res, args)
+        elif args.uncertainty == "posterior":
+            profiles[model] = _posterior(res, args)
         print()
     summary = {m: _with_intervals(r.summary(), profiles.get(m)) for m, r in results.items()}
     out = summary[models[0]] if len(models) == 1 else {"fits": summary}
@@ -196,12 +212,45 @@ def _profiles(res, args):
     return profs
 
 
+def _posterior(res, args):
+    """The NUTS posterior of a fit (printed), an `imrax.rheometry.posterior.Posterior`."""
+    from .rheometry.posterior import sample
+
+    if not args.quiet:
+        print(f"imrax fit: sampling the posterior ({args.chains} chains x {args.warmup} "
+              f"warm-up + {args.draws} draws)", file=sys.stderr, flush=True)
+    post = sample(res, chains=args.chains, draws=args.draws, warmup=args.warmup)
+    print(post.format())
+    return post
+
+
+def _with_posterior_intervals(rows, post):
+    """Parameter rows with the posterior's equal-tailed interval in `lower` / `upper` (the
+    Laplace one kept as `laplace_lower` / `laplace_upper`) and its diagnostics."""
+    by_name = {r["name"]: r for r in post.table()}
+    out = []
+    for row in rows:
+        p = by_name.get(row["name"])
+        if p is None:
+            out.append({**row, "interval": "laplace"})
+            continue
+        out.append({**row, "interval": "posterior", "lower": p["lower"], "upper": p["upper"],
+                    "median": p["median"], "rhat": p["rhat"], "ess_bulk": p["ess_bulk"],
+                    "prior": p["prior"], "laplace_lower": row["lower"],
+                    "laplace_upper": row["upper"]})
+    return out
+
+
 def _with_intervals(summary, profs):
-    """A fit's JSON summary with the interval method named (and the profile intervals in
-    the parameter rows when profiled)."""
+    """A fit's JSON summary with the interval method named (and the profile or posterior
+    intervals in the parameter rows when computed)."""
     if profs is None:
         return {**summary, "interval_method": "laplace",
                 "parameters": [{**r, "interval": "laplace"} for r in summary["parameters"]]}
+    if not isinstance(profs, dict):  # a posterior
+        return {**summary, "interval_method": "posterior",
+                "parameters": _with_posterior_intervals(summary["parameters"], profs),
+                "posterior": profs.summary()}
     from .rheometry.profile import with_profile_intervals
 
     return {**summary, "interval_method": "profile",
@@ -219,7 +268,10 @@ def _plot_profiles(profiles, args):
             path = f"{stem}-{model}{ext}"
             if os.path.exists(path) and not args.force:
                 raise ValueError(f"{path} exists; pass --force to overwrite it")
-        plot_profiles(profs, path, title=f"{os.path.basename(str(args.data))}: {model}")
+        if isinstance(profs, dict):
+            plot_profiles(profs, path, title=f"{os.path.basename(str(args.data))}: {model}")
+        else:
+            profs.plot_corner(path)
         print(f"wrote           {path}")
 
 
@@ -375,11 +427,14 @@ def _run_series(args, files) -> int:
           f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)")
     print(f"residual        {100 * res.sigma:.3f} % of each record's R_max (rms, all records)")
     print(_format_series(res, shared, records))
-    profs = _profiles(res, args) if args.uncertainty == "profile" else None
-    if profs is not None:
+    profs = (_profiles(res, args) if args.uncertainty == "profile" else
+             _posterior(res, args) if args.uncertainty == "posterior" else None)
+    if isinstance(profs, dict):
         from .rheometry.profile import with_profile_intervals
 
         shared = with_profile_intervals(shared, profs)
+    elif profs is not None:
+        shared = _with_posterior_intervals(shared, profs)
     else:
         shared = [{**r, "interval": "laplace"} for r in shared]
     summary = res.summary()
@@ -395,8 +450,10 @@ def _run_series(args, files) -> int:
         "best_elastic_combination": summary.get("best_elastic_combination"),
         "interval_method": args.uncertainty,
     }
-    if profs is not None:
+    if isinstance(profs, dict):
         out["profiles"] = {label: p.as_dict() for label, p in profs.items()}
+    elif profs is not None:
+        out["posterior"] = profs.summary()
     if args.out:
         with open(args.out, "w") as f:
             json.dump(_finite(out), f, indent=2)

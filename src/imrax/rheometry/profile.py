@@ -33,9 +33,10 @@ more points between them. Re-fits that fail from the quadratic model's start are
 from their converged neighbour nearer the optimum (continuation).
 
 ```python
-prof = imrax.rheometry.profile(fit, "mu")              # one parameter
-prof = imrax.rheometry.profile(fit, "elastic")         # the best-identified G-alpha-R0 combination
-prof = imrax.rheometry.profile(fit, {"G": 1, "alpha": 0.87})
+from imrax.rheometry.profile import profile
+prof = profile(fit, "mu")                   # one parameter
+prof = profile(fit, "elastic")              # the best-identified G-alpha-R0 combination
+prof = profile(fit, {"G": 1, "alpha": 0.87})
 print(prof.lower, prof.upper); prof.plot("profile.png")
 ```
 """

@@ -296,7 +296,9 @@ def laplace(fit, *, level: float = 0.95, sigma: float | None = None) -> Uncertai
         q = student_t_quantile(0.5 + level / 2, dof)
     else:
         s2 = float(sigma) ** 2
-        q = student_t_quantile(0.5 + level / 2, 1e12)
+        # the noise known: the normal quantile (the t quantile's bisection at a huge dof
+        # loses 4e-4 in the incomplete beta function)
+        q = float(jsp.ndtri(0.5 + level / 2))
     _, sv, Vt = np.linalg.svd(J, full_matrices=False)
     with np.errstate(divide="ignore"):
         inv = np.where(sv > 0, 1.0 / sv**2, np.inf)
