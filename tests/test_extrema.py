@@ -114,3 +114,29 @@ def test_extremum_gradients_match_central_differences(solver):
     fd = (np.asarray(both(G0 * 1.001)) - np.asarray(both(G0 * 0.999))) / (0.002 * G0)
     assert np.all(np.isfinite(g))
     np.testing.assert_allclose(g, fd, rtol=2e-3)
+
+
+def test_a_bubble_released_at_rest_has_its_maximum_at_t_0():
+    """A maximum at the first sample with zero velocity there (a laser bubble released at
+    rest at R_max): the cubic of the first step has two stationary points, s = 0 (the
+    maximum) and one inside the step; the refinement takes the maximum, t = 0 and R_max
+    exactly. Analytic check on R = 1 - t^2 + t^3 (stationary at 0 and 2/3), then on the
+    laser scene."""
+    from imrax._trajectory import _refine_extremum
+
+    t = jnp.array([0.0, 1.0, 2.0])
+    R = 1 - t**2 + t**3
+    Rd = -2 * t + 3 * t**2
+    R_ref, t_ref = _refine_extremum(t, R, Rd, 0, 1)
+    assert float(t_ref) == 0.0 and float(R_ref) == 1.0
+    # and the minimum of the same step is the inner one, at t = 2/3
+    R_min, t_min = _refine_extremum(t, R, Rd, 1, -1)
+    assert float(t_min) == pytest.approx(2 / 3, rel=1e-12)
+    assert float(R_min) == pytest.approx(1 - 4 / 9 + 8 / 27, rel=1e-12)
+    b = imrax.scenes.laser_bubble(300e-6, 40e-6, imrax.NeoHookean(shear_modulus=5e3,
+                                                                   viscosity=0.05),
+                                  gas="polytropic")
+    tr = imrax.simulate(b, 60e-6, n_save=301)
+    R_max, t_max = tr.max_radius()
+    assert float(t_max) == 0.0
+    assert float(R_max) == pytest.approx(300e-6, rel=1e-12)

@@ -65,14 +65,23 @@ class Trajectory(eqx.Module):
 
     # ---- derived scalars (jittable) ------------------------------------------------------
     def _series(self):
-        """`(t, R, Rdot)` to search, and how many leading entries can be valid: the steps
-        buffer (`max_steps` long) holds the accepted steps first, then padding."""
+        """`(t, R, Rdot)` to search, and how many leading entries can be valid: the initial
+        state, then the steps buffer (`max_steps` long: the accepted steps first, then
+        padding)."""
         if self.steps is None:
             return (self.t, self.R, self.Rdot), self.t.shape[0]
         n_valid = self.stats.get("num_accepted_steps") if isinstance(self.stats, dict) else None
         n = self.steps[0].shape[0]
         bound = n if n_valid is None else jnp.minimum(jnp.asarray(n_valid) + 1, n)
-        return self.steps, bound
+        # the buffer starts at the first accepted step: the first save (t = 0 by default)
+        # goes in front, where a bubble released at rest has its maximum; a save grid that
+        # starts later puts a non-finite entry there, which the searches skip
+        st, sR, sRd = self.steps
+        first = self.t[..., :1] <= st[..., :1]
+        t = jnp.concatenate([jnp.where(first, self.t[..., :1], st[..., :1]), st], axis=-1)
+        R = jnp.concatenate([jnp.where(first, self.R[..., :1], jnp.nan), sR], axis=-1)
+        Rd = jnp.concatenate([jnp.where(first, self.Rdot[..., :1], jnp.nan), sRd], axis=-1)
+        return (t, R, Rd), bound + 1
 
     def max_radius(self):
         """`(R_max, t_Rmax)`: the largest radius, located on the solver steps (or the save
@@ -90,8 +99,8 @@ class Trajectory(eqx.Module):
         (t, R, Rd), bound = self._series()
         i_max = _first_argmax(R, bound)
         found, j = _first_local_min_after(R, i_max, bound)
-        R_max, t_max = _refine_extremum(t, R, Rd, i_max)
-        Rm, tm = _refine_extremum(t, R, Rd, j)
+        R_max, t_max = _refine_extremum(t, R, Rd, i_max, 1)
+        Rm, tm = _refine_extremum(t, R, Rd, j, -1)
         return R_max, t_max, jnp.where(found, Rm, jnp.nan), jnp.where(found, tm, jnp.nan)
 
     def summary(self) -> dict:
@@ -181,8 +190,11 @@ def _first_local_min_after(R_raw, i_max, bound):
     return found, j
 
 
-def _hermite_stationary(t0, t1, R0, R1, v0, v1):
-    """Stationary point of the cubic Hermite interpolant on [t0, t1]; returns (s in [0,1], R)."""
+def _hermite_stationary(t0, t1, R0, R1, v0, v1, kind=1):
+    """Stationary point of the cubic Hermite interpolant on [t0, t1]; returns (s in [0,1], R).
+    Where both stationary points lie in the step (one of them at an end where the velocity
+    vanishes, as for a bubble released at rest), the maximum (`kind` 1) or the minimum
+    (`kind` -1) of the two."""
     h = t1 - t0
     m0, m1 = v0 * h, v1 * h
     # p(s) = a s^3 + b s^2 + m0 s + R0
@@ -201,23 +213,29 @@ def _hermite_stationary(t0, t1, R0, R1, v0, v1):
     r2 = jnp.where(q == 0, r1, qc / safe_q)
     in1 = (r1 >= 0) & (r1 <= 1)
     in2 = (r2 >= 0) & (r2 <= 1)
-    s = jnp.where(in1, r1, jnp.where(in2, r2, jnp.nan))
-    # p at a finite stand-in where there is no root: a NaN here, even in a branch the caller
-    # discards with `where`, would make the derivative NaN (0 * NaN).
-    s_ok = jnp.where(jnp.isfinite(s), s, 0.0)
-    p = a * s_ok**3 + b * s_ok**2 + m0 * s_ok + R0
-    return s, p
+
+    def cubic(x):
+        # at a finite stand-in where there is no root: a NaN here, even in a branch the
+        # caller discards with `where`, would make the derivative NaN (0 * NaN)
+        x = jnp.where(jnp.isfinite(x), x, 0.0)
+        return a * x**3 + b * x**2 + m0 * x + R0
+
+    p1, p2 = cubic(r1), cubic(r2)
+    first = in1 & (~in2 | (kind * p1 >= kind * p2))
+    s = jnp.where(first, r1, jnp.where(in2, r2, jnp.nan))
+    return s, jnp.where(first, p1, jnp.where(in2, p2, R0))
 
 
-def _refine_extremum(t, R, Rd, i):
-    """Refine the sampled extremum at index `i` using the sign change of Rdot."""
+def _refine_extremum(t, R, Rd, i, kind=1):
+    """Refine the sampled maximum (`kind` 1) or minimum (-1) at index `i` using the sign
+    change of Rdot."""
     n = t.shape[0]
     i = jnp.clip(i, 0, n - 1)
     # The zero of Rdot lies in [i-1, i] or [i, i+1].
     lo_l, lo_r = jnp.clip(i - 1, 0, n - 1), i
     hi_l, hi_r = i, jnp.clip(i + 1, 0, n - 1)
-    sl, pl = _hermite_stationary(t[lo_l], t[lo_r], R[lo_l], R[lo_r], Rd[lo_l], Rd[lo_r])
-    sr, pr = _hermite_stationary(t[hi_l], t[hi_r], R[hi_l], R[hi_r], Rd[hi_l], Rd[hi_r])
+    sl, pl = _hermite_stationary(t[lo_l], t[lo_r], R[lo_l], R[lo_r], Rd[lo_l], Rd[lo_r], kind)
+    sr, pr = _hermite_stationary(t[hi_l], t[hi_r], R[hi_l], R[hi_r], Rd[hi_l], Rd[hi_r], kind)
     use_left = (Rd[i] * Rd[lo_l] <= 0) & jnp.isfinite(sl) & (lo_l < lo_r)
     use_right = (Rd[i] * Rd[hi_r] <= 0) & jnp.isfinite(sr) & (hi_l < hi_r)
     sl, sr = (jnp.where(jnp.isfinite(x), x, 0.0) for x in (sl, sr))  # finite derivatives
