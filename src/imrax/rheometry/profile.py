@@ -29,8 +29,10 @@ confidence set reaches the grid's end is extended (`extend` times, doubling), ne
 parameter): a side the set still reaches there is reported as not bounded by the data
 (`lower_bounded` / `upper_bounded` false), the honest answer for a parameter the record
 does not identify. A crossing between two grid points far apart in $D$ is resolved by
-more points between them. Re-fits that fail from the quadratic model's start are re-run
-from their converged neighbour nearer the optimum (continuation).
+more points between them. Every re-fit is then re-run from its neighbour's solution nearer
+the optimum (continuation), keeping the lower misfit, until a round changes nothing: from
+the quadratic model's start alone a re-fit along a curved valley can stop in a worse local
+optimum, which makes the profile rugged and the interval too narrow.
 
 ```python
 from imrax.rheometry.profile import profile
@@ -332,31 +334,27 @@ def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None =
         rss = np.where(np.isfinite(rss), rss, np.inf)
         return rss, np.concatenate(ws)[:m], np.concatenate(ok)[:m]
 
-    def repair(offsets, rss, ws, ok):
-        """Re-run each failed re-fit from the converged neighbour nearer the optimum (a
-        continuation step), while that lowers its misfit."""
-        for _ in range(3):
-            bad = np.flatnonzero(~ok)
-            starts, idx = [], []
-            for j in bad:
+    def repair(offsets, rss, ws, ok, rounds=4):
+        """Continuation: re-run every re-fit from its neighbour nearer the optimum (the
+        optimum itself for the innermost), keeping what lowers its misfit, until a round
+        changes nothing. A re-fit from the quadratic model's start can converge to a
+        worse local optimum of a curved valley (a rugged profile); the neighbour's
+        solution, a small step away on the same constraint path, is the better start."""
+        for _ in range(rounds):
+            starts = []
+            for j in range(offsets.size):
                 side = np.sign(offsets[j])
-                inner = np.flatnonzero(ok & (np.sign(offsets) == side)
+                inner = np.flatnonzero((np.sign(offsets) == side) & np.isfinite(rss)
                                        & (np.abs(offsets) < abs(offsets[j])))
-                if inner.size:
-                    k = inner[np.argmax(np.abs(offsets[inner]))]
-                    starts.append(ws[k])
-                else:
-                    starts.append(np.zeros(B.shape[1]))  # from the optimum itself
-                idx.append(j)
-            if not idx:
-                break
-            idx = np.asarray(idx)
-            r2, w2, ok2 = run(offsets[idx], np.asarray(starts))
-            better = r2 < rss[idx]
+                starts.append(ws[inner[np.argmax(np.abs(offsets[inner]))]] if inner.size
+                              else np.zeros(B.shape[1]))
+            idx = np.flatnonzero(offsets != 0)
+            r2, w2, ok2 = run(offsets[idx], np.asarray(starts)[idx])
+            better = r2 < rss[idx] - 0.01 * s2  # lowers D by more than 0.01
             rss[idx] = np.where(better, r2, rss[idx])
             ws[idx] = np.where(better[:, None], w2, ws[idx])
             ok[idx] = np.where(better, ok2, ok[idx])
-            if not np.any(better & ok2):
+            if not np.any(better):
                 break
         return rss, ws, ok
 
