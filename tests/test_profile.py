@@ -117,15 +117,24 @@ def test_an_unidentified_parameter_is_reported_unbounded():
     assert mu.lower_bounded and mu.upper_bounded and mu.contains(_truth(name)["viscosity"])
 
 
-def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
+# the CLI fits of the record start near its optimum, at a solver tolerance far below the
+# noise (from the generic start this record's fit stops in a worse basin)
+START = ["--init", "G=37200", "--init", "mu=0.18", "--init", "R0=1.56e-6", "--init",
+         "t_offset=-0.6e-6", "--rtol", "1e-8"]
+
+
+def _write_record(folder):
     d = _record(NH, offset=-0.6e-6, noise=0.01, seed=3)
-    csv = tmp_path / "rec.csv"
+    csv = folder / "rec.csv"
     np.savetxt(csv, np.column_stack([d.t, d.R]), delimiter=",", header="t_s,R_m",
                comments="")
+    return csv
+
+
+def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
+    csv = _write_record(tmp_path)
     out, png = tmp_path / "fit.json", tmp_path / "prof.png"
-    start = ["--init", "G=37200", "--init", "mu=0.18", "--init", "R0=1.56e-6", "--init",
-             "t_offset=-0.6e-6", "--rtol", "1e-8"]
-    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *start,
+    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *START,
                "--uncertainty", "profile", "--uncertainty-plot", str(png), "--out", str(out),
                "--quiet"])
     cap = capsys.readouterr()
@@ -149,14 +158,9 @@ def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
 def test_cli_posterior_intervals_in_table_and_json(tmp_path, capsys):
     """`--uncertainty posterior` (a short run): the table and JSON carry the posterior's
     intervals, R-hat and prior per row beside the Laplace interval, and the corner plot."""
-    d = _record(NH, offset=-0.6e-6, noise=0.01, seed=3)
-    csv = tmp_path / "rec.csv"
-    np.savetxt(csv, np.column_stack([d.t, d.R]), delimiter=",", header="t_s,R_m",
-               comments="")
+    csv = _write_record(tmp_path)
     out, png = tmp_path / "fit.json", tmp_path / "corner.png"
-    start = ["--init", "G=37200", "--init", "mu=0.18", "--init", "R0=1.56e-6", "--init",
-             "t_offset=-0.6e-6", "--rtol", "1e-8"]
-    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *start,
+    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *START,
                "--uncertainty", "posterior", "--chains", "2", "--draws", "40", "--warmup",
                "40", "--uncertainty-plot", str(png), "--out", str(out), "--quiet"])
     cap = capsys.readouterr()
