@@ -53,7 +53,6 @@ from . import engine
 from .engine import LevenbergMarquardt, Subspace
 from .losses import Misfit
 from .transforms import LABELS, UNITS, LogTransform, canonical_name
-from .uncertainty import student_t_quantile
 
 __all__ = ["Profile", "profile", "profile_all"]
 
@@ -271,7 +270,6 @@ def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None =
     unc = fit.uncertainty(level)
     c, label, exps, log = _direction(fit, what, unc)
     z_hat = np.asarray(fit.z, dtype=np.float64)
-    p = z_hat.size
     q = float(unc.quantile)
     thr = q * q
     if span is None:
