@@ -244,3 +244,30 @@ def test_cli_second_process_loads_instead_of_tracing(tmp_path):
     assert p.returncode == 0, p.stderr
     assert p.stdout == outs[0]                 # the fresh trace prints the same numbers
     assert not (tmp_path / "off").exists()
+
+
+def test_a_fit_after_a_fit_with_progress_is_still_exported(cache_dir):
+    """A fit run with `progress` traces its inner programs with their host callbacks (the
+    evaluation counters, iteration reports); JAX's trace cache then holds them. A later fit
+    without `progress` in the same process is exported to the cache all the same (traced
+    afresh), with the same optimum, and no warning."""
+    from imrax import rheometry as rh
+
+    b = imrax.preset("agarose-1.0-nh", gas="polytropic")
+    t = 0.2e-6 * np.arange(128)
+    R = rh.simulate_record(b, t, offset=-0.5e-6, rtol=1e-9, atol=1e-11, solver="Tsit5")
+    keep = R > 0.01 * R.max()
+    m = rh.make_misfit(rh.from_arrays(t[keep], R[keep]), "nh", gas="polytropic",
+                       solver="Tsit5", rtol=1e-8, atol=1e-10)
+    z0 = m.space.to_unconstrained({"shear_modulus": 25e3, "viscosity": 0.12, "R0": 1.2e-6,
+                                   "t_offset": -0.4e-6})
+    lines = []
+    # scaled: the start's Jacobian, an inner jitted program, is traced inside the solve
+    first = rh.engine.solve(m, z0, scaled=True, max_steps=30, progress=lines.append)
+    assert any(s.startswith("iteration") for s in lines)
+    built = _cache.stats["built"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        second = rh.engine.solve(m, z0, scaled=True, max_steps=30)
+    assert _cache.stats["built"] > built
+    np.testing.assert_allclose(second.z, first.z, rtol=1e-9, atol=1e-12)

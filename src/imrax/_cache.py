@@ -373,7 +373,15 @@ def _load_or_build(key, qual, fn, layout, specs):
         stats["loaded"] += 1
     else:
         try:
-            exported = _build(fn, layout, specs)
+            try:
+                exported = _build(fn, layout, specs)
+            except NotImplementedError:
+                # An inner jitted function traced earlier in this process with its host
+                # callbacks (a fit run with `progress`, whose evaluation counters are
+                # callbacks outside an export) is reused from JAX's trace cache: trace
+                # afresh once (this drops the process's compiled code, not the files)
+                jax.clear_caches()
+                exported = _build(fn, layout, specs)
         except NotImplementedError as e:  # host callbacks (equinox checks) or similar
             _uncacheable.add(key)
             _warn_once("export", f"imrax.cache: {qual} cannot be exported ({e}); it is "
