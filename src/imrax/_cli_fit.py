@@ -174,10 +174,8 @@ def _run_single(args) -> int:
         print(f"residual        {res.sigma * float(res.misfit.R_scale) * 1e6:.3f} um rms "
               f"({100 * res.sigma:.2f} % of R_max)")
         print(unc.format())
-        if args.uncertainty == "profile":
-            profiles[model] = _profiles(res, args)
-        elif args.uncertainty == "posterior":
-            profiles[model] = _posterior(res, args)
+        if args.uncertainty != "laplace":
+            profiles[model] = _intervals(res, args)
         print()
     summary = {m: _with_intervals(r.summary(), profiles.get(m)) for m, r in results.items()}
     out = summary[models[0]] if len(models) == 1 else {"fits": summary}
@@ -241,21 +239,33 @@ def _with_posterior_intervals(rows, post):
     return out
 
 
+def _intervals(res, args):
+    """The profiles (`{label: Profile}`) or the posterior of a fit, as `--uncertainty`
+    asks (printed)."""
+    return _profiles(res, args) if args.uncertainty == "profile" else _posterior(res, args)
+
+
+def _interval_rows(rows, profs):
+    """`(rows, extra)`: parameter rows with the interval method named in each (and the
+    profile or posterior interval in `lower` / `upper` when computed), and the JSON
+    section of the profiles or the posterior (`{}` for Laplace)."""
+    if profs is None:
+        return [{**r, "interval": "laplace"} for r in rows], {}
+    if not isinstance(profs, dict):  # a posterior
+        return _with_posterior_intervals(rows, profs), {"posterior": profs.summary()}
+    from .rheometry.profile import with_profile_intervals
+
+    return (with_profile_intervals(rows, profs),
+            {"profiles": {label: p.as_dict() for label, p in profs.items()}})
+
+
 def _with_intervals(summary, profs):
     """A fit's JSON summary with the interval method named (and the profile or posterior
     intervals in the parameter rows when computed)."""
-    if profs is None:
-        return {**summary, "interval_method": "laplace",
-                "parameters": [{**r, "interval": "laplace"} for r in summary["parameters"]]}
-    if not isinstance(profs, dict):  # a posterior
-        return {**summary, "interval_method": "posterior",
-                "parameters": _with_posterior_intervals(summary["parameters"], profs),
-                "posterior": profs.summary()}
-    from .rheometry.profile import with_profile_intervals
-
-    return {**summary, "interval_method": "profile",
-            "parameters": with_profile_intervals(summary["parameters"], profs),
-            "profiles": {label: p.as_dict() for label, p in profs.items()}}
+    rows, extra = _interval_rows(summary["parameters"], profs)
+    method = ("laplace" if profs is None else
+              "profile" if isinstance(profs, dict) else "posterior")
+    return {**summary, "interval_method": method, "parameters": rows, **extra}
 
 
 def _plot_profiles(profiles, args):
@@ -427,16 +437,8 @@ def _run_series(args, files) -> int:
           f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)")
     print(f"residual        {100 * res.sigma:.3f} % of each record's R_max (rms, all records)")
     print(_format_series(res, shared, records))
-    profs = (_profiles(res, args) if args.uncertainty == "profile" else
-             _posterior(res, args) if args.uncertainty == "posterior" else None)
-    if isinstance(profs, dict):
-        from .rheometry.profile import with_profile_intervals
-
-        shared = with_profile_intervals(shared, profs)
-    elif profs is not None:
-        shared = _with_posterior_intervals(shared, profs)
-    else:
-        shared = [{**r, "interval": "laplace"} for r in shared]
+    profs = None if args.uncertainty == "laplace" else _intervals(res, args)
+    shared, extra = _interval_rows(shared, profs)
     summary = res.summary()
     out = {
         "kind": "series", "model": args.model, "gas": args.gas, "n_points": args.points,
@@ -449,11 +451,8 @@ def _run_series(args, files) -> int:
         "correlation": summary.get("correlation"),
         "best_elastic_combination": summary.get("best_elastic_combination"),
         "interval_method": args.uncertainty,
+        **extra,
     }
-    if isinstance(profs, dict):
-        out["profiles"] = {label: p.as_dict() for label, p in profs.items()}
-    elif profs is not None:
-        out["posterior"] = profs.summary()
     if args.out:
         with open(args.out, "w") as f:
             json.dump(_finite(out), f, indent=2)
