@@ -233,7 +233,7 @@ def test_cli_second_process_loads_instead_of_tracing(tmp_path):
         assert "imrax.cache" not in p.stderr
         outs.append(p.stdout)
         files = sorted((tmp_path / "c" / "programs").glob("*.bin"))
-        assert len(files) == 2                # the solve and the summary's extrema
+        assert len(files) == 1                # the solve (the summary is computed on the host)
         if not stamp:
             stamp = [f.stat().st_mtime_ns for f in files]
     assert [f.stat().st_mtime_ns for f in files] == stamp   # read, not rewritten

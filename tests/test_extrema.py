@@ -140,3 +140,25 @@ def test_a_bubble_released_at_rest_has_its_maximum_at_t_0():
     R_max, t_max = tr.max_radius()
     assert float(t_max) == 0.0
     assert float(R_max) == pytest.approx(300e-6, rel=1e-12)
+
+
+def test_host_summary_equals_the_jittable_extrema():
+    """`Trajectory.summary()` locates and refines the extrema in NumPy (no program to
+    compile); on solves with a collapse, released at rest (maximum at t = 0), without a
+    steps buffer, and with no collapse inside the run, it returns what the jittable
+    `max_radius()` / `first_collapse()` return."""
+    poly = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
+    laser = imrax.scenes.laser_bubble(300e-6, 40e-6, imrax.NeoHookean(shear_modulus=5e3,
+                                                                       viscosity=0.05),
+                                      gas="polytropic")
+    runs = [imrax.simulate(poly, 40e-6, n_save=61, max_steps=20000),
+            imrax.simulate(poly, 40e-6, n_save=401, save_steps=False),
+            imrax.simulate(poly, 8e-6, n_save=61),          # still growing: no collapse
+            imrax.simulate(laser, 60e-6, n_save=301)]
+    for tr in runs:
+        host = tr._extrema_host()
+        jit = [float(x) for x in jax.jit(lambda tr: tr._extrema())(tr)]
+        np.testing.assert_allclose(host, jit, rtol=1e-13, equal_nan=True)
+        s = tr.summary()
+        assert (s["R_max_m"], s["t_Rmax_s"], s["R_collapse_m"], s["t_collapse_s"]) == host
+    assert np.isnan(runs[2]._extrema_host()[3]) and runs[3]._extrema_host()[1] == 0.0

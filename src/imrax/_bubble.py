@@ -98,6 +98,9 @@ class Bubble(eqx.Module):
 
     def vector_field(self, tau, y, args):
         """Scaled right-hand side for diffrax: `tau` is time in units of `scales.time`."""
+        return _vector_field(self, tau, y)
+
+    def _vector_field(self, tau, y):
         sc = self.scales
         T = sc.time
         R, Rd, p, extra = self.unpack(y)
@@ -141,3 +144,11 @@ class Bubble(eqx.Module):
             "supersonic_wall": supersonic,
             "temperature_invalid": self.gas.temperature_invalid(extra, self.medium),
         }
+
+
+@jax.jit
+def _vector_field(bubble, tau, y):
+    # One jitted function: a solver step differentiates and batches the vector field
+    # several times (its stage Jacobian, per trace of the step); JAX keeps the inner
+    # program and its forward-mode and batched forms, so each is traced once per solve.
+    return bubble._vector_field(tau, y)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import dataclasses
 
 import equinox as eqx
@@ -271,8 +273,7 @@ class _Run(eqx.Module):
         from ._adjoint import RodasAdjoint
 
         def event_fn(t, y, args, **kwargs):
-            g = bubble.guards(y)
-            return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
+            return _stop(bubble, y)
 
         subs = [diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]
         if self.save_steps:
@@ -282,7 +283,7 @@ class _Run(eqx.Module):
             adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=1)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(bubble.vector_field),
-            self.solver,
+            _step_traced_once(self.solver),
             t0=0.0,
             t1=self.t1,
             dt0=self.dt0,
@@ -300,6 +301,45 @@ class _Run(eqx.Module):
                    stats={k: sol.stats[k] for k in ("num_steps", "num_accepted_steps",
                                                     "num_rejected_steps")})
         return sol, out
+
+
+@jax.jit
+def _stop(bubble, y):
+    """Whether a state ends the solve (any of `Bubble.guards`); jitted, so that the loop's
+    several traces of the event reuse one."""
+    g = bubble.guards(y)
+    return g["nonphysical_state"] | g["supersonic_wall"] | g["temperature_invalid"]
+
+
+@functools.cache
+def _step_jitted_class(cls):
+    """`cls` whose `step` is one jitted function (see `_step_traced_once`)."""
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        return _jitted_step(cls, self, terms, t0, t1, y0, args, solver_state, made_jump)
+
+    return type(cls.__name__, (cls,), {"step": step, "__module__": cls.__module__,
+                                       "__qualname__": cls.__qualname__})
+
+
+@eqx.filter_jit
+def _jitted_step(cls, solver, *args):
+    return cls.step(solver, *args)
+
+
+def _step_traced_once(solver):
+    """`solver` with its step traced once per solve. diffrax traces a solver's step four
+    times while building the loop (twice to find which loop state is static, once for the
+    loop, once for the event's output structure); as one jitted function, JAX reuses the
+    step's trace where the arguments' structure repeats (0.5 s of the trace of a stiff
+    solve). Only for diffrax's own solvers (a plain dataclass copy)."""
+    import diffrax
+
+    cls = type(solver)
+    if not (isinstance(solver, diffrax.AbstractSolver) and cls.__module__.startswith("diffrax")):
+        return solver
+    sub = _step_jitted_class(cls)
+    return sub(**{f.name: getattr(solver, f.name) for f in dataclasses.fields(solver) if f.init})
 
 
 def _simulate(bubble, t_end, ts, dt0, breaks, **static):

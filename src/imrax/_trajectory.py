@@ -7,7 +7,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._cache import cached
 from ._results import RESULTS
 
 
@@ -64,23 +63,30 @@ class Trajectory(eqx.Module):
         return self
 
     # ---- derived scalars (jittable) ------------------------------------------------------
-    def _series(self):
+    def _series(self, xp=jnp):
         """`(t, R, Rdot)` to search, and how many leading entries can be valid: the initial
         state, then the steps buffer (`max_steps` long: the accepted steps first, then
-        padding)."""
+        padding). `xp`: `jax.numpy`, or `numpy` (host arrays, no program dispatched)."""
+        conv = (lambda x: x) if xp is jnp else (lambda x: np.asarray(x, dtype=float))
+        t, R, Rd = conv(self.t), conv(self.R), conv(self.Rdot)
         if self.steps is None:
-            return (self.t, self.R, self.Rdot), self.t.shape[0]
+            return (t, R, Rd), t.shape[0]
         n_valid = self.stats.get("num_accepted_steps") if isinstance(self.stats, dict) else None
         n = self.steps[0].shape[0]
-        bound = n if n_valid is None else jnp.minimum(jnp.asarray(n_valid) + 1, n)
+        if n_valid is None:
+            bound = n
+        elif xp is jnp:
+            bound = jnp.minimum(jnp.asarray(n_valid) + 1, n)
+        else:
+            bound = min(int(np.asarray(n_valid)) + 1, n)
         # the buffer starts at the first accepted step: the first save (t = 0 by default)
         # goes in front, where a bubble released at rest has its maximum; a save grid that
         # starts later puts a non-finite entry there, which the searches skip
-        st, sR, sRd = self.steps
-        first = self.t[..., :1] <= st[..., :1]
-        t = jnp.concatenate([jnp.where(first, self.t[..., :1], st[..., :1]), st], axis=-1)
-        R = jnp.concatenate([jnp.where(first, self.R[..., :1], jnp.nan), sR], axis=-1)
-        Rd = jnp.concatenate([jnp.where(first, self.Rdot[..., :1], jnp.nan), sRd], axis=-1)
+        st, sR, sRd = (conv(x) for x in self.steps)
+        first = t[..., :1] <= st[..., :1]
+        t = xp.concatenate([xp.where(first, t[..., :1], st[..., :1]), st], axis=-1)
+        R = xp.concatenate([xp.where(first, R[..., :1], xp.nan), sR], axis=-1)
+        Rd = xp.concatenate([xp.where(first, Rd[..., :1], xp.nan), sRd], axis=-1)
         return (t, R, Rd), bound + 1
 
     def max_radius(self):
@@ -105,7 +111,7 @@ class Trajectory(eqx.Module):
 
     def summary(self) -> dict:
         """Host-side dict: R_max, t_Rmax, first-collapse time and radius, outcome, steps."""
-        Rmax, tmax, Rmin, tc = _extrema_of(self)
+        Rmax, tmax, Rmin, tc = self._extrema_host()
         return {
             "R_max_m": float(Rmax),
             "t_Rmax_s": float(tmax),
@@ -116,11 +122,26 @@ class Trajectory(eqx.Module):
         }
 
 
-@cached(name="imrax.Trajectory.extrema")
-def _extrema_of(traj):
-    """`Trajectory._extrema` as one program (eagerly it is ~50 small dispatches and
-    compiles: 2 s of a 3 s command)."""
-    return traj._extrema()
+    def _extrema_host(self):
+        """`_extrema` of a concrete, unbatched trajectory in NumPy: the same searches and
+        refinement, without compiling a program for them (0.9 s of a first `imrax simulate`,
+        eager JAX ~2 s)."""
+        (t, R, Rd), bound = self._series(np)
+        n = R.shape[0]
+        size = min(n, _BLOCK)
+        # the blocks the jittable searches visit: [0, bound) rounded up to whole blocks
+        stop = min(n, -(-int(bound) // size) * size)
+        with np.errstate(all="ignore"):
+            head = R[:stop]
+            i_max = int(np.argmax(np.where(np.isfinite(head), head, -np.inf))) if stop else 0
+            Rf = np.where(np.isfinite(R), R, np.inf)
+            j = np.arange(i_max + 1, min(stop, n - 1))
+            hit = j[(Rf[j] <= Rf[j - 1]) & (Rf[j] < Rf[j + 1])]
+            R_max, t_max = _refine_extremum(t, R, Rd, i_max, 1, np)
+            if hit.size == 0:
+                return float(R_max), float(t_max), np.nan, np.nan
+            Rm, tm = _refine_extremum(t, R, Rd, int(hit[0]), -1, np)
+        return float(R_max), float(t_max), float(Rm), float(tm)
 
 
 # The steps buffer is `max_steps` long (1e5 by default) while a run takes ~1e3 steps: the
@@ -190,11 +211,11 @@ def _first_local_min_after(R_raw, i_max, bound):
     return found, j
 
 
-def _hermite_stationary(t0, t1, R0, R1, v0, v1, kind=1):
+def _hermite_stationary(t0, t1, R0, R1, v0, v1, kind=1, xp=jnp):
     """Stationary point of the cubic Hermite interpolant on [t0, t1]; returns (s in [0,1], R).
     Where both stationary points lie in the step (one of them at an end where the velocity
     vanishes, as for a bubble released at rest), the maximum (`kind` 1) or the minimum
-    (`kind` -1) of the two."""
+    (`kind` -1) of the two. `xp`: `jax.numpy`, or `numpy` on the host."""
     h = t1 - t0
     m0, m1 = v0 * h, v1 * h
     # p(s) = a s^3 + b s^2 + m0 s + R0
@@ -204,47 +225,47 @@ def _hermite_stationary(t0, t1, R0, R1, v0, v1, kind=1):
     qa, qb, qc = 3 * a, 2 * b, m0
     disc = qb**2 - 4 * qa * qc
     pos = disc > 0
-    sq = jnp.where(pos, jnp.sqrt(jnp.where(pos, disc, 1.0)), 0.0)  # no inf derivative at 0
+    sq = xp.where(pos, xp.sqrt(xp.where(pos, disc, 1.0)), 0.0)  # no inf derivative at 0
     # Numerically stable roots.
-    q = -0.5 * (qb + jnp.where(qb >= 0, sq, -sq))
-    safe_q = jnp.where(q == 0, 1.0, q)
-    safe_qa = jnp.where(qa == 0, 1.0, qa)
-    r1 = jnp.where(qa == 0, -qc / jnp.where(qb == 0, 1.0, qb), q / safe_qa)
-    r2 = jnp.where(q == 0, r1, qc / safe_q)
+    q = -0.5 * (qb + xp.where(qb >= 0, sq, -sq))
+    safe_q = xp.where(q == 0, 1.0, q)
+    safe_qa = xp.where(qa == 0, 1.0, qa)
+    r1 = xp.where(qa == 0, -qc / xp.where(qb == 0, 1.0, qb), q / safe_qa)
+    r2 = xp.where(q == 0, r1, qc / safe_q)
     in1 = (r1 >= 0) & (r1 <= 1)
     in2 = (r2 >= 0) & (r2 <= 1)
 
     def cubic(x):
         # at a finite stand-in where there is no root: a NaN here, even in a branch the
         # caller discards with `where`, would make the derivative NaN (0 * NaN)
-        x = jnp.where(jnp.isfinite(x), x, 0.0)
+        x = xp.where(xp.isfinite(x), x, 0.0)
         return a * x**3 + b * x**2 + m0 * x + R0
 
     p1, p2 = cubic(r1), cubic(r2)
     first = in1 & (~in2 | (kind * p1 >= kind * p2))
-    s = jnp.where(first, r1, jnp.where(in2, r2, jnp.nan))
-    return s, jnp.where(first, p1, jnp.where(in2, p2, R0))
+    s = xp.where(first, r1, xp.where(in2, r2, xp.nan))
+    return s, xp.where(first, p1, xp.where(in2, p2, R0))
 
 
-def _refine_extremum(t, R, Rd, i, kind=1):
+def _refine_extremum(t, R, Rd, i, kind=1, xp=jnp):
     """Refine the sampled maximum (`kind` 1) or minimum (-1) at index `i` using the sign
     change of Rdot."""
     n = t.shape[0]
-    i = jnp.clip(i, 0, n - 1)
+    i = xp.clip(i, 0, n - 1)
     # The zero of Rdot lies in [i-1, i] or [i, i+1].
-    lo_l, lo_r = jnp.clip(i - 1, 0, n - 1), i
-    hi_l, hi_r = i, jnp.clip(i + 1, 0, n - 1)
-    sl, pl = _hermite_stationary(t[lo_l], t[lo_r], R[lo_l], R[lo_r], Rd[lo_l], Rd[lo_r], kind)
-    sr, pr = _hermite_stationary(t[hi_l], t[hi_r], R[hi_l], R[hi_r], Rd[hi_l], Rd[hi_r], kind)
-    use_left = (Rd[i] * Rd[lo_l] <= 0) & jnp.isfinite(sl) & (lo_l < lo_r)
-    use_right = (Rd[i] * Rd[hi_r] <= 0) & jnp.isfinite(sr) & (hi_l < hi_r)
-    sl, sr = (jnp.where(jnp.isfinite(x), x, 0.0) for x in (sl, sr))  # finite derivatives
-    t_ref = jnp.where(
+    lo_l, lo_r = xp.clip(i - 1, 0, n - 1), i
+    hi_l, hi_r = i, xp.clip(i + 1, 0, n - 1)
+    sl, pl = _hermite_stationary(t[lo_l], t[lo_r], R[lo_l], R[lo_r], Rd[lo_l], Rd[lo_r], kind, xp)
+    sr, pr = _hermite_stationary(t[hi_l], t[hi_r], R[hi_l], R[hi_r], Rd[hi_l], Rd[hi_r], kind, xp)
+    use_left = (Rd[i] * Rd[lo_l] <= 0) & xp.isfinite(sl) & (lo_l < lo_r)
+    use_right = (Rd[i] * Rd[hi_r] <= 0) & xp.isfinite(sr) & (hi_l < hi_r)
+    sl, sr = (xp.where(xp.isfinite(x), x, 0.0) for x in (sl, sr))  # finite derivatives
+    t_ref = xp.where(
         use_left,
         t[lo_l] + sl * (t[lo_r] - t[lo_l]),
-        jnp.where(use_right, t[hi_l] + sr * (t[hi_r] - t[hi_l]), t[i]),
+        xp.where(use_right, t[hi_l] + sr * (t[hi_r] - t[hi_l]), t[i]),
     )
-    R_ref = jnp.where(use_left, pl, jnp.where(use_right, pr, R[i]))
+    R_ref = xp.where(use_left, pl, xp.where(use_right, pr, R[i]))
     return R_ref, t_ref
 
 

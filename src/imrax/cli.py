@@ -190,6 +190,30 @@ def _single_threaded_xla() -> None:
                                    "intra_op_parallelism_threads=1").strip()
 
 
+#: jaxlib releases whose XLA is known to accept `--xla_cpu_use_fusion_emitters` (XLA aborts
+#: the process on a flag it does not know, so it is only set where it was checked).
+_FUSION_EMITTER_FLAG_JAXLIB = ("0.10.",)
+
+
+def _quick_compile_xla() -> None:
+    """For `imrax simulate`, a one-shot solve: XLA's older CPU emitters, which halve the
+    compilation of the solver loop (the cost of a first run) for a solve that runs ~20 %
+    slower (docs/cold_start.md). Fits keep XLA's default. Skipped where XLA_FLAGS sets the
+    emitters already or jaxlib is not a release where the flag was checked."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "fusion_emitters" in flags:
+        return
+    try:
+        jaxlib = version("jaxlib")
+    except PackageNotFoundError:  # pragma: no cover
+        return
+    if jaxlib.startswith(_FUSION_EMITTER_FLAG_JAXLIB):
+        # first: XLA stops reading flags at the threading setting's bare token
+        os.environ["XLA_FLAGS"] = ("--xla_cpu_use_fusion_emitters=false " + flags).strip()
+
+
 #: Options whose value is a list of numbers that may start with a minus sign.
 _NUMBER_LISTS = ("--amplitudes",)
 
@@ -219,6 +243,9 @@ def main(argv=None):
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
+    before = os.environ.get("XLA_FLAGS")
+    if args.command == "simulate":
+        _quick_compile_xla()
     _setup(getattr(args, "no_cache", False))
     try:
         return args.func(args)
@@ -226,6 +253,13 @@ def main(argv=None):
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"imrax {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    finally:
+        # XLA read its flags when the command first ran a program: a caller's later
+        # subprocesses (main() called in-process) get the environment it had
+        if before is None:
+            os.environ.pop("XLA_FLAGS", None)
+        else:
+            os.environ["XLA_FLAGS"] = before
 
 
 if __name__ == "__main__":  # pragma: no cover
