@@ -1,7 +1,9 @@
 r"""Independent NumPy/SciPy reference solver for the imrax bubble model.
 
 This module re-implements the equations of `docs/model.md` (Keller-Miksis or
-Rayleigh-Plesset bubble wall, quadratic-law Kelvin-Voigt gel, homobaric gas with
+Rayleigh-Plesset bubble wall, quadratic-law Kelvin-Voigt gel or a Zener gel of the same
+spring with a Maxwell arm (`lam`; the stress integral of the arm, S, is one more state
+variable, scaled by P0, last in the state vector), homobaric gas with
 heat conduction or a polytropic gas, histotripsy pulse) with plain NumPy and
 `scipy.integrate.solve_ivp`. It deliberately does **not** import `imrax`: it is
 the cross-check that the JAX implementation is tested against, and the SciPy
@@ -61,6 +63,9 @@ DEFAULTS = dict(
     f=1e6,  # pulse frequency [Hz]
     n=3.7,  # pulse shape exponent
     delay=None,  # pulse centre [s]; None -> pi/omega
+    lam=0.0,  # relaxation time of a Zener (standard linear solid) gel's Maxwell arm [s];
+    #           0 -> Kelvin-Voigt. With lam > 0, mu is the arm's viscosity, (G, alpha) the
+    #           spring's, and the arm's stress integral S obeys lam dS/dt = -S - 4 mu Rdot/R.
 )
 
 _GASES = ("energy", "polytropic", "isothermal")
@@ -228,9 +233,27 @@ class _Model:
         return self.p_b0 * (self.R0 / R) ** (3.0 * self.k_poly)
 
     # -- wall ---------------------------------------------------------------------------
-    def wall_acceleration(self, t, R, Rd, p, pdot):
-        r"""Wall acceleration $\ddot R$ from Keller-Miksis (explicit form, sec. 3) or Rayleigh-Plesset."""
+    def zener_rate(self, R, Rd, S_arm):
+        r"""$\dot S = -(S + 4\mu\dot R/R)/\lambda$, the Zener arm's stress integral rate."""
+        return -(S_arm + 4.0 * self.mu * Rd / R) / self.lam
+
+    def wall_acceleration(self, t, R, Rd, p, pdot, S_arm=None):
+        r"""Wall acceleration $\ddot R$ from Keller-Miksis (explicit form, sec. 3) or
+        Rayleigh-Plesset. With a Zener gel (`S_arm`, the arm's stress integral) the
+        viscous terms are replaced by $S$ in $p_w$ and $\dot S$ in its rate."""
         J_E, dJ_dR = elastic_stress_integral(R, self.R0, self.G, self.alpha)
+        if S_arm is not None:
+            S_dot = self.zener_rate(R, Rd, S_arm)
+            p_w = p - 2.0 * self.S / R + J_E + S_arm
+            if self.wall == "rp":
+                p_f, _ = self.far_field(t, R)
+                return ((p_w - self.P0 - p_f) / self.rho - 1.5 * Rd * Rd) / R
+            c, rho = self.c, self.rho
+            p_f, dp_f = self.far_field(t, R)
+            num = ((1.0 + Rd / c) * (p_w - self.P0 - p_f) / rho
+                   + R / (rho * c) * (pdot + 2.0 * self.S * Rd / (R * R) + dJ_dR * Rd + S_dot - dp_f)
+                   - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd)
+            return num / ((1.0 - Rd / c) * R)
         p_w = p - 2.0 * self.S / R + J_E - 4.0 * self.mu * Rd / R
         p_f, dp_f = self.far_field(t, R)
         p_inf = self.P0 + p_f
@@ -248,8 +271,8 @@ class _Model:
         return num / den
 
     # -- full SI right-hand side ----------------------------------------------------------
-    def rhs_si(self, t, R, Rd, p, tau):
-        """SI rates `(Rdot, Rddot, pdot, taudot)`.
+    def rhs_si(self, t, R, Rd, p, tau, S_arm=None):
+        """SI rates `(Rdot, Rddot, pdot, taudot)` (and the Zener arm's `Sdot` with `S_arm`).
 
         For the polytropic gases `p`/`tau` are ignored and `taudot` is `None`.
         """
@@ -259,7 +282,10 @@ class _Model:
             p = self.polytropic_pressure(R)
             pdot = -3.0 * self.k_poly * p * Rd / R
             dtau = None
-        return Rd, self.wall_acceleration(t, R, Rd, p, pdot), pdot, dtau
+        Rdd = self.wall_acceleration(t, R, Rd, p, pdot, S_arm)
+        if S_arm is None:
+            return Rd, Rdd, pdot, dtau
+        return Rd, Rdd, pdot, dtau, self.zener_rate(R, Rd, S_arm)
 
 
 class _Scaling:
@@ -276,15 +302,24 @@ class _Scaling:
         self.t_unit = _T_UNIT if scaled else 1.0
         self.U = math.sqrt(model.P0 / model.rho)
         self.tau_unit = model.K_inf * model.T_inf
-        n = 3 + model.N if self.energy else 2
+        self.zener = model.lam > 0.0
+        n = (3 + model.N if self.energy else 2) + int(self.zener)
         # Typical magnitude of each integration variable (sets finite-difference increments).
         if scaled:
             self.typical = np.ones(n)
         else:
-            self.typical = np.array([model.R0, self.U, model.P0] + [self.tau_unit] * model.N)[:n]
+            typical = [model.R0, self.U, model.P0] + [self.tau_unit] * model.N
+            typical = typical if self.energy else typical[:2]
+            self.typical = np.array(typical + [model.P0] * int(self.zener))
 
-    def to_state(self, R, Rd, p, tau):
-        """SI quantities -> integration state vector."""
+    def to_state(self, R, Rd, p, tau, S_arm=0.0):
+        """SI quantities -> integration state vector (the Zener arm's `S_arm` last)."""
+        s = self._to_state(R, Rd, p, tau)
+        if self.zener:
+            s = np.concatenate([s, [S_arm / (self.m.P0 if self.scaled else 1.0)]])
+        return s
+
+    def _to_state(self, R, Rd, p, tau):
         m = self.m
         if self.scaled:
             head = [math.log(R / m.R0), Rd / self.U]
@@ -295,8 +330,17 @@ class _Scaling:
             return np.concatenate([[R, Rd, p], tau])
         return np.array([R, Rd])
 
+    def arm(self, s):
+        """The Zener arm's stress integral [Pa] of an integration state (None: Kelvin-Voigt)."""
+        if not self.zener:
+            return None
+        return s[-1] * (self.m.P0 if self.scaled else 1.0)
+
     def from_state(self, s):
-        """Integration state (`(n,)` or `(n, m)`) -> `(R, Rd, p, tau)` in SI (`p, tau` None if polytropic)."""
+        """Integration state (`(n,)` or `(n, m)`) -> `(R, Rd, p, tau)` in SI (`p, tau` None if
+        polytropic; the Zener arm: `arm`)."""
+        if self.zener:
+            s = s[:-1]
         m = self.m
         if self.scaled:
             R, Rd = m.R0 * np.exp(s[0]), self.U * s[1]
@@ -310,7 +354,8 @@ class _Scaling:
     def rhs(self, t_hat, s):
         """Right-hand side in integration variables (time in units of `t_unit`)."""
         R, Rd, p, tau = self.from_state(s)
-        Rd, Rdd, pdot, dtau = self.m.rhs_si(t_hat * self.t_unit, R, Rd, p, tau)
+        out = self.m.rhs_si(t_hat * self.t_unit, R, Rd, p, tau, self.arm(s))
+        Rd, Rdd, pdot, dtau = out[:4]
         tu = self.t_unit
         if self.scaled:
             rates = [tu * Rd / R, tu * Rdd / self.U]
@@ -318,6 +363,8 @@ class _Scaling:
                 rates += [tu * pdot / p, (tu / self.tau_unit) * dtau]
         else:
             rates = [Rd, Rdd] + ([pdot, dtau] if self.energy else [])
+        if self.zener:
+            rates.append(out[4] * (tu / self.m.P0 if self.scaled else 1.0))
         return np.concatenate([np.reshape(r, (-1,) + np.shape(s)[1:]) for r in rates], axis=0)
 
     def jac(self, t_hat, s):
@@ -392,7 +439,8 @@ def solve_reference(
     - `**params`: physical parameters overriding [`DEFAULTS`][].
 
     **Returns:** a dict with arrays `t, R, Rdot, p_b` (at `t_eval`), `T`
-    (`(n_t, n_points)` node temperatures, or `None` for the polytropic gases), the
+    (`(n_t, n_points)` node temperatures, or `None` for the polytropic gases), `S_arm` (the
+    Zener arm's stress integral [Pa], or `None`), the
     scalars `R_max, t_Rmax, t_collapse` (first local minimum of R after `R_max`, NaN if
     none), and the solver statistics `nfev, njev, nsteps, wall_time, success, message`
     (plus `cpu_time`, the process time of the integration, less sensitive to machine
@@ -495,6 +543,7 @@ def solve_reference(
     else:
         p_b = model.polytropic_pressure(R)
         T = None
+    S_arm = sc.arm(S_eval)
 
     # ---- extrema from events (exact roots of Rdot on the dense output) ----
     cand_t = [sol.t for sol in sols] + [sol.t_events[0] for sol in sols]
@@ -515,6 +564,7 @@ def solve_reference(
         Rdot=np.asarray(Rd),
         p_b=np.asarray(p_b),
         T=T,
+        S_arm=None if S_arm is None else np.asarray(S_arm),
         R_max=R_max,
         t_Rmax=t_Rmax,
         t_collapse=t_collapse,

@@ -246,6 +246,8 @@ def test_cli_second_process_loads_instead_of_tracing(tmp_path):
     assert not (tmp_path / "off").exists()
 
 
+@pytest.mark.slow  # ~55 s (two fits); the export and load of a fit's programs are checked in
+# the default run by test_cli_second_process_loads_instead_of_tracing and the key tests
 def test_a_fit_after_a_fit_with_progress_is_still_exported(cache_dir):
     """A fit run with `progress` traces its inner programs with their host callbacks (the
     evaluation counters, iteration reports); JAX's trace cache then holds them. A later fit

@@ -98,6 +98,8 @@ def test_bad_input_names_the_argument(nh):
         design.cramer_rao(laser, [-20e6])
 
 
+@pytest.mark.slow  # ~18 s: the command's printing; the numbers it prints are the report's,
+# checked against a finite-difference Fisher matrix in the default run
 def test_cli_prints_the_table_and_rejects_bad_lists(report):
     """`imrax design` on the same scene (served from the program cache the fixture filled)
     prints the same standard errors; a malformed list is one line on stderr, status 2."""

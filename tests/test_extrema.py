@@ -151,10 +151,11 @@ def test_host_summary_equals_the_jittable_extrema():
     laser = imrax.scenes.laser_bubble(300e-6, 40e-6, imrax.NeoHookean(shear_modulus=5e3,
                                                                        viscosity=0.05),
                                       gas="polytropic")
-    runs = [imrax.simulate(poly, 40e-6, n_save=61, max_steps=20000),
+    kw = dict(n_save=61, max_steps=20000)  # one structure: one program for three runs
+    runs = [imrax.simulate(poly, 40e-6, **kw),
             imrax.simulate(poly, 40e-6, n_save=401, save_steps=False),
-            imrax.simulate(poly, 8e-6, n_save=61),          # still growing: no collapse
-            imrax.simulate(laser, 60e-6, n_save=301)]
+            imrax.simulate(poly, 8e-6, **kw),                # still growing: no collapse
+            imrax.simulate(laser, 60e-6, **kw)]
     for tr in runs:
         host = tr._extrema_host()
         jit = [float(x) for x in jax.jit(lambda tr: tr._extrema())(tr)]

@@ -26,7 +26,22 @@ GASES = {
 
 
 @pytest.mark.parametrize("gas", list(GASES))
-@pytest.mark.parametrize("gel", list(GELS))
+@pytest.mark.parametrize("gel", list(GELS) + ["zener"])
+def test_equilibrium_is_a_fixed_point(gel, gas):
+    """No forcing, at rest at R0 with p_b = P0 + 2S/R0 (and the gel relaxed): every rate of
+    the model vanishes, for every gel and gas (a Zener gel's Maxwell arm included)."""
+    g = imrax.QuadraticZener(5e3, 0.02, 0.05, 1e-7) if gel == "zener" else GELS[gel]
+    b = imrax.Bubble(R0=2e-6, gel=g, gas=GASES[gas], forcing=imrax.NoForcing())
+    y0 = b.initial_state()
+    f = np.asarray(jax.jit(lambda b, y: b.vector_field(0.3, y, None))(b, y0))
+    assert np.max(np.abs(f)) < 1e-12, f
+
+
+# One solve in the default run (the others are slow: each is its own compile, ~11 s, and
+# the fixed point above already holds for every combination).
+@pytest.mark.parametrize("gel,gas", [
+    pytest.param(g, s, marks=() if (g, s) == ("qlkv", "energy") else pytest.mark.slow)
+    for g in GELS for s in GASES])
 def test_equilibrium_is_stationary(gel, gas):
     """No forcing, at rest at R0 with p_b = P0 + 2S/R0: the bubble stays put."""
     b = imrax.Bubble(R0=2e-6, gel=GELS[gel], gas=GASES[gas], forcing=imrax.NoForcing())
@@ -186,7 +201,10 @@ def _scalar_of_R(theta, adjoint):
 
 # Forward mode (~23 s) is `slow`: the fit's forward-mode Jacobian is checked against finite
 # differences in the default run by test_rheometry_fit.
-@pytest.mark.parametrize("mode", ["reverse", pytest.param("forward", marks=pytest.mark.slow)])
+# Both slow (~55 s each): reverse-mode derivatives of a solve against central differences
+# stay in the default run in test_adjoint (polytropic, both adjoints) and test_posterior.
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["reverse", "forward"])
 def test_gradients_match_finite_differences(mode):
     theta = jnp.array([7.5e3, 0.028, 0.15, 1.3e-6])
     if mode == "reverse":

@@ -287,6 +287,8 @@ def test_real_fit_posterior_matches_laplace_where_identified(nh_fit):
         assert abs(lo - lap.lower[k]) < 0.2 * width and abs(hi - lap.upper[k]) < 0.2 * width
 
 
+@pytest.mark.slow  # ~45 s: the outputs' plumbing on a real fit; the sampler's correctness is
+# checked in the default run (the linear model's exact posterior, the gradient test)
 def test_real_fit_posterior_outputs(nh_fit, tmp_path):
     """A short posterior of the real fit (2 chains x 20 draws): every draw admissible with
     a finite log density, and the outputs (JSON summary, InferenceData, corner plot) carry

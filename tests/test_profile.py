@@ -131,6 +131,8 @@ def _write_record(folder):
     return csv
 
 
+@pytest.mark.slow  # ~100 s: the command's profile path end to end; the profiles themselves are
+# checked in the default run (test_the_refits_are_optima_on_their_constraint and the others)
 def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
     csv = _write_record(tmp_path)
     out, png = tmp_path / "fit.json", tmp_path / "prof.png"

@@ -196,6 +196,9 @@ def test_the_start_scan_lands_near_the_records_without_the_truth(synthetic):
         assert abs(s["t_offset"]) < 3e-6
 
 
+@pytest.mark.slow  # ~55 s; the series command is run end to end in the default run on record
+# files with --amplitudes (test_cli_fits_record_files_with_amplitudes), the manifest reader
+# by the series data tests
 def test_cli_fits_a_manifest_end_to_end(synthetic, fitted, tmp_path, capsys):
     out, png = tmp_path / "fit.json", tmp_path / "fit.png"
     rc = main(["fit", str(synthetic / "manifest.csv"), "--model", "nh", "--gas",

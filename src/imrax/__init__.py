@@ -48,6 +48,8 @@ _LAZY = {
     "NeoHookean": (".gel", "NeoHookean"),
     "Newtonian": (".gel", "Newtonian"),
     "QuadraticKelvinVoigt": (".gel", "QuadraticKelvinVoigt"),
+    "NeoHookeanZener": (".gel", "NeoHookeanZener"),
+    "QuadraticZener": (".gel", "QuadraticZener"),
     "KellerMiksis": (".wall", "KellerMiksis"),
     "RayleighPlesset": (".wall", "RayleighPlesset"),
     "parameter_names": (".presets", "parameter_names"),

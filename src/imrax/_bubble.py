@@ -13,7 +13,7 @@ from ._medium import Medium
 from .forcing import AbstractForcing, HistotripsyPulse
 from .gas import AbstractGas, EnergyEquation
 from .gel import AbstractGel, QuadraticKelvinVoigt
-from .wall import AbstractWall, KellerMiksis
+from .wall import AbstractWall, KellerMiksis, WallPressure
 
 
 class Scales(eqx.Module):
@@ -44,9 +44,10 @@ class Bubble(eqx.Module):
     - `wall`: an `imrax.wall` equation (default: Keller-Miksis, advanced time).
     - `initial`: the initial state (default: [`imrax.Equilibrium`][]).
 
-    The solver state is `[ln(R/R0), Rdot/U, ln(p_b/P0), gas extra...]` in time units of
-    $R_0/U$: logarithms keep the five decades of R and the twelve of p_b well conditioned, and
-    make non-positive radius or pressure unrepresentable.
+    The solver state is `[ln(R/R0), Rdot/U, ln(p_b/P0) | gas extra... | gel state...]` in
+    time units of $R_0/U$ (`slices` names the three parts): logarithms keep the five decades
+    of R and the twelve of p_b well conditioned, and make non-positive radius or pressure
+    unrepresentable; the gel's state is in units of `gel.state_scale(medium)`.
     """
 
     R0: jnp.ndarray = eqx.field(converter=jnp.asarray)
@@ -72,6 +73,14 @@ class Bubble(eqx.Module):
                       sg(m.ambient_pressure))
 
     # ---- state packing -------------------------------------------------------------------
+    @property
+    def slices(self) -> dict:
+        """Where each part of the scaled state lies: `"wall"` (ln R/R0, Rdot/U, ln p_b/P0),
+        `"gas"` (the gas model's extra state), `"gel"` (the gel's state); static."""
+        n_gas, n_gel = self.gas.n_extra, self.gel.n_state
+        return {"wall": slice(0, 3), "gas": slice(3, 3 + n_gas),
+                "gel": slice(3 + n_gas, 3 + n_gas + n_gel)}
+
     def initial_state(self):
         """Scaled state vector at $t = 0$."""
         R, Rd, p = self.initial.state(self.R0, self.medium)
@@ -79,22 +88,42 @@ class Bubble(eqx.Module):
         head = jnp.stack(
             [jnp.log(R / self.R0), Rd / sc.velocity, jnp.log(p / sc.pressure)]
         ).astype(float)
-        return jnp.concatenate([head, self.gas.initial_extra(self.medium)])
+        parts = [head, self.gas.initial_extra(self.medium)]
+        if self.gel.n_state:
+            scale = jax.lax.stop_gradient(self.gel.state_scale(self.medium))
+            parts.append(self.gel.initial_state(self.R0) / scale)
+        return jnp.concatenate(parts)
 
     def unpack(self, y):
-        """SI `(R, Rdot, p_b, extra)` from a scaled state (works on batches of states)."""
+        """SI `(R, Rdot, p_b, extra)` from a scaled state (works on batches of states);
+        `extra` is the gas model's state (the gel's: `unpack_gel`)."""
         sc = self.scales
         R = self.R0 * jnp.exp(y[..., 0])
         Rd = sc.velocity * y[..., 1]
         p = sc.pressure * jnp.exp(y[..., 2])
-        return R, Rd, p, y[..., 3:]
+        return R, Rd, p, y[..., self.slices["gas"]]
+
+    def unpack_gel(self, y):
+        """The gel's state in SI units from a scaled state (shape `(..., n_state)`)."""
+        scale = jax.lax.stop_gradient(self.gel.state_scale(self.medium))
+        return y[..., self.slices["gel"]] * scale
 
     # ---- dynamics ------------------------------------------------------------------------
-    def rates(self, t, R, Rd, p, extra):
-        """SI rates `(Rdot, Rddot, pdot, extra_dot)` at SI time `t`."""
+    def wall_pressure(self, R, Rd, p, pdot, gel_state, gel_rate) -> WallPressure:
+        """The liquid's pressure at the wall, $p_w = p_b - 2S/R + J$, and its rates."""
+        S = self.medium.surface_tension
+        return self.gel.wall_pressure(p - 2 * S / R, pdot + 2 * S * Rd / R**2, R, Rd, self.R0,
+                                      gel_state, gel_rate)
+
+    def rates(self, t, R, Rd, p, extra, gel_state=None):
+        """SI rates `(Rdot, Rddot, pdot, extra_dot, gel_state_dot)` at SI time `t`."""
+        if gel_state is None:
+            gel_state = self.gel.initial_state(self.R0)
         pdot, extra_dot = self.gas.rates(R, Rd, p, extra, self.medium)
-        Rdd = self.wall.acceleration(t, R, Rd, p, pdot, self.R0, self.medium, self.gel, self.forcing)
-        return Rd, Rdd, pdot, extra_dot
+        gel_rate = self.gel.state_rates(R, Rd, self.R0, gel_state)
+        p_w = self.wall_pressure(R, Rd, p, pdot, gel_state, gel_rate)
+        Rdd = self.wall.acceleration(t, R, Rd, p_w, self.medium, self.forcing)
+        return Rd, Rdd, pdot, extra_dot, gel_rate
 
     def vector_field(self, tau, y, args):
         """Scaled right-hand side for diffrax: `tau` is time in units of `scales.time`."""
@@ -104,9 +133,14 @@ class Bubble(eqx.Module):
         sc = self.scales
         T = sc.time
         R, Rd, p, extra = self.unpack(y)
-        _, Rdd, pdot, extra_dot = self.rates(tau * T, R, Rd, p, extra)
+        gel_state = self.unpack_gel(y)
+        _, Rdd, pdot, extra_dot, gel_rate = self.rates(tau * T, R, Rd, p, extra, gel_state)
         head = jnp.stack([T * Rd / R, T * Rdd / sc.velocity, T * pdot / p])
-        return jnp.concatenate([head, T * extra_dot])
+        parts = [head, T * extra_dot]
+        if self.gel.n_state:
+            scale = jax.lax.stop_gradient(self.gel.state_scale(self.medium))
+            parts.append(T * gel_rate / scale)
+        return jnp.concatenate(parts)
 
     def jacobian_sparsity(self):
         r"""The structural nonzeros of the scaled vector field's Jacobian, as a tuple of
@@ -115,26 +149,36 @@ class Bubble(eqx.Module):
         Every rate may depend on the three head variables `(ln R, Rdot, ln p_b)`; the
         wall acceleration and $\dot p_b$ depend on the gas extras that $\dot p_b$ uses,
         and each extra rate on the extras its gas model declares
-        (`AbstractGas.rate_dependencies`). Used by [`imrax.Rodas5P`][] to build the step
-        Jacobian from a few compressed forward-mode products.
+        (`AbstractGas.rate_dependencies`); the wall acceleration depends on the gel's state,
+        and each gel state rate on the gel state its model declares
+        (`AbstractGel.state_dependencies`), never on the gas's. Used by the implicit solvers
+        to build the step Jacobian from a few compressed forward-mode products.
         """
         dep = self.gas.rate_dependencies()
-        n_x = self.gas.n_extra
+        n_x, n_s = self.gas.n_extra, self.gel.n_state
         if dep is None or n_x == 0:
             return None
         pdot_on, extra_on = (np.asarray(a, dtype=bool) for a in dep)
-        n = 3 + n_x
+        gas, gel = self.slices["gas"], self.slices["gel"]
+        n = 3 + n_x + n_s
         pat = np.zeros((n, n), dtype=bool)
         pat[:, :3] = True
-        pat[1, 3:] = pdot_on  # Keller-Miksis uses dp_b/dt
-        pat[2, 3:] = pdot_on
-        pat[3:, 3:] = extra_on
+        pat[1, gas] = pdot_on  # Keller-Miksis uses dp_b/dt
+        pat[2, gas] = pdot_on
+        pat[gas, gas] = extra_on
+        if n_s:
+            own = self.gel.state_dependencies()
+            pat[1, gel] = True
+            pat[gel, gel] = True if own is None else np.asarray(own, dtype=bool)
         return tuple(tuple(int(j) for j in np.flatnonzero(row)) for row in pat)
 
     def guards(self, y):
         """Failure flags of a scaled state, as a dict of booleans (see `imrax.RESULTS`)."""
         R, Rd, p, extra = self.unpack(y)
-        denom = self.wall.denominator(R, Rd, self.medium, self.gel)
+        gel_state = self.unpack_gel(y)
+        p_w = self.gel.wall_pressure(p, jnp.zeros_like(p), R, Rd, self.R0, gel_state,
+                                     jnp.zeros_like(gel_state))
+        denom = self.wall.denominator(R, Rd, self.medium, p_w)
         supersonic = denom <= 1e-3 * R
         limit = self.wall.speed_limit(self.medium)
         if limit is not None:  # e.g. Rayleigh-Plesset: |Rdot| >= c has no meaning

@@ -431,6 +431,7 @@ def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, at
                  jnp.where(good, bubble.scales.velocity * sy[:, 1], jnp.nan))
     else:
         steps = None
+    gel_state = bubble.unpack_gel(ys) if bubble.gel.n_state else None
     (code,) = jax.tree_util.tree_leaves(res)
     return dict(t=ts, R=R, Rdot=Rd, p_b=p, T=T_field, y=y_nodes, result=code,
-                t_final=t_final, stats=dict(out["stats"]), steps=steps)
+                t_final=t_final, stats=dict(out["stats"]), steps=steps, gel_state=gel_state)

@@ -26,6 +26,8 @@ class Trajectory(eqx.Module):
     - `stats`: solver statistics (`num_steps`, `num_accepted_steps`, `num_rejected_steps`).
     - `steps`: `(t, R, Rdot)` at every accepted solver step (NaN-padded to `max_steps`), or
       `None` when `simulate(..., save_steps=False)`. Used to locate extrema precisely.
+    - `gel_state`: the gel's state [SI] at the save times, shape `(n, gel.n_state)`, or
+      `None` for a gel without state (Kelvin-Voigt).
     """
 
     t: jnp.ndarray
@@ -39,6 +41,7 @@ class Trajectory(eqx.Module):
     t_final: jnp.ndarray
     stats: dict
     steps: tuple | None = None
+    gel_state: jnp.ndarray | None = None
 
     # ---- outcome -------------------------------------------------------------------------
     @property

@@ -166,10 +166,21 @@ class Fields(eqx.Module):
     valid: jnp.ndarray
 
 
-def _fields(t, gel, R, Rdot, r, r0, valid):
+def _gel_state(trajectory, finite):
+    """The gel's state at the save times as `(n_t, 1, n_state)` (zeros where the trajectory
+    is not finite; an empty last axis for a gel without state)."""
+    gel = trajectory.bubble.gel
+    n_t = trajectory.R.shape[0]
+    if trajectory.gel_state is None:
+        return jnp.zeros((n_t, 1, gel.n_state))
+    s = trajectory.gel_state[:, None, :]
+    return jnp.where(finite[..., None] & jnp.isfinite(s), s, 0.0)
+
+
+def _fields(t, gel, R, Rdot, R0, state, r, r0, valid):
     lam = r / r0
-    tau_e = gel.elastic_stress(lam)
-    tau_v = gel.viscous_stress(R, Rdot, r)
+    # each gel computes its own: local for Kelvin-Voigt, from its state for a memory gel
+    tau_e, tau_v = gel.radial_stresses(R, Rdot, R0, state, r, lam)
     tau = tau_e + tau_v
     strain = -2.0 * jnp.log(lam)
     rate = radial_strain_rate(R, Rdot, r)
@@ -214,7 +225,8 @@ def eulerian(trajectory, r, *, from_wall: bool = False) -> Fields:
     Rd_s = jnp.where(finite, Rdot, 0.0)
     r_s = jnp.where(valid, rr, R_s)  # keeps NaN/inf out of the gradients of masked entries
     r0 = reference_radius(r_s, R_s, bubble.R0)
-    return _fields(trajectory.t, bubble.gel, R_s, Rd_s, r_s, r0, valid)
+    return _fields(trajectory.t, bubble.gel, R_s, Rd_s, bubble.R0,
+                   _gel_state(trajectory, finite), r_s, r0, valid)
 
 
 def path(trajectory, r0):
@@ -256,7 +268,8 @@ def lagrangian(trajectory, r0) -> Fields:
     Rd_s = jnp.where(finite, Rdot, 0.0)
     x_b = jnp.broadcast_to(x, valid.shape)
     r = current_radius(x_b, R_s, bubble.R0)
-    return _fields(trajectory.t, bubble.gel, R_s, Rd_s, r, x_b, valid)
+    return _fields(trajectory.t, bubble.gel, R_s, Rd_s, bubble.R0,
+                   _gel_state(trajectory, finite), r, x_b, valid)
 
 
 # ---------------------------------------------------------------------------------------

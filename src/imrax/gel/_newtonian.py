@@ -8,10 +8,10 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._checks import check_nonnegative
-from ._base import AbstractGel
+from ._base import AbstractKelvinVoigt
 
 
-class Newtonian(AbstractGel):
+class Newtonian(AbstractKelvinVoigt):
     r"""Newtonian liquid: no elasticity ($G = 0$), $J = -4\mu\dot R/R$.
 
     **Arguments:**

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._checks import check_nonnegative
-from ._base import AbstractGel
+from ._base import AbstractKelvinVoigt
 
 
 def _qlkv_integral(G, a, x):
@@ -28,7 +28,7 @@ def _qlkv_stress(G, a, lam):
     return (2.0 * G / 3.0) * (1 + a * (lm4 + 2 * lam**2 - 3)) * (lm4 - lam**2)
 
 
-class QuadraticKelvinVoigt(AbstractGel):
+class QuadraticKelvinVoigt(AbstractKelvinVoigt):
     r"""Quadratic-law Kelvin-Voigt gel (Yang, Cramer & Franck 2020; Mancia et al. 2021):
 
     $J_E = \tfrac{G(3\alpha-1)}{2}(5 - 4x - x^4)
@@ -74,7 +74,7 @@ class QuadraticKelvinVoigt(AbstractGel):
         return _qlkv_stress(self.shear_modulus, self.stiffening, stretch)
 
 
-class NeoHookean(AbstractGel):
+class NeoHookean(AbstractKelvinVoigt):
     r"""Neo-Hookean Kelvin-Voigt gel, $J_E = -\tfrac G2(5 - 4x - x^4)$: QLKV with $\alpha = 0$.
 
     **Arguments:**

@@ -115,15 +115,17 @@ LABELS = {
     "shear_modulus": "G",
     "stiffening": "alpha",
     "viscosity": "mu",
+    "relaxation_time": "lambda",
     "R0": "R0",
     "t_offset": "t_offset",
 }
 
 #: Aliases accepted wherever a parameter is named.
-ALIASES = {"G": "shear_modulus", "alpha": "stiffening", "mu": "viscosity", "t0": "t_offset"}
+ALIASES = {"G": "shear_modulus", "alpha": "stiffening", "mu": "viscosity", "t0": "t_offset",
+           "lambda": "relaxation_time"}
 
 UNITS = {"shear_modulus": "Pa", "stiffening": "-", "viscosity": "Pa s", "R0": "m",
-         "t_offset": "s"}
+         "t_offset": "s", "relaxation_time": "s"}
 
 
 def canonical_name(name: str) -> str:

@@ -3,18 +3,34 @@
 from __future__ import annotations
 
 import abc
+from typing import NamedTuple
 
 import equinox as eqx
+import jax.numpy as jnp
+
+
+class WallPressure(NamedTuple):
+    r"""The liquid's pressure at the wall, $p_w = p_b - 2S/R + J$ [Pa], assembled once (the
+    bubble hands the gas's and surface tension's part to the gel, which adds its stress
+    integral), and its time derivative split as
+    $\dot p_w = $ `rate` $-$ (`instant_viscosity`$/R$) $\ddot R$: `instant_viscosity`
+    $= -R\,\partial\dot p_w/\partial\ddot R$ [Pa s] is $4\mu$ for a Kelvin-Voigt gel, 0 for a
+    gel without instantaneous viscosity (a Zener gel)."""
+
+    value: jnp.ndarray
+    rate: jnp.ndarray
+    instant_viscosity: jnp.ndarray
 
 
 class AbstractWall(eqx.Module):
     """Equation of motion of the bubble wall: returns $\\ddot R$."""
 
     @abc.abstractmethod
-    def acceleration(self, t, R, Rdot, p_b, pdot_b, R0, medium, gel, forcing):
-        """$\\ddot R$ [m/s^2] given the SI state, $\\dot p_b$ [Pa/s] and the components."""
+    def acceleration(self, t, R, Rdot, p_w: WallPressure, medium, forcing):
+        """$\\ddot R$ [m/s^2] given the SI wall state, the wall pressure and its rates, the
+        medium and the far-field forcing."""
 
-    def denominator(self, R, Rdot, medium, gel):
+    def denominator(self, R, Rdot, medium, p_w: WallPressure):
         """Coefficient of $\\ddot R$; the model is singular where it vanishes."""
         return R
 

@@ -12,9 +12,12 @@ from ._base import AbstractWall
 class KellerMiksis(AbstractWall):
     r"""Keller-Miksis equation in the explicit form of `model.md` section 3:
 
-    $\ddot R = \dfrac{(1 + \dot R/c)(p_w - p_\infty)/\rho + \tfrac{R}{\rho c}\left(\dot p_b
-    + 2S\dot R/R^2 + \dot J_E + 4\mu\dot R^2/R^2\right) - \tfrac32(1 - \tfrac{\dot R}{3c})\dot R^2}
-    {(1 - \dot R/c)R + 4\mu/(\rho c)}$, $p_w = p_b - 2S/R + J_E - 4\mu\dot R/R$.
+    $\ddot R = \dfrac{(1 + \dot R/c)(p_w - p_\infty)/\rho + \tfrac{R}{\rho c}\,\dot p_w^{(0)}
+    - \tfrac32(1 - \tfrac{\dot R}{3c})\dot R^2}{(1 - \dot R/c)R + \eta/(\rho c)}$,
+    $p_w = p_b - 2S/R + J$, with $\dot p_w^{(0)}$ the wall pressure's rate at $\ddot R = 0$
+    and $\eta = -R\,\partial\dot p_w/\partial\ddot R$ (`WallPressure.instant_viscosity`): for a
+    Kelvin-Voigt gel $\dot p_w^{(0)} = \dot p_b + 2S\dot R/R^2 + \dot J_E + 4\mu\dot R^2/R^2$
+    and $\eta = 4\mu$.
 
     **Arguments:**
 
@@ -31,21 +34,12 @@ class KellerMiksis(AbstractWall):
                 f"`convention` must be 'advanced' or 'imr', got {self.convention!r}."
             )
 
-    def denominator(self, R, Rdot, medium, gel):
+    def denominator(self, R, Rdot, medium, p_w):
         c, rho = medium.sound_speed, medium.density
-        return (1 - Rdot / c) * R + 4 * gel.viscosity / (rho * c)
+        return (1 - Rdot / c) * R + p_w.instant_viscosity / (rho * c)
 
-    def acceleration(self, t, R, Rdot, p_b, pdot_b, R0, medium, gel, forcing):
-        c, rho, S, P0 = (
-            medium.sound_speed,
-            medium.density,
-            medium.surface_tension,
-            medium.ambient_pressure,
-        )
-        mu = gel.viscosity
-        JE = gel.elastic_integral(R, R0)
-        JEdot = gel.elastic_integral_derivative(R, R0) * Rdot
-        p_w = p_b - 2 * S / R + JE - 4 * mu * Rdot / R
+    def acceleration(self, t, R, Rdot, p_w, medium, forcing):
+        c, rho, P0 = medium.sound_speed, medium.density, medium.ambient_pressure
         if self.convention == "advanced":
             p_inf = P0 + forcing.pressure(t + R / c)
             extra = 0.0
@@ -53,9 +47,9 @@ class KellerMiksis(AbstractWall):
             p_inf = P0 + forcing.pressure(t)
             extra = -R / (rho * c) * forcing.pressure_rate(t)
         num = (
-            (1 + Rdot / c) * (p_w - p_inf) / rho
-            + R / (rho * c) * (pdot_b + 2 * S * Rdot / R**2 + JEdot + 4 * mu * Rdot**2 / R**2)
+            (1 + Rdot / c) * (p_w.value - p_inf) / rho
+            + R / (rho * c) * p_w.rate
             - 1.5 * (1 - Rdot / (3 * c)) * Rdot**2
             + extra
         )
-        return num / self.denominator(R, Rdot, medium, gel)
+        return num / self.denominator(R, Rdot, medium, p_w)

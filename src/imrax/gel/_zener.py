@@ -1,0 +1,114 @@
+r"""Zener (standard linear solid) gels: a finite-strain spring in parallel with a Maxwell arm.
+
+The spring is the quadratic-law (QLKV) or neo-Hookean elasticity of
+[`imrax.QuadraticKelvinVoigt`][]; the Maxwell arm is a dashpot of viscosity $\mu$ in series
+with a spring, relaxing in $\lambda$ (its modulus is $\mu/\lambda$). As in the linear
+Maxwell-type models of Warnez & Johnsen (Phys. Fluids 27, 2015), which the IMR codes solve,
+the arm's share of the stress integral, $S = \int_R^\infty 3\tau^M_{rr}/r\,dr$, obeys
+
+$$\lambda\dot S + S = -4\mu\dot R/R,$$
+
+so that $J = J_E(R) + S$. Its field is $\tau^M_{rr}(r) = S\,(R/r)^3$: the shape of the
+Newtonian viscous stress, exact to first order in the strain (the model is linear in its
+memory). Limits: $\lambda \to 0$ is the Kelvin-Voigt gel of the same spring and viscosity
+($S \to -4\mu\dot R/R$); $\lambda \to \infty$ at fixed $\mu$ the spring alone ($S \to 0$).
+The state is $S$ [Pa], zero at $t = 0$ (the arm relaxed).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._checks import check_nonnegative, check_positive
+from ._base import AbstractGel, StressIntegral
+from ._qlkv import _qlkv_integral, _qlkv_integral_dx, _qlkv_stress
+
+
+class _AbstractZener(AbstractGel):
+    """The Maxwell arm (state, rates, stress integral, fields) over an elastic spring; a
+    subclass has the fields `shear_modulus`, `viscosity`, `relaxation_time` (declared
+    there, so that its positional arguments are in its own order)."""
+
+    n_state: ClassVar[int] = 1
+
+    def _alpha(self):
+        return 0.0
+
+    def elastic_integral(self, R, R0):
+        return _qlkv_integral(self.shear_modulus, self._alpha(), R0 / R)
+
+    def elastic_stress(self, stretch):
+        """The spring's radial deviatoric stress at hoop stretch `stretch` [Pa]."""
+        return _qlkv_stress(self.shear_modulus, self._alpha(), stretch)
+
+    def state_rates(self, R, Rdot, R0, state):
+        return -(state + (4.0 * self.viscosity * Rdot / R)[..., None]) / self.relaxation_time
+
+    def stress_integral(self, R, Rdot, R0, state):
+        return self.elastic_integral(R, R0) + state[..., 0]
+
+    def stress_integral_rates(self, R, Rdot, R0, state, state_rate) -> StressIntegral:
+        x = R0 / R
+        JE_dot = _qlkv_integral_dx(self.shear_modulus, self._alpha(), x) * (-x / R) * Rdot
+        return StressIntegral(self.elastic_integral(R, R0) + state[..., 0],
+                              JE_dot + state_rate[..., 0], jnp.zeros_like(R))
+
+    def radial_stresses(self, R, Rdot, R0, state, r, stretch):
+        return self.elastic_stress(stretch), state[..., 0] * (R / r) ** 3
+
+
+class QuadraticZener(_AbstractZener):
+    r"""Zener gel with a quadratic-law spring:
+    $J = J_E(R; G, \alpha) + S$, $\lambda\dot S = -S - 4\mu\dot R/R$ (module docstring).
+
+    **Arguments:**
+
+    - `shear_modulus`: $G$ [Pa] of the spring, >= 0.
+    - `stiffening`: $\alpha$ [-], >= 0.
+    - `viscosity`: $\mu$ [Pa s] of the Maxwell arm, >= 0.
+    - `relaxation_time`: $\lambda$ [s] of the Maxwell arm, > 0.
+    """
+
+    shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    stiffening: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "stiffening", "viscosity",
+                                         "relaxation_time")
+    initial: ClassVar[dict] = {"shear_modulus": 2e3, "stiffening": 0.02, "viscosity": 0.1,
+                               "relaxation_time": 1e-6}
+
+    def __check_init__(self):
+        check_nonnegative(self.shear_modulus, "shear_modulus", " Pa")
+        check_nonnegative(self.stiffening, "stiffening")
+        check_nonnegative(self.viscosity, "viscosity", " Pa s")
+        check_positive(self.relaxation_time, "relaxation_time", " s")
+
+    def _alpha(self):
+        return self.stiffening
+
+
+class NeoHookeanZener(_AbstractZener):
+    r"""Zener gel with a neo-Hookean spring ([`imrax.QuadraticZener`][] at $\alpha = 0$).
+
+    **Arguments:**
+
+    - `shear_modulus`: $G$ [Pa] of the spring, >= 0.
+    - `viscosity`: $\mu$ [Pa s] of the Maxwell arm, >= 0.
+    - `relaxation_time`: $\lambda$ [s] of the Maxwell arm, > 0.
+    """
+
+    shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "viscosity", "relaxation_time")
+    initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1,
+                               "relaxation_time": 1e-6}
+
+    def __check_init__(self):
+        check_nonnegative(self.shear_modulus, "shear_modulus", " Pa")
+        check_nonnegative(self.viscosity, "viscosity", " Pa s")
+        check_positive(self.relaxation_time, "relaxation_time", " s")
