@@ -96,7 +96,11 @@ def test_trajectory_extrema_on_steps_equal_full_search():
 
 
 
-@pytest.mark.parametrize("solver", ["Kvaerno5", pytest.param("Rodas5P", marks=pytest.mark.slow)])
+# Both slow (~40 s each, reverse mode through a tight solve); the refinement's own values are
+# checked in the default run, and derivatives of solves against finite differences in
+# test_adjoint and test_rheometry_fit.
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["Kvaerno5", "Rodas5P"])
 def test_extremum_gradients_match_central_differences(solver):
     """d R_max / dG and d t_collapse / dG through the refined extrema of the steps buffer:
     finite and equal to central differences (a NaN from the refinement's unused branch once

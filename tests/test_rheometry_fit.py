@@ -180,6 +180,7 @@ def test_noisy_record_recovered_within_intervals(noisy_nh):
     assert comb["rel_se"] <= unc.se_z[unc.index("G")] + 1e-12
 
 
+@pytest.mark.slow  # ~15 s: the neo-Hookean twin of test_noise_free_qlkv_recovered_from_2x_off
 def test_noise_free_record_recovered_from_2x_off():
     """From a start 2x off in every parameter (offset unknown: guessed from the growth),
     LM recovers every identifiable parameter to 1e-3 (NH: all of them)."""

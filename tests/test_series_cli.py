@@ -259,6 +259,8 @@ def test_cli_series_user_errors(synthetic, extra, needle, capsys):
     assert len(err.splitlines()) == 1 and needle in err, err
 
 
+@pytest.mark.slow  # ~20 s: an unsolvable record's message; the series' one-line errors for bad
+# input are checked in the default run (test_cli_series_user_errors and the manifest tests)
 def test_a_record_that_cannot_be_solved_is_named(synthetic, fitted, tmp_path, capsys):
     """A typo in one amplitude (-5 GPa): that record's solve fails (the wall reaches the
     sound speed). At the start scan the error names it; from a given start the fit's
