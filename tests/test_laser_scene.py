@@ -325,3 +325,20 @@ def test_joint_fit_recovers_synthetic_records():
     n = res.residuals.shape[1]
     assert np.all(res.jacobian[:n, 2 + 3:] == 0.0)
     assert np.any(res.jacobian[n:, 2 + 3:] != 0.0)
+
+
+def test_one_rayleigh_collapse_time():
+    """One function for both uses: the scenes' and the fields' are the same object, with
+    Rayleigh's constant by default; the paper's scaled durations divide by its rounded
+    0.915 (so that they are the paper's numbers)."""
+    import imrax.fields as F
+    import imrax.scenes as S
+
+    assert F.rayleigh_collapse_time is S.rayleigh_collapse_time
+    m = imrax.Medium()
+    t = float(S.rayleigh_collapse_time(100e-6, m))
+    assert t == pytest.approx(0.914681 * 100e-6 * np.sqrt(998.2 / 101325.0), rel=1e-15)
+    tr = imrax.simulate(imrax.preset("agarose-1.0-nh", gas="polytropic"), 20e-6, n_save=201)
+    ph = F.phase_durations(tr)
+    assert float(ph.rayleigh_time) == pytest.approx(
+        0.915 * float(ph.R_max) * np.sqrt(998.2 / 101325.0), rel=1e-14)

@@ -35,3 +35,29 @@ class Medium(eqx.Module):
         check_nonnegative(self.surface_tension, "surface_tension", " N/m")
         check_positive(self.ambient_pressure, "ambient_pressure", " Pa")
         check_positive(self.temperature, "temperature", " K")
+
+
+#: Rayleigh's (1917) collapse-time constant, $t_R = 0.914681\,R_\max\sqrt{\rho/\Delta p}$.
+RAYLEIGH_CONSTANT = 0.914681
+
+#: The constant Mancia et al. (2021) scale their durations by (0.915, rounded).
+PAPER_RAYLEIGH_CONSTANT = 0.915
+
+
+def rayleigh_collapse_time(R_max, medium: Medium = Medium(), *, vapor_pressure=0.0,
+                           constant=RAYLEIGH_CONSTANT):
+    r"""Rayleigh's collapse time of an empty cavity,
+    $t_R = 0.914681\,R_\max\sqrt{\rho/(P_0 - p_v)}$ [s].
+
+    **Arguments:**
+
+    - `R_max`: the radius the collapse starts from [m].
+    - `medium`: supplies $\rho$ and $P_0$.
+    - `vapor_pressure`: $p_v$ [Pa] inside the cavity (default 0).
+    - `constant`: the prefactor (default Rayleigh's, `RAYLEIGH_CONSTANT`; the paper's scaled
+      durations use `PAPER_RAYLEIGH_CONSTANT` = 0.915).
+
+    **Returns:** $t_R$ [s].
+    """
+    dp = medium.ambient_pressure - vapor_pressure
+    return constant * jnp.asarray(R_max) * jnp.sqrt(medium.density / dp)

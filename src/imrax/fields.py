@@ -34,6 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import _concrete
+from ._medium import PAPER_RAYLEIGH_CONSTANT
+from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
 
 __all__ = [
     "PAPER_DISTANCES",
@@ -409,10 +411,6 @@ def transition_distance(trajectory, *, r0_min=None, r0_max=1e-3, n_grid: int = 1
 # ---------------------------------------------------------------------------------------
 # Growth and collapse
 # ---------------------------------------------------------------------------------------
-def rayleigh_collapse_time(R_max, medium):
-    r"""Rayleigh collapse time $t_{Rc} = 0.915\,R_{max}\sqrt{\rho/P_0}$ [s] of an empty cavity
-    of radius `R_max` [m] in the `medium`'s liquid at its ambient pressure."""
-    return 0.915 * R_max * jnp.sqrt(medium.density / medium.ambient_pressure)
 
 
 class PhaseDurations(eqx.Module):
@@ -468,7 +466,8 @@ def phase_durations(trajectory, *, onset_factor: float = 2.0) -> PhaseDurations:
     """
     R_max, t_max, _, t_c = trajectory._extrema()
     t_on = growth_onset(trajectory, onset_factor=onset_factor)
-    tr = rayleigh_collapse_time(R_max, trajectory.bubble.medium)
+    tr = rayleigh_collapse_time(R_max, trajectory.bubble.medium,
+                                constant=PAPER_RAYLEIGH_CONSTANT)
     growth = t_max - t_on
     collapse = t_c - t_max
     return PhaseDurations(R_max=R_max, t_onset=t_on, t_max=t_max, t_collapse=t_c,

@@ -42,6 +42,8 @@ from ._bubble import Bubble
 from ._checks import _concrete, check_nonnegative, check_positive
 from ._initial import FreeOscillation
 from ._medium import Medium
+from ._medium import RAYLEIGH_CONSTANT as RAYLEIGH_CONSTANT
+from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
 from .forcing import NoForcing
 from .gas import AbstractGas, EnergyEquation, Isothermal, Polytropic
 from .gel import AbstractGel, NeoHookean, QuadraticKelvinVoigt
@@ -60,8 +62,6 @@ __all__ = [
 VAPOR_A = 1.17e11
 VAPOR_B = 5200.0
 
-#: The Rayleigh collapse-time constant: $t_c = 0.91468\,R_\max\sqrt{\rho/\Delta p}$.
-RAYLEIGH_CONSTANT = 0.914681
 
 
 def saturation_vapor_pressure(T):
@@ -74,22 +74,6 @@ def saturation_vapor_pressure(T):
     **Returns:** $p_v$ [Pa] (3.11 kPa at 298.15 K).
     """
     return VAPOR_A * jnp.exp(-VAPOR_B / jnp.asarray(T, dtype=float))
-
-
-def rayleigh_collapse_time(R_max, medium: Medium = Medium(), *, vapor_pressure=0.0):
-    r"""Rayleigh's collapse time of an empty cavity, $t_R = 0.91468\,R_\max
-    \sqrt{\rho/(P_0 - p_v)}$ [s].
-
-    **Arguments:**
-
-    - `R_max`: the radius the collapse starts from [m].
-    - `medium`: supplies $\rho$ and $P_0$.
-    - `vapor_pressure`: $p_v$ [Pa] inside the cavity (default 0).
-
-    **Returns:** $t_R$ [s].
-    """
-    dp = medium.ambient_pressure - vapor_pressure
-    return RAYLEIGH_CONSTANT * jnp.asarray(R_max) * jnp.sqrt(medium.density / dp)
 
 
 class WithVapor(AbstractGas):
