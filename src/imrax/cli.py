@@ -196,10 +196,11 @@ _FUSION_EMITTER_FLAG_JAXLIB = ("0.10.",)
 
 
 def _quick_compile_xla() -> None:
-    """For `imrax simulate`, a one-shot solve: XLA's older CPU emitters, which halve the
-    compilation of the solver loop (the cost of a first run) for a solve that runs ~20 %
-    slower (docs/cold_start.md). Fits keep XLA's default. Skipped where XLA_FLAGS sets the
-    emitters already or jaxlib is not a release where the flag was checked."""
+    """For `imrax simulate`, a one-shot solve: XLA's older CPU emitters, which compile the
+    solver loop in about 40 % less time (the cost of a first run); the solve itself was not
+    slower (docs/cold_start.md). Fits keep XLA's default (their solves ran 21 % slower with
+    these). Skipped where XLA_FLAGS sets the emitters already or jaxlib is not a release
+    where the flag was checked."""
     from importlib.metadata import PackageNotFoundError, version
 
     flags = os.environ.get("XLA_FLAGS", "")
