@@ -239,35 +239,27 @@ class _Model:
 
     def wall_acceleration(self, t, R, Rd, p, pdot, S_arm=None):
         r"""Wall acceleration $\ddot R$ from Keller-Miksis (explicit form, sec. 3) or
-        Rayleigh-Plesset. With a Zener gel (`S_arm`, the arm's stress integral) the
-        viscous terms are replaced by $S$ in $p_w$ and $\dot S$ in its rate."""
+        Rayleigh-Plesset. With a Zener gel (`S_arm`, the arm's stress integral) the viscous
+        terms are replaced: $S$ in $p_w$, $\dot S$ in its rate, nothing in the denominator."""
         J_E, dJ_dR = elastic_stress_integral(R, self.R0, self.G, self.alpha)
-        if S_arm is not None:
-            S_dot = self.zener_rate(R, Rd, S_arm)
-            p_w = p - 2.0 * self.S / R + J_E + S_arm
-            if self.wall == "rp":
-                p_f, _ = self.far_field(t, R)
-                return ((p_w - self.P0 - p_f) / self.rho - 1.5 * Rd * Rd) / R
-            c, rho = self.c, self.rho
-            p_f, dp_f = self.far_field(t, R)
-            num = ((1.0 + Rd / c) * (p_w - self.P0 - p_f) / rho
-                   + R / (rho * c) * (pdot + 2.0 * self.S * Rd / (R * R) + dJ_dR * Rd + S_dot - dp_f)
-                   - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd)
-            return num / ((1.0 - Rd / c) * R)
-        p_w = p - 2.0 * self.S / R + J_E - 4.0 * self.mu * Rd / R
+        R2 = R * R
+        if S_arm is None:
+            visc, visc_rate, eta = -4.0 * self.mu * Rd / R, 4.0 * self.mu * Rd * Rd / R2, 4.0 * self.mu
+        else:
+            visc, visc_rate, eta = S_arm, self.zener_rate(R, Rd, S_arm), 0.0
+        p_w = p - 2.0 * self.S / R + J_E + visc
         p_f, dp_f = self.far_field(t, R)
         p_inf = self.P0 + p_f
         rho = self.rho
         if self.wall == "rp":
             return ((p_w - p_inf) / rho - 1.5 * Rd * Rd) / R
         c = self.c
-        R2 = R * R
         num = (
             (1.0 + Rd / c) * (p_w - p_inf) / rho
-            + R / (rho * c) * (pdot + 2.0 * self.S * Rd / R2 + dJ_dR * Rd + 4.0 * self.mu * Rd * Rd / R2 - dp_f)
+            + R / (rho * c) * (pdot + 2.0 * self.S * Rd / R2 + dJ_dR * Rd + visc_rate - dp_f)
             - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd
         )
-        den = (1.0 - Rd / c) * R + 4.0 * self.mu / (rho * c)
+        den = (1.0 - Rd / c) * R + eta / (rho * c)
         return num / den
 
     # -- full SI right-hand side ----------------------------------------------------------

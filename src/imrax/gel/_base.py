@@ -34,8 +34,8 @@ class AbstractGel(eqx.Module):
       its time derivative [SI/s], a function of the wall's $R$, $\dot R$ and the state only.
     - `state_scale(medium)`: the state's unit in the solver (stresses: $P_0$).
     - `stress_integral(R, Rdot, R0, state)`: $J$ [Pa]. `stress_integral_rates(...)`: $J$
-      and its rate as a [`imrax.gel.StressIntegral`][] (from `jax.jvp` by default; a gel with
-      a closed form overrides it).
+      and its rate as a [`imrax.gel.StressIntegral`][] (from `jax.jvp`), which
+      `wall_pressure` adds to the gas's part (a gel with a closed form overrides that).
     - `radial_stresses(R, Rdot, R0, state, r, stretch)`: the elastic and the viscous (or
       relaxing) radial deviatoric stress at radius `r`, whose Lagrangian hoop stretch is
       `stretch`.
@@ -134,12 +134,6 @@ class AbstractKelvinVoigt(AbstractGel):
 
     def stress_integral(self, R, Rdot, R0, state):
         return self.elastic_integral(R, R0) - 4.0 * self.viscosity * Rdot / R
-
-    def stress_integral_rates(self, R, Rdot, R0, state, state_rate) -> StressIntegral:
-        mu = self.viscosity
-        value = self.elastic_integral(R, R0) - 4.0 * mu * Rdot / R
-        rate = self.elastic_integral_derivative(R, R0) * Rdot + 4.0 * mu * Rdot**2 / R**2
-        return StressIntegral(value, rate, -4.0 * mu / R)
 
     def wall_pressure(self, p, p_rate, R, Rdot, R0, state, state_rate):
         # closed form, summed in the order the wall equations always used (bit-identical)

@@ -23,8 +23,8 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._checks import check_nonnegative, check_positive
-from ._base import AbstractGel, StressIntegral
-from ._qlkv import _qlkv_integral, _qlkv_integral_dx, _qlkv_stress
+from ._base import AbstractGel
+from ._qlkv import _qlkv_integral, _qlkv_stress
 
 
 class _AbstractZener(AbstractGel):
@@ -49,12 +49,6 @@ class _AbstractZener(AbstractGel):
 
     def stress_integral(self, R, Rdot, R0, state):
         return self.elastic_integral(R, R0) + state[..., 0]
-
-    def stress_integral_rates(self, R, Rdot, R0, state, state_rate) -> StressIntegral:
-        x = R0 / R
-        JE_dot = _qlkv_integral_dx(self.shear_modulus, self._alpha(), x) * (-x / R) * Rdot
-        return StressIntegral(self.elastic_integral(R, R0) + state[..., 0],
-                              JE_dot + state_rate[..., 0], jnp.zeros_like(R))
 
     def radial_stresses(self, R, Rdot, R0, state, r, stretch):
         return self.elastic_stress(stretch), state[..., 0] * (R / r) ** 3
