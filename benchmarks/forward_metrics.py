@@ -25,7 +25,10 @@ def measure(rtol):
     import numpy as np
 
     import imrax
-    from imrax import reproduce
+    try:
+        from imrax import paper as reproduce
+    except ImportError:  # a checkout from before imrax.paper (the baseline of --compare)
+        from imrax import reproduce
 
     out = {}
     for gel, model in CASES:

@@ -547,12 +547,12 @@ def run_first_call(rtols):
 def run_recompile_check(tol):
     b = bubble(GELS[0], "energy-N25")
     simulate(b, "Rodas5P", *tol).R.block_until_ready()
-    before = solve_mod.TRACE_COUNT
+    before = solve_mod.trace_count()
     for kw in (dict(shear_modulus=900.0), dict(R0=0.3e-6), dict(amplitude=-20e6),
                dict(viscosity=0.05, stiffening=0.03)):
         simulate(imrax.with_parameters(b, **kw), "Rodas5P", *tol).R.block_until_ready()
     simulate(b, "Rodas5P", tol[0] * 0.5, tol[1] * 0.5).R.block_until_ready()  # new tolerance
-    return dict(new_values_tried=5, traces_added=solve_mod.TRACE_COUNT - before)
+    return dict(new_values_tried=5, traces_added=solve_mod.trace_count() - before)
 
 
 # --------------------------------------------------------------------------------------

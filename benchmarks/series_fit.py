@@ -54,7 +54,7 @@ def _series(preset: str, gas: str) -> dict:
     jm = joint.make_joint_misfit(records, models, shared=shared, local=("R0", "t_offset"),
                                  rtol=1e-5, atol=1e-7, pad_to=192)
     res = joint.fit_joint(jm, init, [{"R0": truth["R0_median"], "t_offset": -1e-6}]
-                          * len(records), max_steps=60)
+                          * len(records), max_iterations=60)
     est = {}
     for row in res.table():
         if row["record"] is None:

@@ -61,7 +61,7 @@ def main():
         m = rh.make_misfit(data, model, gas=args.gas, solver=solver, pad_to=256)
         init = {k: v * float(np.exp(rng.uniform(-0.3, 0.3))) for k, v in truth.items()
                 if k != "t_offset"}
-        res = rh.fit_lm(m, init, decrement_tol=0.01, max_steps=60)
+        res = rh.fit_lm(m, init, decrement_tol=0.01, max_iterations=60)
         unc = res.uncertainty()
         z_true = res.misfit.space.to_unconstrained({k: truth[k] for k in m.space.names})
         r_true = rh.evaluate(res.misfit, z_true)["residuals"]

@@ -89,7 +89,7 @@ def main(argv=None):
             factor = {"shear_modulus": 2.0, "stiffening": 0.5, "viscosity": 0.7}
             start = {n: v * factor.get(n, 1.0) for n, v in truth.items()}
             local = {"R0": 1.3 * R0, "t_offset": 0.2e-6}
-        res = joint.fit_joint(jm, start, [local] * len(records), max_steps=60)
+        res = joint.fit_joint(jm, start, [local] * len(records), max_iterations=60)
         walls.append(time.perf_counter() - t0)
         rows = {row["name"]: row for row in res.table() if row["record"] is None}
         est.append([math.log(rows[n]["value"]) for n in names])

@@ -101,7 +101,7 @@ def main(argv=None):
         m = rheometry.make_misfit(data, bubble, window=float(t[-1]),
                                   solver=args.solver, rtol=args.rtol, atol=1e-3 * args.rtol)
         t0 = time.perf_counter()
-        res = rheometry.fit_lm(m, {**truth, "R0": R0, "t_offset": 0.0}, max_steps=100,
+        res = rheometry.fit_lm(m, {**truth, "R0": R0, "t_offset": 0.0}, max_iterations=100,
                                decrement_tol=0.05)
         t_fit = time.perf_counter() - t0
         unc = res.uncertainty()

@@ -108,7 +108,7 @@ def main(argv=None):
     local = [r.sections()["records"][0] for r in singles]
     t0 = time.perf_counter()
     joint = fit_laser(recs, "nh", gas="energy", n_points=args.points, transforms=tr,
-                      init=init, local_init=local, pad_to=pad, max_steps=80)
+                      init=init, local_init=local, pad_to=pad, max_iterations=80)
     joint = _escape(joint, recs, tr, pad, args.points)
     _report.print_table("PEG-8k jointly (NH, shared G and mu)", joint,
                         extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s")
@@ -162,7 +162,7 @@ def _escape(joint, recs, tr, pad, points, rounds=2):
             break
         t0 = time.perf_counter()
         again = fit_laser(recs, "nh", gas="energy", n_points=points, transforms=tr,
-                          init=joint.shared, local_init=local, pad_to=pad, max_steps=80)
+                          init=joint.shared, local_init=local, pad_to=pad, max_iterations=80)
         print(f"  restart with {', '.join(moved)} moved: loss {joint.loss:.6g} -> "
               f"{again.loss:.6g} ({time.perf_counter() - t0:.0f} s)", flush=True)
         if not again.loss < joint.loss:
@@ -246,7 +246,7 @@ def _sensitivity(recs, pad, tr, points, kind):
         ref = "without vapour"
     jm = make_joint_misfit(wins, tmpl, shared=names, transforms=tr, pad_to=pad)
     t0 = time.perf_counter()
-    res = fit_joint(jm, init, local, max_steps=60)
+    res = fit_joint(jm, init, local, max_iterations=60)
     _report.print_table(title, res,
                         extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s; "
                               f"loss {res.loss:.6g} vs {js['loss']:.6g} {ref}")

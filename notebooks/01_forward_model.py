@@ -267,18 +267,18 @@ print(f"R_max: the two KM conventions differ by {abs(rmax['km'] / rmax['km-imr']
 # $y = r/R \in [0, 1]$ (`Trajectory.T`, `Trajectory.y`; the wall node stays at
 # $T_\infty$). The interesting parts are short: the gas cools during the first microsecond of
 # explosive growth and heats within nanoseconds at collapse. So this run saves densely there:
-# `imrax.reproduce.paper_times` puts a quarter of the samples at growth onset and a quarter
+# `imrax.paper.paper_times` puts a quarter of the samples at growth onset and a quarter
 # around the collapse (same number of samples as before, so no recompilation).
 
 # %%
-import imrax.reproduce
+import imrax.paper
 from matplotlib.colors import LogNorm
 
 
 def dense_run(name, half_width):
     """Re-solve a case saving densely at growth onset and within `half_width` of collapse."""
     _, t_c = runs[name].first_collapse()
-    ts = imrax.reproduce.paper_times(T_END, float(t_c), n=N_SAVE, onset=(0.0, 2e-6),
+    ts = imrax.paper.paper_times(T_END, float(t_c), n=N_SAVE, onset=(0.0, 2e-6),
                                      collapse_half_width=half_width)
     tr = imrax.simulate(cases[name], T_END, ts=ts, throw=True)
     return tr, float(tr.first_collapse()[1])

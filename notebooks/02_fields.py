@@ -37,7 +37,7 @@ import numpy as np
 from matplotlib.colors import SymLogNorm
 
 import imrax
-import imrax.reproduce
+import imrax.paper
 from imrax import fields
 
 SMALL = os.environ.get("IMRAX_NOTEBOOK_SMALL", "0") == "1"
@@ -54,7 +54,7 @@ PATH_COLORS = ("k", "tab:purple", "tab:green", "tab:orange", "0.5")
 #
 # Stress maxima are taken over the *saved* samples, and the viscous stress peaks within
 # nanoseconds of growth onset and of collapse. So each case is solved twice: once on an even
-# grid to find the first collapse, then on `imrax.reproduce.paper_times`, which puts a quarter
+# grid to find the first collapse, then on `imrax.paper.paper_times`, which puts a quarter
 # of the samples in the first 3 µs and a quarter around the collapse. Both grids have the same
 # length, so the second solve reuses the compiled solver; so do all the cases below, because
 # neo-Hookean is QLKV with $\alpha = 0$ and every parameter is a leaf of the `Bubble`.
@@ -72,7 +72,7 @@ def table_i(gel, model):
 def solve(bubble):
     first = imrax.simulate(bubble, T_END, ts=np.linspace(0.0, T_END, N_SAVE), throw=True)
     _, t_c = first.first_collapse()
-    ts = imrax.reproduce.paper_times(T_END, float(t_c), n=N_SAVE)
+    ts = imrax.paper.paper_times(T_END, float(t_c), n=N_SAVE)
     return imrax.simulate(bubble, T_END, ts=ts, throw=True)
 
 

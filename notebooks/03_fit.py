@@ -38,7 +38,6 @@ import pathlib
 import matplotlib.pyplot as plt
 import numpy as np
 
-import imrax
 from imrax import rheometry as rh
 
 SMALL = os.environ.get("IMRAX_NOTEBOOK_SMALL", "0") == "1"

@@ -36,7 +36,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import imrax
-import imrax.reproduce
+import imrax.paper
 from imrax import fields
 
 SMALL = os.environ.get("IMRAX_NOTEBOOK_SMALL", "0") == "1"
@@ -55,14 +55,14 @@ plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3,
 # the first collapse it follows the energy equation's $R(t)$ closely at a fraction of the cost
 # (notebook 05), which is what an ensemble needs. All members share the save times: half of
 # them spread evenly, a quarter in the first 3 µs, where the viscous stress peaks at growth
-# onset (`imrax.reproduce.paper_times` without a collapse time).
+# onset (`imrax.paper.paper_times` without a collapse time).
 
 # %%
 base = imrax.preset("agarose-1.0-qlkv", gas="reduced")
 G0 = float(base.gel.shear_modulus)
 A0 = float(base.gel.stiffening)
 R00 = float(base.R0)
-ts = imrax.reproduce.paper_times(T_END, np.nan, n=N_SAVE)
+ts = imrax.paper.paper_times(T_END, np.nan, n=N_SAVE)
 print(f"base: G = {G0:.0f} Pa, alpha = {A0}, mu = {float(base.gel.viscosity)} Pa s, "
       f"R0 = {R00 * 1e6:.2f} um")
 

@@ -55,10 +55,10 @@ def test_cached_program_equals_fresh_trace(cache_dir):
     assert len(_programs(cache_dir)) == 1
     _cache.forget()                                     # as a new process: read from disk
     loaded0 = _cache.stats["loaded"]
-    traces = _solve.TRACE_COUNT
+    traces = _solve.trace_count()
     loaded = imrax.simulate(b, T_END, **KW)
     assert _cache.stats["loaded"] == loaded0 + 1
-    assert _solve.TRACE_COUNT == traces                 # nothing traced
+    assert _solve.trace_count() == traces                 # nothing traced
     _cache.disable()
     fresh = imrax.simulate(b, T_END, **KW)              # the plain equinox.filter_jit path
     for a, c, f in zip(_fields(built), _fields(loaded), _fields(fresh)):
@@ -265,11 +265,11 @@ def test_a_fit_after_a_fit_with_progress_is_still_exported(cache_dir):
                                    "t_offset": -0.4e-6})
     lines = []
     # scaled: the start's Jacobian, an inner jitted program, is traced inside the solve
-    first = rh.engine.solve(m, z0, scaled=True, max_steps=30, progress=lines.append)
+    first = rh.engine.solve(m, z0, scaled=True, max_iterations=30, progress=lines.append)
     assert any(s.startswith("iteration") for s in lines)
     built = _cache.stats["built"]
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
-        second = rh.engine.solve(m, z0, scaled=True, max_steps=30)
+        second = rh.engine.solve(m, z0, scaled=True, max_iterations=30)
     assert _cache.stats["built"] > built
     np.testing.assert_allclose(second.z, first.z, rtol=1e-9, atol=1e-12)

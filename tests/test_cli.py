@@ -85,6 +85,23 @@ def test_negative_amplitude_lists_parse_without_equals():
     from imrax import cli
 
     argv = ["design", "--amplitudes", "-20e6,-30e6", "--noise", "0.02", "--set", "R0=1e-6"]
-    args = cli.build_parser().parse_args(cli._negative_lists(argv))
+    args = cli.build_parser().parse_args(cli._main._negative_lists(argv))
     assert args.amplitudes == "-20e6,-30e6" and args.noise == 0.02
-    assert cli._negative_lists(["fit", "-", "--amplitudes"]) == ["fit", "-", "--amplitudes"]
+    assert cli._main._negative_lists(["fit", "-", "--amplitudes"]) == ["fit", "-", "--amplitudes"]
+
+
+def test_without_matplotlib_a_plot_fails_first_and_says_how_to_install(tmp_path, capsys,
+                                                                       monkeypatch):
+    """matplotlib is the optional `plot` extra: with it missing, `imrax fit --plot` stops
+    before the fit with one line naming the extra, and `imrax reproduce` before simulating;
+    a fit without --plot does not need it."""
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` raises
+    record = tmp_path / "r.csv"
+    record.write_text("t_s,R_m\n0,1e-6\n1e-7,2e-6\n2e-7,3e-6\n")
+    rc = main(["fit", str(record), "--plot", str(tmp_path / "fit.png")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "pip install 'imrax[plot]'" in err and "--plot" in err
+    assert not (tmp_path / "fit.png").exists()
+    rc = main(["reproduce", "--out", str(tmp_path / "figs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "imrax[plot]" in err and not (tmp_path / "figs").exists()

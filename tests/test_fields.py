@@ -16,14 +16,14 @@ import pytest
 
 import imrax
 from imrax import fields as F
-from imrax import reproduce
+from imrax import paper
 
-CASES = reproduce.CASES
+CASES = paper.CASES
 
 
 @pytest.fixture(scope="module")
 def trajectories():
-    return {c: reproduce.simulate_case(*c) for c in CASES}
+    return {c: paper.simulate_case(*c) for c in CASES}
 
 
 def _with_gel(tr, gel):
@@ -433,20 +433,21 @@ def test_reproduce_refuses_to_overwrite(tmp_path):
     """An existing output stops `main` before any work (and `run` returns exit status 2)."""
     (tmp_path / "summary.json").write_text("{}")
     with pytest.raises(FileExistsError, match="force"):
-        reproduce.main(str(tmp_path), quick=True, verbose=False)
+        paper.main(str(tmp_path), quick=True, verbose=False)
     from imrax.cli import build_parser
 
-    assert reproduce.run(build_parser().parse_args(["reproduce", "--out", str(tmp_path)])) == 2
+    args = build_parser().parse_args(["reproduce", "--out", str(tmp_path)])
+    assert args.func(args) == 2
     assert (tmp_path / "summary.json").read_text() == "{}"
 
 
 @pytest.mark.slow
 def test_reproduce_quick(tmp_path, trajectories):
     """`main(quick=True)` writes every figure and both tables, consistent with `fields`."""
-    s = reproduce.main(str(tmp_path), quick=True, verbose=False)
+    s = paper.main(str(tmp_path), quick=True, verbose=False)
     from PIL import Image
 
-    for p in reproduce.outputs(str(tmp_path)):
+    for p in paper.outputs(str(tmp_path)):
         assert os.path.getsize(p) > 100, p
         if p.endswith(".png"):
             with Image.open(p) as im:
@@ -465,5 +466,5 @@ def test_reproduce_quick(tmp_path, trajectories):
         np.testing.assert_allclose(c["R_max_m"], float(tr.max_radius()[0]))
         np.testing.assert_allclose(c["max_tensile_stress_Pa"],
                                    float(F.max_tensile_stress(tr, R10)[0]))
-    s2 = reproduce.main(str(tmp_path), quick=True, force=True, verbose=False)
+    s2 = paper.main(str(tmp_path), quick=True, force=True, verbose=False)
     assert s2 == s

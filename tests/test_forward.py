@@ -179,11 +179,11 @@ def test_vmap_equals_loop_and_no_recompile():
         return tr.R
 
     batch = jax.vmap(rmax)(Gs)
-    n0 = _solve.TRACE_COUNT
+    n0 = _solve.trace_count()
     loop = [rmax(G) for G in Gs]
-    n1 = _solve.TRACE_COUNT
+    n1 = _solve.trace_count()
     loop2 = [rmax(G * 1.01) for G in Gs]  # new values: no new trace
-    assert _solve.TRACE_COUNT == n1
+    assert _solve.trace_count() == n1
     assert n1 - n0 <= 1
     # Equal to within the solver tolerance (batched linear algebra rounds differently, and
     # adaptive step selection turns rounding into O(rtol) differences).

@@ -33,6 +33,20 @@ def test_saturation_vapor_pressure_formula():
         1.17e11 * math.exp(-5200 / 373.15), rel=1e-14)
 
 
+def test_laser_scene_takes_every_gas_name_of_the_presets():
+    """One name-to-component table: `imrax.preset("laser-pa", gas="reduced")` builds the
+    reduced gas as `imrax.preset("agarose-0.3-qlkv", gas="reduced")` does (it raised
+    before), with and without vapour; an unknown name is refused with the valid ones."""
+    b = imrax.preset("laser-pa", gas="reduced")
+    assert isinstance(b.gas, imrax.ReducedHeatTransfer)
+    assert type(b.gas) is type(imrax.preset("agarose-0.3-qlkv", gas="reduced").gas)
+    v = imrax.scenes.preset("laser-pa", gas="reduced", vapor=True)
+    assert isinstance(v.gas, WithVapor) and isinstance(v.gas.gas, imrax.ReducedHeatTransfer)
+    assert imrax.scenes.WithVapor is imrax.gas.WithVapor
+    with pytest.raises(ValueError, match="'energy', 'reduced', 'polytropic', 'isothermal'"):
+        imrax.preset("laser-pa", gas="ideal")
+
+
 @pytest.mark.parametrize("vapor", [False, True, 2000.0])
 def test_initial_state_is_section_9(vapor):
     R_max, R_eq = 300e-6, 30e-6
@@ -301,7 +315,7 @@ def test_joint_fit_recovers_synthetic_records():
     # a small grid that does not hold the truth (2 x 2 gel points, 4 R_eq factors) and one
     # start, to keep this test short; the studies use the default grid and 3 starts
     res = joint.fit_laser(recs, "nh", gas="polytropic", n_collapses=2,
-                          R_eq_init=[28e-6, 25e-6], max_steps=30, n_starts=1,
+                          R_eq_init=[28e-6, 25e-6], max_iterations=30, n_starts=1,
                           grid={"shear_modulus": (1e3, 5e3), "viscosity": (0.08, 0.25)},
                           R_eq_factors=(0.85, 1.0, 1.2, 1.45))
     p = res.sections()

@@ -109,7 +109,7 @@ def test_an_unidentified_parameter_is_reported_unbounded():
     name = "agarose-0.3-qlkv"
     d = _record(name, offset=-0.5e-6, noise=0.01, seed=5)
     m = rh.make_misfit(d, "qlkv", **FAST)
-    res = rh.fit_lm(m, {**_truth(name), "t_offset": -0.5e-6}, max_steps=60)
+    res = rh.fit_lm(m, {**_truth(name), "t_offset": -0.5e-6}, max_iterations=60)
     G = profile(res, "G")
     assert not (G.lower_bounded and G.upper_bounded)
     assert G.contains(_truth(name)["shear_modulus"])

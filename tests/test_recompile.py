@@ -1,5 +1,5 @@
-"""A new parameter value never recompiles `imrax.simulate` (counted by `_solve.TRACE_COUNT`);
-a new model structure does."""
+"""A new parameter value never recompiles `imrax.simulate` (counted by `_solve.trace_count()`,
+equinox's trace counter); a new model structure does."""
 
 import jax
 import jax.numpy as jnp
@@ -28,7 +28,7 @@ def _traced_not_loaded():
 def test_new_parameter_values_do_not_retrace():
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
     first = imrax.simulate(b, 5e-6, **KW)
-    count = solve_mod.TRACE_COUNT
+    count = solve_mod.trace_count()
     changes = [
         dict(shear_modulus=900.0), dict(stiffening=0.05), dict(viscosity=0.02),
         dict(R0=0.4e-6), dict(amplitude=-30e6), dict(frequency=0.8e6), dict(delay=0.7e-6),
@@ -40,7 +40,7 @@ def test_new_parameter_values_do_not_retrace():
         assert bool(tr.ok), kw
         radii.append(float(tr.R[-1]))
     tr = imrax.simulate(b, 6e-6, **KW)  # a new end time is a traced value too
-    assert solve_mod.TRACE_COUNT == count
+    assert solve_mod.trace_count() == count
     # ... and the new values were really used (every run differs from the first).
     assert np.all(np.abs(np.array(radii) / float(first.R[-1]) - 1) > 1e-4)
     assert float(tr.t[-1]) == 6e-6
@@ -55,9 +55,9 @@ def test_jitted_loss_traces_once():
         return imrax.simulate(bb, 5e-6, **KW).R[-1]
 
     final_radius(440.0, 0.079).block_until_ready()
-    count = solve_mod.TRACE_COUNT
+    count = solve_mod.trace_count()
     out = [float(final_radius(G, mu)) for G, mu in [(300.0, 0.05), (2e3, 0.1), (5e3, 0.2)]]
-    assert solve_mod.TRACE_COUNT == count
+    assert solve_mod.trace_count() == count
     assert len(set(out)) == 3
 
 
@@ -65,11 +65,11 @@ def test_structure_change_does_retrace():
     """The counter is live: a different gas model (new state size) compiles anew."""
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
     imrax.simulate(b, 5e-6, **KW)
-    count = solve_mod.TRACE_COUNT
+    count = solve_mod.trace_count()
     imrax.simulate(imrax.preset("agarose-0.3-qlkv", gas="reduced"), 5e-6, **KW)
-    assert solve_mod.TRACE_COUNT == count + 1
+    assert solve_mod.trace_count() == count + 1
     # Explicit save times: one new trace; new times of the same shape: none.
     imrax.simulate(b, 5e-6, ts=jnp.linspace(0.0, 5e-6, 51), **KW)
-    assert solve_mod.TRACE_COUNT == count + 2
+    assert solve_mod.trace_count() == count + 2
     imrax.simulate(b, 5e-6, ts=jnp.linspace(1e-6, 4e-6, 51), **KW)
-    assert solve_mod.TRACE_COUNT == count + 2
+    assert solve_mod.trace_count() == count + 2

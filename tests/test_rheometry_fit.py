@@ -151,7 +151,7 @@ def noisy_nh():
 @pytest.mark.slow  # ~50 s: both optimisers to convergence
 def test_lm_and_optax_reach_the_same_optimum(noisy_nh):
     name, d, m, init, lm = noisy_nh
-    opt = rh.fit_optax(m, init, max_steps=150)
+    opt = rh.fit_optax(m, init, max_iterations=150)
     assert lm.converged and opt.converged
     assert opt.evaluations["gradients"] >= opt.n_steps
     assert lm.evaluations["jacobians"] == lm.n_steps
@@ -190,7 +190,7 @@ def test_noise_free_record_recovered_from_2x_off():
     truth = _truth(name)
     init = {"shear_modulus": 2 * truth["shear_modulus"], "viscosity": 0.5 * truth["viscosity"],
             "R0": 2 * truth["R0"]}
-    res = rh.fit_lm(m, init, max_steps=60)
+    res = rh.fit_lm(m, init, max_iterations=60)
     assert res.converged, res.message
     for k, v in truth.items():
         assert abs(res.params[k] / v - 1) < 1e-3, (k, res.params[k], v)
@@ -208,7 +208,7 @@ def test_noise_free_qlkv_recovered_from_2x_off():
     t = _truth(name)
     init = {"shear_modulus": 2 * t["shear_modulus"], "stiffening": 0.5 * t["stiffening"],
             "viscosity": 2 * t["viscosity"], "R0": 0.5 * t["R0"]}
-    res = rh.fit_lm(m, init, max_steps=200)
+    res = rh.fit_lm(m, init, max_iterations=200)
     assert res.converged, res.message
     for k, v in t.items():
         assert abs(res.params[k] / v - 1) < 1e-3, (k, res.params[k], v)
@@ -525,7 +525,7 @@ def test_noise_free_energy_record_recovered_from_2x_off():
     t = _truth(name)
     init = {"shear_modulus": 2 * t["shear_modulus"], "viscosity": 0.5 * t["viscosity"],
             "R0": 2 * t["R0"]}
-    res = rh.fit_lm(m, init, max_steps=60)
+    res = rh.fit_lm(m, init, max_iterations=60)
     assert res.converged, res.message
     for k, v in t.items():
         assert abs(res.params[k] / v - 1) < 1e-3, (k, res.params[k], v)

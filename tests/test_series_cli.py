@@ -269,7 +269,7 @@ def test_a_record_that_cannot_be_solved_is_named(synthetic, fitted, tmp_path, ca
     amps = [-16e6, -24e6, -5e9]
     with pytest.raises(ValueError, match="rec2"):
         series.fit_series(recs, amps, "nh", gas="polytropic")
-    res = series.fit_series(recs, amps, "nh", gas="polytropic", init=TRUTH, max_steps=2,
+    res = series.fit_series(recs, amps, "nh", gas="polytropic", init=TRUTH, max_iterations=2,
                             local_init=[{"R0": r, "t_offset": o} for r, o in zip(R0S, OFFSETS)])
     assert series.failed_records(res) == ["rec2"]
     assert "rec2" in res.message and not res.converged

@@ -54,10 +54,10 @@ def test_chunking_padding_and_no_recompilation(base_sweep):
     one = imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": G}, chunk_size=6,
                           devices=jax.devices()[:1], **KW)
     np.testing.assert_allclose(one.R, base_sweep.R, rtol=1e-9, atol=0)
-    before = solve_mod.TRACE_COUNT
+    before = solve_mod.trace_count()
     again = imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": G * 1.1 + 3.0},
                             chunk_size=4, devices=jax.devices()[:1], **KW)
-    assert solve_mod.TRACE_COUNT == before  # same chunk shape, new values: no new trace
+    assert solve_mod.trace_count() == before  # same chunk shape, new values: no new trace
     assert np.all(again.R_max < base_sweep.R_max)
 
 

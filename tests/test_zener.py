@@ -151,7 +151,7 @@ def test_sparsity_pattern_with_gel_state():
     b = imrax.preset("agarose-0.3-qlkv", gas="energy", n_points=8)
     G, a, mu, _ = TABLE_I[("agarose-0.3", "qlkv")]
     b = _with_gel(b, imrax.QuadraticZener(G, a, mu, 1e-7))
-    y = b.initial_state() + 0.01 * jnp.arange(b.initial_state().shape[0])
+    y = b.initial_state() + 0.01 * jnp.arange(b.initial_state().shape[0], dtype=float)
     J = np.asarray(jax.jacfwd(lambda y: b.vector_field(0.1, y, None))(y))
     pat = np.zeros_like(J, dtype=bool)
     for i, cols in enumerate(b.jacobian_sparsity()):
@@ -171,6 +171,25 @@ def test_zener_declares_what_a_fit_estimates():
     with pytest.raises(ValueError, match="relaxation_time"):
         imrax.NeoHookeanZener(1e3, 0.1, 0.0)
     assert imrax.with_parameters(b, relaxation_time=2e-7).gel.relaxation_time == 2e-7
+
+
+def test_zener_is_a_model_name_of_the_fit_and_the_cli():
+    """`--model zener` / `nh-zener` (`imrax._components.GELS`): the fit's template carries
+    the Zener gel, its declared parameters are fitted, and the CLI's parser accepts them."""
+    from imrax.cli import build_parser
+    from imrax.rheometry import from_arrays, make_misfit
+    from imrax.rheometry.fit import default_initial
+
+    d = from_arrays(np.linspace(0.0, 5e-6, 20), np.linspace(1e-6, 3e-6, 20))
+    for name, cls in (("zener", imrax.QuadraticZener), ("nh-zener", imrax.NeoHookeanZener)):
+        m = make_misfit(d, name, gas="polytropic", window="all")
+        assert type(m.bubble.gel) is cls
+        assert set(m.space.names) == set(cls.fitted) | {"R0", "t_offset"}
+        assert set(default_initial(name)) == set(cls.fitted) | {"R0"}
+        args = build_parser().parse_args(["fit", "r.csv", "--model", name])
+        assert args.model == name
+    with pytest.raises(ValueError, match="'zener'"):
+        make_misfit(d, "maxwell")
 
 
 @pytest.mark.slow  # ~25 s: a 5-parameter fit; the default run checks the declared parameters

@@ -52,9 +52,9 @@ _LAZY = {
     "QuadraticZener": (".gel", "QuadraticZener"),
     "KellerMiksis": (".wall", "KellerMiksis"),
     "RayleighPlesset": (".wall", "RayleighPlesset"),
-    "parameter_names": (".presets", "parameter_names"),
+    "parameter_names": ("._parameters", "parameter_names"),
     "preset": (".presets", "preset"),
-    "with_parameters": (".presets", "with_parameters"),
+    "with_parameters": ("._parameters", "with_parameters"),
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -16,6 +17,9 @@ from ._checks import _concrete, check_positive
 from ._results import RESULTS
 from ._trajectory import Trajectory
 
+if TYPE_CHECKING:  # annotations only: diffrax is imported when a solve is traced (below)
+    import diffrax
+
 # diffrax (and imrax's Rodas5P, built on it) are imported where a solve is traced, not here:
 # a program loaded from the cache (`imrax.cache`) runs without them, which saves ~0.45 s of
 # every `imrax simulate`. A solver named by string stays a string until the trace.
@@ -23,9 +27,6 @@ from ._trajectory import Trajectory
 #: Solver names accepted by `simulate(solver=...)`; the KenCarp (IMEX) names are rejected.
 _SOLVER_NAMES = ("Kvaerno3", "Kvaerno4", "Kvaerno5", "KenCarp3", "KenCarp4", "KenCarp5",
                  "ImplicitEuler", "Tsit5", "Dopri5", "Dopri8", "Rodas5P")
-
-#: Incremented each time `simulate` is traced (a recompilation counter for tests).
-TRACE_COUNT = 0
 
 #: Smallest step, in units of the float64 spacing at `t_end` (see `_simulate`).
 _DTMIN_ULPS = 1.0
@@ -349,7 +350,15 @@ def _simulate(bubble, t_end, ts, dt0, breaks, **static):
     return Trajectory(bubble=bubble, result=result, **out)
 
 
+def trace_count() -> int:
+    """How many times `simulate`'s program has been traced in this process (equinox's trace
+    counter, `eqx.debug.get_num_traces`): a recompilation counter for tests and benchmarks.
+    A program loaded from the cache adds nothing."""
+    return eqx.debug.get_num_traces(_simulate_arrays.__wrapped__)
+
+
 @cached(name="imrax.simulate")
+@eqx.debug.assert_max_traces(max_traces=None)
 def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max_steps,
                      pcoeff, icoeff, adjoint, save_steps):
     """Arrays of the `Trajectory` in plain containers (a dict, tuples), so that an exported
@@ -359,8 +368,6 @@ def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, at
     from ._adjoint import RodasAdjoint
     from ._adjoint import solve as rodas_adjoint_solve
 
-    global TRACE_COUNT
-    TRACE_COUNT += 1
     solver, adjoint = _resolve(solver, adjoint, bubble)
     T = bubble.scales.time
     if ts is None:

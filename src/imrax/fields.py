@@ -23,7 +23,7 @@ with hoop stretch $\lambda = r/r_0$. Stresses are the *radial deviatoric* stress
 "Compressive stress" below means $\max(-\tau_{rr}, 0)$ and "tensile stress"
 $\max(\tau_{rr}, 0)$, both reported as positive numbers in Pa. Maxima over "the run" are
 maxima over the trajectory's *saved samples* (so save densely where the peaks are, see
-`imrax.reproduce.paper_times`); they are continuous, piecewise-smooth functions of the
+`imrax.paper.paper_times`); they are continuous, piecewise-smooth functions of the
 parameters whose gradient is that of the sample that attains the maximum.
 """
 

@@ -34,7 +34,6 @@ radius is a little above $R_{eq}$ (about $p_v/(3P_0) \approx 1\%$ for a large $R
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -44,10 +43,12 @@ from ._initial import FreeOscillation
 from ._medium import Medium
 from ._medium import RAYLEIGH_CONSTANT as RAYLEIGH_CONSTANT
 from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
+from ._components import gas_of, gel_of, wall_of
+from ._parameters import with_parameters
 from .forcing import NoForcing
-from .gas import AbstractGas, EnergyEquation, Isothermal, Polytropic
-from .gel import AbstractGel, NeoHookean, QuadraticKelvinVoigt
-from .wall import AbstractWall, KellerMiksis, RayleighPlesset
+from .gas import WithVapor as WithVapor
+from .gas import saturation_vapor_pressure as saturation_vapor_pressure
+from .gel import AbstractGel
 
 __all__ = [
     "LASER_PRESETS",
@@ -57,102 +58,6 @@ __all__ = [
     "rayleigh_collapse_time",
     "saturation_vapor_pressure",
 ]
-
-#: Coefficients of $p_v(T) = A\,e^{-B/T}$ (`model.md` section 1): A [Pa], B [K].
-VAPOR_A = 1.17e11
-VAPOR_B = 5200.0
-
-
-
-def saturation_vapor_pressure(T):
-    r"""Saturation vapour pressure of water, $p_v(T) = 1.17\times10^{11}\,e^{-5200/T}$ [Pa].
-
-    **Arguments:**
-
-    - `T`: temperature [K].
-
-    **Returns:** $p_v$ [Pa] (3.11 kPa at 298.15 K).
-    """
-    return VAPOR_A * jnp.exp(-VAPOR_B / jnp.asarray(T, dtype=float))
-
-
-class WithVapor(AbstractGas):
-    r"""A gas model plus a constant vapour partial pressure: $p_b = p_g + p_v$.
-
-    The wrapped `gas` evolves the gas part $p_g = p_b - p_v$ (its rate, temperature field
-    and validity checks all see $p_g$); $\dot p_b = \dot p_g$. See the module docstring
-    for the assumptions.
-
-    **Arguments:**
-
-    - `gas`: the wrapped gas model (polytropic, isothermal or the energy equation).
-    - `vapor_partial_pressure`: $p_v$ [Pa], >= 0.
-    """
-
-    gas: AbstractGas
-    vapor_partial_pressure: jnp.ndarray = eqx.field(converter=jnp.asarray)
-
-    def __check_init__(self):
-        if isinstance(self.gas, WithVapor):
-            raise ValueError("`gas` is already a WithVapor: wrap the bare gas model once.")
-        check_nonnegative(self.vapor_partial_pressure, "vapor_partial_pressure", " Pa")
-
-    @property
-    def n_extra(self):
-        return self.gas.n_extra
-
-    @property
-    def grid(self):
-        """The wrapped gas's temperature grid (energy equation), if it has one."""
-        return getattr(self.gas, "grid", None)
-
-    def initial_extra(self, medium):
-        return self.gas.initial_extra(medium)
-
-    def _gas_pressure(self, p_b):
-        # p_g > 0 in any exact solution (it only scales with the volume); the floor only
-        # keeps a wildly wrong trial point of an optimiser from producing NaN.
-        return jnp.maximum(p_b - self.vapor_partial_pressure, 1e-12 * p_b)
-
-    def rates(self, R, Rdot, p_b, extra, medium):
-        return self.gas.rates(R, Rdot, self._gas_pressure(p_b), extra, medium)
-
-    def rate_dependencies(self):
-        return self.gas.rate_dependencies()
-
-    def temperature(self, extra, medium):
-        return self.gas.temperature(extra, medium)
-
-    def temperature_invalid(self, extra, medium):
-        return self.gas.temperature_invalid(extra, medium)
-
-
-def _gas_of(gas, n_points: int) -> AbstractGas:
-    if isinstance(gas, AbstractGas):
-        return gas
-    if gas == "energy":
-        return EnergyEquation(n_points=n_points)
-    if gas == "polytropic":
-        return Polytropic()
-    if gas == "isothermal":
-        return Isothermal()
-    raise ValueError(
-        f"`gas` must be 'energy', 'polytropic', 'isothermal' or an imrax.gas model, got "
-        f"{gas!r}."
-    )
-
-
-def _wall_of(wall) -> AbstractWall:
-    if isinstance(wall, AbstractWall):
-        return wall
-    if wall in ("km", "km-advanced"):
-        return KellerMiksis()
-    if wall == "km-imr":
-        return KellerMiksis(convention="imr")
-    if wall == "rp":
-        return RayleighPlesset()
-    raise ValueError(f"`wall` must be 'km', 'km-imr', 'rp' or an imrax.wall model, got {wall!r}.")
-
 
 def laser_bubble(
     R_max,
@@ -218,7 +123,7 @@ def laser_bubble(
         )
     if not isinstance(medium, Medium):
         raise ValueError(f"`medium` must be an imrax.Medium, got {medium!r}.")
-    the_gas = _gas_of(gas, n_points)
+    the_gas = gas_of(gas, n_points)
     if isinstance(the_gas, WithVapor):
         raise ValueError("pass the bare gas model and `vapor=` instead of a WithVapor gas.")
     frozen = isinstance(vapor, str)
@@ -238,7 +143,7 @@ def laser_bubble(
     else:
         initial = FreeOscillation(R_max)
     return Bubble(R0=R_eq, medium=medium, gel=gel, gas=the_gas, forcing=NoForcing(),
-                  wall=_wall_of(wall), initial=initial)
+                  wall=wall_of(wall), initial=initial)
 
 
 #: Named laser scenes: gel model and `(G [Pa], alpha, mu [Pa s], R_max [m], R_eq [m])`.
@@ -273,12 +178,8 @@ def preset(name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "k
             f"unknown laser scene {name!r}; valid names: {', '.join(LASER_PRESETS)}."
         )
     model, G, a, mu, R_max, R_eq = LASER_PRESETS[name]
-    gel = QuadraticKelvinVoigt(G, a, mu) if model == "qlkv" else NeoHookean(G, mu)
+    gel = gel_of(model, G, a, mu)
     bubble = laser_bubble(R_max, R_eq, gel, vapor=vapor, gas=gas, n_points=n_points,
                           wall=wall)
-    if overrides:
-        from .presets import with_parameters
-
-        bubble = with_parameters(bubble, **overrides)
-    return bubble
+    return with_parameters(bubble, **overrides) if overrides else bubble
 

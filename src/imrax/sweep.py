@@ -40,7 +40,7 @@ from jax.sharding import PartitionSpec as P
 from ._bubble import Bubble
 from ._results import RESULTS
 from ._solve import simulate
-from .presets import parameter_names, with_parameters
+from ._parameters import parameter_names, with_parameters
 
 __all__ = ["SweepResult", "run", "grid"]
 
@@ -189,7 +189,7 @@ def _validate_members(bubble, values):
     """Boolean mask of members whose values pass the model's constructor checks."""
     B = next(iter(values.values())).shape[0] if values else 0
     good = np.ones(B, dtype=bool)
-    for k, v in values.items():
+    for v in values.values():
         good &= np.isfinite(v)
     if not values:
         return good

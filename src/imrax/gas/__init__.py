@@ -6,3 +6,5 @@ from ._polytropic import Isothermal as Isothermal
 from ._polytropic import Polytropic as Polytropic
 from ._reduced import ReducedHeatTransfer as ReducedHeatTransfer
 from ._reduced import transfer_coefficient as transfer_coefficient
+from ._vapor import WithVapor as WithVapor
+from ._vapor import saturation_vapor_pressure as saturation_vapor_pressure

@@ -111,7 +111,7 @@ class EnergyEquation(AbstractGas):
         tau_ref = self._tau_ref(medium)
         tau = extra * tau_ref
         full = jnp.concatenate([tau, jnp.zeros((1,))])  # tau_N = 0 at the wall
-        y = jnp.arange(N) * h
+        y = jnp.arange(N, dtype=float) * h
         left = jnp.concatenate([full[1:2], full[: N - 1]])  # ghost tau_{-1} = tau_1 at the centre
         right = full[1:]
         tau_y = jnp.where(jnp.arange(N) == 0, 0.0, (right - left) / (2 * h))

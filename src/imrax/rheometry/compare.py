@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from .._plotting import require_matplotlib
+
 
 def information_criteria(fit) -> dict:
     """AIC, BIC and residual diagnostics of one [`imrax.rheometry.FitResult`][]."""
@@ -127,7 +129,7 @@ def plot_fit(fit, path=None, *, others: dict | None = None, title: str | None = 
 
     **Returns:** the matplotlib figure.
     """
-    import matplotlib
+    matplotlib = require_matplotlib("imrax.rheometry.compare.plot_fit")
 
     if path is not None:
         matplotlib.use("Agg", force=False)

@@ -37,7 +37,7 @@ from .._bubble import Bubble
 from .._cache import cached
 from .._checks import _concrete
 from .._solve import simulate
-from ..presets import parameter_names, with_parameters
+from .._parameters import parameter_names, with_parameters
 from .records import from_arrays
 from .losses import default_parameters, make_misfit, value_and_jacobian
 from .transforms import LABELS, LogTransform, canonical_name
@@ -320,7 +320,7 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
     corr = cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) else \
         np.full_like(cov, np.nan)
     records = []
-    for k, (A, B, D, Dinv) in enumerate(schur):
+    for k, (_A, B, _D, Dinv) in enumerate(schur):
         # A record's local block: D^-1 + D^-1 B' C B D^-1 (its own information plus what
         # the shared uncertainty leaves it).
         cl = Dinv + Dinv @ B.T @ cov @ B @ Dinv

@@ -35,6 +35,7 @@ import optax
 import optimistix as optx
 
 from .. import _cache
+from .problem import JointMisfit
 from .losses import (Misfit, _count, _raw_residuals, counts, errors_as_nan, residuals,
                      value_and_jacobian)
 
@@ -48,8 +49,6 @@ __all__ = ["LevenbergMarquardt", "Solution", "Subspace", "as_problem", "problem_
 
 def as_problem(misfit: Misfit):
     """The single-record misfit as a problem with $K = 1$ (every parameter shared)."""
-    from .joint import JointMisfit
-
     stacked = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], misfit)
     return JointMisfit(stacked=stacked, shared=tuple(misfit.space.names), local=(),
                        names=("",), n_records=1)
@@ -163,7 +162,7 @@ def identified_decrement(r, J, n_frames, identified_se=1.0):
     """Traceable: the Gauss-Newton step left at the point, in standard errors, over the
     directions whose standard error (in z) is below `identified_se`."""
     p = J.shape[-1]
-    s2 = jnp.sum(r**2) / jnp.maximum(n_frames - p, 1)
+    s2 = jnp.sum(r**2) / jnp.asarray(jnp.maximum(n_frames - p, 1), dtype=r.dtype)
     U, sv, _ = jnp.linalg.svd(J, full_matrices=False)
     proj = U.T @ r
     se = jnp.sqrt(s2) / jnp.maximum(sv, 1e-300)
@@ -334,7 +333,7 @@ def _scaled_loss(u, args):
     return _loss(u / scale, problem)
 
 
-def _core(z0, problem, solver, max_steps, scaled):
+def _core(z0, problem, solver, max_iterations, scaled):
     if scaled:
         # Marquardt's scaling, fixed at the start: the solver works in u = z * |J_j|, in
         # which every column of the Jacobian has unit norm, so that optimistix's
@@ -347,7 +346,7 @@ def _core(z0, problem, solver, max_steps, scaled):
     args = (problem, scale)
     if isinstance(solver, optx.AbstractLeastSquaresSolver):
         sol = optx.least_squares(_scaled_residuals, solver, z0 * scale, args=args,
-                                 max_steps=max_steps, throw=False)
+                                 max_steps=max_iterations, throw=False)
         z = sol.value / scale
         f_info = getattr(sol.state, "f_info", None)
         if f_info is not None and hasattr(f_info, "jac"):
@@ -355,29 +354,29 @@ def _core(z0, problem, solver, max_steps, scaled):
                     sol.stats["num_steps"], sol.result._value)
     else:
         sol = optx.minimise(_scaled_loss, solver, z0 * scale, args=args,
-                            max_steps=max_steps, throw=False)
+                            max_steps=max_iterations, throw=False)
         z = sol.value / scale
     r, J = _jacobian(z, problem)
     return z, r, J, sol.stats["num_steps"], sol.result._value
 
 
 @_cache.cached(name="imrax.rheometry.engine.solve")
-def _solve_one(z0, problem, solver, max_steps, scaled):
-    return _core(z0, problem, solver, max_steps, scaled)
+def _solve_one(z0, problem, solver, max_iterations, scaled):
+    return _core(z0, problem, solver, max_iterations, scaled)
 
 
 @_cache.cached(name="imrax.rheometry.engine.solve_batch")
-def _solve_batch(z0, problem, solver, max_steps, scaled):
-    return jax.vmap(lambda z: _core(z, problem, solver, max_steps, scaled))(z0)
+def _solve_batch(z0, problem, solver, max_iterations, scaled):
+    return jax.vmap(lambda z: _core(z, problem, solver, max_iterations, scaled))(z0)
 
 
 @_cache.cached(name="imrax.rheometry.engine.solve_subspaces")
-def _solve_subspaces(w0, problem, solver, max_steps, scaled):
+def _solve_subspaces(w0, problem, solver, max_iterations, scaled):
     """A batch of subspaces (one origin per start), one vmap."""
 
     def one(w, origin):
         sub = Subspace(problem=problem.problem, origin=origin, basis=problem.basis)
-        return _core(w, sub, solver, max_steps, scaled)
+        return _core(w, sub, solver, max_iterations, scaled)
 
     return jax.vmap(one)(w0, problem.origin)
 
@@ -453,7 +452,7 @@ def _prepare_solver(solver, progress):
     return solver
 
 
-def solve(problem, z0, *, solver=None, max_steps: int = 40, scaled: bool = False,
+def solve(problem, z0, *, solver=None, max_iterations: int = 40, scaled: bool = False,
           progress=None) -> Solution:
     r"""Minimise $\tfrac12\lVert r(z)\rVert^2$ of `problem` from `z0`.
 
@@ -466,7 +465,7 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, scaled: bool = False
     - `solver`: an optimistix least-squares solver (default
       [`imrax.rheometry.LevenbergMarquardt`][]), an optimistix minimiser, or an optax
       optimiser (wrapped in `optimistix.OptaxMinimiser`).
-    - `max_steps`: the iteration budget.
+    - `max_iterations`: the optimiser's iteration budget.
     - `scaled`: Marquardt's scaling, fixed at the start (one more Jacobian): the solver
       works in coordinates in which every column of the start's Jacobian has unit norm,
       which speeds a Levenberg-Marquardt fit whose parameters differ widely in how well
@@ -496,7 +495,7 @@ def solve(problem, z0, *, solver=None, max_steps: int = 40, scaled: bool = False
         # iteration reports are host callbacks, which an exported program cannot hold:
         # trace this program (JAX's compilation cache still serves its executable)
         fn = fn.jitted
-    args = (z0, problem, solver, int(max_steps), bool(scaled))
+    args = (z0, problem, solver, int(max_iterations), bool(scaled))
     served = _cache.stats["served"]
     if progress is not None:
         progress(f"building the fit program ({problem.n_records} record(s), "

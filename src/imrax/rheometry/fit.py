@@ -232,7 +232,7 @@ def _precompile_evaluate(misfit, init):
 
 
 def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
-           max_steps: int = 40, decrement_tol: float = 0.1,
+           max_iterations: int = 40, decrement_tol: float = 0.1,
            identified_se: float = 1.0, progress=None) -> FitResult:
     r"""Levenberg-Marquardt fit of one record: the inversion engine
     ([`imrax.rheometry.engine.solve`][]) with $K = 1$ and
@@ -246,7 +246,8 @@ def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
       [`imrax.rheometry.default_initial`][].
     - `rtol`, `atol`: optimistix's Cauchy termination tolerances, on $z$ and on the
       residuals.
-    - `max_steps`: iteration budget (each iteration: one forward-mode Jacobian).
+    - `max_iterations`: the optimiser's iteration budget (each iteration: one forward-mode
+      Jacobian). The forward solves' step budget is the misfit's `max_steps`.
     - `decrement_tol`, `identified_se`: the statistical stopping rule of
       [`imrax.rheometry.LevenbergMarquardt`][].
     - `progress`: a callable taking one line of text (see the engine).
@@ -258,16 +259,17 @@ def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
                          "several.")
     return _fit_impl(misfit, init, LevenbergMarquardt(rtol, atol, decrement_tol,
                                                       identified_se),
-                     max_steps, "lm", decrement_tol, False, progress)[0]
+                     max_iterations, "lm", decrement_tol, False, progress)[0]
 
 
-def _fit_impl(misfit, init, solver, max_steps, method, decrement_tol, batched, progress=None):
+def _fit_impl(misfit, init, solver, max_iterations, method, decrement_tol, batched,
+              progress=None):
     t_start = time.perf_counter()
     reset_counts()
     compile_time = _precompile_evaluate(misfit, init)
     misfit, z0 = _prepare(misfit, init)
-    sol = engine.solve(misfit, z0 if batched else z0[0], solver=solver, max_steps=max_steps,
-                       progress=progress)
+    sol = engine.solve(misfit, z0 if batched else z0[0], solver=solver,
+                       max_iterations=max_iterations, progress=progress)
     wall = time.perf_counter() - t_start
     least_squares = isinstance(solver, optx.AbstractLeastSquaresSolver)
     z, r = np.atleast_2d(sol.z), np.atleast_2d(sol.residuals)
@@ -311,7 +313,7 @@ def lbfgs(memory_size: int = 10):
     return optax.lbfgs(memory_size=memory_size)
 
 
-def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100,
+def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_iterations: int = 100,
               rtol: float = 1e-9, atol: float = 1e-12,
               decrement_tol: float = 0.1, progress=None) -> FitResult:
     r"""Gradient-based fit of one record with an optax optimiser and reverse-mode
@@ -323,7 +325,7 @@ def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100
     - `optimizer`: an optax optimiser; default [`imrax.rheometry.lbfgs`][] (L-BFGS with a
       zoom line search, which needs loss values as well as gradients). First-order
       optimisers such as `optax.adam(1e-2)` also work, slowly.
-    - `max_steps`: iteration budget.
+    - `max_iterations`: the optimiser's iteration budget.
     - `rtol`, `atol`: optimistix's Cauchy termination (the step and the loss change both
       below `atol + rtol * |value|`).
     - `decrement_tol`: after stopping, the Jacobian at the optimum (one forward-mode
@@ -336,7 +338,7 @@ def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_steps: int = 100
     if not isinstance(init, (dict, type(None))):
         raise ValueError("`fit_optax` takes one initial guess (a dict); use fit_multistart "
                          "for several.")
-    return _fit_impl(misfit, init, _optax_solver(optimizer, rtol, atol), max_steps,
+    return _fit_impl(misfit, init, _optax_solver(optimizer, rtol, atol), max_iterations,
                      _optax_name(optimizer), decrement_tol, False, progress)[0]
 
 
@@ -377,12 +379,12 @@ def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
         dec = kwargs.pop("decrement_tol", 0.1)
         solver = LevenbergMarquardt(kwargs.pop("rtol", 1e-8), kwargs.pop("atol", 1e-8), dec,
                                     kwargs.pop("identified_se", 1.0))
-        steps = kwargs.pop("max_steps", 40)
+        steps = kwargs.pop("max_iterations", 40)
     elif method == "optax":
         dec = kwargs.pop("decrement_tol", 0.1)
         opt = kwargs.pop("optimizer", None)
         solver = _optax_solver(opt, kwargs.pop("rtol", 1e-9), kwargs.pop("atol", 1e-12))
-        steps = kwargs.pop("max_steps", 100)
+        steps = kwargs.pop("max_iterations", 100)
         method = _optax_name(opt)
     else:
         raise ValueError(f"`method` must be 'lm' or 'optax', got {method!r}.")
@@ -480,16 +482,15 @@ def fit(data: RadiusData, model="qlkv", *, method: str = "lm", init=None,
       refine with `gas` from that optimum.
     - `multistart`: number of starts; more than 1 adds log-uniform perturbations (factor
       up to 3 in each parameter, fixed `seed`) of `init` and keeps the best.
-    - `**options`: passed to [`imrax.rheometry.make_misfit`][] (`rtol`, `fit`, ...) or to
-      the method (`max_steps`, `optimizer`, ...).
+    - `**options`: passed to [`imrax.rheometry.make_misfit`][] (`rtol`, `fit`, the forward
+      solves' step budget `max_steps`, ...) or to the method (`max_iterations`, `optimizer`,
+      ...).
 
     **Returns:** a [`imrax.rheometry.FitResult`][] (call `.uncertainty()` for intervals).
     """
     misfit_keys = {"fit", "transforms", "offset", "offset_scale", "rtol", "atol",
-                   "max_steps_solver", "solver", "penalty", "wall", "pad_to"}
+                   "max_steps", "solver", "penalty", "wall", "pad_to"}
     mk = {k: options.pop(k) for k in list(options) if k in misfit_keys}
-    if "max_steps_solver" in mk:
-        mk["max_steps"] = mk.pop("max_steps_solver")
     t_start = time.perf_counter()
     stages = []
     if prefit_gas is not None:

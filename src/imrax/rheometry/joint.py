@@ -42,6 +42,7 @@ from .._bubble import Bubble
 from . import engine
 from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
 from .events import free_oscillation_record, guess_equilibrium_radius, pad_record
+from .problem import JointMisfit as JointMisfit
 from .losses import Misfit, gel_parameters, make_misfit, reset_counts, unreached_frames
 from .records import RadiusData
 from .result import FitResult
@@ -68,65 +69,6 @@ LOCAL_DEFAULT = ("R0", "start_radius", "t_offset")
 
 # --------------------------------------------------------------------------------------
 # The joint misfit
-
-
-class JointMisfit(eqx.Module):
-    """Several records, one model: the stacked per-record misfits and the parameter split.
-
-    Build one with [`imrax.rheometry.joint.make_joint_misfit`][].
-
-    **Fields:**
-
-    - `stacked`: the per-record [`imrax.rheometry.Misfit`][]s stacked along a leading axis
-      of length `n_records` (each fits `shared + local`, in that order).
-    - `shared`: names of the parameters common to all records.
-    - `local`: names of the per-record parameters.
-    - `names`: the records' names (static).
-    - `n_records`: $K$.
-    """
-
-    stacked: Misfit
-    shared: tuple[str, ...] = eqx.field(static=True)
-    local: tuple[str, ...] = eqx.field(static=True)
-    names: tuple[str, ...] = eqx.field(static=True)
-    n_records: int = eqx.field(static=True)
-
-    @property
-    def n_params(self) -> int:
-        """$P = s + K l$."""
-        return len(self.shared) + self.n_records * len(self.local)
-
-    @property
-    def n_frames(self) -> int:
-        """Frames with a positive weight, all records together."""
-        return int(np.count_nonzero(np.asarray(self.stacked.weights) > 0))
-
-    def record(self, k: int) -> Misfit:
-        """The misfit of record `k` alone (fits `shared + local`)."""
-        return jax.tree_util.tree_map(lambda x: x[k], self.stacked)
-
-    def split(self, z):
-        """`(z_shared (s,), z_local (K, l))` of a full vector `z` of shape `(P,)`."""
-        s = len(self.shared)
-        return z[:s], jnp.reshape(z[s:], (self.n_records, len(self.local)))
-
-    def per_record(self, z):
-        """The per-record unconstrained vectors, shape `(K, s + l)`."""
-        zs, zl = self.split(z)
-        return jnp.concatenate([jnp.broadcast_to(zs, (self.n_records, zs.shape[0])), zl],
-                               axis=1)
-
-    def full_names(self) -> list[tuple[str, int | None]]:
-        """`(name, record index or None)` for each entry of the full vector `z`."""
-        out = [(n, None) for n in self.shared]
-        for k in range(self.n_records):
-            out += [(n, k) for n in self.local]
-        return out
-
-    def transform(self, name: str, k: int | None):
-        """The transform of parameter `name` (of record `k`; for a shared one any)."""
-        m = self.record(0 if k is None else k)
-        return m.space.transforms[m.space.index(name)]
 
 
 def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "viscosity"),
@@ -218,7 +160,7 @@ JointFitResult = FitResult
 # The fit
 
 
-def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int = 100,
+def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_iterations: int = 100,
               solver=None, decrement_tol: float = 0.05, identified_se: float = 1e4,
               rtol: float = 1e-8, atol: float = 1e-8, progress=None) -> FitResult:
     r"""Fit a [`imrax.rheometry.joint.JointMisfit`][]: the inversion engine
@@ -230,8 +172,8 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     - `init_shared`: `{name: value}` of the shared parameters (aliases accepted).
     - `init_local`: a list (one per record) of `{name: value}` of the local ones; a
       missing `t_offset` starts at 0 (the frame of $R_\max$ at the simulation's start).
-    - `max_steps`: the iteration budget (each iteration: one vmapped forward-mode
-      Jacobian of every record).
+    - `max_iterations`: the optimiser's iteration budget (each iteration: one vmapped
+      forward-mode Jacobian of every record).
     - `solver`: an optimistix solver or an optax optimiser (see the engine); default
       [`imrax.rheometry.LevenbergMarquardt`][] (Marquardt's scaling, the trust region
       widened after every step that gains half the predicted loss; the start's Jacobian
@@ -277,7 +219,7 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_steps: int 
     # length with `pad_to`) share one compiled program
     jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
     reset_counts()
-    sol = engine.solve(jm_c, np.asarray(z0), solver=solver, max_steps=max_steps,
+    sol = engine.solve(jm_c, np.asarray(z0), solver=solver, max_iterations=max_iterations,
                        scaled=True, progress=progress)
     K = jm.n_records
     r = sol.residuals.reshape(K, -1)
@@ -348,7 +290,7 @@ def grid_losses(records, template: Bubble, points: list[dict], *, R_eq_guess,
 
     **Returns:** `(loss, best_offset)`, arrays of shape `(n_points, K, n_factors)`.
     """
-    from ..presets import with_parameters
+    from .._parameters import with_parameters
 
     records = list(records)
     K = len(records)
@@ -446,17 +388,15 @@ GEL_INIT = {"shear_modulus": 2e3, "stiffening": 0.1, "viscosity": 0.1}
 
 def laser_template(model: str = "nh", *, gas="energy", n_points: int = 12, vapor=False,
                    medium=None, wall="km") -> Bubble:
-    r"""The laser-scene template of a fit: `model` is `"nh"`, `"qlkv"` or `"newtonian"`
-    (the values in it are placeholders; see [`imrax.scenes.laser_bubble`][])."""
+    r"""The laser-scene template of a fit: `model` is a gel name of `imrax._components.GELS`
+    (`"nh"`, `"qlkv"`, `"zener"`, `"nh-zener"`, `"newtonian"`; the values in it are
+    placeholders; see [`imrax.scenes.laser_bubble`][])."""
+    from .. import _components
     from .._medium import Medium
-    from ..gel import NeoHookean, Newtonian, QuadraticKelvinVoigt
     from ..scenes import laser_bubble
 
-    gels = {"nh": lambda: NeoHookean(2e3, 0.1), "qlkv": lambda: QuadraticKelvinVoigt(2e3, 0.1, 0.1),
-            "newtonian": lambda: Newtonian(0.1)}
-    if model not in gels:
-        raise ValueError(f"`model` must be one of {sorted(gels)}, got {model!r}.")
-    return laser_bubble(300e-6, 30e-6, gels[model](), vapor=vapor,
+    gel = _components.gel_of(model, 2e3, 0.1, 0.1)
+    return laser_bubble(300e-6, 30e-6, gel, vapor=vapor,
                         medium=Medium() if medium is None else medium, gas=gas,
                         n_points=n_points, wall=wall)
 
@@ -464,7 +404,7 @@ def laser_template(model: str = "nh", *, gas="energy", n_points: int = 12, vapor
 def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
               n_points: int = 12, vapor=False, medium=None, wall="km", init=None,
               R_eq_init=None, noise=None, transforms=None, rtol: float = 1e-6,
-              atol: float = 1e-8, solver_max_steps: int = 20_000, windowed=False,
+              atol: float = 1e-8, max_steps: int = 20_000, windowed=False,
               grid=None, R_eq_factors=R_EQ_FACTORS, n_starts: int = 3, local_init=None,
               pad_to=None, **lm_options) -> FitResult:
     r"""Fit the laser scene to one or several LIC records of one material.
@@ -484,14 +424,16 @@ def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
     **Arguments:**
 
     - `records`: a [`imrax.rheometry.RadiusData`][] or a list of them (whole records).
-    - `model`: `"nh"`, `"qlkv"` or `"newtonian"`.
+    - `model`: a gel name of [`imrax.rheometry.joint.laser_template`][] (`"nh"`,
+      `"qlkv"`, `"zener"`, `"nh-zener"`, `"newtonian"`).
     - `n_collapses`: the window (see above).
     - `gas`, `n_points`, `vapor`, `medium`, `wall`: the scene (see
       [`imrax.scenes.laser_bubble`][]); default the energy equation with 12 points.
     - `init`: starting gel values `{name: value}` (aliases accepted).
     - `R_eq_init`: starting $R_{eq}$ per record [m] (a number or a list).
     - `noise`, `transforms`: see [`imrax.rheometry.joint.make_joint_misfit`][].
-    - `rtol`, `atol`, `solver_max_steps`: the forward solver's.
+    - `rtol`, `atol`, `max_steps`: the forward solves' tolerances and step budget (the
+      optimiser's is `max_iterations`, one of `**lm_options`).
     - `windowed`: the records are already windowed (skip the window rule).
     - `grid`: `None` (default `GRID`), `{name: values}` overriding grid axes, or `False`.
     - `R_eq_factors`: the grid's factors of the $R_{eq}$ guess.
@@ -512,7 +454,7 @@ def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
     wins = records if windowed else [free_oscillation_record(d, n_collapses) for d in records]
     shared = gel_parameters(tmpl)
     jm = make_joint_misfit(wins, tmpl, shared=shared, noise=noise, transforms=transforms,
-                           rtol=rtol, atol=atol, max_steps=solver_max_steps, pad_to=pad_to)
+                           rtol=rtol, atol=atol, max_steps=max_steps, pad_to=pad_to)
     if R_eq_init is None:
         R_eq_init = [guess_equilibrium_radius(d) for d in records]
     R_eq_init = list(np.broadcast_to(np.asarray(R_eq_init, dtype=float), (len(records),)))

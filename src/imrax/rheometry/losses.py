@@ -39,10 +39,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _cache
+from .. import _components
 from .._bubble import Bubble
+from .._parameters import parameter_names, with_parameters
 from .._solve import simulate
-from ..gel import NeoHookean, QuadraticKelvinVoigt
-from ..presets import parameter_names, preset, with_parameters
+from ..presets import preset
 from .events import _window_weights
 from .records import RadiusData
 from .transforms import (
@@ -136,10 +137,9 @@ def errors_as_nan():
 
 
 def _model_of(bubble: Bubble) -> str:
-    if isinstance(bubble.gel, QuadraticKelvinVoigt):
-        return "qlkv"
-    if isinstance(bubble.gel, NeoHookean):
-        return "nh"
+    for name, cls in _components.GELS.items():
+        if type(bubble.gel).__name__ == cls:
+            return name
     return type(bubble.gel).__name__
 
 
@@ -156,13 +156,11 @@ def gel_parameters(bubble: Bubble) -> tuple[str, ...]:
 
 
 def gel_class(model):
-    """The gel class of a model name (`"qlkv"`, `"nh"`) or of an `imrax.Bubble` template."""
+    """The gel class of a model name (`"qlkv"`, `"nh"`, `"zener"`, ...: `imrax._components.GELS`)
+    or of an `imrax.Bubble` template."""
     if isinstance(model, Bubble):
         return type(model.gel)
-    gels = {"qlkv": QuadraticKelvinVoigt, "nh": NeoHookean}
-    if model not in gels:
-        raise ValueError(f"`model` must be 'qlkv', 'nh' or an imrax.Bubble, got {model!r}.")
-    return gels[model]
+    return _components.gel_class(model)
 
 
 def unreached_frames(residuals, weights, penalty) -> np.ndarray:
@@ -325,8 +323,14 @@ def make_misfit(
         bubble = model
     elif model in ("qlkv", "nh"):
         bubble = preset(f"agarose-0.3-{model}", gas=gas, n_points=n_points, wall=wall)
+    elif isinstance(model, str) and model in _components.GELS:  # a gel of no Table I case
+        bubble = preset("agarose-0.3-qlkv", gas=gas, n_points=n_points, wall=wall)
+        g = bubble.gel
+        bubble = eqx.tree_at(lambda b: b.gel, bubble, _components.gel_of(
+            model, g.shear_modulus, g.stiffening, g.viscosity))
     else:
-        raise ValueError(f"`model` must be 'qlkv', 'nh' or an imrax.Bubble, got {model!r}.")
+        raise ValueError(f"`model` must be one of {', '.join(map(repr, _components.GELS))} "
+                         f"or an imrax.Bubble, got {model!r}.")
     names = default_parameters(bubble) if fit is None else tuple(canonical_name(n) for n in fit)
     valid = set(parameter_names(bubble)) | {"t_offset"}
     bad = [n for n in names if n not in valid]
@@ -360,7 +364,7 @@ def make_misfit(
             raise ValueError(f"`pad_to`={pad_to} is shorter than the record ({t.size} frames).")
         if n_pad:
             step = dt if np.isfinite(dt) and dt > 0 else 1e-9
-            t_arr = jnp.concatenate([t_arr, t[-1] + step * jnp.arange(1, n_pad + 1)])
+            t_arr = jnp.concatenate([t_arr, t[-1] + step * jnp.arange(1, n_pad + 1, dtype=float)])
             R_arr = jnp.concatenate([R_arr, jnp.full(n_pad, float(data.R[-1]))])
             base_w = jnp.concatenate([base_w, jnp.zeros(n_pad)])
             w = jnp.concatenate([w, jnp.zeros(n_pad)])

@@ -67,6 +67,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._plotting import require_matplotlib
 from .engine import as_problem, problem_residuals
 from .losses import Misfit, errors_as_nan
 from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
@@ -1267,6 +1268,7 @@ def plot_corner(posterior: Posterior, path=None, *, names=None, truth: dict | No
     **Returns:** the matplotlib `Figure` (its lines are at the displayed values: the SI
     values times the display factor).
     """
+    require_matplotlib("the corner plot")
     from matplotlib.figure import Figure
     from matplotlib.ticker import NullFormatter
 

@@ -49,6 +49,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._plotting import require_matplotlib
 from . import engine
 from .engine import LevenbergMarquardt, Subspace
 from .losses import Misfit
@@ -115,7 +116,7 @@ class Profile(eqx.Module):
     def plot(self, path=None, ax=None):
         """The signed root of the deviance against the value, the threshold and both
         intervals; written to `path` if given. Returns the matplotlib figure."""
-        import matplotlib
+        matplotlib = require_matplotlib("a profile plot")
 
         if ax is None and path is not None:
             matplotlib.use("Agg")
@@ -238,7 +239,7 @@ def _crossing(s, root, inside, outside, q):
 
 
 def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None = None,
-            extend: int = 2, max_z: float = 6.9, max_steps: int = 30) -> Profile:
+            extend: int = 2, max_z: float = 6.9, max_iterations: int = 30) -> Profile:
     r"""The profile likelihood of one parameter or combination of a fit, and its interval.
 
     **Arguments:**
@@ -254,7 +255,7 @@ def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None =
     - `extend`: passes that widen a side not yet bounded (each doubles that side's span).
     - `max_z`: the largest excursion from the optimum in $z$ (6.9: a factor 1000 for a log
       parameter).
-    - `max_steps`: Levenberg-Marquardt iterations per grid point.
+    - `max_iterations`: Levenberg-Marquardt iterations per grid point.
 
     **Returns:** a [`imrax.rheometry.profile.Profile`][].
     """
@@ -323,7 +324,7 @@ def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None =
             sub = Subspace(problem=problem, origin=jnp.asarray(origins[i:i + batch]),
                            basis=jnp.asarray(B))
             sol = engine.solve(sub, jnp.asarray(w0[i:i + batch]), solver=solver,
-                               max_steps=max_steps)
+                               max_iterations=max_iterations)
             r = np.asarray(sol.residuals, dtype=np.float64).reshape(batch, -1)
             rss.append(np.sum(r**2, axis=1))
             ws.append(np.asarray(sol.z))
@@ -454,7 +455,7 @@ def profile_all(fit, *, names=None, level: float = 0.95, combinations=("elastic"
 def plot_profiles(profiles: dict, path=None, title: str | None = None):
     """Every profile of [`imrax.rheometry.profile.profile_all`][] in one figure (a panel
     each); written to `path` if given. Returns the figure."""
-    import matplotlib
+    matplotlib = require_matplotlib("a profile plot")
 
     if path is not None:
         matplotlib.use("Agg")

@@ -30,7 +30,11 @@ import time
 import equinox as eqx
 import numpy as np
 
+from .._plotting import require_matplotlib
+from .. import sweep
 from .._bubble import Bubble
+from .._parameters import with_parameters
+from ..presets import preset
 from .data import RadiusData, load_csv
 from .losses import unreached_frames
 
@@ -64,11 +68,9 @@ def _gel_names(model) -> tuple[str, ...]:
 
 def _base(model, **kwargs):
     """The model's template: an `imrax.Bubble` as given, or the Table I preset of a name."""
-    import imrax
-
     if isinstance(model, Bubble):
         return model
-    return imrax.preset(f"agarose-0.3-{model}", **kwargs)
+    return preset(f"agarose-0.3-{model}", **kwargs)
 
 _AMPLITUDE = "amplitude_Pa"
 _AMPLITUDE_LIKE = re.compile(r"^amplitude", re.IGNORECASE)
@@ -285,11 +287,10 @@ PULSE_COLUMNS = {"frequency_Hz": "frequency"}
 def _templates(model: str, amplitudes, gas: str, n_points: int, pulses=None):
     """One template per record: the model at the record's amplitude, and at its other
     known pulse values (`pulses[k]`: `{flat name: value}`, e.g. its frequency)."""
-    import imrax
 
     base = _base(model, gas=gas, n_points=n_points)
     pulses = pulses or [{}] * len(amplitudes)
-    return [imrax.with_parameters(base, amplitude=float(a), **p)
+    return [with_parameters(base, amplitude=float(a), **p)
             for a, p in zip(amplitudes, pulses)]
 
 
@@ -338,8 +339,6 @@ def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=
 
     **Raises:** `ValueError` naming a record whose every scan solve failed.
     """
-    import imrax
-    from imrax import sweep
 
     from .fit import default_initial
     from .transforms import canonical_name
@@ -349,7 +348,7 @@ def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=
     values = {k: v for k, v in default_initial(model).items() if k != "R0"}
     values.update({canonical_name(k): float(v) for k, v in (gel or {}).items()
                    if canonical_name(k) in _gel_names(model)})
-    base = (imrax.with_parameters(model, **values) if isinstance(model, Bubble)
+    base = (with_parameters(model, **values) if isinstance(model, Bubble)
             else _base(model, gas="polytropic", **values))
     uniq = np.unique(amps)
     grid = np.asarray(R0_grid, dtype=np.float64)
@@ -399,7 +398,7 @@ def failed_records(result) -> list[str]:
 
 def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "energy",
                n_points: int = 25, init=None, local_init=None, rtol: float = 1e-5,
-               atol: float = 1e-7, max_steps: int = 60, solver_max_steps: int = 20_000,
+               atol: float = 1e-7, max_iterations: int = 60, max_steps: int = 20_000,
                pad_to: int | None = None, progress=None):
     r"""Fit a histotripsy pressure series jointly, starting without the truth.
 
@@ -427,8 +426,8 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
       `t_offset` here start every record there instead of at the scan's values.
     - `local_init`: per-record starts `[{"R0": ..., "t_offset": ...}, ...]` (either key
       may be left out), overriding the scan.
-    - `rtol`, `atol`, `solver_max_steps`: the forward solves' tolerances and step budget.
-    - `max_steps`: the optimiser's step budget.
+    - `rtol`, `atol`, `max_steps`: the forward solves' tolerances and step budget.
+    - `max_iterations`: the optimiser's iteration budget.
     - `pad_to`: frames every record is padded to; default the longest record rounded up
       to a multiple of 64, so that series of similar records share one compiled program.
     - `progress`: a callable taking one line of text (e.g. printing to stderr), called at
@@ -525,9 +524,9 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
 
     templates = _templates(model, amps, gas, n_points, _pulses(records))
     jm = joint.make_joint_misfit(data, templates, shared=shared, local=("R0", "t_offset"),
-                                 rtol=rtol, atol=atol, max_steps=solver_max_steps,
+                                 rtol=rtol, atol=atol, max_steps=max_steps,
                                  pad_to=int(pad_to))
-    res = joint.fit_joint(jm, gel0, local0, max_steps=max_steps, progress=progress)
+    res = joint.fit_joint(jm, gel0, local0, max_iterations=max_iterations, progress=progress)
     message = res.message
     if t_start > 0.5:
         message += f" (start scan {t_start:.1f} s)"
@@ -560,7 +559,6 @@ def series_curves(result, n: int = 2001):
     **Returns:** a list of `(t, R)` per record [s, m]: the record's clock, from shortly
     before its first frame to shortly after its last.
     """
-    from imrax import sweep
 
     p = result.sections()
     K = result.misfit.n_records
@@ -602,7 +600,7 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
 
     **Returns:** the matplotlib figure.
     """
-    import matplotlib
+    matplotlib = require_matplotlib("imrax.rheometry.series.plot_series")
 
     if path is not None:
         matplotlib.use("Agg", force=False)

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import jax.scipy.special as jsp
 import numpy as np
 
-from ..presets import with_parameters
+from .._parameters import with_parameters
 from .transforms import LABELS, UNITS, LogTransform, ParameterSpace, canonical_name
 
 

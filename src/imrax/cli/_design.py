@@ -12,9 +12,11 @@ import json
 import os
 import sys
 
+from .._components import GASES
+
 
 def add_arguments(parser) -> None:
-    from ._table1 import PRESETS
+    from .._table1 import PRESETS
 
     parser.add_argument("--preset", default="agarose-1.0-qlkv", choices=PRESETS,
                         help="gel and model to plan for, at its Table I values "
@@ -34,7 +36,7 @@ def add_arguments(parser) -> None:
                         help="frames used: first_collapse (default; a bubble that relaxes "
                         "without collapsing: until it is back near R0) or an end time in s")
     parser.add_argument("--gas", default="energy",
-                        choices=["energy", "reduced", "polytropic", "isothermal"],
+                        choices=GASES,
                         help="gas model (default energy equation; 'reduced' solves ~5x faster)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE",
                         help="parameter value to plan for, SI units (e.g. --set "
@@ -44,7 +46,7 @@ def add_arguments(parser) -> None:
 
 
 def _numbers(text: str, option: str, kind=float) -> list:
-    from .cli import UserError
+    from ._common import UserError
 
     try:
         return [kind(x) for x in text.replace(" ", "").split(",") if x]
@@ -53,9 +55,9 @@ def _numbers(text: str, option: str, kind=float) -> list:
 
 
 def run(args) -> int:
-    from .cli import UserError, _check_out, _parse_set
+    from ._common import UserError, check_out, parse_set
 
-    _check_out(args.out, args.force)
+    check_out(args.out, args.force)
     amps = _numbers(args.amplitudes, "--amplitudes")
     copies = _numbers(args.copies, "--copies", int)
     if not amps:
@@ -73,11 +75,11 @@ def run(args) -> int:
     print(f"imrax design: {len(amps)} amplitude(s); a model's first design compiles its "
           "Jacobian (30-40 s), later ones load it from the program cache", file=sys.stderr,
           flush=True)
-    import imrax
-    from imrax.rheometry import design
+    from ..presets import preset
+    from ..rheometry import design
 
     try:
-        bubble = imrax.preset(args.preset, gas=args.gas, **_parse_set(args.set))
+        bubble = preset(args.preset, gas=args.gas, **parse_set(args.set))
         report = design.cramer_rao(bubble, amps, copies=copies,
                                    frame_rate=args.frame_rate, noise=args.noise, window=window)
     except ValueError as e:

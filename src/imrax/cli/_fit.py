@@ -19,6 +19,8 @@ import math
 import os
 import sys
 
+from .._components import GASES, GELS
+
 
 def add_arguments(parser) -> None:
     """Add the `fit` subcommand's arguments to an `argparse` parser."""
@@ -32,15 +34,16 @@ def add_arguments(parser) -> None:
                         help="series of several record files: their pulse amplitudes in Pa, "
                         "comma-separated, in the files' order, e.g. --amplitudes "
                         "-20e6,-24e6,-30e6")
-    parser.add_argument("--model", default="qlkv", choices=["qlkv", "nh", "both"],
-                        help="gel model: quadratic-law Kelvin-Voigt, neo-Hookean, or both "
-                        "(fits both and compares them by AIC/BIC; one record only; default "
-                        "%(default)s)")
+    parser.add_argument("--model", default="qlkv", choices=[*GELS, "both"],
+                        help="gel model: qlkv (quadratic-law Kelvin-Voigt), nh (neo-Hookean), "
+                        "zener / nh-zener (standard linear solid: a Maxwell arm of relaxation "
+                        "time lambda beside the spring), newtonian, or both (fits qlkv and nh "
+                        "and compares them by AIC/BIC; one record only; default %(default)s)")
     parser.add_argument("--method", default=None, choices=["lm", "optax"],
                         help="Levenberg-Marquardt (forward-mode Jacobians) or optax L-BFGS "
                         "(reverse-mode gradients) (default lm; a series: lm)")
     parser.add_argument("--gas", default="energy",
-                        choices=["energy", "reduced", "polytropic", "isothermal"],
+                        choices=GASES,
                         help="gas model of the fit (default: energy equation; reduced: "
                         "Preston's reduced-order heat transfer, 2.5-2.8x faster, R(t) within "
                         "4e-4 of R_max of the energy equation, docs/performance.md)")
@@ -57,8 +60,9 @@ def add_arguments(parser) -> None:
                         "values)")
     parser.add_argument("--multistart", type=int, default=1,
                         help="number of starts (vmapped; default 1; one record only)")
-    parser.add_argument("--max-steps", type=int, default=None,
-                        help="iteration budget of the optimiser (a series: default 60)")
+    parser.add_argument("--max-iterations", type=int, default=None,
+                        help="iteration budget of the optimiser (default 40; a series: 60); "
+                        "the forward solves' step budget is not changed")
     parser.add_argument("--pad-to", type=int, default=None, metavar="N",
                         help="a series: frames each record is padded to (default the "
                         "longest record rounded up to a multiple of 64)")
@@ -96,8 +100,8 @@ def add_arguments(parser) -> None:
 
 
 def _parse_init(items):
-    from .cli import parse_assignments
-    from .rheometry.transforms import canonical_name
+    from ._common import parse_assignments
+    from ..rheometry.transforms import canonical_name
 
     return {canonical_name(k): v for k, v in parse_assignments(items, "--init", "G=1e3").items()}
 
@@ -131,7 +135,11 @@ def run(args) -> int:
     for path in (args.out, args.plot, args.uncertainty_plot):
         if path and os.path.exists(path) and not args.force:
             raise ValueError(f"{path} exists; pass --force to overwrite it")
-    from .rheometry.series import is_manifest
+    if args.plot or args.uncertainty_plot:  # before the fit, not after it
+        from .._plotting import require_matplotlib
+
+        require_matplotlib("--plot" if args.plot else "--uncertainty-plot")
+    from ..rheometry.series import is_manifest
 
     files = list(args.data)
     if len(files) > 1 or args.amplitudes is not None or is_manifest(files[0]):
@@ -146,21 +154,24 @@ def run(args) -> int:
 
 def _run_single(args) -> int:
     """One record: the fit of `imrax.rheometry.fit` (unchanged behaviour)."""
-    from .rheometry import compare as _compare
-    from .rheometry.data import load_csv
-    from .rheometry.fit import default_initial, fit
+    from ..rheometry import compare as _compare
+    from ..rheometry.data import load_csv
+    from ..rheometry.fit import default_initial, fit
+    from ..rheometry.losses import gel_class
 
     data = load_csv(args.data, time_column=args.time_column, radius_column=args.radius_column,
                     time_unit=args.time_unit, radius_unit=args.radius_unit)
     init_over = _parse_init(args.init)
     models = ["nh", "qlkv"] if args.model == "both" else [args.model]
     options = {"rtol": args.rtol}
-    if args.max_steps is not None:
-        options["max_steps"] = args.max_steps
+    if args.max_iterations is not None:
+        options["max_iterations"] = args.max_iterations
     results, profiles = {}, {}
     for model in models:
+        # with --model both, an --init of a parameter one of the models lacks goes to the other
+        own = set(gel_class(model).fitted) | {"R0", "t_offset"}
         init = {**default_initial(model), **{k: v for k, v in init_over.items()
-                                              if not (model == "nh" and k == "stiffening")}}
+                                              if args.model != "both" or k in own}}
         res = fit(data, model, method=args.method, init=init, window=_parse_window(args.window),
                   gas=args.gas, n_points=args.points, multistart=args.multistart, **options)
         results[model] = res
@@ -200,7 +211,7 @@ def _run_single(args) -> int:
 
 def _profiles(res, args):
     """Profile intervals of a fit (printed), `{label: Profile}`."""
-    from .rheometry.profile import format_profiles, profile_all
+    from ..rheometry.profile import format_profiles, profile_all
 
     if not args.quiet:
         print("imrax fit: profiling every parameter (a re-fit per grid point)",
@@ -212,7 +223,7 @@ def _profiles(res, args):
 
 def _posterior(res, args):
     """The NUTS posterior of a fit (printed), an `imrax.rheometry.posterior.Posterior`."""
-    from .rheometry.posterior import sample
+    from ..rheometry.posterior import sample
 
     if not args.quiet:
         print(f"imrax fit: sampling the posterior ({args.chains} chains x {args.warmup} "
@@ -253,7 +264,7 @@ def _interval_rows(rows, profs):
         return [{**r, "interval": "laplace"} for r in rows], {}
     if not isinstance(profs, dict):  # a posterior
         return _with_posterior_intervals(rows, profs), {"posterior": profs.summary()}
-    from .rheometry.profile import with_profile_intervals
+    from ..rheometry.profile import with_profile_intervals
 
     return (with_profile_intervals(rows, profs),
             {"profiles": {label: p.as_dict() for label, p in profs.items()}})
@@ -269,7 +280,7 @@ def _with_intervals(summary, profs):
 
 
 def _plot_profiles(profiles, args):
-    from .rheometry.profile import plot_profiles
+    from ..rheometry.profile import plot_profiles
 
     for model, profs in profiles.items():
         path = args.uncertainty_plot
@@ -291,10 +302,10 @@ def _plot_profiles(profiles, args):
 
 def _series_records(args, files):
     """The series' `SeriesRecord`s and a label of where they came from."""
-    from ._cli_design import _numbers
-    from .cli import UserError
-    from .rheometry.data import load_csv
-    from .rheometry.series import (
+    from ._design import _numbers
+    from ._common import UserError
+    from ..rheometry.data import load_csv
+    from ..rheometry.series import (
         SeriesRecord,
         check_amplitudes,
         is_manifest,
@@ -351,7 +362,7 @@ def _rows_with_rel(rows, level):
 
 def _series_report(res, recs, level=0.95):
     """`(shared rows, per-record dicts)` of a series fit, in SI units."""
-    from .rheometry.series import failed_records
+    from ..rheometry.series import failed_records
 
     rows = res.table(level)
     shared = _rows_with_rel([r for r in rows if r["record"] is None], level)
@@ -402,7 +413,7 @@ def _format_series(res, shared, records) -> str:
 
 
 def _run_series(args, files) -> int:
-    from .cli import UserError
+    from ._common import UserError
 
     if args.model == "both":
         raise UserError("--model both compares the models on one record; fit a series with "
@@ -414,11 +425,11 @@ def _run_series(args, files) -> int:
             raise UserError(f"{opt} is for one record; a series is fitted by "
                             "Levenberg-Marquardt over every frame of every record from its "
                             "start scan")
-    if args.max_steps is not None and args.max_steps < 1:
-        raise UserError(f"--max-steps must be a positive integer, got {args.max_steps}")
+    if args.max_iterations is not None and args.max_iterations < 1:
+        raise UserError(f"--max-iterations must be a positive integer, got {args.max_iterations}")
     recs, where = _series_records(args, files)
     init = _parse_init(args.init)
-    from .rheometry.series import failed_records, fit_series, plot_series
+    from ..rheometry.series import failed_records, fit_series, plot_series
 
     progress = None if args.quiet else (
         lambda line: print(f"imrax fit: {line}", file=sys.stderr, flush=True))
@@ -427,7 +438,7 @@ def _run_series(args, files) -> int:
     print(f"series          {where} ({len(recs)} records, {n_frames} frames; amplitudes "
           f"{min(amps) / 1e6:.4g} to {max(amps) / 1e6:.4g} MPa)")
     res = fit_series(recs, model=args.model, gas=args.gas, n_points=args.points, init=init,
-                     rtol=args.rtol, max_steps=60 if args.max_steps is None else args.max_steps,
+                     rtol=args.rtol, max_iterations=60 if args.max_iterations is None else args.max_iterations,
                      pad_to=args.pad_to, progress=progress)
     shared, records = _series_report(res, recs)
     local = ", ".join(res.misfit.local) if hasattr(res.misfit, "local") else "R0, t_offset"

@@ -1,4 +1,4 @@
-r"""`imrax reproduce`: regenerate the figures and tables of Mancia et al. (2021) from the package.
+r"""Regenerate the figures and tables of Mancia et al. (2021) from the package.
 
 The four Table I cases (0.3 % and 1 % agarose, neo-Hookean and QLKV) are solved with the
 energy-equation gas and the Keller-Miksis wall, then post-processed with [`imrax.fields`][]:
@@ -14,9 +14,12 @@ energy-equation gas and the Keller-Miksis wall, then post-processed with [`imrax
 It also writes `transition_distances.csv` (`gel,model,distance_um`) and `summary.json`.
 
 ```python
-import imrax.reproduce
-imrax.reproduce.main("figs")          # or, from a shell: imrax reproduce --out figs
+import imrax.paper
+imrax.paper.main("figs")          # or, from a shell: imrax reproduce --out figs
 ```
+
+The numbers (`simulate_case`, `case_summary`, `paper_times`) need only the core install; the
+figures need matplotlib (`pip install 'imrax[plot]'`).
 """
 
 from __future__ import annotations
@@ -25,14 +28,16 @@ import csv
 import functools
 import json
 import os
-import sys
 import time
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import fields as F
+from .. import fields as F
+from .._plotting import require_matplotlib
+from .._solve import simulate
+from ..presets import preset
 
 #: The four Table I cases, in the order (gel, model).
 CASES = (
@@ -101,13 +106,11 @@ def simulate_case(gel: str, model: str, *, t_end: float = T_END, n: int = N_SAVE
     `main` share them). Needs float64 to be switched on. Raises `RuntimeError` if the solve
     fails.
     """
-    import imrax
-
-    bubble = imrax.preset(f"{gel}-{model}", gas=gas, n_points=n_points)
-    first = imrax.simulate(bubble, t_end, ts=np.linspace(0.0, t_end, n), throw=True)
+    bubble = preset(f"{gel}-{model}", gas=gas, n_points=n_points)
+    first = simulate(bubble, t_end, ts=np.linspace(0.0, t_end, n), throw=True)
     _, t_c = first.first_collapse()
     ts = paper_times(t_end, float(t_c), n=n)
-    return imrax.simulate(bubble, t_end, ts=ts, throw=True)
+    return simulate(bubble, t_end, ts=ts, throw=True)
 
 
 # ---------------------------------------------------------------------------------------
@@ -461,6 +464,7 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
     Needs float64 (`jax.config.update("jax_enable_x64", True)`, which the CLI does).
     **Returns:** the summary dict also written to `summary.json`.
     """
+    matplotlib = require_matplotlib("imrax.paper.main (imrax reproduce)")
     paths = outputs(out_dir)
     existing = [p for p in paths if os.path.exists(p)]
     if existing and not force:
@@ -500,8 +504,6 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
     n_r = 120 if quick else 400
     n_r0 = 40 if quick else 160
     d = os.path.join
-    import matplotlib
-
     with matplotlib.rc_context(_RC):  # no change to the caller's matplotlib settings
         _fig1(trs, d(out_dir, FIGURES[0]), dpi)
         _fig_total(trs, "qlkv", d(out_dir, FIGURES[1]), dpi, n_r)
@@ -536,14 +538,3 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
             f"{s['max_tensile_stress_Pa'] / 1e6:.4f} MPa")
     log(f"\nwrote {len(paths)} files to {out_dir} in {time.perf_counter() - start:.1f} s")
     return summary
-
-
-def run(args) -> int:
-    """Run `main` from parsed arguments (the `imrax reproduce` command, which switches
-    float64 on); returns the exit status (2 if outputs exist)."""
-    try:
-        main(args.out, quick=args.quick, force=args.force)
-    except FileExistsError as e:
-        print(f"imrax reproduce: error: {e}", file=sys.stderr)
-        return 2
-    return 0

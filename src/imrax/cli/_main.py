@@ -1,7 +1,4 @@
-"""The `imrax` command-line program.
-
-Every user error becomes a one-line message on stderr and exit status 2, never a traceback.
-"""
+"""The parser and the entry point of the `imrax` command (`imrax.cli.main`)."""
 
 from __future__ import annotations
 
@@ -9,62 +6,8 @@ import argparse
 import os
 import sys
 
-
-class UserError(Exception):
-    """An error in what the user asked for: printed as one line, exit status 2."""
-
-
-def parse_assignments(items, option: str, example: str) -> dict:
-    """`NAME=VALUE` options (`--set`, `--init`) as `{name: float}`; a malformed item is a
-    `UserError` naming the option and the item."""
-    out = {}
-    for item in items or []:
-        if "=" not in item:
-            raise UserError(f"{option} expects NAME=VALUE, got {item!r} (e.g. {option} "
-                            f"{example})")
-        k, v = item.split("=", 1)
-        try:
-            out[k.strip()] = float(v)
-        except ValueError:
-            raise UserError(f"{option} {k}: {v!r} is not a number") from None
-    return out
-
-
-def _parse_set(items):
-    return parse_assignments(items, "--set", "shear_modulus=100e3")
-
-
-def _check_out(path, force):
-    if path and os.path.exists(path) and not force:
-        raise UserError(f"{path} exists; pass --force to overwrite it")
-
-
-def _cmd_simulate(args):
-    import numpy as np
-
-    import imrax
-
-    _check_out(args.out, args.force)
-    overrides = _parse_set(args.set)
-    bubble = imrax.preset(args.preset, gas=args.gas, n_points=args.points, wall=args.wall,
-                          **overrides)
-    tr = imrax.simulate(bubble, args.t_end, n_save=args.n_save, rtol=args.rtol, atol=args.atol,
-                        max_steps=args.max_steps, solver=args.solver)
-    s = tr.summary()
-    if args.out:
-        data = np.column_stack([np.asarray(tr.t), np.asarray(tr.R), np.asarray(tr.Rdot),
-                                np.asarray(tr.p_b)])
-        np.savetxt(args.out, data, delimiter=",", header="t_s,R_m,Rdot_m_s,p_b_Pa",
-                   comments="", fmt="%.10e")
-    print(f"preset          {args.preset} (gas={args.gas}, wall={args.wall})")
-    print(f"result          {s['result']}")
-    print(f"R_max           {s['R_max_m'] * 1e6:.4f} um")
-    print(f"t(R_max)        {s['t_Rmax_s'] * 1e6:.4f} us")
-    print(f"first collapse  {s['t_collapse_s'] * 1e6:.4f} us (R = {s['R_collapse_m'] * 1e9:.2f} nm)")
-    print(f"steps           {s['num_steps']}")
-    if args.out:
-        print(f"wrote           {args.out}")
-    return 0 if s["result"] == "successful" else 1
+from . import _design, _fit, _reproduce, _simulate  # argparse only: jax loads when a command runs
+from ._common import UserError
 
 
 def build_parser():
@@ -79,52 +22,8 @@ def build_parser():
                    "location: IMRAX_CACHE_DIR, default the user cache directory)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    from ._table1 import PRESETS
-
-    s = sub.add_parser(
-        "simulate",
-        help="simulate a bubble and write R(t) to CSV",
-        description="Simulate a histotripsy bubble in one of the paper's gels (Mancia et al. "
-        "2021, Table I) and print R_max, its time and the first-collapse time.",
-        epilog="example: imrax simulate --preset agarose-0.3-qlkv --t-end 40e-6 --out run.csv "
-        "--set shear_modulus=500 --set amplitude=-30e6",
-    )
-    s.add_argument("--preset", default="agarose-0.3-qlkv", choices=PRESETS,
-                   help="gel and model of Table I (default: %(default)s)")
-    s.add_argument("--t-end", type=float, default=40e-6, help="end time in s (default 40e-6)")
-    s.add_argument("--gas", default="energy",
-                   choices=["energy", "reduced", "polytropic", "isothermal"],
-                   help="gas model (default: energy equation)")
-    s.add_argument("--points", type=int, default=25,
-                   help="grid points of the energy equation (default 25)")
-    s.add_argument("--wall", default="km", choices=["km", "km-imr", "rp"],
-                   help="wall equation: Keller-Miksis (advanced time), Keller-Miksis (IMR "
-                   "convention) or Rayleigh-Plesset (default km)")
-    s.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
-    s.add_argument("--atol", type=float, default=1e-8, help="absolute tolerance (default 1e-8)")
-    s.add_argument("--solver", default="Kvaerno5", help="diffrax solver name (default Kvaerno5)")
-    s.add_argument("--max-steps", type=int, default=100_000, help="step budget")
-    s.add_argument("--n-save", type=int, default=2001, help="number of output times")
-    s.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a parameter in SI units, e.g. --set shear_modulus=100e3 "
-                   "(repeatable; an unknown name lists the valid ones)")
-    s.add_argument("--out", help="CSV to write (t_s,R_m,Rdot_m_s,p_b_Pa)")
-    s.add_argument("--force", action="store_true", help="overwrite --out if it exists")
-    s.set_defaults(func=_cmd_simulate)
-
-    r = sub.add_parser("reproduce", help="regenerate the paper's figures",
-                       description="Regenerate every figure of Mancia et al. (2021) and "
-                       "the transition-distance table from the package alone.")
-    r.add_argument("--out", required=True, metavar="DIR",
-                   help="folder for the PNG figures, transition_distances.csv and "
-                   "summary.json")
-    r.add_argument("--quick", action="store_true",
-                   help="coarser figures (same simulations), for previews")
-    r.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    r.set_defaults(func=_lazy("imrax.reproduce", "run"))
-
-    from . import _cli_fit as _fit  # argparse only: the inversion stack loads in run
-
+    _simulate.add_parser(sub)
+    _reproduce.add_parser(sub)
     f = sub.add_parser("fit", help="fit gel properties to a measured R(t) record or a "
                        "pressure series",
                        description="Fit G, alpha, mu and R0 to a radius-vs-time CSV "
@@ -139,8 +38,6 @@ def build_parser():
     _fit.add_arguments(f)
     f.set_defaults(func=_fit.run)
 
-    from . import _cli_design as _design
-
     d = sub.add_parser("design", help="what a planned series of records can identify",
                        description="Cramer-Rao standard errors of the gel's properties for a "
                        "planned histotripsy series (pulse amplitudes, records per amplitude, "
@@ -152,17 +49,6 @@ def build_parser():
     return p
 
 
-def _lazy(module: str, name: str):
-    """A command function imported when the command runs (not when the parser is built)."""
-
-    def run(args):
-        import importlib
-
-        return getattr(importlib.import_module(module), name)(args)
-
-    return run
-
-
 def _setup(no_cache: bool) -> None:
     """Environment of every command, set before jax and equinox are imported: equinox's
     runtime checks as NaN (imrax reports failures through typed results; host callbacks
@@ -172,7 +58,7 @@ def _setup(no_cache: bool) -> None:
 
     # float64 is the caller's choice; the CLI is a caller, and makes it once for every command.
     jax.config.update("jax_enable_x64", True)
-    from . import _cache
+    from .. import _cache
 
     if no_cache or _cache.disabled_by_environment():
         _cache.disable()
@@ -250,7 +136,8 @@ def main(argv=None):
     _setup(getattr(args, "no_cache", False))
     try:
         return args.func(args)
-    except (UserError, ValueError, FileNotFoundError, RuntimeError, KeyError) as e:
+    except (UserError, ValueError, FileNotFoundError, RuntimeError, KeyError,
+            ImportError) as e:  # ImportError: an optional extra (matplotlib) is missing
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"imrax {args.command}: error: {msg}", file=sys.stderr)
         return 2

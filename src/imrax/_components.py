@@ -1,0 +1,92 @@
+"""The one name-to-component table: the names the CLI, presets, scenes and fits accept for a
+gas, a wall and a gel model, and the component each name builds.
+
+```python
+imrax.preset("agarose-0.3-qlkv", gas="reduced")   # a Table I case, reduced gas
+imrax.preset("laser-pa", gas="reduced")           # a laser scene, same names
+```
+
+
+The names are plain data (the CLI builds its parser from them without importing jax); the
+components are imported when one is built.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = ["GASES", "GELS", "WALLS", "gas_of", "gel_class", "gel_of", "wall_of"]
+
+#: Gas model names: `"energy"` (the energy equation, `n_points` grid points), `"reduced"`
+#: ([`imrax.ReducedHeatTransfer`][]), `"polytropic"` (adiabatic, k = 1.4), `"isothermal"`.
+GASES = ("energy", "reduced", "polytropic", "isothermal")
+
+#: Wall equation names: `"km"` (Keller-Miksis, the paper's advanced-time far field),
+#: `"km-imr"` (Keller-Miksis, the IMR codes' convention), `"rp"` (Rayleigh-Plesset).
+#: `"km-advanced"` is accepted as an alias of `"km"`.
+WALLS = ("km", "km-imr", "rp")
+
+#: Gel model names and their classes in `imrax.gel`. Each class declares its fitted
+#: parameters (`fitted`).
+GELS = {
+    "qlkv": "QuadraticKelvinVoigt",
+    "nh": "NeoHookean",
+    "zener": "QuadraticZener",
+    "nh-zener": "NeoHookeanZener",
+    "newtonian": "Newtonian",
+}
+
+
+def gas_of(gas, n_points: int = 25):
+    """The gas model named `gas` (one of `GASES`), or `gas` itself if it is a gas model."""
+    from .gas import AbstractGas, EnergyEquation, Isothermal, Polytropic, ReducedHeatTransfer
+
+    if isinstance(gas, AbstractGas):
+        return gas
+    if gas == "energy":
+        return EnergyEquation(n_points=n_points)
+    if gas == "reduced":
+        return ReducedHeatTransfer()
+    if gas == "polytropic":
+        return Polytropic()
+    if gas == "isothermal":
+        return Isothermal()
+    raise ValueError(f"`gas` must be one of {', '.join(map(repr, GASES))} or an imrax.gas "
+                     f"model, got {gas!r}.")
+
+
+def wall_of(wall):
+    """The wall equation named `wall` (one of `WALLS`), or `wall` itself if it is one."""
+    from .wall import AbstractWall, KellerMiksis, RayleighPlesset
+
+    if isinstance(wall, AbstractWall):
+        return wall
+    if wall in ("km", "km-advanced"):
+        return KellerMiksis()
+    if wall == "km-imr":
+        return KellerMiksis(convention="imr")
+    if wall == "rp":
+        return RayleighPlesset()
+    raise ValueError(f"`wall` must be one of {', '.join(map(repr, WALLS))} or an imrax.wall "
+                     f"model, got {wall!r}.")
+
+
+def gel_class(model) -> type:
+    """The gel class named `model` (one of `GELS`)."""
+    try:
+        name = GELS[model]
+    except (KeyError, TypeError):
+        raise ValueError(f"`model` must be one of {', '.join(map(repr, GELS))}, got "
+                         f"{model!r}.") from None
+    return getattr(importlib.import_module(".gel", __package__), name)
+
+
+def gel_of(model, shear_modulus, stiffening, viscosity):
+    """The gel named `model` with these Kelvin-Voigt values; a Zener gel gets its class's
+    initial relaxation time (`GELS[model].initial`), a Newtonian one the viscosity only."""
+    cls = gel_class(model)
+    values = {"shear_modulus": shear_modulus, "stiffening": stiffening,
+              "viscosity": viscosity}
+    values.update({k: v for k, v in (getattr(cls, "initial", None) or {}).items()
+                   if k not in values})
+    return cls(**{k: values[k] for k in cls.fitted})
