@@ -16,6 +16,9 @@ R_max equal to 1e-15 (same steps, same accept/reject sequence).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+
 import diffrax
 import equinox as eqx
 import jax
@@ -25,14 +28,32 @@ import optimistix as optx
 
 from ._rosenbrock import _sparse_jacobian
 
-try:  # the state type is diffrax's (private) one: the solver loop expects it
-    from diffrax._root_finder._verychord import _VeryChordState
-except ImportError:  # pragma: no cover - another diffrax: its stock root finder is used
-    _VeryChordState = None
+
+@functools.cache
+def _state_template():
+    """`diffrax.VeryChord`'s own state for a one-element problem, as shapes: the solver loop
+    expects that state type, which diffrax does not export; its public `init` makes one (an
+    abstract trace of a 1x1 problem), and `MatrixChord.init` fills in its
+    fields with `dataclasses.replace`."""
+    finder = diffrax.VeryChord(rtol=1.0, atol=1.0)
+    y = jnp.zeros(1)
+    return eqx.filter_eval_shape(lambda: finder.init(lambda z, _: (z, None), y, None, {},
+                                              jax.ShapeDtypeStruct((1,), y.dtype), None,
+                                              frozenset()))
+
+
+def _available() -> bool:
+    try:
+        state = _state_template()
+    except Exception:  # pragma: no cover - another diffrax: its stock root finder is used
+        return False
+    names = {f.name for f in dataclasses.fields(state)}
+    return {"linear_state", "diff", "diffsize", "diffsize_prev", "result", "step"} <= names
+
 
 #: Whether the matrix-Jacobian root finder can be used with the installed diffrax
 #: (`tests/test_chord.py` checks that it is).
-AVAILABLE = _VeryChordState is not None and hasattr(diffrax, "VeryChord")
+AVAILABLE = hasattr(diffrax, "VeryChord") and _available()
 
 
 class MatrixChord(diffrax.VeryChord):
@@ -60,7 +81,8 @@ class MatrixChord(diffrax.VeryChord):
         operator = lx.MatrixLinearOperator(jax.lax.stop_gradient(J))
         factors = jax.lax.stop_gradient(self.linear_solver.init(operator, options={}))
         dtype = lx.internal.complex_to_real_dtype(y.dtype)
-        return _VeryChordState(
+        return dataclasses.replace(
+            _state_template(),
             linear_state=(operator, factors),
             diff=jnp.full(y.shape, jnp.inf, y.dtype),
             diffsize=jnp.array(jnp.inf, dtype=dtype),
