@@ -16,6 +16,10 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+# As diffrax's and equinox's suites do: no implicit promotion between array dtypes (an int
+# array times a float array is an error here, not a silent float), so that the package never
+# relies on it. Python scalars stay weakly typed.
+jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 from imrax import _cache  # noqa: E402
 
