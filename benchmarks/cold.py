@@ -50,25 +50,31 @@ def timed(cmd, env):
     return wall, p.stdout, p.stderr
 
 
-_LOG = re.compile(r"Finished (tracing|jaxpr to MLIR module conversion|XLA compilation)"
-                  r" (?:of )?(.*?)(?: for jit)? in ([0-9.eE+-]+) sec")
+_LOG = re.compile(
+    r"Finished (tracing|jaxpr to MLIR module conversion|XLA compilation)"
+    r" (?:of )?(.*?)(?: for jit)? in ([0-9.eE+-]+) sec"
+)
 
 
 def profile(cmd, env):
     """One untimed run with JAX_LOG_COMPILES=1: how many programs were traced, lowered and
     compiled by XLA, the seconds each phase took (nested traces counted once, at their
     outermost), and the costliest traces."""
-    p = subprocess.run(cmd, env={**env, "JAX_LOG_COMPILES": "1"}, capture_output=True,
-                       text=True, cwd=ROOT)
+    p = subprocess.run(
+        cmd, env={**env, "JAX_LOG_COMPILES": "1"}, capture_output=True, text=True, cwd=ROOT
+    )
     phases = {"tracing": [], "jaxpr to MLIR module conversion": [], "XLA compilation": []}
     for m in _LOG.finditer(p.stderr):
         phases[m.group(1)].append((m.group(2), float(m.group(3))))
     traces = sorted(phases["tracing"], key=lambda x: -x[1])
-    return {"traced": len(traces), "lowered": len(phases["jaxpr to MLIR module conversion"]),
-            "xla_compiled": len(phases["XLA compilation"]),
-            "lowering_s": sum(t for _, t in phases["jaxpr to MLIR module conversion"]),
-            "xla_compile_s": sum(t for _, t in phases["XLA compilation"]),
-            "costliest_traces_s": [[n, round(t, 3)] for n, t in traces[:6]]}
+    return {
+        "traced": len(traces),
+        "lowered": len(phases["jaxpr to MLIR module conversion"]),
+        "xla_compiled": len(phases["XLA compilation"]),
+        "lowering_s": sum(t for _, t in phases["jaxpr to MLIR module conversion"]),
+        "xla_compile_s": sum(t for _, t in phases["XLA compilation"]),
+        "costliest_traces_s": [[n, round(t, 3)] for n, t in traces[:6]],
+    }
 
 
 def numbers(text, skip=("converged", "wrote")):
@@ -83,10 +89,22 @@ def main(argv=None):
     ap.add_argument("--no-fit", action="store_true", help="skip the fit pair (~1 min each)")
     args = ap.parse_args(argv)
 
-    base_env = {k: v for k, v in os.environ.items()
-                if k not in ("IMRAX_NO_CACHE", "IMRAX_CACHE_DIR", "EQX_ON_ERROR")}
-    runs = {k: [] for k in ("scipy", "simulate_first", "simulate_second", "simulate_nocache",
-                            "fit_first", "fit_second")}
+    base_env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("IMRAX_NO_CACHE", "IMRAX_CACHE_DIR", "EQX_ON_ERROR")
+    }
+    runs = {
+        k: []
+        for k in (
+            "scipy",
+            "simulate_first",
+            "simulate_second",
+            "simulate_nocache",
+            "fit_first",
+            "fit_second",
+        )
+    }
     checks = []
     tmp = tempfile.mkdtemp(prefix="imrax-cold-")
     try:
@@ -102,13 +120,25 @@ def main(argv=None):
             w, out0, _ = timed(IMRAX + ["--no-cache"] + SIM, env)
             runs["simulate_nocache"].append(w)
             same = numbers(out1) == numbers(out2) == numbers(out0)
-            checks.append({"what": f"simulate rep {rep}: first, second and --no-cache print "
-                           "the same numbers", "ok": same})
-            checks.append({"what": f"simulate rep {rep}: no cache warning",
-                           "ok": "imrax.cache" not in err1 + err2})
-            print(f"rep {rep}: scipy {runs['scipy'][-1]:.2f} s, simulate first "
-                  f"{runs['simulate_first'][-1]:.2f} s, second {runs['simulate_second'][-1]:.2f}"
-                  f" s, no cache {runs['simulate_nocache'][-1]:.2f} s", file=sys.stderr)
+            checks.append(
+                {
+                    "what": f"simulate rep {rep}: first, second and --no-cache print "
+                    "the same numbers",
+                    "ok": same,
+                }
+            )
+            checks.append(
+                {
+                    "what": f"simulate rep {rep}: no cache warning",
+                    "ok": "imrax.cache" not in err1 + err2,
+                }
+            )
+            print(
+                f"rep {rep}: scipy {runs['scipy'][-1]:.2f} s, simulate first "
+                f"{runs['simulate_first'][-1]:.2f} s, second {runs['simulate_second'][-1]:.2f}"
+                f" s, no cache {runs['simulate_nocache'][-1]:.2f} s",
+                file=sys.stderr,
+            )
             if rep == 0:
                 print(out_sp + out2, file=sys.stderr)
         if not args.no_fit:
@@ -118,41 +148,65 @@ def main(argv=None):
                 runs["fit_first"].append(w)
                 w, f2, _ = timed(IMRAX + FIT, env)
                 runs["fit_second"].append(w)
-                checks.append({"what": f"fit rep {rep}: first and second print the same "
-                               "estimates", "ok": numbers(f1) == numbers(f2)})
-                print(f"fit rep {rep}: first {runs['fit_first'][-1]:.1f} s, second "
-                      f"{runs['fit_second'][-1]:.1f} s", file=sys.stderr)
+                checks.append(
+                    {
+                        "what": f"fit rep {rep}: first and second print the same estimates",
+                        "ok": numbers(f1) == numbers(f2),
+                    }
+                )
+                print(
+                    f"fit rep {rep}: first {runs['fit_first'][-1]:.1f} s, second "
+                    f"{runs['fit_second'][-1]:.1f} s",
+                    file=sys.stderr,
+                )
         # Where a command's time goes (untimed diagnostic runs): programs traced, lowered and
         # compiled, first process, second process, and without the cache.
         env = {**base_env, "IMRAX_CACHE_DIR": os.path.join(tmp, "profile")}
-        programs = {"simulate_first": profile(IMRAX + SIM, env),
-                    "simulate_second": profile(IMRAX + SIM, env),
-                    "simulate_nocache": profile(IMRAX + ["--no-cache"] + SIM, env)}
+        programs = {
+            "simulate_first": profile(IMRAX + SIM, env),
+            "simulate_second": profile(IMRAX + SIM, env),
+            "simulate_nocache": profile(IMRAX + ["--no-cache"] + SIM, env),
+        }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
     med = {k: statistics.median(v) for k, v in runs.items() if v}
     targets = [
-        {"name": "simulate second process <= 2x SciPy script",
-         "value": med["simulate_second"] / med["scipy"], "limit": 2.0},
-        {"name": "simulate first process (cache empty) <= 8 s",
-         "value": med["simulate_first"], "limit": 8.0},
+        {
+            "name": "simulate second process <= 2x SciPy script",
+            "value": med["simulate_second"] / med["scipy"],
+            "limit": 2.0,
+        },
+        {
+            "name": "simulate first process (cache empty) <= 8 s",
+            "value": med["simulate_first"],
+            "limit": 8.0,
+        },
     ]
     if "fit_second" in med:
-        targets.append({"name": "fit second process <= 20 s", "value": med["fit_second"],
-                        "limit": 20.0})
+        targets.append(
+            {"name": "fit second process <= 20 s", "value": med["fit_second"], "limit": 20.0}
+        )
     for t in targets:
         t["met"] = t["value"] <= t["limit"]
     report = {
-        "benchmark": "cold", "runs_s": runs, "median_s": med,
-        "ratios": {"simulate_second/scipy": med["simulate_second"] / med["scipy"],
-                   "simulate_first/scipy": med["simulate_first"] / med["scipy"],
-                   "simulate_nocache/simulate_second":
-                       med["simulate_nocache"] / med["simulate_second"]},
-        "targets": targets, "checks": checks, "programs": programs,
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                    "python": sys.version.split()[0],
-                    "XLA_FLAGS": os.environ.get("XLA_FLAGS", "")},
+        "benchmark": "cold",
+        "runs_s": runs,
+        "median_s": med,
+        "ratios": {
+            "simulate_second/scipy": med["simulate_second"] / med["scipy"],
+            "simulate_first/scipy": med["simulate_first"] / med["scipy"],
+            "simulate_nocache/simulate_second": med["simulate_nocache"] / med["simulate_second"],
+        },
+        "targets": targets,
+        "checks": checks,
+        "programs": programs,
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "python": sys.version.split()[0],
+            "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+        },
     }
     text = json.dumps(report, indent=2)
     print(text)

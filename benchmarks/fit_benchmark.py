@@ -41,33 +41,44 @@ def _one(method: str, cache: str | None = None) -> dict:
 
     wall0, cpu0 = time.perf_counter(), time.process_time()
     data = rh.load_csv(RECORD)
-    misfit = rh.make_misfit(data, "qlkv", gas="energy", n_points=25,
-                            window="first_collapse")
+    misfit = rh.make_misfit(data, "qlkv", gas="energy", n_points=25, window="first_collapse")
     init = rh.default_initial("qlkv")
     if method == "lm":
         res = rh.fit_lm(misfit, init)
     elif method == "lm-prefit":
         # the cheap gas model first (polytropic), then the energy equation from its
         # optimum (offset included, so no second offset guess)
-        pre = rh.fit_lm(rh.make_misfit(data, "qlkv", gas="polytropic",
-                                       window="first_collapse"), init)
+        pre = rh.fit_lm(
+            rh.make_misfit(data, "qlkv", gas="polytropic", window="first_collapse"), init
+        )
         res = rh.fit_lm(misfit, dict(pre.params))
-        stages = [{"gas": g, "iterations": r.n_steps, "compile_time_s": r.compile_time,
-                   "fit_wall_time_s": r.wall_time, "evaluations": r.evaluations}
-                  for g, r in (("polytropic", pre), ("energy", res))]
+        stages = [
+            {
+                "gas": g,
+                "iterations": r.n_steps,
+                "compile_time_s": r.compile_time,
+                "fit_wall_time_s": r.wall_time,
+                "evaluations": r.evaluations,
+            }
+            for g, r in (("polytropic", pre), ("energy", res))
+        ]
         res = eqx.tree_at(
-            lambda r: (r.wall_time, r.compile_time, r.n_steps, r.evaluations), res,
-            (pre.wall_time + res.wall_time, pre.compile_time + res.compile_time,
-             pre.n_steps + res.n_steps,
-             {k: pre.evaluations[k] + res.evaluations[k] for k in res.evaluations}))
+            lambda r: (r.wall_time, r.compile_time, r.n_steps, r.evaluations),
+            res,
+            (
+                pre.wall_time + res.wall_time,
+                pre.compile_time + res.compile_time,
+                pre.n_steps + res.n_steps,
+                {k: pre.evaluations[k] + res.evaluations[k] for k in res.evaluations},
+            ),
+        )
     else:
         res = rh.fit_optax(misfit, init)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     if method != "lm-prefit":
         stages = None
     unc = res.uncertainty()
-    truth = json.loads((ROOT / "data" / "truth.json").read_text())["records"][
-        "agarose-0.3-qlkv"]
+    truth = json.loads((ROOT / "data" / "truth.json").read_text())["records"]["agarose-0.3-qlkv"]
     return {
         "method": method if method == "lm-prefit" else res.method,
         "record": str(RECORD.relative_to(ROOT)),
@@ -87,9 +98,15 @@ def _one(method: str, cache: str | None = None) -> dict:
         "converged": res.converged,
         "gn_decrement": res.gn_decrement,
         "sigma_rel": res.sigma,
-        "estimates": {r["label"]: {"value": r["value"], "lower": r["lower"],
-                                   "upper": r["upper"], "truth": truth[r["name"]]}
-                      for r in unc.table()},
+        "estimates": {
+            r["label"]: {
+                "value": r["value"],
+                "lower": r["lower"],
+                "upper": r["upper"],
+                "truth": truth[r["name"]],
+            }
+            for r in unc.table()
+        },
         "elastic_pressure_at_max": unc.elastic_pressure_at_max(),
         "best_elastic_combination": unc.best_elastic_combination(),
         "stages": stages,
@@ -101,20 +118,27 @@ def _one(method: str, cache: str | None = None) -> dict:
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--method", default="lm", choices=["lm", "lm-prefit", "optax", "both",
-                                                      "all"])
+    p.add_argument("--method", default="lm", choices=["lm", "lm-prefit", "optax", "both", "all"])
     p.add_argument("--out", help="also write the JSON here")
-    p.add_argument("--jax-cache", help="use this JAX persistent compilation cache folder "
-                   "(run twice: the second run shows the time with a warm cache)")
+    p.add_argument(
+        "--jax-cache",
+        help="use this JAX persistent compilation cache folder "
+        "(run twice: the second run shows the time with a warm cache)",
+    )
     p.add_argument("--_child", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args._child:
         print(json.dumps(_one(args._child, args.jax_cache)))
         return
     methods = {"both": ["lm", "optax"], "all": ["lm", "lm-prefit", "optax"]}.get(
-        args.method, [args.method])
-    out = {"cpu_count": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0],
-           "target_s": 60.0, "results": []}
+        args.method, [args.method]
+    )
+    out = {
+        "cpu_count": os.cpu_count(),
+        "load_average_1min_before": os.getloadavg()[0],
+        "target_s": 60.0,
+        "results": [],
+    }
     for m in methods:
         cmd = [sys.executable, __file__, "--_child", m]
         if args.jax_cache:

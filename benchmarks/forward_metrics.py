@@ -13,8 +13,12 @@ import json
 import os
 import sys
 
-CASES = [("agarose-0.3", "qlkv"), ("agarose-0.3", "nh"), ("agarose-1.0", "qlkv"),
-         ("agarose-1.0", "nh")]
+CASES = [
+    ("agarose-0.3", "qlkv"),
+    ("agarose-0.3", "nh"),
+    ("agarose-1.0", "qlkv"),
+    ("agarose-1.0", "nh"),
+]
 
 
 def measure(rtol):
@@ -25,6 +29,7 @@ def measure(rtol):
     import numpy as np
 
     import imrax
+
     try:
         from imrax import paper as reproduce
     except ImportError:  # a checkout from before imrax.paper (the baseline of --compare)
@@ -34,12 +39,15 @@ def measure(rtol):
     for gel, model in CASES:
         b = imrax.preset(f"{gel}-{model}")
         kw = dict(rtol=rtol, atol=rtol, throw=True)
-        first = imrax.simulate(b, reproduce.T_END, ts=np.linspace(0.0, reproduce.T_END,
-                                                                   reproduce.N_SAVE), **kw)
+        first = imrax.simulate(
+            b, reproduce.T_END, ts=np.linspace(0.0, reproduce.T_END, reproduce.N_SAVE), **kw
+        )
         ts = reproduce.paper_times(reproduce.T_END, float(first.first_collapse()[1]))
         tr = imrax.simulate(b, reproduce.T_END, ts=ts, **kw)
-        out[f"{gel}-{model}"] = {**reproduce.case_summary(tr),
-                                 "num_steps": int(tr.stats["num_steps"])}
+        out[f"{gel}-{model}"] = {
+            **reproduce.case_summary(tr),
+            "num_steps": int(tr.stats["num_steps"]),
+        }
     return out
 
 

@@ -38,15 +38,28 @@ VARIANTS = {
 def build(kw):
     solver = imrax.Rodas5P(**kw)
     b = imrax.preset("agarose-0.3-qlkv")
-    th0 = jnp.array([float(b.gel.shear_modulus), float(b.gel.stiffening),
-                     float(b.gel.viscosity), float(b.R0)])
+    th0 = jnp.array(
+        [float(b.gel.shear_modulus), float(b.gel.stiffening), float(b.gel.viscosity), float(b.R0)]
+    )
 
     def R_of(u, adjoint=None):
         th = u * th0
-        bb = imrax.with_parameters(b, shear_modulus=th[0], stiffening=th[1], viscosity=th[2],
-                                   R0=th[3])
-        return imrax.simulate(bb, 40e-6, n_save=201, solver=solver, rtol=1e-7, atol=1e-7,
-                              adjoint=adjoint, max_steps=16_384).R / th0[3]
+        bb = imrax.with_parameters(
+            b, shear_modulus=th[0], stiffening=th[1], viscosity=th[2], R0=th[3]
+        )
+        return (
+            imrax.simulate(
+                bb,
+                40e-6,
+                n_save=201,
+                solver=solver,
+                rtol=1e-7,
+                atol=1e-7,
+                adjoint=adjoint,
+                max_steps=16_384,
+            ).R
+            / th0[3]
+        )
 
     target = jax.lax.stop_gradient(R_of(jnp.ones(4) * 1.05))
     ck = diffrax.RecursiveCheckpointAdjoint(checkpoints=16_384)
@@ -87,15 +100,24 @@ def main(argv=None):
     summary = {}
     for k, r in rows.items():
         s, g, j = (float(np.min(r[w])) for w in ("solve", "grad", "jacfwd"))
-        summary[k] = dict(solve_cpu=s, grad_cpu=g, jacfwd_cpu=j, grad_ratio=g / s,
-                          jacfwd_ratio=j / s, all_rounds=r)
+        summary[k] = dict(
+            solve_cpu=s,
+            grad_cpu=g,
+            jacfwd_cpu=j,
+            grad_ratio=g / s,
+            jacfwd_ratio=j / s,
+            all_rounds=r,
+        )
     report = dict(
         variants={k: str(imrax.Rodas5P(**kw)) for k, kw in VARIANTS.items()},
-        xla_flags=os.environ.get("XLA_FLAGS", ""), cpu_affinity=sorted(os.sched_getaffinity(0)),
-        load_average=os.getloadavg(), timing=f"best CPU time over {args.rounds} rounds x "
-        f"{args.repeats} repeats", results=summary,
+        xla_flags=os.environ.get("XLA_FLAGS", ""),
+        cpu_affinity=sorted(os.sched_getaffinity(0)),
+        load_average=os.getloadavg(),
+        timing=f"best CPU time over {args.rounds} rounds x {args.repeats} repeats",
+        results=summary,
         sparse_vs_dense_gradient_rel_diff=float(
-            np.max(np.abs(grads["sparse"] - grads["dense"])) / np.max(np.abs(grads["dense"]))),
+            np.max(np.abs(grads["sparse"] - grads["dense"])) / np.max(np.abs(grads["dense"]))
+        ),
         grad_sparse_over_dense=summary["sparse"]["grad_cpu"] / summary["dense"]["grad_cpu"],
         jacfwd_sparse_over_dense=summary["sparse"]["jacfwd_cpu"] / summary["dense"]["jacfwd_cpu"],
         solve_sparse_over_dense=summary["sparse"]["solve_cpu"] / summary["dense"]["solve_cpu"],

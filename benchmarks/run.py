@@ -117,8 +117,11 @@ def traj_summary(tr):
 def gas_model(label):
     if label.startswith("energy-N"):
         return imrax.EnergyEquation(n_points=int(label.split("N")[1]))
-    return {"polytropic": imrax.Polytropic(), "isothermal": imrax.Isothermal(),
-            "reduced": imrax.ReducedHeatTransfer()}[label]
+    return {
+        "polytropic": imrax.Polytropic(),
+        "isothermal": imrax.Isothermal(),
+        "reduced": imrax.ReducedHeatTransfer(),
+    }[label]
 
 
 def bubble(gel, gas_label, wall="km"):
@@ -136,22 +139,47 @@ def solver_of(name):
 
 def simulate(b, solver, rtol, atol=None, **kw):
     atol = rtol * ATOL_FACTOR if atol is None else atol
-    return imrax.simulate(b, T_END, ts=TS, solver=solver_of(solver), rtol=rtol, atol=atol,
-                          max_steps=kw.pop("max_steps", MAX_STEPS), **kw)
+    return imrax.simulate(
+        b,
+        T_END,
+        ts=TS,
+        solver=solver_of(solver),
+        rtol=rtol,
+        atol=atol,
+        max_steps=kw.pop("max_steps", MAX_STEPS),
+        **kw,
+    )
 
 
 def reference(gel, gas_label, wall="km"):
-    tr = imrax.simulate(bubble(gel, gas_label, wall), T_END, ts=TS, solver=imrax.Rodas5P(),
-                        max_steps=MAX_STEPS, **REF_TOL)
+    tr = imrax.simulate(
+        bubble(gel, gas_label, wall),
+        T_END,
+        ts=TS,
+        solver=imrax.Rodas5P(),
+        max_steps=MAX_STEPS,
+        **REF_TOL,
+    )
     assert bool(tr.ok), (gel, gas_label, tr.message)
     R, R_max, t_c = traj_summary(tr)
-    out = dict(R=R, R_max=R_max, t_collapse=t_c, steps=int(tr.stats["num_steps"]),
-               R_collapse=float(tr.first_collapse()[0]))
+    out = dict(
+        R=R,
+        R_max=R_max,
+        t_collapse=t_c,
+        steps=int(tr.stats["num_steps"]),
+        R_collapse=float(tr.first_collapse()[0]),
+    )
     if tr.T is not None:
         # Gas temperature at the first collapse: a sub-nanosecond event, resolved by a second
         # tight solve saved densely (+-3 ns) around it (same save count: no new compile).
-        near = imrax.simulate(tr.bubble, T_END, ts=np.linspace(t_c - 3e-9, t_c + 3e-9, N_GRID),
-                              solver=imrax.Rodas5P(), max_steps=MAX_STEPS, **REF_TOL)
+        near = imrax.simulate(
+            tr.bubble,
+            T_END,
+            ts=np.linspace(t_c - 3e-9, t_c + 3e-9, N_GRID),
+            solver=imrax.Rodas5P(),
+            max_steps=MAX_STEPS,
+            **REF_TOL,
+        )
         T = np.asarray(near.T)
         out["T_peak"] = float(np.nanmax(T))  # hottest node (the centre) at collapse
         out["T_peak_kind"] = "bubble mean" if T.shape[-1] == 1 else "hottest node (centre)"
@@ -200,8 +228,13 @@ def plan(quick):
                 continue
             afs = (ATOL_FACTOR,) if quick else (ATOL_FACTOR, 1.0)
             configs += [(gas, s, r, af) for r in rtols for af in afs]
-    return dict(energy_N=energy_N, configs=configs, scipy=scipy, scipy_atol=scipy_atol,
-                scipy_poly=scipy_poly)
+    return dict(
+        energy_N=energy_N,
+        configs=configs,
+        scipy=scipy,
+        scipy_atol=scipy_atol,
+        scipy_poly=scipy_poly,
+    )
 
 
 def run_references(p):
@@ -215,21 +248,41 @@ def run_references(p):
         for m in models:
             t = time.perf_counter()
             refs[(gel, m)] = reference(gel, m)
-            log(f"  reference {gel} {m}: {refs[(gel, m)]['steps']} steps, "
-                f"{time.perf_counter() - t:.1f} s")
+            log(
+                f"  reference {gel} {m}: {refs[(gel, m)]['steps']} steps, "
+                f"{time.perf_counter() - t:.1f} s"
+            )
         phys = refs[(gel, f"energy-N{max(p['energy_N'])}")]
         for m in models:
             r = refs[(gel, m)]
             e = errors(r["R"], r["R_max"], r["t_collapse"], phys)
-            extra = dict(R_max=r["R_max"], t_collapse=r["t_collapse"], R_collapse=r["R_collapse"],
-                         err_R_collapse=abs(r["R_collapse"] / phys["R_collapse"] - 1))
+            extra = dict(
+                R_max=r["R_max"],
+                t_collapse=r["t_collapse"],
+                R_collapse=r["R_collapse"],
+                err_R_collapse=abs(r["R_collapse"] / phys["R_collapse"] - 1),
+            )
             if "T_peak" in r:
-                extra.update(T_peak=r["T_peak"], T_peak_kind=r["T_peak_kind"],
-                             err_T_peak=abs(r["T_peak"] / phys["T_peak"] - 1))
+                extra.update(
+                    T_peak=r["T_peak"],
+                    T_peak_kind=r["T_peak_kind"],
+                    err_T_peak=abs(r["T_peak"] / phys["T_peak"] - 1),
+                )
             rows.append(dict(gel=gel, model=m, vs=f"energy-N{max(p['energy_N'])}", **e, **extra))
         G, a, mu, R0 = imrax.presets.TABLE_I[(gel.rsplit("-", 1)[0], "qlkv")]
-        sp = solve_reference(T_END, gas="energy", n_points=25, method="Radau", rtol=1e-9,
-                             atol=1e-11, t_eval=TS, G=G, alpha=a, mu=mu, R0=R0)
+        sp = solve_reference(
+            T_END,
+            gas="energy",
+            n_points=25,
+            method="Radau",
+            rtol=1e-9,
+            atol=1e-11,
+            t_eval=TS,
+            G=G,
+            alpha=a,
+            mu=mu,
+            R0=R0,
+        )
         e = errors(sp["R"], sp["R_max"], sp["t_collapse"], refs[(gel, "energy-N25")])
         rows.append(dict(gel=gel, model="scipy-Radau-1e-9 vs imrax energy-N25 reference", **e))
         log(f"  scipy Radau 1e-9 vs imrax reference ({gel}): err_R {e['err_R']:.2e}")
@@ -254,21 +307,32 @@ def run_imrax(p, refs, repeats):
             tr, fw, fc, bw, bc = timed(lambda: simulate(b, solver, rtol, rtol * af), repeats)
             R, R_max, t_c = traj_summary(tr)
             key = key_of(gas, solver)  # tolerances are traced: one compile per model x solver
-            row = dict(gel=gel, gas=gas, solver=solver, rtol=rtol, atol=rtol * af,
-                       ok=bool(tr.ok), result=tr.message, steps=int(tr.stats["num_steps"]),
-                       rejected=int(tr.stats["num_rejected_steps"]),
-                       warm_cpu=bc, warm_wall=bw,
-                       first_call_wall=fw if key not in compiled else None,
-                       first_call_cpu=fc if key not in compiled else None,
-                       solver_error=errors(R, R_max, t_c, refs[(gel, gas)]),
-                       total_error=errors(R, R_max, t_c, phys))
+            row = dict(
+                gel=gel,
+                gas=gas,
+                solver=solver,
+                rtol=rtol,
+                atol=rtol * af,
+                ok=bool(tr.ok),
+                result=tr.message,
+                steps=int(tr.stats["num_steps"]),
+                rejected=int(tr.stats["num_rejected_steps"]),
+                warm_cpu=bc,
+                warm_wall=bw,
+                first_call_wall=fw if key not in compiled else None,
+                first_call_cpu=fc if key not in compiled else None,
+                solver_error=errors(R, R_max, t_c, refs[(gel, gas)]),
+                total_error=errors(R, R_max, t_c, phys),
+            )
             compiled.add(key)
             rows.append(row)
-            log(f"  {gel} {gas:11s} {solver:8s} rtol={rtol:.0e} atol={rtol*af:.0e}: "
-                f"cpu {bc*1e3:7.1f} ms "
-                f"(wall {bw*1e3:7.1f}) steps {row['steps']:5d} err_R "
+            log(
+                f"  {gel} {gas:11s} {solver:8s} rtol={rtol:.0e} atol={rtol * af:.0e}: "
+                f"cpu {bc * 1e3:7.1f} ms "
+                f"(wall {bw * 1e3:7.1f}) steps {row['steps']:5d} err_R "
                 f"{row['solver_error']['err_R']:.1e} / total {row['total_error']['err_R']:.1e}"
-                + (f" first {fw:.1f} s" if row["first_call_wall"] is not None else ""))
+                + (f" first {fw:.1f} s" if row["first_call_wall"] is not None else "")
+            )
     return rows
 
 
@@ -278,33 +342,68 @@ def run_scipy(p, refs):
     rows = []
     for gel in GELS:
         G, a, mu, R0 = imrax.presets.TABLE_I[(gel.rsplit("-", 1)[0], "qlkv")]
-        for gas, grid, ref_key in (("energy", p["scipy"], "energy-N25"),
-                                   ("polytropic", p["scipy_poly"], "polytropic")):
+        for gas, grid, ref_key in (
+            ("energy", p["scipy"], "energy-N25"),
+            ("polytropic", p["scipy_poly"], "polytropic"),
+        ):
             for method, rtols in grid.items():
                 for rtol in rtols:
-                    for af in (p["scipy_atol"] if gas == "energy" else [1.0]):
+                    for af in p["scipy_atol"] if gas == "energy" else [1.0]:
                         best_w = best_c = math.inf
                         try:
                             for _ in range(2):
-                                sp = solve_reference(T_END, gas=gas, n_points=25, method=method,
-                                                     rtol=rtol, atol=rtol * af, t_eval=TS,
-                                                     G=G, alpha=a, mu=mu, R0=R0)
+                                sp = solve_reference(
+                                    T_END,
+                                    gas=gas,
+                                    n_points=25,
+                                    method=method,
+                                    rtol=rtol,
+                                    atol=rtol * af,
+                                    t_eval=TS,
+                                    G=G,
+                                    alpha=a,
+                                    mu=mu,
+                                    R0=R0,
+                                )
                                 best_w = min(best_w, sp["wall_time"])
                                 best_c = min(best_c, sp["cpu_time"])
                         except Exception as exc:  # a failed baseline run is data, not a crash
-                            rows.append(dict(gel=gel, gas=gas, method=method, rtol=rtol,
-                                             atol=rtol * af, ok=False, error=repr(exc)[:200],
-                                             warm_cpu=math.inf, warm_wall=math.inf,
-                                             solver_error=dict(err_R=math.inf)))
+                            rows.append(
+                                dict(
+                                    gel=gel,
+                                    gas=gas,
+                                    method=method,
+                                    rtol=rtol,
+                                    atol=rtol * af,
+                                    ok=False,
+                                    error=repr(exc)[:200],
+                                    warm_cpu=math.inf,
+                                    warm_wall=math.inf,
+                                    solver_error=dict(err_R=math.inf),
+                                )
+                            )
                             log(f"  scipy {gel} {gas} {method} rtol={rtol:.0e}: failed {exc!r}")
                             continue
                         e = errors(sp["R"], sp["R_max"], sp["t_collapse"], refs[(gel, ref_key)])
-                        rows.append(dict(gel=gel, gas=gas, method=method, rtol=rtol,
-                                         atol=rtol * af, ok=sp["success"], steps=sp["nsteps"],
-                                         warm_cpu=best_c, warm_wall=best_w, solver_error=e))
-                        log(f"  scipy {gel} {gas} {method} rtol={rtol:.0e} atol={rtol*af:.0e}:"
-                            f" cpu {best_c*1e3:7.1f} ms (wall {best_w*1e3:7.1f}) "
-                            f"steps {sp['nsteps']} err_R {e['err_R']:.1e}")
+                        rows.append(
+                            dict(
+                                gel=gel,
+                                gas=gas,
+                                method=method,
+                                rtol=rtol,
+                                atol=rtol * af,
+                                ok=sp["success"],
+                                steps=sp["nsteps"],
+                                warm_cpu=best_c,
+                                warm_wall=best_w,
+                                solver_error=e,
+                            )
+                        )
+                        log(
+                            f"  scipy {gel} {gas} {method} rtol={rtol:.0e} atol={rtol * af:.0e}:"
+                            f" cpu {best_c * 1e3:7.1f} ms (wall {best_w * 1e3:7.1f}) "
+                            f"steps {sp['nsteps']} err_R {e['err_R']:.1e}"
+                        )
     return rows
 
 
@@ -360,18 +459,31 @@ def run_pyimr(python, p, repeats, workdir):
     out_file = Path(workdir) / "pyimr_out.json"
     drv = Path(workdir) / "pyimr_driver.py"
     drv.write_text(_PYIMR_DRIVER)
-    cfg = dict(t_end=T_END, n_save=N_GRID, gels=gels, gases=["polytropic", "energy"],
-               rtols=rtols, repeats=repeats, out=str(out_file))
+    cfg = dict(
+        t_end=T_END,
+        n_save=N_GRID,
+        gels=gels,
+        gases=["polytropic", "energy"],
+        rtols=rtols,
+        repeats=repeats,
+        out=str(out_file),
+    )
     try:
-        subprocess.run([python, str(drv), json.dumps(cfg)], check=True, timeout=3000,
-                       env={**os.environ, "JAX_ENABLE_X64": "1"})
+        subprocess.run(
+            [python, str(drv), json.dumps(cfg)],
+            check=True,
+            timeout=3000,
+            env={**os.environ, "JAX_ENABLE_X64": "1"},
+        )
     except Exception as e:  # the peer is optional: report why it is missing
         return dict(available=False, reason=repr(e)[:300])
     data = json.loads(out_file.read_text())
     rows = []
     for gel in GELS[:1]:
-        refs = {gas: reference(gel, g, wall="km-imr")
-                for gas, g in (("polytropic", "polytropic"), ("energy", "energy-N25"))}
+        refs = {
+            gas: reference(gel, g, wall="km-imr")
+            for gas, g in (("polytropic", "polytropic"), ("energy", "energy-N25"))
+        }
         for key, v in data["runs"].items():
             g, gas, rtol = key.split("|")
             if g != gel:
@@ -379,8 +491,9 @@ def run_pyimr(python, p, repeats, workdir):
             row = dict(gel=gel, gas=gas, rtol=float(rtol), **{k: v[k] for k in v if k != "R"})
             if "R" in v:
                 R = np.asarray(v["R"])
-                row["solver_error"] = dict(err_R=float(np.max(np.abs(R - refs[gas]["R"]))
-                                                       / refs[gas]["R_max"]))
+                row["solver_error"] = dict(
+                    err_R=float(np.max(np.abs(R - refs[gas]["R"])) / refs[gas]["R_max"])
+                )
             rows.append(row)
             log(f"  pyimr {key}: {row}")
     return dict(available=True, version=data["version"], rows=rows)
@@ -388,15 +501,25 @@ def run_pyimr(python, p, repeats, workdir):
 
 def _loss_factory(gel, solver, rtol, atol, n_save=201):
     b = bubble(gel, "energy-N25")
-    th0 = jnp.array([float(b.gel.shear_modulus), float(b.gel.stiffening),
-                     float(b.gel.viscosity), float(b.R0)])
+    th0 = jnp.array(
+        [float(b.gel.shear_modulus), float(b.gel.stiffening), float(b.gel.viscosity), float(b.R0)]
+    )
 
     def R_of(u, adjoint=None, max_steps=16_384):
         th = u * th0
-        bb = imrax.with_parameters(b, shear_modulus=th[0], stiffening=th[1], viscosity=th[2],
-                                   R0=th[3])
-        tr = imrax.simulate(bb, T_END, n_save=n_save, solver=solver_of(solver), rtol=rtol,
-                            atol=atol, adjoint=adjoint, max_steps=max_steps)
+        bb = imrax.with_parameters(
+            b, shear_modulus=th[0], stiffening=th[1], viscosity=th[2], R0=th[3]
+        )
+        tr = imrax.simulate(
+            bb,
+            T_END,
+            n_save=n_save,
+            solver=solver_of(solver),
+            rtol=rtol,
+            atol=atol,
+            adjoint=adjoint,
+            max_steps=max_steps,
+        )
         return tr.R / th0[3]
 
     return R_of
@@ -414,22 +537,33 @@ def run_gradients(rtols, repeats, quick):
     # clone with a third, against its 10-minute budget.)
     variants = [("Rodas5P", "rodas"), ("Rodas5P-frozenJ", "rodas")]
     if not quick:
-        variants += [("Rodas5P", "checkpoints"),
-                     ("Rodas5P-denseJ", "rodas"), ("Rodas5P-frozenJ", "checkpoints"),
-                     ("Rodas5P", "recompute"), ("Kvaerno5", "recompute"),
-                     ("Kvaerno5", "checkpoints")]
+        variants += [
+            ("Rodas5P", "checkpoints"),
+            ("Rodas5P-denseJ", "rodas"),
+            ("Rodas5P-frozenJ", "checkpoints"),
+            ("Rodas5P", "recompute"),
+            ("Kvaerno5", "recompute"),
+            ("Kvaerno5", "checkpoints"),
+        ]
     u0 = jnp.ones(4)
     # The exact gradient of the loss (tight tolerances), to measure each variant's error.
     R_tight = _loss_factory(gel, "Rodas5P", 1e-10, 1e-12)
     target = jax.lax.stop_gradient(R_tight(u0 * 1.05))
-    g_true = np.asarray(jax.jit(jax.grad(lambda u: jnp.mean(
-        (R_tight(u, adjoint=imrax.RodasAdjoint()) - target) ** 2)))(u0))
-    adjoints = dict(rodas=imrax.RodasAdjoint(),
-                    checkpoints=diffrax.RecursiveCheckpointAdjoint(checkpoints=16_384),
-                    recompute=diffrax.RecursiveCheckpointAdjoint())
-    names = dict(rodas="imrax.RodasAdjoint()",
-                 checkpoints="RecursiveCheckpointAdjoint(checkpoints=16384)",
-                 recompute="default RecursiveCheckpointAdjoint() (recomputing checkpoints)")
+    g_true = np.asarray(
+        jax.jit(
+            jax.grad(lambda u: jnp.mean((R_tight(u, adjoint=imrax.RodasAdjoint()) - target) ** 2))
+        )(u0)
+    )
+    adjoints = dict(
+        rodas=imrax.RodasAdjoint(),
+        checkpoints=diffrax.RecursiveCheckpointAdjoint(checkpoints=16_384),
+        recompute=diffrax.RecursiveCheckpointAdjoint(),
+    )
+    names = dict(
+        rodas="imrax.RodasAdjoint()",
+        checkpoints="RecursiveCheckpointAdjoint(checkpoints=16384)",
+        recompute="default RecursiveCheckpointAdjoint() (recomputing checkpoints)",
+    )
     for solver, variant in variants:
         rtol, atol = rtols[solver.split("-")[0]]
         R_of = _loss_factory(gel, solver, rtol, atol)
@@ -441,23 +575,41 @@ def run_gradients(rtols, repeats, quick):
         g, fg, fgc, wg, wgc = timed(lambda: loss(u0), repeats)
         J, fj, fjc, wj, wjc = timed(lambda: jac(u0), repeats)
         g_err = float(np.max(np.abs(np.asarray(g) - g_true)) / np.max(np.abs(g_true)))
-        row = dict(gel=gel, solver=solver, rtol=rtol, atol=atol,
-                   grad_rel_error_vs_tight=g_err, gradient_tight=g_true.tolist(),
-                   adjoint=names[variant], adjoint_kind=variant,
-                   solve_cpu=wsc, solve_wall=ws, grad_cpu=wgc, grad_wall=wg,
-                   jacfwd_cpu=wjc, jacfwd_wall=wj,
-                   grad_ratio_cpu=wgc / wsc, jacfwd_ratio_cpu=wjc / wsc,
-                   grad_ratio_wall=wg / ws, jacfwd_ratio_wall=wj / ws,
-                   grad_first_call_wall=fg, jacfwd_first_call_wall=fj,
-                   gradient=np.asarray(g).tolist(),
-                   grad_from_jacfwd=np.asarray(
-                       jnp.mean(2 * (R_of(u0) - target)[:, None] * J, axis=0)).tolist())
+        row = dict(
+            gel=gel,
+            solver=solver,
+            rtol=rtol,
+            atol=atol,
+            grad_rel_error_vs_tight=g_err,
+            gradient_tight=g_true.tolist(),
+            adjoint=names[variant],
+            adjoint_kind=variant,
+            solve_cpu=wsc,
+            solve_wall=ws,
+            grad_cpu=wgc,
+            grad_wall=wg,
+            jacfwd_cpu=wjc,
+            jacfwd_wall=wj,
+            grad_ratio_cpu=wgc / wsc,
+            jacfwd_ratio_cpu=wjc / wsc,
+            grad_ratio_wall=wg / ws,
+            jacfwd_ratio_wall=wj / ws,
+            grad_first_call_wall=fg,
+            jacfwd_first_call_wall=fj,
+            gradient=np.asarray(g).tolist(),
+            grad_from_jacfwd=np.asarray(
+                jnp.mean(2 * (R_of(u0) - target)[:, None] * J, axis=0)
+            ).tolist(),
+        )
         rows.append(row)
         row["jacfwd_grad_rel_error_vs_tight"] = float(
-            np.max(np.abs(np.asarray(row["grad_from_jacfwd"]) - g_true)) / np.max(np.abs(g_true)))
-        log(f"  gradients {solver} {row['adjoint']}: solve {wsc*1e3:.0f} ms, grad x"
+            np.max(np.abs(np.asarray(row["grad_from_jacfwd"]) - g_true)) / np.max(np.abs(g_true))
+        )
+        log(
+            f"  gradients {solver} {row['adjoint']}: solve {wsc * 1e3:.0f} ms, grad x"
             f"{row['grad_ratio_cpu']:.2f}, jacfwd x{row['jacfwd_ratio_cpu']:.2f}, grad error "
-            f"vs tight {g_err:.1e}")
+            f"vs tight {g_err:.1e}"
+        )
     return rows
 
 
@@ -476,16 +628,34 @@ def run_vmap(configs, batches, repeats, sweep_full=True):
         batched = jax.jit(jax.vmap(one))
         for n in batches:
             Gs = jnp.asarray(G0 * np.linspace(0.8, 1.2, n))
-            R, fw, fc, bw, bc = timed(lambda: batched(Gs), max(1, repeats - 1) if n > 64 else repeats)
+            R, fw, fc, bw, bc = timed(
+                lambda: batched(Gs), max(1, repeats - 1) if n > 64 else repeats
+            )
             ok = int(np.sum(np.all(np.isfinite(np.asarray(R)), axis=1)))
-            rows.append(dict(gel=gel, gas=gas, solver=solver, rtol=rtol, atol=atol, batch=n,
-                             single_cpu=sc, single_wall=sw, batch_cpu=bc, batch_wall=bw,
-                             per_solve_cpu=bc / n, per_solve_wall=bw / n,
-                             per_solve_over_single_cpu=bc / n / sc,
-                             per_solve_over_single_wall=bw / n / sw, ok=ok,
-                             first_call_wall=fw))
-            log(f"  vmap {gas} {solver} batch {n:5d}: per solve cpu {bc/n*1e3:7.2f} ms "
-                f"(x{bc/n/sc:.3f} of single {sc*1e3:.1f} ms), wall {bw/n*1e3:7.2f} ms")
+            rows.append(
+                dict(
+                    gel=gel,
+                    gas=gas,
+                    solver=solver,
+                    rtol=rtol,
+                    atol=atol,
+                    batch=n,
+                    single_cpu=sc,
+                    single_wall=sw,
+                    batch_cpu=bc,
+                    batch_wall=bw,
+                    per_solve_cpu=bc / n,
+                    per_solve_wall=bw / n,
+                    per_solve_over_single_cpu=bc / n / sc,
+                    per_solve_over_single_wall=bw / n / sw,
+                    ok=ok,
+                    first_call_wall=fw,
+                )
+            )
+            log(
+                f"  vmap {gas} {solver} batch {n:5d}: per solve cpu {bc / n * 1e3:7.2f} ms "
+                f"(x{bc / n / sc:.3f} of single {sc * 1e3:.1f} ms), wall {bw / n * 1e3:7.2f} ms"
+            )
         # The public ensemble API on the same batch (chunked, on every device), at the
         # benchmark's step budget and at 16384: its steps buffer (for R_max and the collapse)
         # is `max_steps` long per member, and costs ~20 ns per slot per member.
@@ -493,19 +663,35 @@ def run_vmap(configs, batches, repeats, sweep_full=True):
         Gs = G0 * np.linspace(0.8, 1.2, n)
         for ms in (MAX_STEPS, 16_384):
             kw = dict(solver=solver_of(solver), rtol=rtol, atol=atol, ts=TS, max_steps=ms)
-            imrax.sweep.run(b, T_END, parameters={"shear_modulus": Gs}, chunk_size=min(n, 64),
-                            **kw)
+            imrax.sweep.run(b, T_END, parameters={"shear_modulus": Gs}, chunk_size=min(n, 64), **kw)
             w, c = time.perf_counter(), time.process_time()
-            out = imrax.sweep.run(b, T_END, parameters={"shear_modulus": Gs},
-                                  chunk_size=min(n, 64), **kw)
+            out = imrax.sweep.run(
+                b, T_END, parameters={"shear_modulus": Gs}, chunk_size=min(n, 64), **kw
+            )
             sw_, sc_ = time.perf_counter() - w, time.process_time() - c
-            rows.append(dict(gel=gel, gas=gas, solver=solver, rtol=rtol, batch=n,
-                             api="imrax.sweep.run", max_steps=ms, chunk_size=min(n, 64),
-                             n_devices=out.n_devices, batch_cpu=sc_, batch_wall=sw_,
-                             per_solve_cpu=sc_ / n, per_solve_wall=sw_ / n,
-                             per_solve_over_single_cpu=sc_ / n / sc, ok=int(out.ok.sum())))
-            log(f"  imrax.sweep.run {gas} batch {n} (chunks of 64, max_steps {ms}): per solve "
-                f"cpu {sc_/n*1e3:.2f} ms (x{sc_/n/sc:.3f})")
+            rows.append(
+                dict(
+                    gel=gel,
+                    gas=gas,
+                    solver=solver,
+                    rtol=rtol,
+                    batch=n,
+                    api="imrax.sweep.run",
+                    max_steps=ms,
+                    chunk_size=min(n, 64),
+                    n_devices=out.n_devices,
+                    batch_cpu=sc_,
+                    batch_wall=sw_,
+                    per_solve_cpu=sc_ / n,
+                    per_solve_wall=sw_ / n,
+                    per_solve_over_single_cpu=sc_ / n / sc,
+                    ok=int(out.ok.sum()),
+                )
+            )
+            log(
+                f"  imrax.sweep.run {gas} batch {n} (chunks of 64, max_steps {ms}): per solve "
+                f"cpu {sc_ / n * 1e3:.2f} ms (x{sc_ / n / sc:.3f})"
+            )
     return rows
 
 
@@ -532,15 +718,24 @@ def run_first_call(rtols):
     """First call in a fresh process: import, first `simulate` (trace + compile + solve)."""
     rows = []
     r, a = rtols["Rodas5P"]
-    for label, kw in (("default (Kvaerno5, rtol=1e-6)", {}),
-                      (f"Rodas5P rtol={r:g} atol={a:g}", dict(solver="Rodas5P", rtol=r, atol=a))):
-        out = subprocess.run([sys.executable, "-c", _FRESH, json.dumps(kw)], check=True,
-                             capture_output=True, text=True, timeout=1200)
+    for label, kw in (
+        ("default (Kvaerno5, rtol=1e-6)", {}),
+        (f"Rodas5P rtol={r:g} atol={a:g}", dict(solver="Rodas5P", rtol=r, atol=a)),
+    ):
+        out = subprocess.run(
+            [sys.executable, "-c", _FRESH, json.dumps(kw)],
+            check=True,
+            capture_output=True,
+            text=True,
+            timeout=1200,
+        )
         row = dict(config=label, **json.loads(out.stdout.strip().splitlines()[-1]))
         rows.append(row)
-        log(f"  fresh process {label}: import {row['import_wall']:.1f} s, first call "
+        log(
+            f"  fresh process {label}: import {row['import_wall']:.1f} s, first call "
             f"{row['first_call_wall']:.1f} s wall ({row['first_call_cpu']:.1f} s cpu), second "
-            f"{row['second_call_wall']:.2f} s")
+            f"{row['second_call_wall']:.2f} s"
+        )
     return rows
 
 
@@ -548,8 +743,12 @@ def run_recompile_check(tol):
     b = bubble(GELS[0], "energy-N25")
     simulate(b, "Rodas5P", *tol).R.block_until_ready()
     before = solve_mod.trace_count()
-    for kw in (dict(shear_modulus=900.0), dict(R0=0.3e-6), dict(amplitude=-20e6),
-               dict(viscosity=0.05, stiffening=0.03)):
+    for kw in (
+        dict(shear_modulus=900.0),
+        dict(R0=0.3e-6),
+        dict(amplitude=-20e6),
+        dict(viscosity=0.05, stiffening=0.03),
+    ):
         simulate(imrax.with_parameters(b, **kw), "Rodas5P", *tol).R.block_until_ready()
     simulate(b, "Rodas5P", tol[0] * 0.5, tol[1] * 0.5).R.block_until_ready()  # new tolerance
     return dict(new_values_tried=5, traces_added=solve_mod.trace_count() - before)
@@ -561,8 +760,13 @@ def run_recompile_check(tol):
 
 
 def best_under(rows, err, **match):
-    ok = [r for r in rows if all(r.get(k) == v for k, v in match.items())
-          and r["solver_error"]["err_R"] <= err and r.get("ok", True)]
+    ok = [
+        r
+        for r in rows
+        if all(r.get(k) == v for k, v in match.items())
+        and r["solver_error"]["err_R"] <= err
+        and r.get("ok", True)
+    ]
     return min(ok, key=lambda r: r["warm_cpu"]) if ok else None
 
 
@@ -584,74 +788,106 @@ def targets(report):
         b_sp = best_under(sp, TARGET_ERR, gel=g, gas="energy")
         if b_im and b_sp:
             t[f"energy_solve_vs_scipy_{g}"] = dict(
-                target="<= 0.25", imrax_config=f"{b_im['solver']} rtol={b_im['rtol']:g} atol={b_im['atol']:g}",
-                imrax_cpu=b_im["warm_cpu"], imrax_wall=b_im["warm_wall"],
+                target="<= 0.25",
+                imrax_config=f"{b_im['solver']} rtol={b_im['rtol']:g} atol={b_im['atol']:g}",
+                imrax_cpu=b_im["warm_cpu"],
+                imrax_wall=b_im["warm_wall"],
                 imrax_err_R=b_im["solver_error"]["err_R"],
                 scipy_config=f"{b_sp['method']} rtol={b_sp['rtol']:g} atol={b_sp['atol']:g}",
-                scipy_cpu=b_sp["warm_cpu"], scipy_wall=b_sp["warm_wall"],
+                scipy_cpu=b_sp["warm_cpu"],
+                scipy_wall=b_sp["warm_wall"],
                 scipy_err_R=b_sp["solver_error"]["err_R"],
                 ratio_cpu=b_im["warm_cpu"] / b_sp["warm_cpu"],
                 ratio_wall=b_im["warm_wall"] / b_sp["warm_wall"],
-                default_solver_ratio_cpu=(b_def["warm_cpu"] / b_sp["warm_cpu"]) if b_def
-                else None)
+                default_solver_ratio_cpu=(b_def["warm_cpu"] / b_sp["warm_cpu"]) if b_def else None,
+            )
     pyimr = report.get("pyimr", {})
     b_poly = best_under(im, TARGET_ERR, gel=gel, gas="polytropic")
     b_poly_sp = best_under(sp, TARGET_ERR, gel=gel, gas="polytropic")
-    entry = dict(target="faster than PyIMR (~47 ms warm, explicit solver)",
-                 imrax_config=(f"{b_poly['solver']} rtol={b_poly['rtol']:g} "
-                               f"atol={b_poly['atol']:g}" if b_poly else None),
-                 imrax_cpu=b_poly["warm_cpu"] if b_poly else None,
-                 imrax_wall=b_poly["warm_wall"] if b_poly else None,
-                 ratio_to_47ms_wall=b_poly["warm_wall"] / 0.047 if b_poly else None,
-                 scipy_best_cpu=b_poly_sp["warm_cpu"] if b_poly_sp else None)
+    entry = dict(
+        target="faster than PyIMR (~47 ms warm, explicit solver)",
+        imrax_config=(
+            f"{b_poly['solver']} rtol={b_poly['rtol']:g} atol={b_poly['atol']:g}"
+            if b_poly
+            else None
+        ),
+        imrax_cpu=b_poly["warm_cpu"] if b_poly else None,
+        imrax_wall=b_poly["warm_wall"] if b_poly else None,
+        ratio_to_47ms_wall=b_poly["warm_wall"] / 0.047 if b_poly else None,
+        scipy_best_cpu=b_poly_sp["warm_cpu"] if b_poly_sp else None,
+    )
     if pyimr.get("available"):
         py = [r for r in pyimr["rows"] if r["gas"] == "polytropic" and "warm_cpu" in r]
         py_ok = [r for r in py if r.get("solver_error", {}).get("err_R", 1) <= TARGET_ERR]
         pick = min(py_ok or py, key=lambda r: r["warm_cpu"]) if py else None
         if pick and b_poly:
-            entry.update(pyimr_rtol=pick["rtol"], pyimr_cpu=pick["warm_cpu"],
-                         pyimr_wall=pick["warm_wall"],
-                         pyimr_err_R=pick.get("solver_error", {}).get("err_R"),
-                         ratio_to_pyimr_cpu=b_poly["warm_cpu"] / pick["warm_cpu"],
-                         ratio_to_pyimr_wall=b_poly["warm_wall"] / pick["warm_wall"])
+            entry.update(
+                pyimr_rtol=pick["rtol"],
+                pyimr_cpu=pick["warm_cpu"],
+                pyimr_wall=pick["warm_wall"],
+                pyimr_err_R=pick.get("solver_error", {}).get("err_R"),
+                ratio_to_pyimr_cpu=b_poly["warm_cpu"] / pick["warm_cpu"],
+                ratio_to_pyimr_wall=b_poly["warm_wall"] / pick["warm_wall"],
+            )
         pe = [r for r in pyimr["rows"] if r["gas"] == "energy" and "warm_cpu" in r]
         b_en = best_under(im, TARGET_ERR, gel=gel, gas="energy-N25")
         if pe and b_en:
             pk = min(pe, key=lambda r: r.get("solver_error", {}).get("err_R", 1))
             t["energy_solve_vs_pyimr"] = dict(
-                target="faster than PyIMR", pyimr_rtol=pk["rtol"], pyimr_cpu=pk["warm_cpu"],
-                pyimr_wall=pk["warm_wall"], pyimr_err_R=pk.get("solver_error", {}).get("err_R"),
-                imrax_cpu=b_en["warm_cpu"], ratio_cpu=b_en["warm_cpu"] / pk["warm_cpu"])
+                target="faster than PyIMR",
+                pyimr_rtol=pk["rtol"],
+                pyimr_cpu=pk["warm_cpu"],
+                pyimr_wall=pk["warm_wall"],
+                pyimr_err_R=pk.get("solver_error", {}).get("err_R"),
+                imrax_cpu=b_en["warm_cpu"],
+                ratio_cpu=b_en["warm_cpu"] / pk["warm_cpu"],
+            )
     t["polytropic_vs_pyimr"] = entry
     if not pyimr.get("available"):
         b_en = best_under(im, TARGET_ERR, gel=gel, gas="energy-N25")
         if b_en:
             t["energy_solve_vs_pyimr"] = dict(
-                target="faster than PyIMR", pyimr_quoted_warm_wall=1.8,
-                imrax_wall=b_en["warm_wall"], imrax_cpu=b_en["warm_cpu"],
+                target="faster than PyIMR",
+                pyimr_quoted_warm_wall=1.8,
+                imrax_wall=b_en["warm_wall"],
+                imrax_cpu=b_en["warm_cpu"],
                 ratio_cpu=b_en["warm_wall"] / 1.8,
                 note="PyIMR not run: ratio of imrax wall time to the issue's quoted ~1.8 s "
-                     "(quoted, not measured)")
+                "(quoted, not measured)",
+            )
     for r in report["gradients"]:
         tag = f"{r['solver']}_{r['adjoint_kind']}"
         t[f"reverse_gradient_{tag}"] = dict(
-            target="<= 3x a warm solve", ratio_cpu=r["grad_ratio_cpu"],
-            ratio_wall=r["grad_ratio_wall"], grad_cpu=r["grad_cpu"], solve_cpu=r["solve_cpu"],
-            grad_rel_error_vs_tight=r["grad_rel_error_vs_tight"])
+            target="<= 3x a warm solve",
+            ratio_cpu=r["grad_ratio_cpu"],
+            ratio_wall=r["grad_ratio_wall"],
+            grad_cpu=r["grad_cpu"],
+            solve_cpu=r["solve_cpu"],
+            grad_rel_error_vs_tight=r["grad_rel_error_vs_tight"],
+        )
         t[f"forward_jacobian_{tag}"] = dict(
-            target="<= 2x a warm solve", ratio_cpu=r["jacfwd_ratio_cpu"],
-            ratio_wall=r["jacfwd_ratio_wall"], jacfwd_cpu=r["jacfwd_cpu"],
-            grad_rel_error_vs_tight=r["jacfwd_grad_rel_error_vs_tight"])
+            target="<= 2x a warm solve",
+            ratio_cpu=r["jacfwd_ratio_cpu"],
+            ratio_wall=r["jacfwd_ratio_wall"],
+            jacfwd_cpu=r["jacfwd_cpu"],
+            grad_rel_error_vs_tight=r["jacfwd_grad_rel_error_vs_tight"],
+        )
     for r in report["vmap"]:
         if r["batch"] == 256 and "api" not in r:
             t[f"batch256_{r['gas']}_{r['solver']}"] = dict(
-                target="<= 0.2 of a single warm solve", ratio_cpu=r["per_solve_over_single_cpu"],
-                ratio_wall=r["per_solve_over_single_wall"], per_solve_cpu=r["per_solve_cpu"],
-                single_cpu=r["single_cpu"])
+                target="<= 0.2 of a single warm solve",
+                ratio_cpu=r["per_solve_over_single_cpu"],
+                ratio_wall=r["per_solve_over_single_wall"],
+                per_solve_cpu=r["per_solve_cpu"],
+                single_cpu=r["single_cpu"],
+            )
     for r in report["first_call"]:
         t[f"first_call_{r['config'].split()[0]}"] = dict(
-            target="<= 10 s", first_call_wall=r["first_call_wall"],
-            first_call_cpu=r["first_call_cpu"], import_wall=r["import_wall"])
+            target="<= 10 s",
+            first_call_wall=r["first_call_wall"],
+            first_call_cpu=r["first_call_cpu"],
+            import_wall=r["import_wall"],
+        )
     t["no_recompile"] = dict(target="0 new traces", **report["recompile"])
     return {k: _verdict(v) for k, v in t.items()}
 
@@ -680,17 +916,24 @@ def _verdict(entry):
         e.update(measured=None, met=None)
         return e
     met = measured <= limit if limit else measured == 0
-    e.update(measured=measured, limit=limit, met=bool(met),
-             margin=(measured / limit) if limit else None,
-             verdict=("met" if met else "MISSED") + (
-                 f" ({measured / limit:.2f} of the limit)" if limit else ""))
+    e.update(
+        measured=measured,
+        limit=limit,
+        met=bool(met),
+        margin=(measured / limit) if limit else None,
+        verdict=("met" if met else "MISSED")
+        + (f" ({measured / limit:.2f} of the limit)" if limit else ""),
+    )
     return e
 
 
 def _front(rows, key):
     """Work-precision front: points sorted by time, keeping those that lower the error."""
-    pts = sorted((r["warm_cpu"], max(key(r), 1e-12)) for r in rows
-                 if math.isfinite(r["warm_cpu"]) and math.isfinite(key(r)))
+    pts = sorted(
+        (r["warm_cpu"], max(key(r), 1e-12))
+        for r in rows
+        if math.isfinite(r["warm_cpu"]) and math.isfinite(key(r))
+    )
     front, best = [], math.inf
     for x, y in pts:
         if y < best:
@@ -708,16 +951,23 @@ def figure(report, png):
 
     fig, axes = plt.subplots(2, 2, figsize=(13, 10))
     markers = {"Rodas5P": "o", "Kvaerno5": "s", "Kvaerno4": "^", "Kvaerno3": "v", "Tsit5": "x"}
-    gases = sorted({r["gas"] for r in report["imrax"]},
-                   key=lambda g: (not g.startswith("energy"), g))
+    gases = sorted(
+        {r["gas"] for r in report["imrax"]}, key=lambda g: (not g.startswith("energy"), g)
+    )
     colors = dict(zip(gases, plt.cm.tab10.colors))
 
     def draw(ax, rows, key, label, **style):
         pts, front = _front(rows, key)
         if not pts:
             return
-        ax.loglog(*zip(*pts), ls="none", marker=style.get("marker"), color=style["color"],
-                  ms=3, alpha=0.35)
+        ax.loglog(
+            *zip(*pts),
+            ls="none",
+            marker=style.get("marker"),
+            color=style["color"],
+            ms=3,
+            alpha=0.35,
+        )
         ax.loglog(*zip(*front), label=label, ms=5, lw=1.2, **style)
 
     for i, gel in enumerate(GELS):
@@ -725,39 +975,75 @@ def figure(report, png):
             ax = axes[i, j]
             for gas in gases:
                 for solver, mk in markers.items():
-                    rows = [r for r in report["imrax"] if r["gel"] == gel and r["gas"] == gas
-                            and r["solver"] == solver and r["ok"]]
-                    draw(ax, rows, lambda r: r[kind]["err_R"], f"imrax {solver} / {gas}",
-                         marker=mk, color=colors[gas], ls="-" if solver == "Rodas5P" else "--")
+                    rows = [
+                        r
+                        for r in report["imrax"]
+                        if r["gel"] == gel and r["gas"] == gas and r["solver"] == solver and r["ok"]
+                    ]
+                    draw(
+                        ax,
+                        rows,
+                        lambda r: r[kind]["err_R"],
+                        f"imrax {solver} / {gas}",
+                        marker=mk,
+                        color=colors[gas],
+                        ls="-" if solver == "Rodas5P" else "--",
+                    )
             if kind == "solver_error":
                 for method, mk in (("Radau", "P"), ("BDF", "D")):
                     for gas, col in (("energy", "k"), ("polytropic", "0.55")):
-                        rows = [r for r in report["scipy"] if r["gel"] == gel
-                                and r["method"] == method and r["gas"] == gas and r["ok"]]
-                        draw(ax, rows, lambda r: r["solver_error"]["err_R"],
-                             f"scipy {method} / {'energy-N25' if gas == 'energy' else gas}",
-                             marker=mk, color=col, ls=":")
+                        rows = [
+                            r
+                            for r in report["scipy"]
+                            if r["gel"] == gel
+                            and r["method"] == method
+                            and r["gas"] == gas
+                            and r["ok"]
+                        ]
+                        draw(
+                            ax,
+                            rows,
+                            lambda r: r["solver_error"]["err_R"],
+                            f"scipy {method} / {'energy-N25' if gas == 'energy' else gas}",
+                            marker=mk,
+                            color=col,
+                            ls=":",
+                        )
                 py = report.get("pyimr", {})
                 if py.get("available") and gel == GELS[0]:
                     for gas, mk in (("polytropic", "*"), ("energy", "X")):
                         rows = [r for r in py["rows"] if r["gas"] == gas and "solver_error" in r]
                         if rows:
-                            ax.loglog([r["warm_cpu"] for r in rows],
-                                      [r["solver_error"]["err_R"] for r in rows], mk,
-                                      color="m", ms=10, label=f"PyIMR {py['version']} / {gas}")
+                            ax.loglog(
+                                [r["warm_cpu"] for r in rows],
+                                [r["solver_error"]["err_R"] for r in rows],
+                                mk,
+                                color="m",
+                                ms=10,
+                                label=f"PyIMR {py['version']} / {gas}",
+                            )
             ax.axhline(TARGET_ERR, color="r", lw=0.8, ls=":")
-            ax.set_title(f"{gel}: " + ("solver error (vs the same model, tight)"
-                                       if kind == "solver_error" else
-                                       "total error (vs the energy equation, "
-                                       f"N={report['plan']['energy_N'][-1]}, tight)"), fontsize=10)
+            ax.set_title(
+                f"{gel}: "
+                + (
+                    "solver error (vs the same model, tight)"
+                    if kind == "solver_error"
+                    else "total error (vs the energy equation, "
+                    f"N={report['plan']['energy_N'][-1]}, tight)"
+                ),
+                fontsize=10,
+            )
             ax.set_ylabel("max |R - R_ref| / R_max  on 0..40 us")
             ax.set_xlabel("warm solve, CPU time [s]")
             ax.xaxis.set_minor_formatter(NullFormatter())
             ax.grid(True, which="both", alpha=0.3)
     h, lab = axes[0, 0].get_legend_handles_labels()
     fig.legend(h, lab, loc="lower center", ncol=4, fontsize=7, frameon=False)
-    fig.suptitle("imrax work-precision: histotripsy pulse, QLKV gels, Keller-Miksis, 0..40 us "
-                 "(lines: best error reached at each cost; faint: every run)", fontsize=11)
+    fig.suptitle(
+        "imrax work-precision: histotripsy pulse, QLKV gels, Keller-Miksis, 0..40 us "
+        "(lines: best error reached at each cost; faint: every run)",
+        fontsize=11,
+    )
     fig.tight_layout(rect=(0, 0.11, 1, 0.97))
     fig.savefig(png, dpi=110)
     plt.close(fig)
@@ -780,11 +1066,19 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer tolerances and models (< 10 min)")
     ap.add_argument("--json", required=True, help="output JSON path")
     ap.add_argument("--png", default=None, help="work-precision PNG (default: next to --json)")
-    ap.add_argument("--pyimr", default=os.environ.get("IMRAX_PYIMR_PYTHON"),
-                    help="a Python (>= 3.12) with pyimr installed; skipped when not given")
+    ap.add_argument(
+        "--pyimr",
+        default=os.environ.get("IMRAX_PYIMR_PYTHON"),
+        help="a Python (>= 3.12) with pyimr installed; skipped when not given",
+    )
     ap.add_argument("--repeats", type=int, default=None, help="timed repeats per solve")
-    ap.add_argument("--batches", type=int, nargs="*", default=[1, 16, 64, 256],
-                    help="vmap batch sizes (add 1000 10000 on a GPU)")
+    ap.add_argument(
+        "--batches",
+        type=int,
+        nargs="*",
+        default=[1, 16, 64, 256],
+        help="vmap batch sizes (add 1000 10000 on a GPU)",
+    )
     args = ap.parse_args(argv)
     quick = args.quick
     repeats = args.repeats or (2 if quick else 3)
@@ -792,16 +1086,29 @@ def main(argv=None):
     t_start = time.perf_counter()
     p = plan(quick)
     report = dict(
-        issue=8, quick=quick, scene=dict(gels=GELS, t_end=T_END, grid_points=N_GRID,
-                                         wall="Keller-Miksis (advanced time)", forcing="histotripsy",
-                                         target_R_error=TARGET_ERR),
-        environment=dict(python=platform.python_version(), jax=jax.__version__,
-                         diffrax=diffrax.__version__, imrax=imrax.__version__,
-                         devices=[str(d) for d in jax.devices()], cpu_count=os.cpu_count(),
-                         load_average_start=os.getloadavg(), platform=platform.platform(),
-                         xla_flags=os.environ.get("XLA_FLAGS", ""),
-                         cpu_affinity=sorted(os.sched_getaffinity(0))),
-        timing="best of %d repeats; cpu = process time, wall = perf_counter" % repeats,
+        issue=8,
+        quick=quick,
+        scene=dict(
+            gels=GELS,
+            t_end=T_END,
+            grid_points=N_GRID,
+            wall="Keller-Miksis (advanced time)",
+            forcing="histotripsy",
+            target_R_error=TARGET_ERR,
+        ),
+        environment=dict(
+            python=platform.python_version(),
+            jax=jax.__version__,
+            diffrax=diffrax.__version__,
+            imrax=imrax.__version__,
+            devices=[str(d) for d in jax.devices()],
+            cpu_count=os.cpu_count(),
+            load_average_start=os.getloadavg(),
+            platform=platform.platform(),
+            xla_flags=os.environ.get("XLA_FLAGS", ""),
+            cpu_affinity=sorted(os.sched_getaffinity(0)),
+        ),
+        timing=f"best of {repeats} repeats; cpu = process time, wall = perf_counter",
         plan=dict(energy_N=p["energy_N"], n_configs=len(p["configs"])),
     )
     log("references ...")
@@ -810,17 +1117,25 @@ def main(argv=None):
     report["imrax"] = run_imrax(p, refs, repeats)
     log("scipy ...")
     report["scipy"] = run_scipy(p, refs)
-    rt = {s: fastest_tol(report["imrax"], s, GELS[0], "energy-N25", TARGET_ERR)
-          for s in ("Rodas5P", "Kvaerno5")}
+    rt = {
+        s: fastest_tol(report["imrax"], s, GELS[0], "energy-N25", TARGET_ERR)
+        for s in ("Rodas5P", "Kvaerno5")
+    }
     report["tolerance_at_target"] = rt
     log(f"gradients (rtol at the target error: {rt}) ...")
     report["gradients"] = run_gradients(rt, repeats, quick)
     log("vmap ...")
     vm = [(GELS[0], "energy-N25", "Rodas5P", rt["Rodas5P"])]
     if not quick:
-        vm += [(GELS[0], "energy-N25", "Kvaerno5", rt["Kvaerno5"]),
-               (GELS[0], "polytropic", "Rodas5P",
-                fastest_tol(report["imrax"], "Rodas5P", GELS[0], "polytropic", TARGET_ERR))]
+        vm += [
+            (GELS[0], "energy-N25", "Kvaerno5", rt["Kvaerno5"]),
+            (
+                GELS[0],
+                "polytropic",
+                "Rodas5P",
+                fastest_tol(report["imrax"], "Rodas5P", GELS[0], "polytropic", TARGET_ERR),
+            ),
+        ]
     report["vmap"] = run_vmap(vm, args.batches, repeats, sweep_full=not quick)
     log("first call in a fresh process ...")
     report["first_call"] = run_first_call(rt)
@@ -830,8 +1145,9 @@ def main(argv=None):
         p["quick"] = quick
         report["pyimr"] = run_pyimr(args.pyimr, p, repeats, Path(args.json).resolve().parent)
     else:
-        report["pyimr"] = dict(available=False,
-                               reason="no --pyimr interpreter given (see benchmarks/README.md)")
+        report["pyimr"] = dict(
+            available=False, reason="no --pyimr interpreter given (see benchmarks/README.md)"
+        )
     report["targets"] = targets(report)
     report["environment"]["load_average_end"] = os.getloadavg()
     report["total_time_s"] = time.perf_counter() - t_start
@@ -840,9 +1156,14 @@ def main(argv=None):
     log(f"\nwrote {args.json} and {png} in {report['total_time_s']:.0f} s\n")
     print("targets (ratios measured in this run; measured = CPU-time ratio unless noted):")
     for k, v in report["targets"].items():
-        print(f"  {k}: {v.get('verdict', 'n/a')}: " + ", ".join(
-            f"{a}={b:.3g}" if isinstance(b, float) else f"{a}={b}"
-            for a, b in v.items() if a != "verdict"))
+        print(
+            f"  {k}: {v.get('verdict', 'n/a')}: "
+            + ", ".join(
+                f"{a}={b:.3g}" if isinstance(b, float) else f"{a}={b}"
+                for a, b in v.items()
+                if a != "verdict"
+            )
+        )
 
 
 if __name__ == "__main__":

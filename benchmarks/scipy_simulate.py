@@ -20,8 +20,18 @@ p.add_argument("--rtol", type=float, default=1e-6)
 p.add_argument("--method", default="Radau")
 a = p.parse_args()
 # Table I, 0.3 % agarose, QLKV (G, alpha, mu, R0); the other defaults are imrax's.
-sol = solve_reference(40e-6, gas="energy", n_points=25, method=a.method, rtol=a.rtol,
-                      atol=a.rtol, G=0.44e3, alpha=0.015, mu=0.079, R0=0.21e-6)
+sol = solve_reference(
+    40e-6,
+    gas="energy",
+    n_points=25,
+    method=a.method,
+    rtol=a.rtol,
+    atol=a.rtol,
+    G=0.44e3,
+    alpha=0.015,
+    mu=0.079,
+    R0=0.21e-6,
+)
 print(f"R_max           {sol['R_max'] * 1e6:.4f} um")
 print(f"t(R_max)        {sol['t_Rmax'] * 1e6:.4f} us")
 print(f"first collapse  {sol['t_collapse'] * 1e6:.4f} us")

@@ -51,20 +51,31 @@ def _series(preset: str, gas: str) -> dict:
     init = {"G": 2 * truth["shear_modulus"], "mu": 0.7 * truth["viscosity"]}
     if qlkv:
         init["alpha"] = 0.5 * truth["stiffening"]
-    jm = joint.make_joint_misfit(records, models, shared=shared, local=("R0", "t_offset"),
-                                 rtol=1e-5, atol=1e-7, pad_to=192)
-    res = joint.fit_joint(jm, init, [{"R0": truth["R0_median"], "t_offset": -1e-6}]
-                          * len(records), max_iterations=60)
+    jm = joint.make_joint_misfit(
+        records, models, shared=shared, local=("R0", "t_offset"), rtol=1e-5, atol=1e-7, pad_to=192
+    )
+    res = joint.fit_joint(
+        jm, init, [{"R0": truth["R0_median"], "t_offset": -1e-6}] * len(records), max_iterations=60
+    )
     est = {}
     for row in res.table():
         if row["record"] is None:
             tv = truth[row["name"]]
-            est[row["name"]] = {"value": row["value"], "truth": tv,
-                                "rel_se": row["se"] / row["value"],
-                                "dev_se": (row["value"] - tv) / row["se"]}
-    return {"records": len(records), "iterations": res.n_steps, "converged": res.converged,
-            "message": res.message, "compile_time_s": res.compile_time,
-            "evaluations": res.evaluations, "estimates": est}
+            est[row["name"]] = {
+                "value": row["value"],
+                "truth": tv,
+                "rel_se": row["se"] / row["value"],
+                "dev_se": (row["value"] - tv) / row["se"],
+            }
+    return {
+        "records": len(records),
+        "iterations": res.n_steps,
+        "converged": res.converged,
+        "message": res.message,
+        "compile_time_s": res.compile_time,
+        "evaluations": res.evaluations,
+        "estimates": est,
+    }
 
 
 def _single() -> dict:
@@ -73,9 +84,15 @@ def _single() -> dict:
     data = rh.load_csv(ROOT / "data" / "agarose-0.3-qlkv.csv")
     misfit = rh.make_misfit(data, "qlkv", gas="energy", n_points=25, window="first_collapse")
     res = rh.fit_lm(misfit, rh.default_initial("qlkv"))
-    return {"iterations": res.n_steps, "converged": res.converged, "message": res.message,
-            "compile_time_s": res.compile_time, "evaluations": res.evaluations,
-            "loss": res.loss, "estimates": {k: float(v) for k, v in res.params.items()}}
+    return {
+        "iterations": res.n_steps,
+        "converged": res.converged,
+        "message": res.message,
+        "compile_time_s": res.compile_time,
+        "evaluations": res.evaluations,
+        "loss": res.loss,
+        "estimates": {k: float(v) for k, v in res.params.items()},
+    }
 
 
 def _child(case: str, preset: str, gas: str) -> None:
@@ -86,8 +103,9 @@ def _child(case: str, preset: str, gas: str) -> None:
 
     jax.config.update("jax_enable_x64", True)
     out = _series(preset, gas) if case == "series" else _single()
-    out.update(case=case, wall_time_s=time.perf_counter() - wall0,
-               cpu_time_s=time.process_time() - cpu0)
+    out.update(
+        case=case, wall_time_s=time.perf_counter() - wall0, cpu_time_s=time.process_time() - cpu0
+    )
     print("RESULT " + json.dumps(out))
 
 
@@ -96,8 +114,12 @@ def _run(case: str, preset: str, gas: str, src: pathlib.Path | None = None) -> d
     if src is not None:
         env["PYTHONPATH"] = str(src) + os.pathsep + env.get("PYTHONPATH", "")
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, __file__, "--child", case, "--preset", preset,
-                        "--gas", gas], capture_output=True, text=True, env=env)
+    p = subprocess.run(
+        [sys.executable, __file__, "--child", case, "--preset", preset, "--gas", gas],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")]
     if p.returncode or not line:
         raise RuntimeError(f"case {case} failed:\n{p.stderr[-3000:]}")
@@ -125,8 +147,9 @@ def main(argv=None):
     if args.baseline and "single" in result["cases"]:
         base = _run("single", args.preset, args.gas, pathlib.Path(args.baseline) / "src")
         result["cases"]["single_baseline"] = base
-        result["single_vs_baseline"] = (result["cases"]["single"]["process_wall_s"]
-                                        / base["process_wall_s"])
+        result["single_vs_baseline"] = (
+            result["cases"]["single"]["process_wall_s"] / base["process_wall_s"]
+        )
     text = json.dumps(result, indent=2)
     print(text)
     if args.json:

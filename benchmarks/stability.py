@@ -89,8 +89,9 @@ def make_bubble(gas, gel, R0, amplitude):
     """The Table-I-style bubble of one cell (paper medium and pulse shape)."""
     G, alpha, mu = GELS[gel]
     b = imrax.preset("agarose-0.3-qlkv", gas=gas, n_points=N_POINTS)
-    return imrax.with_parameters(b, R0=R0, amplitude=amplitude, shear_modulus=G,
-                                 stiffening=alpha, viscosity=mu)
+    return imrax.with_parameters(
+        b, R0=R0, amplitude=amplitude, shear_modulus=G, stiffening=alpha, viscosity=mu
+    )
 
 
 def _first_collapse_index(t, R):
@@ -196,8 +197,13 @@ def failure_state(bubble, t_final):
         return None
     i = int(good[-1])
     T = None if tr.T is None else np.asarray(tr.T)[i]
-    return dict(t=float(np.asarray(tr.t)[i]), R=float(R[i]), Rdot=float(Rd[i]), p_b=float(p[i]),
-                T_max=None if T is None else float(np.max(T)))
+    return dict(
+        t=float(np.asarray(tr.t)[i]),
+        R=float(R[i]),
+        Rdot=float(Rd[i]),
+        p_b=float(p[i]),
+        T_max=None if T is None else float(np.max(T)),
+    )
 
 
 def explain(cell, run, state):
@@ -208,16 +214,20 @@ def explain(cell, run, state):
         return f"{code} at t = {run['t_final'] * 1e6:.4g} us (no finite state to report)"
     R0 = cell["R0"]
     mach = state["Rdot"] / c
-    where = (f"t = {state['t'] * 1e6:.5g} us, R = {state['R'] / R0:.3g} R0 "
-             f"({state['R'] * 1e9:.3g} nm), Rdot = {mach:+.3g} c, p_b = {state['p_b']:.3g} Pa")
+    where = (
+        f"t = {state['t'] * 1e6:.5g} us, R = {state['R'] / R0:.3g} R0 "
+        f"({state['R'] * 1e9:.3g} nm), Rdot = {mach:+.3g} c, p_b = {state['p_b']:.3g} Pa"
+    )
     if state.get("T_max") is not None:
         where += f", T_max = {state['T_max']:.3g} K"
     after = f"after {run['n_collapses']} collapse(s)"
     violent = abs(mach) > 1 or state["R"] < 1e-2 * run["R_max"]
     if code == "step_size_collapse":
         what = "in a violent collapse" if violent else "away from a collapse"
-        return (f"step size collapsed (below the float64 spacing of time, or Newton failure) "
-                f"{what} ({where}); R_max before it = {run['R_max'] * 1e6:.4g} um")
+        return (
+            f"step size collapsed (below the float64 spacing of time, or Newton failure) "
+            f"{what} ({where}); R_max before it = {run['R_max'] * 1e6:.4g} um"
+        )
     if code == "max_steps_reached":
         kind = "during a violent collapse" if violent else "step budget spent"
         return f"max_steps {kind} {after} ({where})"
@@ -240,8 +250,19 @@ def _alarm(signum, frame):
 
 def run_reference(cell, t_eval, cache):
     """SciPy reference at tight tolerance (cached by scene), within `REF_BUDGET_S`."""
-    key = json.dumps([cell["gas"], cell["gel"], cell["R0"], cell["amplitude"], T_END, N_POINTS,
-                      REF_TOL["rtol"], REF_TOL["atol"], len(t_eval)])
+    key = json.dumps(
+        [
+            cell["gas"],
+            cell["gel"],
+            cell["R0"],
+            cell["amplitude"],
+            T_END,
+            N_POINTS,
+            REF_TOL["rtol"],
+            REF_TOL["atol"],
+            len(t_eval),
+        ]
+    )
     if cache is not None and key in cache:
         return cache[key]
     from scipy_reference import solve_reference
@@ -251,19 +272,43 @@ def run_reference(cell, t_eval, cache):
     signal.setitimer(signal.ITIMER_REAL, REF_BUDGET_S)
     tic = time.perf_counter()
     try:
-        r = solve_reference(T_END, gas=cell["gas"], n_points=N_POINTS, G=G, alpha=alpha, mu=mu,
-                            R0=cell["R0"], p_A=cell["amplitude"], t_eval=t_eval, **REF_TOL)
+        r = solve_reference(
+            T_END,
+            gas=cell["gas"],
+            n_points=N_POINTS,
+            G=G,
+            alpha=alpha,
+            mu=mu,
+            R0=cell["R0"],
+            p_A=cell["amplitude"],
+            t_eval=t_eval,
+            **REF_TOL,
+        )
         R = np.asarray(r["R"])
         j = _first_collapse_index(t_eval, R)
-        out = dict(success=bool(r["success"]), message=str(r["message"]), R_max=float(r["R_max"]),
-                   t_Rmax=float(r["t_Rmax"]), t_collapse=float(r["t_collapse"]),
-                   R_rebound_max=_rebound_max(t_eval, R, j), n_collapses=_count_collapses(R),
-                   nsteps=int(r["nsteps"]), wall_s=float(r["wall_time"]))
+        out = dict(
+            success=bool(r["success"]),
+            message=str(r["message"]),
+            R_max=float(r["R_max"]),
+            t_Rmax=float(r["t_Rmax"]),
+            t_collapse=float(r["t_collapse"]),
+            R_rebound_max=_rebound_max(t_eval, R, j),
+            n_collapses=_count_collapses(R),
+            nsteps=int(r["nsteps"]),
+            wall_s=float(r["wall_time"]),
+        )
     except _Timeout:
-        out = dict(success=False, message=f"reference exceeded its {REF_BUDGET_S:g} s budget",
-                   R_max=math.nan, t_Rmax=math.nan, t_collapse=math.nan,
-                   R_rebound_max=math.nan, n_collapses=0, nsteps=0,
-                   wall_s=time.perf_counter() - tic)
+        out = dict(
+            success=False,
+            message=f"reference exceeded its {REF_BUDGET_S:g} s budget",
+            R_max=math.nan,
+            t_Rmax=math.nan,
+            t_collapse=math.nan,
+            R_rebound_max=math.nan,
+            n_collapses=0,
+            nsteps=0,
+            wall_s=time.perf_counter() - tic,
+        )
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
@@ -305,8 +350,9 @@ def run_cell(cell, cache, reference=True):
     # Inertial cavitation (R_max > 2 R0): only then is "the first collapse" well defined;
     # a sub-threshold bubble rings at ns periods that the 10 ns sampling cannot time.
     out["inertial"] = bool(run["R_max"] > 2 * cell["R0"])
-    out["collapse_defined"] = bool(out["inertial"] and run["rebound"] > 1e-2
-                                   and tight["rebound"] > 1e-2)
+    out["collapse_defined"] = bool(
+        out["inertial"] and run["rebound"] > 1e-2 and tight["rebound"] > 1e-2
+    )
     out["category"] = categorise(out)
     return out
 
@@ -335,16 +381,21 @@ def categorise(cell):
 def summarise(cells):
     n = len(cells)
     solved_ref = [c for c in cells if c.get("reference", {}).get("success")]
-    passed = [c for c in solved_ref
-              if c["imrax"]["ok"] and c["vs_reference"]["R_max"] <= AGREE]
+    passed = [c for c in solved_ref if c["imrax"]["ok"] and c["vs_reference"]["R_max"] <= AGREE]
     outcomes = {}
     for c in cells:
         outcomes[c["category"]] = outcomes.get(c["category"], 0) + 1
     failed = [c for c in cells if not c["imrax"]["ok"]]
     worst = sorted(
-        (c for c in cells if c["imrax"]["ok"] and "vs_reference" in c
-         and math.isfinite(c["vs_reference"]["R_max"])),
-        key=lambda c: -c["vs_reference"]["R_max"])[:5]
+        (
+            c
+            for c in cells
+            if c["imrax"]["ok"]
+            and "vs_reference" in c
+            and math.isfinite(c["vs_reference"]["R_max"])
+        ),
+        key=lambda c: -c["vs_reference"]["R_max"],
+    )[:5]
     return dict(
         n_cells=n,
         outcomes=outcomes,
@@ -355,15 +406,26 @@ def summarise(cells):
         target_fraction=(len(passed) / len(solved_ref)) if solved_ref else math.nan,
         target_met=bool(solved_ref) and len(passed) >= 0.95 * len(solved_ref),
         imrax_success_fraction=sum(c["imrax"]["ok"] for c in cells) / n if n else math.nan,
-        failed_cells=[dict(label=label(c), result=c["imrax"]["result"],
-                           reason=c["imrax"].get("reason"),
-                           reference=c.get("reference", {}).get("message", "")[:120],
-                           R_max_err_vs_reference=c.get("vs_reference", {}).get("R_max"))
-                      for c in failed],
-        worst_agreement=[dict(label=label(c), R_max_err=c["vs_reference"]["R_max"],
-                              t_collapse_err=c["vs_reference"]["t_collapse"],
-                              inertial=c["inertial"],
-                              R_max_err_vs_tight=c["vs_tight"]["R_max"]) for c in worst],
+        failed_cells=[
+            dict(
+                label=label(c),
+                result=c["imrax"]["result"],
+                reason=c["imrax"].get("reason"),
+                reference=c.get("reference", {}).get("message", "")[:120],
+                R_max_err_vs_reference=c.get("vs_reference", {}).get("R_max"),
+            )
+            for c in failed
+        ],
+        worst_agreement=[
+            dict(
+                label=label(c),
+                R_max_err=c["vs_reference"]["R_max"],
+                t_collapse_err=c["vs_reference"]["t_collapse"],
+                inertial=c["inertial"],
+                R_max_err_vs_tight=c["vs_tight"]["R_max"],
+            )
+            for c in worst
+        ],
         t_collapse_agreement=_worst(cells, "t_collapse"),
         rebound_agreement=_worst(cells, "R_rebound_max"),
         max_wall_s=max((c["imrax"]["wall_s"] for c in cells), default=math.nan),
@@ -374,9 +436,15 @@ def summarise(cells):
 def _worst(cells, key):
     """Median and worst relative difference of `key` against the reference, over the
     successful cells whose first collapse is well defined (see `_rebound_after`)."""
-    rows = [(c["vs_reference"][key], c) for c in cells
-            if c["imrax"]["ok"] and c.get("collapse_defined") and "vs_reference" in c
-            and c["vs_reference"][key] is not None and math.isfinite(c["vs_reference"][key])]
+    rows = [
+        (c["vs_reference"][key], c)
+        for c in cells
+        if c["imrax"]["ok"]
+        and c.get("collapse_defined")
+        and "vs_reference" in c
+        and c["vs_reference"][key] is not None
+        and math.isfinite(c["vs_reference"][key])
+    ]
     if not rows:
         return None
     errs = np.array([e for e, _ in rows])
@@ -410,16 +478,25 @@ def plot(cells, path):
     import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
 
-    rows = [(g, r) for g in GELS for r in R0S
-            if any(c["gel"] == g and c["R0"] == r for c in cells)]
-    cols = [(s, a) for s in GASES for a in AMPLITUDES
-            if any(c["gas"] == s and c["amplitude"] == a for c in cells)]
+    rows = [(g, r) for g in GELS for r in R0S if any(c["gel"] == g and c["R0"] == r for c in cells)]
+    cols = [
+        (s, a)
+        for s in GASES
+        for a in AMPLITUDES
+        if any(c["gas"] == s and c["amplitude"] == a for c in cells)
+    ]
     fig, ax = plt.subplots(figsize=(2.0 + 1.25 * len(cols), 1.2 + 0.36 * len(rows)))
     ax.set_xlim(0, len(cols))
     ax.set_ylim(len(rows), 0)
-    short = {"step_size_collapse": "dt", "max_steps_reached": "steps",
-             "supersonic_wall": "Mach1", "temperature_invalid": "T",
-             "nonphysical_state": "state", "other_failure": "other", "NaN": "NaN"}
+    short = {
+        "step_size_collapse": "dt",
+        "max_steps_reached": "steps",
+        "supersonic_wall": "Mach1",
+        "temperature_invalid": "T",
+        "nonphysical_state": "state",
+        "other_failure": "other",
+        "NaN": "NaN",
+    }
     for c in cells:
         i = rows.index((c["gel"], c["R0"]))
         j = cols.index((c["gas"], c["amplitude"]))
@@ -433,8 +510,15 @@ def plot(cells, path):
             txt = f"{math.log10(max(err, 1e-16)):.0f}" + ("" if ref_ok else "*")
         else:
             txt = "-"
-        ax.text(j + 0.5, i + 0.5, txt, ha="center", va="center", fontsize=7,
-                color="white" if cat in ("NaN", "step_size_collapse") else "black")
+        ax.text(
+            j + 0.5,
+            i + 0.5,
+            txt,
+            ha="center",
+            va="center",
+            fontsize=7,
+            color="white" if cat in ("NaN", "step_size_collapse") else "black",
+        )
     ax.set_xticks(np.arange(len(cols)) + 0.5)
     ax.set_xticklabels([f"{s[:4]}\n{a / 1e6:g} MPa" for s, a in cols], fontsize=7)
     ax.set_yticks(np.arange(len(rows)) + 0.5)
@@ -446,11 +530,17 @@ def plot(cells, path):
         if cols[k][0] != cols[k - 1][0]:
             ax.axvline(k, color="k", lw=0.8)
     present = sorted({c["category"] for c in cells}, key=list(COLOURS).index)
-    ax.legend(handles=[Patch(color=COLOURS[k], label=k) for k in present], fontsize=7,
-              loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_title("imrax stability map (200 us, rtol 1e-6): colour = outcome,\n"
-                 "number = log10 |R_max - R_max,scipy| / R_max,scipy (* reference failed)",
-                 fontsize=8)
+    ax.legend(
+        handles=[Patch(color=COLOURS[k], label=k) for k in present],
+        fontsize=7,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+    )
+    ax.set_title(
+        "imrax stability map (200 us, rtol 1e-6): colour = outcome,\n"
+        "number = log10 |R_max - R_max,scipy| / R_max,scipy (* reference failed)",
+        fontsize=8,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=150)
     plt.close(fig)
@@ -473,8 +563,12 @@ def paper_case():
     """The 0.3 % QLKV case of the paper (Table I): R_max ~ 149.59 um, t_collapse ~ 25.62 us."""
     tr = imrax.simulate(imrax.preset("agarose-0.3-qlkv"), 40e-6)
     s = tr.summary()
-    return dict(R_max_um=s["R_max_m"] * 1e6, t_collapse_us=s["t_collapse_s"] * 1e6,
-                result=s["result"], num_steps=s["num_steps"])
+    return dict(
+        R_max_um=s["R_max_m"] * 1e6,
+        t_collapse_us=s["t_collapse_s"] * 1e6,
+        result=s["result"],
+        num_steps=s["num_steps"],
+    )
 
 
 def warm_up():
@@ -531,19 +625,32 @@ def main(argv=None):
         cells.append(out)
         r = out["imrax"]
         err = out.get("vs_reference", {}).get("R_max", math.nan)
-        print(f"[{k + 1:3d}] {label(out):48s} {out['category']:20s} steps={r['num_steps']:6d} "
-              f"wall={r['wall_s']:6.2f}s R_max={r['R_max'] * 1e6:9.4g}um "
-              f"err_tight={out['vs_tight']['R_max']:.1e} err_ref={err:.1e}"
-              + (f"\n      {r['reason']}" if not r["ok"] else ""), flush=True)
+        print(
+            f"[{k + 1:3d}] {label(out):48s} {out['category']:20s} steps={r['num_steps']:6d} "
+            f"wall={r['wall_s']:6.2f}s R_max={r['R_max'] * 1e6:9.4g}um "
+            f"err_tight={out['vs_tight']['R_max']:.1e} err_ref={err:.1e}"
+            + (f"\n      {r['reason']}" if not r["ok"] else ""),
+            flush=True,
+        )
         if cache is not None:
             with open(args.cache, "w") as f:
                 json.dump(cache, f)
     summary = summarise(cells)
     summary["total_wall_s"] = time.perf_counter() - tic
     result = dict(
-        settings=dict(t_end=T_END, n_save=N_SAVE, n_points=N_POINTS, default=DEFAULT,
-                      tight=TIGHT, reference=REF_TOL, agree=AGREE, quick=args.quick,
-                      gels=GELS, jax=jax.__version__, imrax=imrax.__version__),
+        settings=dict(
+            t_end=T_END,
+            n_save=N_SAVE,
+            n_points=N_POINTS,
+            default=DEFAULT,
+            tight=TIGHT,
+            reference=REF_TOL,
+            agree=AGREE,
+            quick=args.quick,
+            gels=GELS,
+            jax=jax.__version__,
+            imrax=imrax.__version__,
+        ),
         compile_s=compile_s,
         paper_case=paper,
         summary=summary,

@@ -53,8 +53,9 @@ def film(bubble, t_offset: float, rng: np.random.Generator):
     detection mask. Draws the `N_FRAMES` noise values from `rng`."""
     t_cam = FRAME_INTERVAL * np.arange(N_FRAMES)
     t_sim = np.clip(t_cam + t_offset, 0.0, None)
-    tr = imrax.simulate(bubble, float(t_sim[-1]), ts=t_sim, rtol=RTOL, atol=ATOL,
-                        max_steps=200_000, throw=True)
+    tr = imrax.simulate(
+        bubble, float(t_sim[-1]), ts=t_sim, rtol=RTOL, atol=ATOL, max_steps=200_000, throw=True
+    )
     R_true = np.asarray(tr.R)
     R_max = float(R_true.max())
     sigma = NOISE * R_max
@@ -99,17 +100,19 @@ def main(out_dir: pathlib.Path) -> None:
             for ti, Ri in zip(t, R):
                 f.write(f"{ti:.10e},{'NaN' if not np.isfinite(Ri) else f'{Ri:.10e}'}\n")
         truths[name] = truth
-        print(f"{path}: {truth['frames_detected']} frames detected, "
-              f"t_offset = {truth['t_offset'] * 1e6:.4f} us, R_max = "
-              f"{truth['R_max_true_m'] * 1e6:.2f} um")
+        print(
+            f"{path}: {truth['frames_detected']} frames detected, "
+            f"t_offset = {truth['t_offset'] * 1e6:.4f} us, R_max = "
+            f"{truth['R_max_true_m'] * 1e6:.2f} um"
+        )
     meta = {
         "generator": "data/generate.py",
         "seed": SEED,
         "imrax_version": imrax.__version__,
         "forward_model": "imrax.preset(name, gas='energy', n_points=25); Kvaerno5, "
-                         f"rtol={RTOL}, atol={ATOL}",
+        f"rtol={RTOL}, atol={ATOL}",
         "camera": f"{N_FRAMES} frames at {1 / FRAME_INTERVAL / 1e6:g} Mfps; record clock "
-                  "t_s = k * interframe; simulation time = t_s + t_offset",
+        "t_s = k * interframe; simulation time = t_s + t_offset",
         "noise": f"Gaussian, sigma = {NOISE:g} * R_max (true)",
         "detection": f"R_true < {DETECTION_SIGMAS:g} sigma written as NaN",
         "records": truths,

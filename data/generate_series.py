@@ -66,9 +66,14 @@ def make_record(name, amplitude, rng):
     t_offset = float(rng.uniform(*OFFSET_RANGE))
     bubble = imrax.preset(name, gas="energy", n_points=25, amplitude=amplitude, R0=R0)
     t_cam, R_meas, R_max, sigma, detected = _single.film(bubble, t_offset, rng)
-    truth = {"amplitude_Pa": amplitude, "R0": R0, "t_offset": t_offset,
-             "R_max_true_m": R_max, "noise_sigma_m": sigma,
-             "frames_detected": int(detected.sum())}
+    truth = {
+        "amplitude_Pa": amplitude,
+        "R0": R0,
+        "t_offset": t_offset,
+        "R_max_true_m": R_max,
+        "noise_sigma_m": sigma,
+        "frames_detected": int(detected.sum()),
+    }
     return t_cam, R_meas, truth
 
 
@@ -91,23 +96,32 @@ def main(out_dir: pathlib.Path) -> None:
                         f.write(f"{ti:.10e},{'NaN' if not np.isfinite(Ri) else f'{Ri:.10e}'}\n")
                 rows.append(f"{fname},{a:.6e}")
                 records.append({"file": fname, **truth})
-                print(f"{folder / fname}: R0 {truth['R0'] * 1e6:.3f} um, R_max "
-                      f"{truth['R_max_true_m'] * 1e6:.2f} um, {truth['frames_detected']} "
-                      f"frames detected", flush=True)
+                print(
+                    f"{folder / fname}: R0 {truth['R0'] * 1e6:.3f} um, R_max "
+                    f"{truth['R_max_true_m'] * 1e6:.2f} um, {truth['frames_detected']} "
+                    f"frames detected",
+                    flush=True,
+                )
         (folder / "manifest.csv").write_text("file,amplitude_Pa\n" + "\n".join(rows) + "\n")
-        series[name] = {"model": model, "shear_modulus": G, "stiffening": alpha,
-                        "viscosity": mu, "R0_median": R0_table, "records": records}
+        series[name] = {
+            "model": model,
+            "shear_modulus": G,
+            "stiffening": alpha,
+            "viscosity": mu,
+            "R0_median": R0_table,
+            "records": records,
+        }
     meta = {
         "generator": "data/generate_series.py",
         "seed": SEED,
         "imrax_version": imrax.__version__,
         "forward_model": "imrax.preset(name, gas='energy', n_points=25, amplitude=a, R0=R0); "
-                         f"Kvaerno5, rtol={RTOL}, atol={ATOL}",
+        f"Kvaerno5, rtol={RTOL}, atol={ATOL}",
         "design": f"{COPIES} records at each of {[a / 1e6 for a in AMPLITUDES]} MPa",
         "nuclei": f"ln R0 ~ N(ln R0_TableI, {R0_LOG_SD}^2)",
         "camera": f"{N_FRAMES} frames at {1 / FRAME_INTERVAL / 1e6:g} Mfps; t_s = k * "
-                  "interframe; simulation time = t_s + t_offset, t_offset uniform in "
-                  f"[{OFFSET_RANGE[0] * 1e6:g}, {OFFSET_RANGE[1] * 1e6:g}] us",
+        "interframe; simulation time = t_s + t_offset, t_offset uniform in "
+        f"[{OFFSET_RANGE[0] * 1e6:g}, {OFFSET_RANGE[1] * 1e6:g}] us",
         "noise": f"Gaussian, sigma = {NOISE:g} * R_max (true, per record)",
         "detection": f"R_true < {DETECTION_SIGMAS:g} sigma written as NaN",
         "series": series,

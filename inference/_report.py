@@ -14,8 +14,13 @@ import sys
 import numpy as np
 
 #: Display units for the table.
-_SCALE = {"Pa": (1e-3, "kPa"), "Pa s": (1.0, "Pa s"), "m": (1e6, "um"), "s": (1e6, "us"),
-          "-": (1.0, "-")}
+_SCALE = {
+    "Pa": (1e-3, "kPa"),
+    "Pa s": (1.0, "Pa s"),
+    "m": (1e6, "um"),
+    "s": (1e6, "us"),
+    "-": (1.0, "-"),
+}
 
 
 def out_dir() -> pathlib.Path:
@@ -32,8 +37,10 @@ def real_dir_or_exit():
 
     d = real_data_dir()
     if d is None:
-        sys.exit("real data not found: put `shared/data/real/` beside the repository (or set "
-                 "IMRAX_REAL_DATA); these studies read the files in place.")
+        sys.exit(
+            "real data not found: put `shared/data/real/` beside the repository (or set "
+            "IMRAX_REAL_DATA); these studies read the files in place."
+        )
     return d
 
 
@@ -41,8 +48,10 @@ def fmt_row(row) -> str:
     f, unit = _SCALE.get(row["unit"], (1.0, row["unit"]))
     rec = "" if row["record"] is None else f" [{row['record']}]"
     name = f"{row['label']}{rec}"
-    return (f"  {name:<34s} {row['value'] * f:>11.4g} {row['se'] * f:>10.3g}   "
-            f"[{row['lower'] * f:.4g}, {row['upper'] * f:.4g}] {unit}")
+    return (
+        f"  {name:<34s} {row['value'] * f:>11.4g} {row['se'] * f:>10.3g}   "
+        f"[{row['lower'] * f:.4g}, {row['upper'] * f:.4g}] {unit}"
+    )
 
 
 def print_table(title: str, res, *, extra: str = "") -> None:
@@ -51,9 +60,11 @@ def print_table(title: str, res, *, extra: str = "") -> None:
     print(f"  {'parameter':<34s} {'value':>11s} {'std.err':>10s}   95 % interval")
     for row in res.table():
         print(fmt_row(row))
-    print(f"  frames {res.n_frames}, parameters {res.misfit.n_params}, residual sigma "
-          f"{res.sigma:.4g}, iterations {res.n_steps}, wall {res.wall_time:.1f} s "
-          f"(compile {res.compile_time:.1f} s); {res.message}")
+    print(
+        f"  frames {res.n_frames}, parameters {res.misfit.n_params}, residual sigma "
+        f"{res.sigma:.4g}, iterations {res.n_steps}, wall {res.wall_time:.1f} s "
+        f"(compile {res.compile_time:.1f} s); {res.message}"
+    )
     if extra:
         print("  " + extra)
 
@@ -72,8 +83,14 @@ def plot_fit(res, path, *, title="", units_of_sigma=None):
     import matplotlib.pyplot as plt
 
     K = res.misfit.n_records
-    fig, axes = plt.subplots(2, K, figsize=(4.2 * K + 0.8, 5.6), squeeze=False,
-                             gridspec_kw={"height_ratios": [3, 1.3]}, sharex="col")
+    fig, axes = plt.subplots(
+        2,
+        K,
+        figsize=(4.2 * K + 0.8, 5.6),
+        squeeze=False,
+        gridspec_kw={"height_ratios": [3, 1.3]},
+        sharex="col",
+    )
     for k in range(K):
         m = res.misfit.record(k)
         w = np.asarray(m.weights) > 0
@@ -93,8 +110,7 @@ def plot_fit(res, path, *, title="", units_of_sigma=None):
         axes[1, k].plot(t * 1e6, r_um, "o-", ms=3, lw=0.6, color="C0")
         if units_of_sigma is not None:
             s = np.atleast_1d(units_of_sigma)[min(k, np.size(units_of_sigma) - 1)] * 1e6
-            axes[1, k].fill_between(t * 1e6, -2 * s, 2 * s, color="C2", alpha=0.2,
-                                    label="±2 noise")
+            axes[1, k].fill_between(t * 1e6, -2 * s, 2 * s, color="C2", alpha=0.2, label="±2 noise")
             axes[1, k].legend(fontsize=7, loc="upper right")
         axes[1, k].set_xlabel("t - t(R_max frame) [us]")
         axes[1, k].set_ylabel("model - data [um]")
@@ -118,19 +134,38 @@ def qlkv_from_nh(data, nh, *, transforms, grid_G, **kwargs):
 
     p = nh.sections()
     G, mu = p["shared"]["shear_modulus"], p["shared"]["viscosity"]
-    nested = fit_laser(data, "qlkv", init={"shear_modulus": G, "stiffening": 0.0,
-                                           "viscosity": mu},
-                       local_init=p["records"], grid=False, transforms=transforms, **kwargs)
-    gridded = fit_laser(data, "qlkv", transforms=transforms,
-                        grid={"shear_modulus": tuple(grid_G), "stiffening": (0.0, 0.03, 0.3),
-                              "viscosity": (mu / 1.5, mu, 1.5 * mu)},
-                        R_eq_init=p["records"][0]["R0"], **kwargs)
+    nested = fit_laser(
+        data,
+        "qlkv",
+        init={"shear_modulus": G, "stiffening": 0.0, "viscosity": mu},
+        local_init=p["records"],
+        grid=False,
+        transforms=transforms,
+        **kwargs,
+    )
+    gridded = fit_laser(
+        data,
+        "qlkv",
+        transforms=transforms,
+        grid={
+            "shear_modulus": tuple(grid_G),
+            "stiffening": (0.0, 0.03, 0.3),
+            "viscosity": (mu / 1.5, mu, 1.5 * mu),
+        },
+        R_eq_init=p["records"][0]["R0"],
+        **kwargs,
+    )
     best, other = (nested, gridded) if nested.loss <= gridded.loss else (gridded, nested)
     which = "the NH optimum" if best is nested else "the grid about it"
-    return eqx.tree_at(lambda r: (r.wall_time, r.message), best,
-                       (nested.wall_time + gridded.wall_time,
-                        best.message + f"; best start: {which} (other start's loss "
-                        f"{other.loss / best.loss:.4f} x)"))
+    return eqx.tree_at(
+        lambda r: (r.wall_time, r.message),
+        best,
+        (
+            nested.wall_time + gridded.wall_time,
+            best.message + f"; best start: {which} (other start's loss "
+            f"{other.loss / best.loss:.4f} x)",
+        ),
+    )
 
 
 def markdown_table(summary: dict) -> str:
@@ -140,8 +175,10 @@ def markdown_table(summary: dict) -> str:
     for row in summary["parameters"]:
         f, unit = _SCALE.get(row["unit"], (1.0, row["unit"]))
         rec = "" if row["record"] is None else f" [{row['record'].split('/')[-1]}]"
-        lines.append(f"| {row['label']}{rec} | {row['value'] * f:.4g} | {row['se'] * f:.3g} | "
-                     f"[{row['lower'] * f:.4g}, {row['upper'] * f:.4g}] | {unit} |")
+        lines.append(
+            f"| {row['label']}{rec} | {row['value'] * f:.4g} | {row['se'] * f:.3g} | "
+            f"[{row['lower'] * f:.4g}, {row['upper'] * f:.4g}] | {unit} |"
+        )
     return "\n".join(lines)
 
 
@@ -163,7 +200,8 @@ def publish(names=None, *, colors: int = 64, max_bytes: int = 150_000) -> list:
         while True:
             w, h = int(im.width * scale), int(im.height * scale)
             q = (im if scale == 1.0 else im.resize((w, h), Image.LANCZOS)).quantize(
-                colors=colors, method=Image.Quantize.MEDIANCUT)
+                colors=colors, method=Image.Quantize.MEDIANCUT
+            )
             q.save(target, optimize=True)
             if target.stat().st_size <= max_bytes or scale < 0.4:
                 break

@@ -48,38 +48,46 @@ def main():
         truth["stiffening"] = alpha
     bubble = imrax.preset(args.case, gas=args.gas)
     t = 0.2e-6 * np.arange(256)
-    R = rh.simulate_record(bubble, t, offset=truth["t_offset"], rtol=1e-8, atol=1e-10,
-                           solver=solver)
+    R = rh.simulate_record(
+        bubble, t, offset=truth["t_offset"], rtol=1e-8, atol=1e-10, solver=solver
+    )
     sigma = 0.01 * R.max()
     seen = R >= 4 * sigma
     rng = np.random.default_rng(args.seed)
     rows = []
     t0 = time.perf_counter()
-    for i in range(args.n):
+    for _ in range(args.n):
         Rn = np.where(seen, R + sigma * rng.standard_normal(R.size), np.nan)
         data = rh.from_arrays(t, Rn)
         m = rh.make_misfit(data, model, gas=args.gas, solver=solver, pad_to=256)
-        init = {k: v * float(np.exp(rng.uniform(-0.3, 0.3))) for k, v in truth.items()
-                if k != "t_offset"}
+        init = {
+            k: v * float(np.exp(rng.uniform(-0.3, 0.3)))
+            for k, v in truth.items()
+            if k != "t_offset"
+        }
         res = rh.fit_lm(m, init, decrement_tol=0.01, max_iterations=60)
         unc = res.uncertainty()
         z_true = res.misfit.space.to_unconstrained({k: truth[k] for k in m.space.names})
         r_true = rh.evaluate(res.misfit, z_true)["residuals"]
         dchi2 = (r_true @ r_true - res.residuals @ res.residuals) / res.sigma**2
-        rows.append({
-            "converged": res.converged,
-            "inside": {k: unc.contains(k, truth[k]) for k in unc.names},
-            "z_err": {k: float(res.z[j] - z_true[j]) for j, k in enumerate(unc.names)},
-            "se_z": {k: float(unc.se_z[j]) for j, k in enumerate(unc.names)},
-            "dchi2": float(dchi2),
-        })
+        rows.append(
+            {
+                "converged": res.converged,
+                "inside": {k: unc.contains(k, truth[k]) for k in unc.names},
+                "z_err": {k: float(res.z[j] - z_true[j]) for j, k in enumerate(unc.names)},
+                "se_z": {k: float(unc.se_z[j]) for j, k in enumerate(unc.names)},
+                "dchi2": float(dchi2),
+            }
+        )
     dt = time.perf_counter() - t0
     names = list(rows[0]["inside"])
     ok = [r for r in rows if r["converged"]]
     n = len(ok)
     band = 1.96 * np.sqrt(0.95 * 0.05 / max(n, 1))
-    print(f"{args.case}, {args.gas} gas: {n} of {len(rows)} fits converged ({dt:.0f} s); "
-          f"95 % coverage should lie in [{0.95 - band:.3f}, {0.95 + band:.3f}]")
+    print(
+        f"{args.case}, {args.gas} gas: {n} of {len(rows)} fits converged ({dt:.0f} s); "
+        f"95 % coverage should lie in [{0.95 - band:.3f}, {0.95 + band:.3f}]"
+    )
     print(f"{'parameter':<14} {'coverage':>9} {'mean se':>9} {'sd of err':>10} {'mean err':>9}")
     for k in names:
         cov = np.mean([r["inside"][k] for r in ok])
@@ -88,9 +96,11 @@ def main():
         print(f"{k:<14} {cov:9.3f} {se:9.4f} {err.std(ddof=1):10.4f} {err.mean():9.4f}")
     d = np.array([r["dchi2"] for r in ok])
     pcount = len(names)
-    print(f"chi2(truth) - chi2(opt): mean {d.mean():.2f} (chi2_{pcount}: {pcount}), "
-          f"95th percentile {np.percentile(d, 95):.2f} (chi2_{pcount}: "
-          f"{ {3: 7.81, 4: 9.49, 5: 11.07, 6: 12.59}.get(pcount, float('nan')) })")
+    print(
+        f"chi2(truth) - chi2(opt): mean {d.mean():.2f} (chi2_{pcount}: {pcount}), "
+        f"95th percentile {np.percentile(d, 95):.2f} (chi2_{pcount}: "
+        f"{ {3: 7.81, 4: 9.49, 5: 11.07, 6: 12.59}.get(pcount, float('nan')) })"
+    )
     all_in = np.mean([all(r["inside"].values()) for r in ok])
     print(f"fraction of fits with every parameter inside: {all_in:.3f}")
     if args.json:

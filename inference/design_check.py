@@ -47,17 +47,22 @@ def main(argv=None):
     ap.add_argument("--noise", type=float, default=0.015)
     ap.add_argument("--draws", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--start", default="truth", choices=["truth", "off"],
-                    help="start the fits at the truth, or off it (G 2x, alpha 0.5x, mu 0.7x, "
-                    "R0 1.3x, offset 0.2 us): the same optima show that the stop does not "
-                    "pull the fits toward their start")
+    ap.add_argument(
+        "--start",
+        default="truth",
+        choices=["truth", "off"],
+        help="start the fits at the truth, or off it (G 2x, alpha 0.5x, mu 0.7x, "
+        "R0 1.3x, offset 0.2 us): the same optima show that the stop does not "
+        "pull the fits toward their start",
+    )
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     cache.enable()
     amps = [float(a) for a in args.amplitudes.split(",")]
     truth_bubble = imrax.preset(args.preset, gas=args.gas)
-    rep = design.cramer_rao(truth_bubble, amps, frame_rate=args.frame_rate, noise=args.noise,
-                            rtol=1e-8, atol=1e-10)
+    rep = design.cramer_rao(
+        truth_bubble, amps, frame_rate=args.frame_rate, noise=args.noise, rtol=1e-8, atol=1e-10
+    )
     print(rep.table(), flush=True)
     names = rep.shared
     truth = dict(zip(names, rep.values))
@@ -66,8 +71,9 @@ def main(argv=None):
     for r in rep.records:
         b = imrax.with_parameters(truth_bubble, amplitude=r.amplitude)
         t = np.arange(0.0, r.t_window * (1 + 1e-12), 1.0 / args.frame_rate)
-        R = np.asarray(imrax.simulate(b, float(t[-1]), ts=t, rtol=1e-9, atol=1e-11,
-                                      max_steps=50_000).R)
+        R = np.asarray(
+            imrax.simulate(b, float(t[-1]), ts=t, rtol=1e-9, atol=1e-11, max_steps=50_000).R
+        )
         models.append(b)
         clean.append((t, R))
         sigmas.append(r.noise)
@@ -78,10 +84,19 @@ def main(argv=None):
         records = []
         for k, (t, R) in enumerate(clean):
             Rn = R + sigmas[k] * rng.standard_normal(R.size)
-            records.append(rheometry.from_arrays(t, Rn, nonpositive="drop",
-                                                 name=f"{amps[k] / 1e6:g} MPa"))
-        jm = joint.make_joint_misfit(records, models, shared=names, local=("R0", "t_offset"),
-                                     noise=sigmas, rtol=1e-7, atol=1e-9, pad_to=n_pad)
+            records.append(
+                rheometry.from_arrays(t, Rn, nonpositive="drop", name=f"{amps[k] / 1e6:g} MPa")
+            )
+        jm = joint.make_joint_misfit(
+            records,
+            models,
+            shared=names,
+            local=("R0", "t_offset"),
+            noise=sigmas,
+            rtol=1e-7,
+            atol=1e-9,
+            pad_to=n_pad,
+        )
         t0 = time.perf_counter()
         if args.start == "truth":
             start, local = truth, {"R0": R0, "t_offset": 0.0}
@@ -95,33 +110,56 @@ def main(argv=None):
         est.append([math.log(rows[n]["value"]) for n in names])
         inside.append([rows[n]["lower"] <= truth[n] <= rows[n]["upper"] for n in names])
         conv.append(bool(res.converged))
-        print(f"draw {d:3d}: " + "  ".join(f"{n} {rows[n]['value']:.4g}" for n in names)
-              + f"  ({walls[-1]:.1f} s, {res.n_steps} steps, converged {res.converged})",
-              flush=True)
+        print(
+            f"draw {d:3d}: "
+            + "  ".join(f"{n} {rows[n]['value']:.4g}" for n in names)
+            + f"  ({walls[-1]:.1f} s, {res.n_steps} steps, converged {res.converged})",
+            flush=True,
+        )
     est = np.asarray(est)
     scatter = est.std(axis=0, ddof=1)
     bias = est.mean(axis=0) - np.log([truth[n] for n in names])
     cover = np.mean(np.asarray(inside), axis=0)
-    out = {"preset": args.preset, "gas": args.gas, "start": args.start, "amplitudes": amps,
-           "frame_rate": args.frame_rate, "noise": args.noise, "draws": args.draws,
-           "seed": args.seed, "converged": int(np.sum(conv)), "fit_wall_s_median":
-           float(np.median(walls)), "parameters": []}
-    print(f"\n{args.draws} draws ({int(np.sum(conv))} converged), median fit "
-          f"{np.median(walls):.1f} s")
-    print("| parameter | design s.e. | scatter of fits | scatter / design | mean log bias "
-          "| 95 % coverage |")
+    out = {
+        "preset": args.preset,
+        "gas": args.gas,
+        "start": args.start,
+        "amplitudes": amps,
+        "frame_rate": args.frame_rate,
+        "noise": args.noise,
+        "draws": args.draws,
+        "seed": args.seed,
+        "converged": int(np.sum(conv)),
+        "fit_wall_s_median": float(np.median(walls)),
+        "parameters": [],
+    }
+    print(
+        f"\n{args.draws} draws ({int(np.sum(conv))} converged), median fit {np.median(walls):.1f} s"
+    )
+    print(
+        "| parameter | design s.e. | scatter of fits | scatter / design | mean log bias "
+        "| 95 % coverage |"
+    )
     print("|---|---|---|---|---|---|")
     for i, n in enumerate(names):
         pred = rep.rel_se(n)
         ratio = scatter[i] / pred
         # the scatter's own sampling error: sd / sqrt(2 (draws - 1))
-        print(f"| {n} | {100 * pred:.3g} % | {100 * scatter[i]:.3g} % "
-              f"(+-{100 * scatter[i] / math.sqrt(2 * (args.draws - 1)):.2g}) | {ratio:.3f} | "
-              f"{bias[i]:+.4f} | {cover[i]:.2f} |")
-        out["parameters"].append({"name": n, "design_rel_se": pred,
-                                  "scatter_log_sd": float(scatter[i]), "ratio": float(ratio),
-                                  "mean_log_bias": float(bias[i]),
-                                  "coverage_95": float(cover[i])})
+        print(
+            f"| {n} | {100 * pred:.3g} % | {100 * scatter[i]:.3g} % "
+            f"(+-{100 * scatter[i] / math.sqrt(2 * (args.draws - 1)):.2g}) | {ratio:.3f} | "
+            f"{bias[i]:+.4f} | {cover[i]:.2f} |"
+        )
+        out["parameters"].append(
+            {
+                "name": n,
+                "design_rel_se": pred,
+                "scatter_log_sd": float(scatter[i]),
+                "ratio": float(ratio),
+                "mean_log_bias": float(bias[i]),
+                "coverage_95": float(cover[i]),
+            }
+        )
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as fh:

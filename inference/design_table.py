@@ -47,13 +47,20 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cache.enable()
     rows, reports = [], []
-    print("| gel | records | s.e. G | s.e. alpha | s.e. mu | best elastic combination | "
-          "windows | seconds |")
+    print(
+        "| gel | records | s.e. G | s.e. alpha | s.e. mu | best elastic combination | "
+        "windows | seconds |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for name, amps, copies in DESIGNS:
         t = time.perf_counter()
-        r = design.cramer_rao(imrax.preset(name, gas=args.gas), amps, copies=copies,
-                              frame_rate=args.frame_rate, noise=args.noise)
+        r = design.cramer_rao(
+            imrax.preset(name, gas=args.gas),
+            amps,
+            copies=copies,
+            frame_rate=args.frame_rate,
+            noise=args.noise,
+        )
         wall = time.perf_counter() - t
         se = {n: r.rel_se(n) for n in r.shared}
         elastic = _best_elastic(r)
@@ -61,13 +68,16 @@ def main(argv=None):
         n = sum(x.copies for x in r.records)
         amp = "/".join(f"{a / 1e6:g}" for a in amps)
         rec = f"{n} ({copies} x {amp} MPa)" if copies > 1 else f"{n} ({amp} MPa)"
-        row = (f"| {name} | {rec} | {_pct(se.get('shear_modulus'))} | "
-               f"{_pct(se.get('stiffening'))} | {_pct(se.get('viscosity'))} | {elastic} | "
-               f"{', '.join(rules)} | {wall:.0f} |")
+        row = (
+            f"| {name} | {rec} | {_pct(se.get('shear_modulus'))} | "
+            f"{_pct(se.get('stiffening'))} | {_pct(se.get('viscosity'))} | {elastic} | "
+            f"{', '.join(rules)} | {wall:.0f} |"
+        )
         print(row, flush=True)
         rows.append(row)
-        reports.append({"preset": name, "amplitudes": amps, "copies": copies,
-                        "wall_s": wall, **r.to_json()})
+        reports.append(
+            {"preset": name, "amplitudes": amps, "copies": copies, "wall_s": wall, **r.to_json()}
+        )
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as fh:

@@ -52,39 +52,64 @@ def main(argv=None):
     ap.add_argument("--noise", type=float, default=0.005)
     ap.add_argument("--draws", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--rtol", type=float, default=1e-7,
-                    help="the fits' solver tolerance (the records are made at 1e-9)")
-    ap.add_argument("--solver", default="Tsit5",
-                    help="the fits' ODE solver (Tsit5: explicit, accurate for the polytropic "
-                    "gas at rtol 1e-9; Kvaerno5 or Rodas5P for a stiff gas model)")
-    ap.add_argument("--first", type=int, default=0,
-                    help="index of the first draw (split a study over processes: the same "
-                    "seed, --first 0 --draws 50 and --first 50 --draws 50)")
-    ap.add_argument("--merge", nargs="+", metavar="JSON",
-                    help="print the table of several runs' JSON files together, and exit")
+    ap.add_argument(
+        "--rtol",
+        type=float,
+        default=1e-7,
+        help="the fits' solver tolerance (the records are made at 1e-9)",
+    )
+    ap.add_argument(
+        "--solver",
+        default="Tsit5",
+        help="the fits' ODE solver (Tsit5: explicit, accurate for the polytropic "
+        "gas at rtol 1e-9; Kvaerno5 or Rodas5P for a stiff gas model)",
+    )
+    ap.add_argument(
+        "--first",
+        type=int,
+        default=0,
+        help="index of the first draw (split a study over processes: the same "
+        "seed, --first 0 --draws 50 and --first 50 --draws 50)",
+    )
+    ap.add_argument(
+        "--merge",
+        nargs="+",
+        metavar="JSON",
+        help="print the table of several runs' JSON files together, and exit",
+    )
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     if args.merge:
         runs = [json.load(open(p)) for p in args.merge]
-        merged = {**runs[0], "draws": sorted((d for r in runs for d in r["draws"]),
-                                             key=lambda d: d["draw"])}
+        merged = {
+            **runs[0],
+            "draws": sorted((d for r in runs for d in r["draws"]), key=lambda d: d["draw"]),
+        }
         report(merged)
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(merged, fh, indent=2)
         return
     cache.enable()
-    bubble = imrax.with_parameters(imrax.preset(args.preset, gas=args.gas),
-                                   amplitude=args.amplitude)
-    rep = design.cramer_rao(bubble, [args.amplitude], frame_rate=args.frame_rate,
-                            noise=args.noise, rtol=1e-8, atol=1e-10)
+    bubble = imrax.with_parameters(
+        imrax.preset(args.preset, gas=args.gas), amplitude=args.amplitude
+    )
+    rep = design.cramer_rao(
+        bubble,
+        [args.amplitude],
+        frame_rate=args.frame_rate,
+        noise=args.noise,
+        rtol=1e-8,
+        atol=1e-10,
+    )
     print(rep.table(), flush=True)
     truth = dict(zip(rep.shared, rep.values))
     R0 = float(bubble.R0)
     rec = rep.records[0]
     t = np.arange(0.0, rec.t_window * (1 + 1e-12), 1.0 / args.frame_rate)
-    R = np.asarray(imrax.simulate(bubble, float(t[-1]), ts=t, rtol=1e-9, atol=1e-11,
-                                  max_steps=50_000).R)
+    R = np.asarray(
+        imrax.simulate(bubble, float(t[-1]), ts=t, rtol=1e-9, atol=1e-11, max_steps=50_000).R
+    )
     sigma = rec.noise
     name = "record"
     r0 = "R0"
@@ -92,17 +117,25 @@ def main(argv=None):
     quantities = [*SHARED, r0, "elastic"]
     noise = np.random.default_rng(args.seed).standard_normal((args.first + args.draws, R.size))
     exps = _elastic_exponents(t, R, bubble, truths, args)
-    print("elastic combination (fixed, from the Fisher information at the truth):", exps,
-          flush=True)
+    print(
+        "elastic combination (fixed, from the Fisher information at the truth):", exps, flush=True
+    )
     true_comb = math.exp(sum(e * math.log(truths[n]) for n, e in exps.items()))
     draws = []
     for d in range(args.first, args.first + args.draws):
         data = rheometry.from_arrays(t, R + sigma * noise[d], nonpositive="drop", name=name)
-        m = rheometry.make_misfit(data, bubble, window=float(t[-1]),
-                                  solver=args.solver, rtol=args.rtol, atol=1e-3 * args.rtol)
+        m = rheometry.make_misfit(
+            data,
+            bubble,
+            window=float(t[-1]),
+            solver=args.solver,
+            rtol=args.rtol,
+            atol=1e-3 * args.rtol,
+        )
         t0 = time.perf_counter()
-        res = rheometry.fit_lm(m, {**truth, "R0": R0, "t_offset": 0.0}, max_iterations=100,
-                               decrement_tol=0.05)
+        res = rheometry.fit_lm(
+            m, {**truth, "R0": R0, "t_offset": 0.0}, max_iterations=100, decrement_tol=0.05
+        )
         t_fit = time.perf_counter() - t0
         unc = res.uncertainty()
         row = {"draw": d, "converged": bool(res.converged), "fit_s": t_fit}
@@ -115,19 +148,37 @@ def main(argv=None):
                 k = unc.index(q)
                 lap = (float(unc.lower[k]), float(unc.upper[k]))
             prof = profile(res, exps if q == "elastic" else q)
-            row[q] = {"truth": truth_q, "laplace": lap, "profile": (prof.lower, prof.upper),
-                      "bounded": [prof.lower_bounded, prof.upper_bounded]}
+            row[q] = {
+                "truth": truth_q,
+                "laplace": lap,
+                "profile": (prof.lower, prof.upper),
+                "bounded": [prof.lower_bounded, prof.upper_bounded],
+            }
         row["wall_s"] = time.perf_counter() - t0
         draws.append(row)
-        print(f"draw {d:3d}: " + " ".join(
-            f"{q[:5]} L{'+' if _inside(row[q], 'laplace') else '-'}"
-            f"P{'+' if _inside(row[q], 'profile') else '-'}" for q in quantities)
+        print(
+            f"draw {d:3d}: "
+            + " ".join(
+                f"{q[:5]} L{'+' if _inside(row[q], 'laplace') else '-'}"
+                f"P{'+' if _inside(row[q], 'profile') else '-'}"
+                for q in quantities
+            )
             + f"  (fit {t_fit:.1f} s, all {row['wall_s']:.1f} s, converged {res.converged})",
-            flush=True)
-    out = {"preset": args.preset, "gas": args.gas, "amplitude": args.amplitude,
-           "frame_rate": args.frame_rate, "noise": args.noise, "seed": args.seed,
-           "solver": args.solver, "rtol": args.rtol, "elastic_exponents": exps,
-           "quantities": quantities, "draws": draws}
+            flush=True,
+        )
+    out = {
+        "preset": args.preset,
+        "gas": args.gas,
+        "amplitude": args.amplitude,
+        "frame_rate": args.frame_rate,
+        "noise": args.noise,
+        "seed": args.seed,
+        "solver": args.solver,
+        "rtol": args.rtol,
+        "elastic_exponents": exps,
+        "quantities": quantities,
+        "draws": draws,
+    }
     report(out)
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
@@ -147,8 +198,9 @@ def _elastic_exponents(t, R, bubble, truths, args):
     from imrax.rheometry import engine
 
     data = rheometry.from_arrays(t, R, nonpositive="drop", name="record")
-    m = rheometry.make_misfit(data, bubble, window=float(t[-1]), solver=args.solver,
-                              rtol=args.rtol, atol=1e-3 * args.rtol)
+    m = rheometry.make_misfit(
+        data, bubble, window=float(t[-1]), solver=args.solver, rtol=args.rtol, atol=1e-3 * args.rtol
+    )
     z = m.space.to_unconstrained({**truths, "t_offset": 0.0})
     _, J = engine._jacobian(z, engine.as_problem(m))
     C = np.linalg.inv(np.asarray(J).T @ np.asarray(J))
@@ -163,25 +215,39 @@ def report(out):
     draws, quantities = out["draws"], out["quantities"]
     n = len(draws)
     walls = [d["wall_s"] for d in draws]
-    print(f"\n{n} draws ({sum(d['converged'] for d in draws)} fits converged), median "
-          f"{np.median(walls):.1f} s per draw (fit + 5 profiles); binomial s.e. of a 0.95 "
-          f"coverage: {math.sqrt(0.95 * 0.05 / n):.3f}")
-    print("| quantity | Laplace coverage | profile coverage | median log-width Laplace | "
-          "median log-width profile | profile not bounded (draws) |")
+    print(
+        f"\n{n} draws ({sum(d['converged'] for d in draws)} fits converged), median "
+        f"{np.median(walls):.1f} s per draw (fit + 5 profiles); binomial s.e. of a 0.95 "
+        f"coverage: {math.sqrt(0.95 * 0.05 / n):.3f}"
+    )
+    print(
+        "| quantity | Laplace coverage | profile coverage | median log-width Laplace | "
+        "median log-width profile | profile not bounded (draws) |"
+    )
     print("|---|---|---|---|---|---|")
     summary = []
     for q in quantities:
-        cov = {m: float(np.mean([_inside(d[q], m) for d in draws]))
-               for m in ("laplace", "profile")}
-        width = {m: float(np.median([math.log(d[q][m][1] / d[q][m][0])
-                                     if d[q][m][0] > 0 else math.inf for d in draws]))
-                 for m in ("laplace", "profile")}
+        cov = {m: float(np.mean([_inside(d[q], m) for d in draws])) for m in ("laplace", "profile")}
+        width = {
+            m: float(
+                np.median(
+                    [
+                        math.log(d[q][m][1] / d[q][m][0]) if d[q][m][0] > 0 else math.inf
+                        for d in draws
+                    ]
+                )
+            )
+            for m in ("laplace", "profile")
+        }
         unb = sum(not all(d[q]["bounded"]) for d in draws)
         label = "G alpha^a R0^b" if q == "elastic" else q
-        print(f"| {label} | {cov['laplace']:.2f} | {cov['profile']:.2f} | "
-              f"{width['laplace']:.3g} | {width['profile']:.3g} | {unb} |")
-        summary.append({"name": label, "coverage": cov, "median_log_width": width,
-                        "profile_unbounded": unb})
+        print(
+            f"| {label} | {cov['laplace']:.2f} | {cov['profile']:.2f} | "
+            f"{width['laplace']:.3g} | {width['profile']:.3g} | {unb} |"
+        )
+        summary.append(
+            {"name": label, "coverage": cov, "median_log_width": width, "profile_unbounded": unb}
+        )
     out["summary"] = summary
     return summary
 

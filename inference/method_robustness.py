@@ -41,8 +41,12 @@ def starts(model: str, n: int, factor: float, seed: int) -> list[dict]:
     base = rh.default_initial(model)
     out = []
     for _ in range(n):
-        out.append({k: v * float(np.exp(rng.uniform(-np.log(factor), np.log(factor))))
-                     for k, v in base.items()})
+        out.append(
+            {
+                k: v * float(np.exp(rng.uniform(-np.log(factor), np.log(factor))))
+                for k, v in base.items()
+            }
+        )
     return out
 
 
@@ -58,8 +62,10 @@ def main():
     solver = "Tsit5" if args.gas == "polytropic" else None
     tol = dict(rtol=1e-9, atol=1e-11) if args.gas == "polytropic" else {}
     report = {}
-    print(f"{'record':<18} {'method':<12} {'reached':>8} {'iters':>6} {'solves':>7} "
-          f"{'jacobians':>9} {'gradients':>9} {'wall [s]':>9}")
+    print(
+        f"{'record':<18} {'method':<12} {'reached':>8} {'iters':>6} {'solves':>7} "
+        f"{'jacobians':>9} {'gradients':>9} {'wall [s]':>9}"
+    )
     for case in args.cases:
         model = case.rsplit("-", 1)[1]
         data = rh.load_csv(DATA / f"{case}.csv")
@@ -77,16 +83,24 @@ def main():
             dchi2 = [float((r.loss - best) * dof / best) for r in results]
             ok = [bool(r.converged and d < 0.1) for r, d in zip(results, dchi2)]
             ev = results[0].evaluations  # totals over the whole batch of starts
-            row = {"reached": int(sum(ok)), "starts": len(ok), "iterations":
-                   int(np.median([r.n_steps for r in results])), "evaluations": ev,
-                   "wall_s": wall, "losses": [float(r.loss) for r in results], "dchi2": dchi2,
-                   "converged": [bool(r.converged) for r in results],
-                   "best_loss": best}
+            row = {
+                "reached": int(sum(ok)),
+                "starts": len(ok),
+                "iterations": int(np.median([r.n_steps for r in results])),
+                "evaluations": ev,
+                "wall_s": wall,
+                "losses": [float(r.loss) for r in results],
+                "dchi2": dchi2,
+                "converged": [bool(r.converged) for r in results],
+                "best_loss": best,
+            }
             report[case][method] = row
-            print(f"{case:<18} {results[0].method:<12} {sum(ok):>4}/{len(ok):<3} "
-                  f"{row['iterations']:>6} {ev['solves']:>7} {ev['jacobians']:>9} "
-                  f"{ev['gradients']:>9} {wall:9.1f}   max dchi2 {max(dchi2):.3g}, "
-                  f"converged {sum(row['converged'])}/{len(ok)}")
+            print(
+                f"{case:<18} {results[0].method:<12} {sum(ok):>4}/{len(ok):<3} "
+                f"{row['iterations']:>6} {ev['solves']:>7} {ev['jacobians']:>9} "
+                f"{ev['gradients']:>9} {wall:9.1f}   max dchi2 {max(dchi2):.3g}, "
+                f"converged {sum(row['converged'])}/{len(ok)}"
+            )
     print("(solves, jacobians and gradients are totals over all starts of the batch)")
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")

@@ -37,8 +37,13 @@ from imrax.rheometry import posterior as post  # noqa: E402
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
 CASES = ("agarose-0.3-nh", "agarose-0.3-qlkv", "agarose-1.0-nh", "agarose-1.0-qlkv")
-PRIORS = {"Uniform": post.Uniform, "LogUniform": post.LogUniform, "Normal": post.Normal,
-          "LogNormal": post.LogNormal, "Flat": post.Flat}
+PRIORS = {
+    "Uniform": post.Uniform,
+    "LogUniform": post.LogUniform,
+    "Normal": post.Normal,
+    "LogNormal": post.LogNormal,
+    "Flat": post.Flat,
+}
 
 
 def _parse_prior(text: str):
@@ -49,18 +54,22 @@ def _parse_prior(text: str):
         values = [float(v) for v in args.split(",")] if args else []
         return name.strip(), PRIORS[kind.strip()](*values)
     except (ValueError, KeyError, TypeError) as e:
-        raise SystemExit(f"--prior {text!r}: expected NAME=TYPE:a,b with TYPE one of "
-                         f"{', '.join(PRIORS)} ({e}).") from None
+        raise SystemExit(
+            f"--prior {text!r}: expected NAME=TYPE:a,b with TYPE one of {', '.join(PRIORS)} ({e})."
+        ) from None
 
 
 def gradient_cost(fit, priors=None, repeats: int = 5) -> dict:
     """Seconds of one value and gradient of the log posterior at the optimum (compiled;
     the median of `repeats`), and of the compile."""
     pri = post.resolve_priors(fit.names, priors)
-    problem = (rh.engine.as_problem(fit.misfit) if isinstance(fit.misfit, rh.Misfit)
-               else fit.misfit)
-    lp = post.LogPosterior(residual_fn=post._ProblemResiduals(problem), space=fit.space,
-                           priors=tuple(pri[n] for n in fit.names), n_frames=fit.n_frames)
+    problem = rh.engine.as_problem(fit.misfit) if isinstance(fit.misfit, rh.Misfit) else fit.misfit
+    lp = post.LogPosterior(
+        residual_fn=post._ProblemResiduals(problem),
+        space=fit.space,
+        priors=tuple(pri[n] for n in fit.names),
+        n_frames=fit.n_frames,
+    )
     vg = eqx.filter_jit(jax.value_and_grad(lambda z, f: f(z)))
     z = jnp.asarray(fit.z)
     t = time.perf_counter()
@@ -77,19 +86,32 @@ def gradient_cost(fit, priors=None, repeats: int = 5) -> dict:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--case", default="agarose-0.3-qlkv", choices=CASES)
-    p.add_argument("--gas", default="reduced", choices=["reduced", "energy"],
-                   help="gas model of the fit and the posterior (default reduced: "
-                   "2.5-2.8x cheaper than the energy equation)")
+    p.add_argument(
+        "--gas",
+        default="reduced",
+        choices=["reduced", "energy"],
+        help="gas model of the fit and the posterior (default reduced: "
+        "2.5-2.8x cheaper than the energy equation)",
+    )
     p.add_argument("--chains", type=int, default=4)
     p.add_argument("--draws", type=int, default=500)
     p.add_argument("--warmup", type=int, default=300)
     p.add_argument("--max-tree-depth", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--chain-method", choices=["vectorized", "sequential"], default=None,
-                   help="default: sequential on a CPU, vectorized on a GPU")
-    p.add_argument("--prior", action="append", default=[], metavar="NAME=TYPE:a,b",
-                   help="override a default prior, e.g. --prior alpha=Uniform:0,1 "
-                   "--prior mu=Flat (repeatable)")
+    p.add_argument(
+        "--chain-method",
+        choices=["vectorized", "sequential"],
+        default=None,
+        help="default: sequential on a CPU, vectorized on a GPU",
+    )
+    p.add_argument(
+        "--prior",
+        action="append",
+        default=[],
+        metavar="NAME=TYPE:a,b",
+        help="override a default prior, e.g. --prior alpha=Uniform:0,1 "
+        "--prior mu=Flat (repeatable)",
+    )
     p.add_argument("--json", help="write the fit, the posterior summary and the costs here")
     p.add_argument("--plot", help="write a corner plot here (e.g. corner.png)")
     args = p.parse_args(argv)
@@ -100,9 +122,11 @@ def main(argv=None):
     t_all = time.perf_counter()
     m = rh.make_misfit(data, model, gas=args.gas, pad_to=256)
     fit = rh.fit_lm(m, rh.default_initial(model))
-    print(f"== {args.case}: {model} fit ({args.gas} gas), {fit.n_frames} frames, "
-          f"{fit.n_steps} iterations, {fit.wall_time:.1f} s, converged={fit.converged}, "
-          f"residual {100 * fit.sigma:.2f} % of R_max")
+    print(
+        f"== {args.case}: {model} fit ({args.gas} gas), {fit.n_frames} frames, "
+        f"{fit.n_steps} iterations, {fit.wall_time:.1f} s, converged={fit.converged}, "
+        f"residual {100 * fit.sigma:.2f} % of R_max"
+    )
     gas_error = None
     if args.gas != "energy":
         # the cheaper gas model's error at the optimum, against the noise: the energy
@@ -111,42 +135,66 @@ def main(argv=None):
         r_e = np.asarray(rh.residuals(jnp.asarray(fit.z), m_e))
         diff = (r_e - np.asarray(fit.residuals))[np.asarray(m.weights) > 0]
         gas_error = float(np.sqrt(np.mean(diff**2)))
-        print(f"{args.gas} gas against the energy equation at the optimum: rms difference "
-              f"{100 * gas_error:.3f} % of R_max, {gas_error / fit.sigma:.2f} of the noise "
-              f"({100 * fit.sigma:.2f} %)")
+        print(
+            f"{args.gas} gas against the energy equation at the optimum: rms difference "
+            f"{100 * gas_error:.3f} % of R_max, {gas_error / fit.sigma:.2f} of the noise "
+            f"({100 * fit.sigma:.2f} %)"
+        )
     cost = gradient_cost(fit, priors)
-    print(f"one value + gradient of the log posterior: {1e3 * cost['seconds']:.1f} ms "
-          f"(compiled in {cost['compile_s']:.1f} s)")
-    res = post.sample(fit, priors=priors, chains=args.chains, draws=args.draws,
-                      warmup=args.warmup, seed=args.seed, max_tree_depth=args.max_tree_depth,
-                      chain_method=args.chain_method)
+    print(
+        f"one value + gradient of the log posterior: {1e3 * cost['seconds']:.1f} ms "
+        f"(compiled in {cost['compile_s']:.1f} s)"
+    )
+    res = post.sample(
+        fit,
+        priors=priors,
+        chains=args.chains,
+        draws=args.draws,
+        warmup=args.warmup,
+        seed=args.seed,
+        max_tree_depth=args.max_tree_depth,
+        chain_method=args.chain_method,
+    )
     print(res.format())
-    print(f"\n{'parameter':<10} {'truth':>12} {'median':>12}   {'95 % posterior':<25} "
-          f"{'inside':<7} {'95 % Laplace':<25} inside")
+    print(
+        f"\n{'parameter':<10} {'truth':>12} {'median':>12}   {'95 % posterior':<25} "
+        f"{'inside':<7} {'95 % Laplace':<25} inside"
+    )
     rows = []
     for r in res.table():
         tv = truth[r["name"]]
         ins_p = r["lower"] <= tv <= r["upper"]
         ins_l = r["laplace_lower"] <= tv <= r["laplace_upper"]
         rows.append((r["label"], ins_p, ins_l))
-        print(f"{r['label']:<10} {tv:12.5g} {r['median']:12.5g}   [{r['lower']:10.4g}, "
-              f"{r['upper']:10.4g}] {'yes' if ins_p else 'NO':<7} [{r['laplace_lower']:10.4g}, "
-              f"{r['laplace_upper']:10.4g}] {'yes' if ins_l else 'NO'}")
+        print(
+            f"{r['label']:<10} {tv:12.5g} {r['median']:12.5g}   [{r['lower']:10.4g}, "
+            f"{r['upper']:10.4g}] {'yes' if ins_p else 'NO':<7} [{r['laplace_lower']:10.4g}, "
+            f"{r['laplace_upper']:10.4g}] {'yes' if ins_l else 'NO'}"
+        )
     s = res.summary()
     per_grad = res.wall_time / max(s["gradients"], 1)
-    print(f"R-hat max {s['max_rhat']:.3f}, ESS bulk min {s['min_ess_bulk']:.0f}; "
-          f"{s['gradients']} gradients, {res.wall_time:.0f} s sampling "
-          f"({res.compile_time:.0f} s compiling, {1e3 * per_grad:.1f} ms per gradient "
-          f"overall), total {time.perf_counter() - t_all:.0f} s")
+    print(
+        f"R-hat max {s['max_rhat']:.3f}, ESS bulk min {s['min_ess_bulk']:.0f}; "
+        f"{s['gradients']} gradients, {res.wall_time:.0f} s sampling "
+        f"({res.compile_time:.0f} s compiling, {1e3 * per_grad:.1f} ms per gradient "
+        f"overall), total {time.perf_counter() - t_all:.0f} s"
+    )
     if args.plot:
         res.plot_corner(args.plot, truth={n: truth[n] for n in res.names})
         print(f"corner plot: {args.plot}")
     if args.json:
-        out = {"case": args.case, "model": model, "gas": args.gas, "fit": fit.summary(),
-               "posterior": s, "gradient_cost": cost, "gas_error_rms_rel": gas_error,
-               "truth": {n: truth[n] for n in res.names},
-               "inside": {lb: {"posterior": bool(a), "laplace": bool(b)} for lb, a, b in rows},
-               "total_s": time.perf_counter() - t_all}
+        out = {
+            "case": args.case,
+            "model": model,
+            "gas": args.gas,
+            "fit": fit.summary(),
+            "posterior": s,
+            "gradient_cost": cost,
+            "gas_error_rms_rel": gas_error,
+            "truth": {n: truth[n] for n in res.names},
+            "inside": {lb: {"posterior": bool(a), "laplace": bool(b)} for lb, a, b in rows},
+            "total_s": time.perf_counter() - t_all,
+        }
         pathlib.Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
         print(f"written: {args.json}")
 

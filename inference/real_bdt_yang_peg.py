@@ -28,9 +28,8 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
-
 import _report  # noqa: E402
+import numpy as np  # noqa: E402
 
 from imrax.rheometry import load_bdt_yang_trial  # noqa: E402
 from imrax.rheometry.joint import (  # noqa: E402
@@ -49,16 +48,25 @@ def main(argv=None):
     ap.add_argument("--trials", default="1-20")
     ap.add_argument("--points", type=int, default=10)
     ap.add_argument("--no-joint", action="store_true")
-    ap.add_argument("--free-pressure", action="store_true",
-                    help="only the sensitivity fit: joint NH with the ambient pressure shared "
-                         "and free, started from the single fits saved in out/ by a full run")
-    ap.add_argument("--vapor", default=None,
-                    help="only the sensitivity fit: joint NH with water vapour in the bubble, "
-                         "'saturated' (at 25 C, condensing at once), 'frozen' (not "
-                         "condensing), a constant vapour pressure in Pa (a hotter bubble "
-                         "wall) or 'free' (fitted), started like --free-pressure")
-    ap.add_argument("--replot", action="store_true",
-                    help="only redraw the single-fit figure from the fits saved in out/")
+    ap.add_argument(
+        "--free-pressure",
+        action="store_true",
+        help="only the sensitivity fit: joint NH with the ambient pressure shared "
+        "and free, started from the single fits saved in out/ by a full run",
+    )
+    ap.add_argument(
+        "--vapor",
+        default=None,
+        help="only the sensitivity fit: joint NH with water vapour in the bubble, "
+        "'saturated' (at 25 C, condensing at once), 'frozen' (not "
+        "condensing), a constant vapour pressure in Pa (a hotter bubble "
+        "wall) or 'free' (fitted), started like --free-pressure",
+    )
+    ap.add_argument(
+        "--replot",
+        action="store_true",
+        help="only redraw the single-fit figure from the fits saved in out/",
+    )
     args = ap.parse_args(argv)
     if "-" in args.trials:
         a, b = args.trials.split("-")
@@ -79,20 +87,34 @@ def main(argv=None):
     if args.vapor:
         return _sensitivity(recs, pad, tr, args.points, args.vapor)
     if args.replot:
-        _plot_grid([_panel_from_json(d, i, args.points) for d, i in zip(recs, trials)],
-                   _report.out_dir() / "real_bdt_yang_peg_single.png")
+        _plot_grid(
+            [_panel_from_json(d, i, args.points) for d, i in zip(recs, trials)],
+            _report.out_dir() / "real_bdt_yang_peg_single.png",
+        )
         return None
     singles = []
     t_all = time.perf_counter()
     for d, g in zip(recs, guesses):
         t0 = time.perf_counter()
-        res = fit_laser(d, "nh", gas="energy", n_points=args.points, transforms=tr,
-                        R_eq_init=g, grid=GRID, R_eq_factors=R_EQ_FACTORS, pad_to=pad,
-                        n_starts=2)
+        res = fit_laser(
+            d,
+            "nh",
+            gas="energy",
+            n_points=args.points,
+            transforms=tr,
+            R_eq_init=g,
+            grid=GRID,
+            R_eq_factors=R_EQ_FACTORS,
+            pad_to=pad,
+            n_starts=2,
+        )
         singles.append(res)
-        _report.print_table(f"{d.name} alone (NH, G linear, energy gas)", res,
-                            extra=f"fit wall time {time.perf_counter() - t0:.1f} s; residual "
-                                  f"RMS {res.sigma * float(d.R_max) * 1e6:.2f} um")
+        _report.print_table(
+            f"{d.name} alone (NH, G linear, energy gas)",
+            res,
+            extra=f"fit wall time {time.perf_counter() - t0:.1f} s; residual "
+            f"RMS {res.sigma * float(d.R_max) * 1e6:.2f} um",
+        )
         _report.save_json(f"real_bdt_yang_peg_{d.name.split('/')[-1]}.json", res.summary())
     print(f"\nsingle fits: {time.perf_counter() - t_all:.1f} s in all")
     _summary(singles)
@@ -101,17 +123,31 @@ def main(argv=None):
     if args.no_joint:
         return singles, None
     ok = [r for r in singles if r.converged]
-    init = {"shear_modulus": float(np.median([r.sections()["shared"]["shear_modulus"]
-                                              for r in ok])),
-            "viscosity": float(np.exp(np.median([np.log(r.sections()["shared"]["viscosity"])
-                                                 for r in ok])))}
+    init = {
+        "shear_modulus": float(np.median([r.sections()["shared"]["shear_modulus"] for r in ok])),
+        "viscosity": float(
+            np.exp(np.median([np.log(r.sections()["shared"]["viscosity"]) for r in ok]))
+        ),
+    }
     local = [r.sections()["records"][0] for r in singles]
     t0 = time.perf_counter()
-    joint = fit_laser(recs, "nh", gas="energy", n_points=args.points, transforms=tr,
-                      init=init, local_init=local, pad_to=pad, max_iterations=80)
+    joint = fit_laser(
+        recs,
+        "nh",
+        gas="energy",
+        n_points=args.points,
+        transforms=tr,
+        init=init,
+        local_init=local,
+        pad_to=pad,
+        max_iterations=80,
+    )
     joint = _escape(joint, recs, tr, pad, args.points)
-    _report.print_table("PEG-8k jointly (NH, shared G and mu)", joint,
-                        extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s")
+    _report.print_table(
+        "PEG-8k jointly (NH, shared G and mu)",
+        joint,
+        extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s",
+    )
     _report.save_json("real_bdt_yang_peg_joint.json", joint.summary())
     return singles, joint
 
@@ -145,8 +181,9 @@ def _escape(joint, recs, tr, pad, points, rounds=2):
                 cands.append(zc)
         r = np.asarray(jax.vmap(lambda zz: _joint_residuals(zz, jm))(jnp.asarray(cands)))
         w = np.asarray(jm.stacked.weights) > 0
-        rms = np.sqrt(np.sum(np.where(np.isfinite(r), r, 1e6) ** 2, axis=2)
-                      / np.maximum(w.sum(axis=1), 1))  # (candidates, K)
+        rms = np.sqrt(
+            np.sum(np.where(np.isfinite(r), r, 1e6) ** 2, axis=2) / np.maximum(w.sum(axis=1), 1)
+        )  # (candidates, K)
         now = joint.record_sigma()
         local = joint.records
         moved = []
@@ -155,16 +192,27 @@ def _escape(joint, recs, tr, pad, points, rounds=2):
             if rms[c, k] < 0.9 * now[k]:
                 o, f = offsets[c // len(factors)], factors[c % len(factors)]
                 local[k] = {**local[k], "R0": local[k]["R0"] * f, "t_offset": float(o)}
-                moved.append(f"{recs[k].name.split('/')[-1]} ({now[k]:.4f} -> "
-                             f"{rms[c, k]:.4f})")
+                moved.append(f"{recs[k].name.split('/')[-1]} ({now[k]:.4f} -> {rms[c, k]:.4f})")
         if not moved:
             print("  no trial fits clearly better elsewhere at the joint optimum", flush=True)
             break
         t0 = time.perf_counter()
-        again = fit_laser(recs, "nh", gas="energy", n_points=points, transforms=tr,
-                          init=joint.shared, local_init=local, pad_to=pad, max_iterations=80)
-        print(f"  restart with {', '.join(moved)} moved: loss {joint.loss:.6g} -> "
-              f"{again.loss:.6g} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        again = fit_laser(
+            recs,
+            "nh",
+            gas="energy",
+            n_points=points,
+            transforms=tr,
+            init=joint.shared,
+            local_init=local,
+            pad_to=pad,
+            max_iterations=80,
+        )
+        print(
+            f"  restart with {', '.join(moved)} moved: loss {joint.loss:.6g} -> "
+            f"{again.loss:.6g} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
         if not again.loss < joint.loss:
             break
         joint = again
@@ -181,14 +229,18 @@ def _summary(singles):
     print("\n  trial            G [kPa] (95 %)                  mu [Pa s] (se)     converged")
     for r, g, lo, hi, m, s, c in zip(singles, G, Gl, Gu, mu, mus, conv):
         zero = "0 inside" if lo <= 0 <= hi else "0 OUTSIDE"
-        print(f"  {r.misfit.names[0]:<24s} {g / 1e3:7.3f} [{lo / 1e3:7.3f}, {hi / 1e3:7.3f}] "
-              f"{zero:<9s} {m:.4f} ({s:.4f})  {c}")
+        print(
+            f"  {r.misfit.names[0]:<24s} {g / 1e3:7.3f} [{lo / 1e3:7.3f}, {hi / 1e3:7.3f}] "
+            f"{zero:<9s} {m:.4f} ({s:.4f})  {c}"
+        )
     w = 1 / mus[conv] ** 2
     mbar = float(np.sum(w * mu[conv]) / np.sum(w))
     chi2 = float(np.sum(w * (mu[conv] - mbar) ** 2))
     print(f"  G: {int(np.sum((Gl <= 0) & (Gu >= 0)))}/{G.size} intervals contain 0")
-    print(f"  mu: weighted mean {mbar:.4f} Pa s, spread (std) {np.std(mu[conv]):.4f}, "
-          f"chi2 = {chi2:.1f} for {int(conv.sum()) - 1} dof (consistent if ~ dof)")
+    print(
+        f"  mu: weighted mean {mbar:.4f} Pa s, spread (std) {np.std(mu[conv]):.4f}, "
+        f"chi2 = {chi2:.1f} for {int(conv.sum()) - 1} dof (consistent if ~ dof)"
+    )
 
 
 def _sensitivity(recs, pad, tr, points, kind):
@@ -228,8 +280,10 @@ def _sensitivity(recs, pad, tr, points, kind):
         if sat.exists():  # start from the saturated-vapour optimum (run --vapor saturated first)
             rows = json.loads(sat.read_text())["parameters"]
             shared = {r["name"]: r["value"] for r in rows if r["record"] is None}
-            local = [{r["name"]: r["value"] for r in rows if r["record"] == n} for n in
-                     [d.name for d in recs]]
+            local = [
+                {r["name"]: r["value"] for r in rows if r["record"] == n}
+                for n in [d.name for d in recs]
+            ]
         tmpl = laser_template("nh", gas="energy", n_points=points, vapor=True)
         names += ("vapor_pressure",)
         init = {**shared, "vapor_pressure": 3170.0}
@@ -247,9 +301,12 @@ def _sensitivity(recs, pad, tr, points, kind):
     jm = make_joint_misfit(wins, tmpl, shared=names, transforms=tr, pad_to=pad)
     t0 = time.perf_counter()
     res = fit_joint(jm, init, local, max_iterations=60)
-    _report.print_table(title, res,
-                        extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s; "
-                              f"loss {res.loss:.6g} vs {js['loss']:.6g} {ref}")
+    _report.print_table(
+        title,
+        res,
+        extra=f"joint fit wall time {time.perf_counter() - t0:.1f} s; "
+        f"loss {res.loss:.6g} vs {js['loss']:.6g} {ref}",
+    )
     _report.save_json(f"real_bdt_yang_peg_joint_{kind}.json", res.summary())
     return res
 
@@ -281,32 +338,45 @@ def _collapse_check(singles, points):
 
         c = find_collapses(from_arrays(t, R))
         t_data.append(float(t[c[0]]) + rec["t_offset"] if c.size else np.nan)
-        bubbles.append(laser_bubble(rec["start_radius"], rec["R0"],
-                                    imrax.NeoHookean(0.0, p["shared"]["viscosity"]),
-                                    gas="energy", n_points=points))
+        bubbles.append(
+            laser_bubble(
+                rec["start_radius"],
+                rec["R0"],
+                imrax.NeoHookean(0.0, p["shared"]["viscosity"]),
+                gas="energy",
+                n_points=points,
+            )
+        )
         t_R.append(float(rayleigh_collapse_time(rec["start_radius"])))
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bubbles)
     t_R = np.asarray(t_R)
 
     @eqx.filter_jit
     def first(bs, te):
-        return jax.vmap(lambda b, e: imrax.simulate(b, e, n_save=2, max_steps=20_000)
-                        .first_collapse()[1])(bs, te)
+        return jax.vmap(
+            lambda b, e: imrax.simulate(b, e, n_save=2, max_steps=20_000).first_collapse()[1]
+        )(bs, te)
 
     t_model = np.asarray(first(stacked, jnp.asarray(1.8 * t_R)))
     t_data = np.asarray(t_data)
     pv = float(imrax.scenes.saturation_vapor_pressure(298.15))
-    print("\n  first collapse: data (frame of the minimum, on the fit's clock) vs the G = 0 "
-          "model at the fitted R_max, R_eq, mu")
+    print(
+        "\n  first collapse: data (frame of the minimum, on the fit's clock) vs the G = 0 "
+        "model at the fitted R_max, R_eq, mu"
+    )
     print("  trial       t1 data [us]  t1 G=0 [us]  data/t_R  G=0/t_R")
     for r, a, b, tr_ in zip(singles, t_data, t_model, t_R):
-        print(f"  {r.misfit.names[0].split('/')[-1]:<10s} {a * 1e6:11.2f} {b * 1e6:12.2f} "
-              f"{a / tr_:9.3f} {b / tr_:8.3f}")
+        print(
+            f"  {r.misfit.names[0].split('/')[-1]:<10s} {a * 1e6:11.2f} {b * 1e6:12.2f} "
+            f"{a / tr_:9.3f} {b / tr_:8.3f}"
+        )
     d = t_data - t_model
-    print(f"  data - model(G=0): mean {np.nanmean(d) * 1e6:+.2f} us, std "
-          f"{np.nanstd(d) * 1e6:.2f} us (frame interval 1 us); data t1/t_R mean "
-          f"{np.nanmean(t_data / t_R):.3f} vs model(G=0) {np.nanmean(t_model / t_R):.3f} and "
-          f"Rayleigh with vapour {1 / np.sqrt(1 - pv / 101325.0):.3f}")
+    print(
+        f"  data - model(G=0): mean {np.nanmean(d) * 1e6:+.2f} us, std "
+        f"{np.nanstd(d) * 1e6:.2f} us (frame interval 1 us); data t1/t_R mean "
+        f"{np.nanmean(t_data / t_R):.3f} vs model(G=0) {np.nanmean(t_model / t_R):.3f} and "
+        f"Rayleigh with vapour {1 / np.sqrt(1 - pv / 101325.0):.3f}"
+    )
 
 
 def _panel(res):
@@ -316,9 +386,16 @@ def _panel(res):
     t, R = np.asarray(m.t)[w], np.asarray(m.R)[w]
     ts, Rs = res.simulated(0)
     p = res.sections()["shared"]
-    return {"name": res.misfit.names[0].split("/")[-1], "t": t, "R": R, "ts": ts, "Rs": Rs,
-            "resid": np.asarray(res.residuals[0])[w] * float(m.R_scale),
-            "G": p["shear_modulus"], "mu": p["viscosity"]}
+    return {
+        "name": res.misfit.names[0].split("/")[-1],
+        "t": t,
+        "R": R,
+        "ts": ts,
+        "Rs": Rs,
+        "resid": np.asarray(res.residuals[0])[w] * float(m.R_scale),
+        "G": p["shear_modulus"],
+        "mu": p["viscosity"],
+    }
 
 
 @eqx.filter_jit
@@ -327,8 +404,9 @@ def _radius(b, G, tt):
     G < 0 is evaluated as the fit did, not refused by the constructor)."""
     import imrax
 
-    return imrax.simulate(imrax.with_parameters(b, shear_modulus=G), tt[-1], ts=tt,
-                          max_steps=50_000).R
+    return imrax.simulate(
+        imrax.with_parameters(b, shear_modulus=G), tt[-1], ts=tt, max_steps=50_000
+    ).R
 
 
 def _panel_from_json(d, trial, points):
@@ -343,13 +421,26 @@ def _panel_from_json(d, trial, points):
     p = {r["name"]: r["value"] for r in js["parameters"]}
     w = free_oscillation_record(d, 3)
     t, R = np.asarray(w.t), np.asarray(w.R)
-    base = laser_bubble(p["start_radius"], p["R0"], imrax.NeoHookean(0.0, p["viscosity"]),
-                        gas="energy", n_points=points)
+    base = laser_bubble(
+        p["start_radius"],
+        p["R0"],
+        imrax.NeoHookean(0.0, p["viscosity"]),
+        gas="energy",
+        n_points=points,
+    )
     ts = np.linspace(0.0, float(t[-1]), 600)
     Rs = np.asarray(_radius(base, p["shear_modulus"], np.clip(ts + p["t_offset"], 0.0, None)))
     Rf = np.asarray(_radius(base, p["shear_modulus"], np.clip(t + p["t_offset"], 0.0, None)))
-    return {"name": d.name.split("/")[-1], "t": t, "R": R, "ts": ts, "Rs": Rs, "resid": Rf - R,
-            "G": p["shear_modulus"], "mu": p["viscosity"]}
+    return {
+        "name": d.name.split("/")[-1],
+        "t": t,
+        "R": R,
+        "ts": ts,
+        "Rs": Rs,
+        "resid": Rf - R,
+        "G": p["shear_modulus"],
+        "mu": p["viscosity"],
+    }
 
 
 def _plot_grid(panels, path):
@@ -361,14 +452,18 @@ def _plot_grid(panels, path):
     n = len(panels)
     cols = 5
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(2 * rows, cols, figsize=(3.4 * cols, 3.5 * rows),
-                             gridspec_kw={"height_ratios": [3, 1.2] * rows}, squeeze=False)
+    fig, axes = plt.subplots(
+        2 * rows,
+        cols,
+        figsize=(3.4 * cols, 3.5 * rows),
+        gridspec_kw={"height_ratios": [3, 1.2] * rows},
+        squeeze=False,
+    )
     for i, q in enumerate(panels):
         ax, axr = axes[2 * (i // cols), i % cols], axes[2 * (i // cols) + 1, i % cols]
         ax.plot(q["t"] * 1e6, q["R"] * 1e6, "o", ms=2.5, color="k", label="data")
         ax.plot(q["ts"] * 1e6, q["Rs"] * 1e6, "-", color="C3", lw=1, label="NH fit")
-        ax.set_title(f"{q['name']}: G={q['G'] / 1e3:.2f} kPa, mu={q['mu']:.3f} Pa s",
-                     fontsize=7)
+        ax.set_title(f"{q['name']}: G={q['G'] / 1e3:.2f} kPa, mu={q['mu']:.3f} Pa s", fontsize=7)
         axr.axhline(0, color="0.6", lw=0.8)
         axr.plot(q["t"] * 1e6, q["resid"] * 1e6, ".-", ms=2, lw=0.5)
         ax.tick_params(labelsize=6)
@@ -382,8 +477,11 @@ def _plot_grid(panels, path):
     for j in range(n, rows * cols):
         axes[2 * (j // cols), j % cols].axis("off")
         axes[2 * (j // cols) + 1, j % cols].axis("off")
-    fig.suptitle("bdt_yang PEG-8k/water, each trial alone (NH, energy gas); t from the R_max "
-                 "frame, window through the 3rd collapse", fontsize=9)
+    fig.suptitle(
+        "bdt_yang PEG-8k/water, each trial alone (NH, energy gas); t from the R_max "
+        "frame, window through the 3rd collapse",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -32,8 +32,10 @@ from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 #: 0 (no elasticity; the NH limit) and below, instead of an unbounded log interval when
 #: the data do not call for them.
 NH_TRANSFORMS = {"shear_modulus": AffineTransform(0.0, 1e3)}
-QLKV_TRANSFORMS = {"shear_modulus": AffineTransform(0.0, 1e3),
-                   "stiffening": AffineTransform(0.0, 0.1)}
+QLKV_TRANSFORMS = {
+    "shear_modulus": AffineTransform(0.0, 1e3),
+    "stiffening": AffineTransform(0.0, 0.1),
+}
 
 
 def main(argv=None):
@@ -51,19 +53,38 @@ def main(argv=None):
         if model == "qlkv" and "nh" in out:
             # QLKV from the NH optimum (alpha = 0) and from a small grid about it
             G = max(out["nh"].sections()["shared"]["shear_modulus"], 300.0)
-            res = _report.qlkv_from_nh(data, out["nh"], transforms=QLKV_TRANSFORMS,
-                                       grid_G=(G / 3, G), gas="energy",
-                                       n_points=args.points, vapor=args.vapor)
+            res = _report.qlkv_from_nh(
+                data,
+                out["nh"],
+                transforms=QLKV_TRANSFORMS,
+                grid_G=(G / 3, G),
+                gas="energy",
+                n_points=args.points,
+                vapor=args.vapor,
+            )
         else:
-            res = fit_laser(data, model, gas="energy", n_points=args.points, vapor=args.vapor,
-                            transforms=NH_TRANSFORMS if model == "nh" else QLKV_TRANSFORMS)
+            res = fit_laser(
+                data,
+                model,
+                gas="energy",
+                n_points=args.points,
+                vapor=args.vapor,
+                transforms=NH_TRANSFORMS if model == "nh" else QLKV_TRANSFORMS,
+            )
         out[model] = res
-        title = (f"Estrada 2018 stiff PA, {model.upper()}, energy gas ({args.points} pts)"
-                 f"{', vapour' if args.vapor else ''}")
-        _report.print_table(title, res, extra=f"study wall time {time.perf_counter() - t0:.1f} s;"
-                            f" residual RMS {res.sigma * float(data.R_max) * 1e6:.2f} um")
-        _report.plot_fit(res, _report.out_dir() / f"real_estrada_stiffpa_{model}{tag}.png",
-                         title=title)
+        title = (
+            f"Estrada 2018 stiff PA, {model.upper()}, energy gas ({args.points} pts)"
+            f"{', vapour' if args.vapor else ''}"
+        )
+        _report.print_table(
+            title,
+            res,
+            extra=f"study wall time {time.perf_counter() - t0:.1f} s;"
+            f" residual RMS {res.sigma * float(data.R_max) * 1e6:.2f} um",
+        )
+        _report.plot_fit(
+            res, _report.out_dir() / f"real_estrada_stiffpa_{model}{tag}.png", title=title
+        )
         _report.save_json(f"real_estrada_stiffpa_{model}{tag}.json", res.summary())
     return out
 

@@ -66,37 +66,50 @@ def main():
         res = _fit(data, model, args.method)
         unc = res.uncertainty()
         entry = {"fit": res.summary(), "truth": {k: truth[k] for k in unc.names}}
-        print(f"\n== {case}: {model} fit, {res.n_frames} frames, {res.method}, "
-              f"{res.n_steps} iterations, {res.wall_time:.1f} s ({res.compile_time:.1f} s "
-              f"compiling), converged={res.converged}, residual {100 * res.sigma:.2f} % of "
-              f"R_max, evaluations {res.evaluations}")
-        print(f"{'parameter':<10} {'truth':>12} {'estimate':>12} {'rel err':>9} "
-              f"{'rel se':>8}   {'95 % interval':<27} inside")
+        print(
+            f"\n== {case}: {model} fit, {res.n_frames} frames, {res.method}, "
+            f"{res.n_steps} iterations, {res.wall_time:.1f} s ({res.compile_time:.1f} s "
+            f"compiling), converged={res.converged}, residual {100 * res.sigma:.2f} % of "
+            f"R_max, evaluations {res.evaluations}"
+        )
+        print(
+            f"{'parameter':<10} {'truth':>12} {'estimate':>12} {'rel err':>9} "
+            f"{'rel se':>8}   {'95 % interval':<27} inside"
+        )
         for r in unc.table():
             tv = truth[r["name"]]
-            err = (r["value"] - tv) / tv if r["name"] != "t_offset" else (
-                (r["value"] - tv) / truth["frame_interval_s"])
+            err = (
+                (r["value"] - tv) / tv
+                if r["name"] != "t_offset"
+                else ((r["value"] - tv) / truth["frame_interval_s"])
+            )
             inside = r["lower"] <= tv <= r["upper"]
             rel_se = "" if r["rel_se"] is None else f"{100 * r['rel_se']:7.1f}%"
             unit = "frm" if r["name"] == "t_offset" else "%"
             scale = 1 if r["name"] == "t_offset" else 100
-            print(f"{r['label']:<10} {tv:12.5g} {r['value']:12.5g} {scale * err:8.2f}{unit:<1} "
-                  f"{rel_se:>8}   [{r['lower']:11.4g}, {r['upper']:11.4g}]  "
-                  f"{'yes' if inside else 'NO'}")
+            print(
+                f"{r['label']:<10} {tv:12.5g} {r['value']:12.5g} {scale * err:8.2f}{unit:<1} "
+                f"{rel_se:>8}   [{r['lower']:11.4g}, {r['upper']:11.4g}]  "
+                f"{'yes' if inside else 'NO'}"
+            )
             rows.append((case, r["label"], tv, r["value"], r["lower"], r["upper"], inside))
         pe = unc.elastic_pressure_at_max()
         tv = _true_pe(truth, res)
         inside = pe["lower"] <= tv <= pe["upper"]
-        print(f"{'p_E = -J_E(R_max) [Pa]':<26} truth {tv:11.5g}  estimate {pe['value']:11.5g}  "
-              f"error {100 * (pe['value'] / tv - 1):6.2f} %  rel se {100 * pe['rel_se']:5.2f} %"
-              f"  inside {'yes' if inside else 'NO'}")
+        print(
+            f"{'p_E = -J_E(R_max) [Pa]':<26} truth {tv:11.5g}  estimate {pe['value']:11.5g}  "
+            f"error {100 * (pe['value'] / tv - 1):6.2f} %  rel se {100 * pe['rel_se']:5.2f} %"
+            f"  inside {'yes' if inside else 'NO'}"
+        )
         rows.append((case, "p_E", tv, pe["value"], pe["lower"], pe["upper"], inside))
         for c in (unc.best_elastic_combination(), unc.best_viscous_combination()):
             tv = float(np.prod([truth[k] ** e for k, e in c["exponents"].items()]))
             inside = c["lower"] <= tv <= c["upper"]
-            print(f"{c['label']:<26} truth {tv:11.5g}  estimate {c['value']:11.5g}  "
-                  f"error {100 * (c['value'] / tv - 1):6.2f} %  rel se {100 * c['rel_se']:5.2f} %"
-                  f"  inside {'yes' if inside else 'NO'}")
+            print(
+                f"{c['label']:<26} truth {tv:11.5g}  estimate {c['value']:11.5g}  "
+                f"error {100 * (c['value'] / tv - 1):6.2f} %  rel se {100 * c['rel_se']:5.2f} %"
+                f"  inside {'yes' if inside else 'NO'}"
+            )
             rows.append((case, c["label"], tv, c["value"], c["lower"], c["upper"], inside))
         if args.compare:
             other = "nh" if model == "qlkv" else "qlkv"
@@ -107,8 +120,10 @@ def main():
             entry["other_fit"] = res2.summary()
         report[case] = entry
     n_in = sum(r[-1] for r in rows)
-    print(f"\n{n_in} of {len(rows)} true values inside their 95 % intervals; total "
-          f"{time.perf_counter() - t_all:.0f} s")
+    print(
+        f"\n{n_in} of {len(rows)} true values inside their 95 % intervals; total "
+        f"{time.perf_counter() - t_all:.0f} s"
+    )
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2, default=float) + "\n")
 

@@ -31,16 +31,18 @@ from imrax.rheometry import joint  # noqa: E402
 HERE = os.path.dirname(os.path.abspath(__file__))
 SERIES = os.path.join(os.path.dirname(HERE), "data", "series")
 PRESETS = ("agarose-1.0-qlkv", "agarose-1.0-nh", "agarose-0.3-nh", "agarose-0.3-qlkv")
-TRUTH_KEYS = {"shear_modulus": "shear_modulus", "stiffening": "stiffening",
-              "viscosity": "viscosity"}
+TRUTH_KEYS = {
+    "shear_modulus": "shear_modulus",
+    "stiffening": "stiffening",
+    "viscosity": "viscosity",
+}
 
 
 def recover(name: str, gas: str) -> dict:
     folder = os.path.join(SERIES, name)
     with open(os.path.join(folder, "manifest.csv")) as f:
         rows = list(csv.DictReader(f))
-    records = [rheometry.load_csv(os.path.join(folder, r["file"]), name=r["file"])
-               for r in rows]
+    records = [rheometry.load_csv(os.path.join(folder, r["file"]), name=r["file"]) for r in rows]
     base = imrax.preset(name, gas=gas)
     models = [imrax.with_parameters(base, amplitude=float(r["amplitude_Pa"])) for r in rows]
     truth = json.load(open(os.path.join(SERIES, "truth.json")))["series"][name]
@@ -50,30 +52,55 @@ def recover(name: str, gas: str) -> dict:
     if qlkv:
         init["alpha"] = 0.5 * truth["stiffening"]
     t0 = time.perf_counter()
-    jm = joint.make_joint_misfit(records, models, shared=shared, local=("R0", "t_offset"),
-                                 rtol=1e-5, atol=1e-7, pad_to=192)
-    res = joint.fit_joint(jm, init, [{"R0": truth["R0_median"], "t_offset": -1e-6}]
-                          * len(records), max_iterations=60)
+    jm = joint.make_joint_misfit(
+        records, models, shared=shared, local=("R0", "t_offset"), rtol=1e-5, atol=1e-7, pad_to=192
+    )
+    res = joint.fit_joint(
+        jm, init, [{"R0": truth["R0_median"], "t_offset": -1e-6}] * len(records), max_iterations=60
+    )
     wall = time.perf_counter() - t0
-    out = {"preset": name, "gas": gas, "records": len(records), "wall_s": wall,
-           "compile_s": res.compile_time, "steps": res.n_steps, "converged": res.converged,
-           "message": res.message, "sigma_rel_Rmax": res.sigma, "parameters": []}
-    print(f"\n{name}: {len(records)} records, {wall:.0f} s ({res.compile_time:.0f} s "
-          f"compiling), {res.n_steps} steps, {res.message}")
-    print(f"{'parameter':<14}{'truth':>10}{'estimate':>12}{'s.e.':>10}{'95 % interval':>24}"
-          f"{'dev/se':>8}")
+    out = {
+        "preset": name,
+        "gas": gas,
+        "records": len(records),
+        "wall_s": wall,
+        "compile_s": res.compile_time,
+        "steps": res.n_steps,
+        "converged": res.converged,
+        "message": res.message,
+        "sigma_rel_Rmax": res.sigma,
+        "parameters": [],
+    }
+    print(
+        f"\n{name}: {len(records)} records, {wall:.0f} s ({res.compile_time:.0f} s "
+        f"compiling), {res.n_steps} steps, {res.message}"
+    )
+    print(
+        f"{'parameter':<14}{'truth':>10}{'estimate':>12}{'s.e.':>10}{'95 % interval':>24}"
+        f"{'dev/se':>8}"
+    )
     for row in res.table():
         if row["record"] is not None:
             continue
         tv = truth[TRUTH_KEYS[row["name"]]]
         dev = (row["value"] - tv) / row["se"]
-        print(f"{row['label']:<14}{tv:>10.4g}{row['value']:>12.5g}"
-              f"{100 * row['se'] / row['value']:>9.2f}%  [{row['lower']:.4g}, "
-              f"{row['upper']:.4g}]{dev:>8.2f}")
-        out["parameters"].append({"name": row["name"], "truth": tv, "value": row["value"],
-                                  "se": row["se"], "lower": row["lower"],
-                                  "upper": row["upper"], "dev_se": dev,
-                                  "inside": bool(row["lower"] <= tv <= row["upper"])})
+        print(
+            f"{row['label']:<14}{tv:>10.4g}{row['value']:>12.5g}"
+            f"{100 * row['se'] / row['value']:>9.2f}%  [{row['lower']:.4g}, "
+            f"{row['upper']:.4g}]{dev:>8.2f}"
+        )
+        out["parameters"].append(
+            {
+                "name": row["name"],
+                "truth": tv,
+                "value": row["value"],
+                "se": row["se"],
+                "lower": row["lower"],
+                "upper": row["upper"],
+                "dev_se": dev,
+                "inside": bool(row["lower"] <= tv <= row["upper"]),
+            }
+        )
     return out
 
 

@@ -46,9 +46,12 @@ import imrax
 SMALL = os.environ.get("IMRAX_NOTEBOOK_SMALL", "0") == "1"
 N_SAVE = 801 if SMALL else 2001  # saved samples per run
 T_END = 40e-6  # simulated time [s]
-TS = np.linspace(0.0, T_END, N_SAVE)  # save times; any other grid of this length reuses the compiled solver
-plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3,
-                     "legend.frameon": False})
+TS = np.linspace(
+    0.0, T_END, N_SAVE
+)  # save times; any other grid of this length reuses the compiled solver
+plt.rcParams.update(
+    {"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3, "legend.frameon": False}
+)
 print("imrax", imrax.__version__, "| small mode" if SMALL else "| full size")
 
 # %% [markdown]
@@ -68,7 +71,8 @@ print(sorted(imrax.parameter_names(base)))
 cases = {}
 for (gel, model), (G, alpha, mu, R0) in imrax.presets.TABLE_I.items():
     cases[f"{gel}-{model}"] = imrax.with_parameters(
-        base, shear_modulus=G, stiffening=alpha, viscosity=mu, R0=R0)
+        base, shear_modulus=G, stiffening=alpha, viscosity=mu, R0=R0
+    )
 
 runs = {}
 for name, bubble in cases.items():
@@ -77,10 +81,12 @@ for name, bubble in cases.items():
     tr.R.block_until_ready()
     runs[name] = tr
     s = tr.summary()
-    print(f"{name:18s} R_max = {s['R_max_m'] * 1e6:6.1f} um at {s['t_Rmax_s'] * 1e6:5.2f} us, "
-          f"first collapse at {s['t_collapse_s'] * 1e6:5.2f} us "
-          f"(R_min = {s['R_collapse_m'] * 1e9:4.1f} nm), {s['num_steps']} steps, "
-          f"{time.perf_counter() - t0:5.1f} s  [{s['result']}]")
+    print(
+        f"{name:18s} R_max = {s['R_max_m'] * 1e6:6.1f} um at {s['t_Rmax_s'] * 1e6:5.2f} us, "
+        f"first collapse at {s['t_collapse_s'] * 1e6:5.2f} us "
+        f"(R_min = {s['R_collapse_m'] * 1e9:4.1f} nm), {s['num_steps']} steps, "
+        f"{time.perf_counter() - t0:5.1f} s  [{s['result']}]"
+    )
 
 assert all(bool(tr.ok) for tr in runs.values())
 
@@ -140,12 +146,23 @@ for name, tr in runs.items():
     kw = dict(color=colors[gel], ls=styles[model], label=label(name))
     axs[0].plot(t * 1e6, np.asarray(tr.R) * 1e6, **kw)
     axs[1].plot(t / float(ph.rayleigh_time), np.asarray(tr.R) / float(ph.R_max), **kw)
-    print(f"{name:18s} {float(ph.growth) * 1e6:11.2f} {float(ph.collapse) * 1e6:13.2f} "
-          f"{float(ph.ratio):15.3f}")
-axs[0].set(xlim=(-14, 26), xlabel=r"$t - t_{R_{max}}$ (µs)", ylabel="R (µm)",
-           title="shifted so that $R_{max}$ is at t = 0")
-axs[1].set(xlim=(-1.2, 2.0), ylim=(0, 1.05), xlabel=r"$(t - t_{R_{max}})/t_{Rc}$",
-           ylabel="$R/R_{max}$", title="scaled by $R_{max}$ and the Rayleigh time")
+    print(
+        f"{name:18s} {float(ph.growth) * 1e6:11.2f} {float(ph.collapse) * 1e6:13.2f} "
+        f"{float(ph.ratio):15.3f}"
+    )
+axs[0].set(
+    xlim=(-14, 26),
+    xlabel=r"$t - t_{R_{max}}$ (µs)",
+    ylabel="R (µm)",
+    title="shifted so that $R_{max}$ is at t = 0",
+)
+axs[1].set(
+    xlim=(-1.2, 2.0),
+    ylim=(0, 1.05),
+    xlabel=r"$(t - t_{R_{max}})/t_{Rc}$",
+    ylabel="$R/R_{max}$",
+    title="scaled by $R_{max}$ and the Rayleigh time",
+)
 axs[0].legend(fontsize=8, loc="upper right")
 plt.show()
 
@@ -185,13 +202,20 @@ for (label_, tr), c in zip(gas_runs.items(), ("k", "tab:orange", "tab:green")):
     axs[1].semilogy((ts_ - float(t_c)) * 1e9, Rs * 1e6, color=c, marker=".", ms=2)
     axs[2].semilogy(t, np.asarray(tr.p_b) / P0, color=c)
     s = tr.summary()
-    print(f"{label_:16s} R_max {s['R_max_m'] * 1e6:6.2f} um, collapse at "
-          f"{s['t_collapse_s'] * 1e6:6.3f} us, R_min {s['R_collapse_m'] * 1e9:5.2f} nm, "
-          f"p_b at R_max {float(tr.p_b[np.nanargmax(np.asarray(tr.R))]) / P0:.1e} P0")
+    print(
+        f"{label_:16s} R_max {s['R_max_m'] * 1e6:6.2f} um, collapse at "
+        f"{s['t_collapse_s'] * 1e6:6.3f} us, R_min {s['R_collapse_m'] * 1e9:5.2f} nm, "
+        f"p_b at R_max {float(tr.p_b[np.nanargmax(np.asarray(tr.R))]) / P0:.1e} P0"
+    )
 axs[0].set(xlabel="t (µs)", ylabel="R (µm)", title=f"{label(name)}: three gas models")
 axs[0].legend()
-axs[1].set(xlim=(-60, 60), ylim=(3e-3, 30), xlabel="$t - t_{collapse}$ (ns)", ylabel="R (µm)",
-           title="the first collapse, on the solver's steps")
+axs[1].set(
+    xlim=(-60, 60),
+    ylim=(3e-3, 30),
+    xlabel="$t - t_{collapse}$ (ns)",
+    ylabel="R (µm)",
+    title="the first collapse, on the solver's steps",
+)
 axs[2].set(xlabel="t (µs)", ylabel="$p_b/P_0$", title="bubble pressure")
 plt.show()
 
@@ -221,35 +245,48 @@ plt.show()
 # %%
 wall_runs = {"km": gas_runs["polytropic"]}
 for wall in ("km-imr", "rp"):
-    wall_runs[wall] = imrax.simulate(imrax.preset(name, gas="polytropic", wall=wall), T_END,
-                                     ts=TS)  # throw=False: a failure comes back as a result
+    wall_runs[wall] = imrax.simulate(
+        imrax.preset(name, gas="polytropic", wall=wall), T_END, ts=TS
+    )  # throw=False: a failure comes back as a result
 
-wall_labels = {"km": "Keller–Miksis (advanced time)", "km-imr": "Keller–Miksis (IMR form)",
-               "rp": "Rayleigh–Plesset"}
+wall_labels = {
+    "km": "Keller–Miksis (advanced time)",
+    "km-imr": "Keller–Miksis (IMR form)",
+    "rp": "Rayleigh–Plesset",
+}
 c_sound = float(base.medium.sound_speed)
 fig, axs = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
 for (w, tr), c, ls in zip(wall_runs.items(), ("k", "tab:purple", "tab:cyan"), ("-", "--", "-")):
-    axs[0].plot(np.asarray(tr.t) * 1e6, np.asarray(tr.R) * 1e6, color=c, ls=ls, label=wall_labels[w])
+    axs[0].plot(
+        np.asarray(tr.t) * 1e6, np.asarray(tr.R) * 1e6, color=c, ls=ls, label=wall_labels[w]
+    )
     ts_, Rs, Rds = steps(tr)
     _, t_max = tr.max_radius()
     coll = (ts_ > float(t_max)) & (Rds < 0)
     coll &= np.cumsum(~coll & (ts_ > float(t_max))) == 0  # the first collapse only
     axs[1].loglog(Rs[coll] * 1e6, -Rds[coll], color=c, ls=ls)
     s = tr.summary()
-    print(f"{w:7s} R_max {s['R_max_m'] * 1e6:7.3f} um at {s['t_Rmax_s'] * 1e6:6.3f} us, "
-          f"reached t = {float(tr.t_final) * 1e6:5.2f} us: {tr.message[:90]}")
+    print(
+        f"{w:7s} R_max {s['R_max_m'] * 1e6:7.3f} um at {s['t_Rmax_s'] * 1e6:6.3f} us, "
+        f"reached t = {float(tr.t_final) * 1e6:5.2f} us: {tr.message[:90]}"
+    )
 axs[1].axhline(c_sound, color="0.5", ls=":", label="sound speed c")
 axs[0].set(xlabel="t (µs)", ylabel="R (µm)", title="three wall equations (polytropic gas)")
 axs[0].legend(fontsize=8)
 axs[1].invert_xaxis()
-axs[1].set(xlabel="R (µm), decreasing during the collapse", ylabel="collapse speed $-\\dot R$ (m/s)",
-           title="the first collapse: wall speed against radius")
+axs[1].set(
+    xlabel="R (µm), decreasing during the collapse",
+    ylabel="collapse speed $-\\dot R$ (m/s)",
+    title="the first collapse: wall speed against radius",
+)
 axs[1].legend(fontsize=8)
 plt.show()
 
 rmax = {w: tr.summary()["R_max_m"] for w, tr in wall_runs.items()}
-print(f"R_max: the two KM conventions differ by {abs(rmax['km'] / rmax['km-imr'] - 1):.1e} "
-      f"(they agree to O(1/c)); Rayleigh-Plesset by {abs(rmax['rp'] / rmax['km'] - 1):.1e}")
+print(
+    f"R_max: the two KM conventions differ by {abs(rmax['km'] / rmax['km-imr'] - 1):.1e} "
+    f"(they agree to O(1/c)); Rayleigh-Plesset by {abs(rmax['rp'] / rmax['km'] - 1):.1e}"
+)
 
 # %% [markdown]
 # The two Keller–Miksis forms agree closely. Rayleigh–Plesset radiates no sound, so nothing
@@ -271,15 +308,17 @@ print(f"R_max: the two KM conventions differ by {abs(rmax['km'] / rmax['km-imr']
 # around the collapse (same number of samples as before, so no recompilation).
 
 # %%
-import imrax.paper
 from matplotlib.colors import LogNorm
+
+import imrax.paper
 
 
 def dense_run(name, half_width):
     """Re-solve a case saving densely at growth onset and within `half_width` of collapse."""
     _, t_c = runs[name].first_collapse()
-    ts = imrax.paper.paper_times(T_END, float(t_c), n=N_SAVE, onset=(0.0, 2e-6),
-                                     collapse_half_width=half_width)
+    ts = imrax.paper.paper_times(
+        T_END, float(t_c), n=N_SAVE, onset=(0.0, 2e-6), collapse_half_width=half_width
+    )
     tr = imrax.simulate(cases[name], T_END, ts=ts, throw=True)
     return tr, float(tr.first_collapse()[1])
 
@@ -299,26 +338,40 @@ W = 5e-9
 tr, t_c = dense_run("agarose-0.3-qlkv", W)
 t, R, T = np.asarray(tr.t), np.asarray(tr.R), np.asarray(tr.T)
 near = np.abs(t - t_c) <= W
-m = axs[1].pcolormesh((t[near] - t_c) * 1e9, y, T[near].T, shading="gouraud", cmap="inferno",
-                      norm=LogNorm(vmin=float(base.medium.temperature), vmax=np.nanmax(T)))
+m = axs[1].pcolormesh(
+    (t[near] - t_c) * 1e9,
+    y,
+    T[near].T,
+    shading="gouraud",
+    cmap="inferno",
+    norm=LogNorm(vmin=float(base.medium.temperature), vmax=np.nanmax(T)),
+)
 fig.colorbar(m, ax=axs[1], label="T (K)")
-axs[1].set(xlabel="$t - t_{collapse}$ (ns)", ylabel="y = r/R",
-           title="first collapse, 0.3 % agarose: heating")
+axs[1].set(
+    xlabel="$t - t_{collapse}$ (ns)",
+    ylabel="y = r/R",
+    title="first collapse, 0.3 % agarose: heating",
+)
 for a in axs[:2]:
     a.grid(False)
 ax = axs[2]
 ax.semilogy((t[near] - t_c) * 1e9, T[near, 0], "k", label="T at the centre (K)")
 ax.semilogy((t[near] - t_c) * 1e9, R[near] * 1e9, "tab:blue", label="R (nm)")
 ax.axhline(float(base.medium.temperature), color="0.5", ls=":", label="$T_\\infty$")
-ax.set(xlabel="$t - t_{collapse}$ (ns)", ylabel="T (K)  and  R (nm)",
-       title="centre temperature and radius")
+ax.set(
+    xlabel="$t - t_{collapse}$ (ns)",
+    ylabel="T (K)  and  R (nm)",
+    title="centre temperature and radius",
+)
 ax.legend(fontsize=8)
 plt.show()
 
 k = int(np.nanargmax(T.max(axis=1)))
-print(f"0.3 % gel, first collapse: hottest saved sample {np.nanmax(T):.3g} K at "
-      f"t - t_collapse = {(t[k] - t_c) * 1e9:+.3f} ns (R = {R[k] * 1e9:.1f} nm; "
-      f"R_min = {float(tr.first_collapse()[0]) * 1e9:.1f} nm)")
+print(
+    f"0.3 % gel, first collapse: hottest saved sample {np.nanmax(T):.3g} K at "
+    f"t - t_collapse = {(t[k] - t_c) * 1e9:+.3f} ns (R = {R[k] * 1e9:.1f} nm; "
+    f"R_min = {float(tr.first_collapse()[0]) * 1e9:.1f} nm)"
+)
 
 # %% [markdown]
 # During growth onset the gas expands too fast for heat to flow in and cools, most in the

@@ -44,8 +44,9 @@ SMALL = os.environ.get("IMRAX_NOTEBOOK_SMALL", "0") == "1"
 N_SAVE = 2048 if SMALL else 4096  # saved samples per run (dense at onset and collapse)
 N_R = 150 if SMALL else 300  # radial grid of the stress maps
 T_END = 40e-6
-plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3,
-                     "legend.frameon": False})
+plt.rcParams.update(
+    {"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3, "legend.frameon": False}
+)
 PATHS = np.asarray(fields.PAPER_DISTANCES)  # 8, 10, 20, 50, 100 um
 PATH_COLORS = ("k", "tab:purple", "tab:green", "tab:orange", "0.5")
 
@@ -80,8 +81,10 @@ GELS = ("agarose-0.3", "agarose-1.0")
 runs = {(g, m): solve(table_i(g, m)) for g in GELS for m in ("qlkv", "nh")}
 for (g, m), tr in runs.items():
     ph = fields.phase_durations(tr)
-    print(f"{g} {m:4s}: R_max {float(ph.R_max) * 1e6:6.1f} um at {float(ph.t_max) * 1e6:5.2f} us, "
-          f"collapse at {float(ph.t_collapse) * 1e6:5.2f} us")
+    print(
+        f"{g} {m:4s}: R_max {float(ph.R_max) * 1e6:6.1f} um at {float(ph.t_max) * 1e6:5.2f} us, "
+        f"collapse at {float(ph.t_collapse) * 1e6:5.2f} us"
+    )
 
 
 def window(tr):
@@ -107,6 +110,7 @@ def mark_phases(ax, tr):
 # $r(t) = (r_0^3 + R^3 - R_0^3)^{1/3}$. The colour scale is symmetric-logarithmic: blue is
 # compression, red tension, from 1 kPa to 10 MPa.
 
+
 # %%
 def stress_map(ax, tr, title):
     t0, t1 = window(tr)
@@ -115,21 +119,29 @@ def stress_map(ax, tr, title):
     r = np.linspace(0.0, 200e-6, N_R)
     tau = np.ma.masked_invalid(np.asarray(fields.eulerian(tr, r).radial_stress)[keep] / 1e6)
     ax.set_facecolor("0.8")
-    m = ax.pcolormesh(t[keep] * 1e6, r * 1e6, tau.T, shading="nearest", cmap="RdBu_r",
-                      norm=SymLogNorm(linthresh=1e-3, vmin=-10, vmax=10), rasterized=True)
+    m = ax.pcolormesh(
+        t[keep] * 1e6,
+        r * 1e6,
+        tau.T,
+        shading="nearest",
+        cmap="RdBu_r",
+        norm=SymLogNorm(linthresh=1e-3, vmin=-10, vmax=10),
+        rasterized=True,
+    )
     ax.plot(t[keep] * 1e6, np.asarray(tr.R)[keep] * 1e6, "k", lw=1)
     paths = np.asarray(fields.path(tr, PATHS))[keep]
     for k in range(len(PATHS)):
         ax.plot(t[keep] * 1e6, paths[:, k] * 1e6, "k--", lw=0.6)
-    ax.set(xlim=(t0 * 1e6, t1 * 1e6), ylim=(0, 200), xlabel="t (µs)", ylabel="r (µm)",
-           title=title)
+    ax.set(xlim=(t0 * 1e6, t1 * 1e6), ylim=(0, 200), xlabel="t (µs)", ylabel="r (µm)", title=title)
     ax.grid(False)
     return m
 
 
 fig, axs = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
 for ax, g in zip(axs, GELS):
-    m = stress_map(ax, runs[(g, "qlkv")], f"total stress $\\tau_{{rr}}(r, t)$, {gel_label(g)}, QLKV")
+    m = stress_map(
+        ax, runs[(g, "qlkv")], f"total stress $\\tau_{{rr}}(r, t)$, {gel_label(g)}, QLKV"
+    )
 fig.colorbar(m, ax=axs, label=r"$\tau_{rr}$ (MPa): < 0 compression, > 0 tension")
 plt.show()
 
@@ -146,6 +158,7 @@ plt.show()
 # $-4\mu R^2\dot R/r^3$ follows the wall speed: compressive during growth, tensile during
 # collapse (dashed line: first collapse).
 
+
 # %%
 def symlog(ax, linthresh):
     """Symmetric-log y axis (linear within +-linthresh), one labelled tick every decade or two."""
@@ -158,11 +171,13 @@ def symlog(ax, linthresh):
     ax.yaxis.set_minor_locator(plt.NullLocator())
 
 
-quantities = (("radial_stress", 1e-6, r"total $\tau_{rr}$ (MPa)", 1e-3),
-              ("elastic_stress", 1e-6, r"elastic $\tau^E_{rr}$ (MPa)", 1e-3),
-              ("viscous_stress", 1e-6, r"viscous $\tau^V_{rr}$ (MPa)", 1e-3),
-              ("radial_strain", 1.0, r"Hencky strain $E_{rr}$", None),
-              ("radial_strain_rate", 1.0, r"strain rate $\dot E_{rr}$ (1/s)", 1e3))
+quantities = (
+    ("radial_stress", 1e-6, r"total $\tau_{rr}$ (MPa)", 1e-3),
+    ("elastic_stress", 1e-6, r"elastic $\tau^E_{rr}$ (MPa)", 1e-3),
+    ("viscous_stress", 1e-6, r"viscous $\tau^V_{rr}$ (MPa)", 1e-3),
+    ("radial_strain", 1.0, r"Hencky strain $E_{rr}$", None),
+    ("radial_strain_rate", 1.0, r"strain rate $\dot E_{rr}$ (1/s)", 1e3),
+)
 tr = runs[("agarose-1.0", "qlkv")]
 along = fields.lagrangian(tr, PATHS)
 t = np.asarray(tr.t) * 1e6
@@ -180,18 +195,27 @@ axs[0, 0].legend(fontsize=7)
 axs[0, 0].set_title("1 % agarose, QLKV, along the paths")
 # Last panel: at 10 um, the total split into its two parts.
 k = 1
-for q, c, lab in (("radial_stress", "k", "total"), ("elastic_stress", "tab:blue", "elastic"),
-                  ("viscous_stress", "tab:red", "viscous")):
+for q, c, lab in (
+    ("radial_stress", "k", "total"),
+    ("elastic_stress", "tab:blue", "elastic"),
+    ("viscous_stress", "tab:red", "viscous"),
+):
     axs[1, 2].plot(t, np.asarray(getattr(along, q))[:, k] / 1e6, color=c, label=lab)
 symlog(axs[1, 2], 1e-3)
 mark_phases(axs[1, 2], tr)
-axs[1, 2].set(xlim=(t0 * 1e6, t1 * 1e6), xlabel="t (µs)", ylabel="MPa",
-              title=f"$r_0$ = {PATHS[k] * 1e6:.0f} µm: total = elastic + viscous")
+axs[1, 2].set(
+    xlim=(t0 * 1e6, t1 * 1e6),
+    xlabel="t (µs)",
+    ylabel="MPa",
+    title=f"$r_0$ = {PATHS[k] * 1e6:.0f} µm: total = elastic + viscous",
+)
 axs[1, 2].legend(fontsize=8)
 plt.show()
 
-assert np.allclose(np.asarray(along.radial_stress),
-                   np.asarray(along.elastic_stress) + np.asarray(along.viscous_stress))
+assert np.allclose(
+    np.asarray(along.radial_stress),
+    np.asarray(along.elastic_stress) + np.asarray(along.viscous_stress),
+)
 
 # %% [markdown]
 # ## 3. Neo-Hookean against strain-stiffening QLKV
@@ -207,21 +231,38 @@ for ax, g in zip(axs, GELS):
     for m, ls in (("qlkv", "-"), ("nh", "--")):
         trm = runs[(g, m)]
         f10 = fields.lagrangian(trm, np.asarray([10e-6]))
-        ax.plot(np.asarray(trm.t) * 1e6, np.asarray(f10.radial_stress)[:, 0] / 1e6, "k", ls=ls,
-                label=f"{m.upper()} total")
-        ax.plot(np.asarray(trm.t) * 1e6, np.asarray(f10.elastic_stress)[:, 0] / 1e6, "tab:blue",
-                ls=ls, lw=0.9, label=f"{m.upper()} elastic")
+        ax.plot(
+            np.asarray(trm.t) * 1e6,
+            np.asarray(f10.radial_stress)[:, 0] / 1e6,
+            "k",
+            ls=ls,
+            label=f"{m.upper()} total",
+        )
+        ax.plot(
+            np.asarray(trm.t) * 1e6,
+            np.asarray(f10.elastic_stress)[:, 0] / 1e6,
+            "tab:blue",
+            ls=ls,
+            lw=0.9,
+            label=f"{m.upper()} elastic",
+        )
     symlog(ax, 1e-3)
-    ax.set(xlim=(0, window(runs[(g, "qlkv")])[1] * 1e6), xlabel="t (µs)", ylabel="MPa",
-           title=f"{gel_label(g)}: stress at the particle starting at 10 µm")
+    ax.set(
+        xlim=(0, window(runs[(g, "qlkv")])[1] * 1e6),
+        xlabel="t (µs)",
+        ylabel="MPa",
+        title=f"{gel_label(g)}: stress at the particle starting at 10 µm",
+    )
     ax.legend(fontsize=7, ncol=2)
 plt.show()
 
 r0 = np.geomspace(3e-6, 500e-6, 60 if SMALL else 160)
 colors = {"agarose-0.3": "tab:blue", "agarose-1.0": "tab:red"}
 print("maximum compressive stress at r0 = 10 um (MPa): total, and of elastic / viscous origin")
-print(f"{'case':22s} {'transition (um)':>16s} {'total':>8s} {'elastic':>8s} {'viscous':>8s} "
-      f"{'asymmetry':>10s}")
+print(
+    f"{'case':22s} {'transition (um)':>16s} {'total':>8s} {'elastic':>8s} {'viscous':>8s} "
+    f"{'asymmetry':>10s}"
+)
 fig, axs = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
 for (g, m), trm in runs.items():
     ls = "-" if m == "qlkv" else "--"
@@ -231,19 +272,32 @@ for (g, m), trm in runs.items():
     s_d = float(fields.max_compressive_stress(trm, np.asarray([d]))[0])
     axs[0].plot(d * 1e6, s_d / 1e6, "o", mfc="w", mec=colors[g])
     s10 = float(fields.max_compressive_stress(trm, np.asarray([10e-6]))[0])
-    e10, v10 = (float(x[0]) for x in fields.max_compressive_stress_by_origin(trm, np.asarray([10e-6])))
-    print(f"{gel_label(g) + ', ' + m.upper():22s} {d * 1e6:16.2f} {s10 / 1e6:8.3f} {e10 / 1e6:8.3f} "
-          f"{v10 / 1e6:8.3f} {float(fields.stress_asymmetry(trm, 10e-6)):10.3f}")
-axs[0].set(xlabel="$r_0$ (µm)", ylabel="max compressive stress (MPa)",
-           title="maximum compressive stress over the run\n(circles: transition distance)")
+    e10, v10 = (
+        float(x[0]) for x in fields.max_compressive_stress_by_origin(trm, np.asarray([10e-6]))
+    )
+    print(
+        f"{gel_label(g) + ', ' + m.upper():22s} {d * 1e6:16.2f} {s10 / 1e6:8.3f} {e10 / 1e6:8.3f} "
+        f"{v10 / 1e6:8.3f} {float(fields.stress_asymmetry(trm, 10e-6)):10.3f}"
+    )
+axs[0].set(
+    xlabel="$r_0$ (µm)",
+    ylabel="max compressive stress (MPa)",
+    title="maximum compressive stress over the run\n(circles: transition distance)",
+)
 axs[0].legend(fontsize=8)
 
 # The split behind the transition distance, for the 1 % QLKV case.
 trm = runs[("agarose-1.0", "qlkv")]
 e, v = fields.max_compressive_stress_by_origin(trm, r0)
 d = float(fields.transition_distance(trm))
-axs[1].loglog(r0 * 1e6, np.asarray(fields.max_compressive_stress(trm, r0)) / 1e6, "k", lw=3,
-              alpha=0.3, label="total")
+axs[1].loglog(
+    r0 * 1e6,
+    np.asarray(fields.max_compressive_stress(trm, r0)) / 1e6,
+    "k",
+    lw=3,
+    alpha=0.3,
+    label="total",
+)
 axs[1].loglog(r0 * 1e6, np.asarray(e) / 1e6, "tab:blue", label="elastic origin (at $R_{max}$)")
 axs[1].loglog(r0 * 1e6, np.asarray(v) / 1e6, "tab:red", label="viscous origin (growth onset)")
 axs[1].axvline(d * 1e6, color="0.3", ls=":", label=f"transition: {d * 1e6:.1f} µm")
@@ -271,21 +325,36 @@ plt.show()
 # and $\mu$, and the stiffening $\alpha$ from 0 (neo-Hookean) upwards. Call `explore(...)`
 # with your own values (or wrap it in `ipywidgets.interact` for sliders).
 
+
 # %%
 def explore(bubble, values, name, scale=1.0, unit=""):
     rows = []
     for val in values:
         trx = solve(imrax.with_parameters(bubble, **{name: val}))
         ph = fields.phase_durations(trx)
-        rows.append((val, float(ph.R_max), float(ph.ratio), float(fields.transition_distance(trx)),
-                     float(fields.max_compressive_stress(trx, np.asarray([10e-6]))[0]),
-                     float(fields.max_tensile_stress(trx, np.asarray([10e-6]))[0])))
+        rows.append(
+            (
+                val,
+                float(ph.R_max),
+                float(ph.ratio),
+                float(fields.transition_distance(trx)),
+                float(fields.max_compressive_stress(trx, np.asarray([10e-6]))[0]),
+                float(fields.max_tensile_stress(trx, np.asarray([10e-6]))[0]),
+            )
+        )
     rows = np.asarray(rows)
     fig, axs = plt.subplots(1, 4, figsize=(13, 3.2), constrained_layout=True)
     x = rows[:, 0] * scale
-    for ax, j, ylabel in zip(axs, (1, 2, 3, 4), ("$R_{max}$ (µm)", "collapse / growth",
-                                               "transition distance (µm)",
-                                               "stress at 10 µm (MPa)")):
+    for ax, j, ylabel in zip(
+        axs,
+        (1, 2, 3, 4),
+        (
+            "$R_{max}$ (µm)",
+            "collapse / growth",
+            "transition distance (µm)",
+            "stress at 10 µm (MPa)",
+        ),
+    ):
         f = {1: 1e6, 2: 1.0, 3: 1e6, 4: 1e-6}[j]
         ax.plot(x, rows[:, j] * f, "o-", label="compressive" if j == 4 else None)
         if j == 4:
@@ -300,9 +369,11 @@ def explore(bubble, values, name, scale=1.0, unit=""):
 alphas = [0.0, 0.028, 0.08] if SMALL else [0.0, 0.01, 0.028, 0.05, 0.08, 0.12]
 rows = explore(table_i("agarose-1.0", "qlkv"), alphas, "stiffening")
 for a, Rm, ratio, d, sc, st in rows:
-    print(f"alpha = {a:5.3f}: R_max {Rm * 1e6:6.1f} um, collapse/growth {ratio:5.3f}, "
-          f"transition {d * 1e6:6.2f} um, at 10 um: compressive {sc / 1e6:6.3f} MPa, "
-          f"tensile {st / 1e6:6.3f} MPa")
+    print(
+        f"alpha = {a:5.3f}: R_max {Rm * 1e6:6.1f} um, collapse/growth {ratio:5.3f}, "
+        f"transition {d * 1e6:6.2f} um, at 10 um: compressive {sc / 1e6:6.3f} MPa, "
+        f"tensile {st / 1e6:6.3f} MPa"
+    )
 
 # %% [markdown]
 # At fixed $G$ and $\mu$, stiffening holds the bubble back (a smaller $R_{max}$, a slightly

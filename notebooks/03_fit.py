@@ -45,10 +45,12 @@ SMALL = os.environ.get("IMRAX_NOTEBOOK_SMALL", "0") == "1"
 # hardly depends on the gas model (notebook 01), so the small run fits with the cheap
 # polytropic gas and an explicit solver (about ten times faster); the full run uses the
 # energy equation, after a polytropic pre-fit.
-FIT_OPTIONS = (dict(gas="polytropic", solver="Tsit5") if SMALL
-               else dict(gas="energy", prefit_gas="polytropic"))
-plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3,
-                     "legend.frameon": False})
+FIT_OPTIONS = (
+    dict(gas="polytropic", solver="Tsit5") if SMALL else dict(gas="energy", prefit_gas="polytropic")
+)
+plt.rcParams.update(
+    {"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3, "legend.frameon": False}
+)
 
 
 def find_data_dir():
@@ -69,9 +71,13 @@ print({k: truth[k] for k in ("shear_modulus", "stiffening", "viscosity", "R0", "
 t, R = np.asarray(record.t), np.asarray(record.R)
 fig, ax = plt.subplots(figsize=(7, 3.4), constrained_layout=True)
 ax.plot(t * 1e6, R * 1e6, "k.", ms=4)
-ax.set(xlabel="t on the camera's clock (µs)", ylabel="R (µm)", ylim=(0, None),
-       title=f"the record: {NAME}, {len(record)} frames with a visible bubble "
-             f"(of {truth['frames']}, at 5 Mfps)")
+ax.set(
+    xlabel="t on the camera's clock (µs)",
+    ylabel="R (µm)",
+    ylim=(0, None),
+    title=f"the record: {NAME}, {len(record)} frames with a visible bubble "
+    f"(of {truth['frames']}, at 5 Mfps)",
+)
 plt.show()
 
 # %% [markdown]
@@ -89,13 +95,18 @@ fits = {}
 for model in ("qlkv", "nh"):
     fits[model] = rh.fit(record, model, **FIT_OPTIONS)
     f = fits[model]
-    print(f"{model}: {f.message}; {f.n_steps} iterations, {f.wall_time:.1f} s "
-          f"({f.compile_time:.1f} s compiling), converged = {f.converged}, "
-          f"residual sd = {f.sigma * 100:.2f} % of R_max")
+    print(
+        f"{model}: {f.message}; {f.n_steps} iterations, {f.wall_time:.1f} s "
+        f"({f.compile_time:.1f} s compiling), converged = {f.converged}, "
+        f"residual sd = {f.sigma * 100:.2f} % of R_max"
+    )
     assert f.converged
 
-fig = rh.plot_fit(fits["qlkv"], others={"nh": fits["nh"]},
-                  title=f"{NAME}: QLKV and neo-Hookean fits (grey band: ±2 sd of the QLKV residuals)")
+fig = rh.plot_fit(
+    fits["qlkv"],
+    others={"nh": fits["nh"]},
+    title=f"{NAME}: QLKV and neo-Hookean fits (grey band: ±2 sd of the QLKV residuals)",
+)
 plt.show()
 
 # %% [markdown]
@@ -127,10 +138,10 @@ for m, u in unc.items():
 # captures.
 
 # %%
-true_params = {k: truth[k] for k in ("shear_modulus", "stiffening", "viscosity", "R0",
-                                       "t_offset")}
-fig, axs = plt.subplots(1, 3, figsize=(13, 3.9), constrained_layout=True,
-                        gridspec_kw={"width_ratios": [1.3, 1, 1]})
+true_params = {k: truth[k] for k in ("shear_modulus", "stiffening", "viscosity", "R0", "t_offset")}
+fig, axs = plt.subplots(
+    1, 3, figsize=(13, 3.9), constrained_layout=True, gridspec_kw={"width_ratios": [1.3, 1, 1]}
+)
 u = unc["qlkv"]
 rows = u.table()
 names = [r["name"] for r in rows if r["name"] != "t_offset"]
@@ -142,8 +153,14 @@ def interval_row(ax, r, x, y_, color, fmt):
     v, lo, hi = r["value"] / x, r["lower"] / x, r["upper"] / x
     ax.plot([lo, hi], [y_, y_], "-", color=color, lw=3, alpha=0.6)
     ax.plot(v, y_, "o", color=color)
-    ax.annotate(f"{v:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]", (v, y_), xytext=(0, 6),
-                textcoords="offset points", ha="center", fontsize=7)
+    ax.annotate(
+        f"{v:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]",
+        (v, y_),
+        xytext=(0, 6),
+        textcoords="offset points",
+        ha="center",
+        fontsize=7,
+    )
 
 
 for y_, n in zip(ypos, names):
@@ -155,12 +172,15 @@ for c, y_ in ((u.best_elastic_combination(), -1), (u.best_viscous_combination(),
 axs[0].axvline(1.0, color="k", lw=0.8)
 axs[0].set_xscale("log")
 axs[0].set_ylim(-2.6, len(names) - 0.4)
-axs[0].set_yticks(list(ypos) + [-1, -2],
-                  [r["label"] for r in rows if r["name"] != "t_offset"]
-                  + [u.best_elastic_combination()["label"], u.best_viscous_combination()["label"]],
-                  fontsize=8)
-axs[0].set(xlabel="estimate / truth (95 % interval)",
-           title="QLKV fit: intervals relative to the truth")
+axs[0].set_yticks(
+    list(ypos) + [-1, -2],
+    [r["label"] for r in rows if r["name"] != "t_offset"]
+    + [u.best_elastic_combination()["label"], u.best_viscous_combination()["label"]],
+    fontsize=8,
+)
+axs[0].set(
+    xlabel="estimate / truth (95 % interval)", title="QLKV fit: intervals relative to the truth"
+)
 
 for ax, m in zip(axs[1:], ("qlkv", "nh")):
     um = unc[m]
@@ -170,8 +190,15 @@ for ax, m in zip(axs[1:], ("qlkv", "nh")):
     ax.set_yticks(range(len(lab)), lab, fontsize=8)
     for i in range(len(lab)):
         for j in range(len(lab)):
-            ax.text(j, i, f"{um.corr[i, j]:.2f}", ha="center", va="center", fontsize=7,
-                    color="w" if abs(um.corr[i, j]) > 0.7 else "k")
+            ax.text(
+                j,
+                i,
+                f"{um.corr[i, j]:.2f}",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="w" if abs(um.corr[i, j]) > 0.7 else "k",
+            )
     ax.set_title(f"{m.upper()}: parameter correlations")
     ax.grid(False)
 fig.colorbar(im, ax=axs[1:], shrink=0.8)
@@ -179,23 +206,29 @@ plt.show()
 
 for n in true_params:
     k = u.index(n)
-    print(f"{n:14s} truth {true_params[n]:11.4g}   fit {u.estimate[k]:11.4g}   "
-          f"95 % interval [{u.lower[k]:10.4g}, {u.upper[k]:10.4g}]   contains truth: "
-          f"{u.contains(n, true_params[n])}")
+    print(
+        f"{n:14s} truth {true_params[n]:11.4g}   fit {u.estimate[k]:11.4g}   "
+        f"95 % interval [{u.lower[k]:10.4g}, {u.upper[k]:10.4g}]   contains truth: "
+        f"{u.contains(n, true_params[n])}"
+    )
 assert all(u.contains(n, v) for n, v in true_params.items())
 for c in (u.best_elastic_combination(), u.best_viscous_combination()):
     x = np.prod([true_params[k] ** e for k, e in c["exponents"].items()])
-    print(f"{c['label']:26s} estimate / truth = {c['value'] / x:.4f}, 95 % interval "
-          f"[{c['lower'] / x:.4f}, {c['upper'] / x:.4f}], i.e. {np.log(c['value'] / x) / c['rel_se']:+.1f} "
-          "standard errors from the truth")
+    print(
+        f"{c['label']:26s} estimate / truth = {c['value'] / x:.4f}, 95 % interval "
+        f"[{c['lower'] / x:.4f}, {c['upper'] / x:.4f}], i.e. {np.log(c['value'] / x) / c['rel_se']:+.1f} "
+        "standard errors from the truth"
+    )
 
 # How far is the truth from the optimum, jointly? The misfit at the true parameters:
 m = fits["qlkv"].misfit
 r_true = rh.evaluate(m, m.space.to_unconstrained(true_params))["residuals"]
 w = np.asarray(m.weights) > 0
 excess = (np.sum(r_true[w] ** 2) - 2 * fits["qlkv"].loss) / u.sigma**2
-print(f"chi^2(truth) - chi^2(optimum) = {excess:.2f} (in units of the residual variance); "
-      f"the joint 95 % region of {len(u.names)} parameters is < 11.07")
+print(
+    f"chi^2(truth) - chi^2(optimum) = {excess:.2f} (in units of the residual variance); "
+    f"the joint 95 % region of {len(u.names)} parameters is < 11.07"
+)
 
 # %% [markdown]
 # Every true parameter lies in its interval, and the intervals are honest about what the
@@ -220,30 +253,46 @@ print(f"chi^2(truth) - chi^2(optimum) = {excess:.2f} (in units of the residual v
 cmp = rh.compare_models(fits)
 print(rh.format_comparison(cmp))
 d_aic = cmp["delta_aic"]["nh"] - cmp["delta_aic"]["qlkv"]
-print(f"AIC(NH) - AIC(QLKV) = {d_aic:+.1f}: "
-      + ("decisive" if abs(d_aic) > 10 else "not decisive (|difference| < 10)"))
+print(
+    f"AIC(NH) - AIC(QLKV) = {d_aic:+.1f}: "
+    + ("decisive" if abs(d_aic) > 10 else "not decisive (|difference| < 10)")
+)
 
 fig, axs = plt.subplots(1, 2, figsize=(11, 3.4), constrained_layout=True)
 (tq, Rq), (_, Rn) = rh.model_curve(fits["qlkv"]), rh.model_curve(fits["nh"])
 sd = truth["noise_sigma_m"] * 1e6
 axs[0].plot(tq * 1e6, (Rq - Rn) * 1e6, "k")
 axs[0].axhspan(-sd, sd, color="0.9", zorder=0, label="noise ±1 sd")
-axs[0].set(xlabel="t (µs, camera clock)", ylabel="$R_{QLKV} - R_{NH}$ (µm)",
-           ylim=(-4 * sd, 4 * sd), title="the two fitted models differ by less than the noise")
+axs[0].set(
+    xlabel="t (µs, camera clock)",
+    ylabel="$R_{QLKV} - R_{NH}$ (µm)",
+    ylim=(-4 * sd, 4 * sd),
+    title="the two fitted models differ by less than the noise",
+)
 axs[0].legend(fontsize=8)
 for m, c in (("qlkv", "tab:blue"), ("nh", "tab:orange")):
     f = fits[m]
     w = np.asarray(f.misfit.weights) > 0
     res_um = np.asarray(f.residuals)[w] * float(f.misfit.R_scale) * 1e6
-    axs[1].hist(res_um, bins=15, histtype="step", color=c, lw=1.5,
-                label=f"{m.upper()}: rms {np.sqrt(np.mean(res_um**2)):.2f} µm")
+    axs[1].hist(
+        res_um,
+        bins=15,
+        histtype="step",
+        color=c,
+        lw=1.5,
+        label=f"{m.upper()}: rms {np.sqrt(np.mean(res_um**2)):.2f} µm",
+    )
 axs[1].set(xlabel="residual (µm)", ylabel="frames", title="residual distributions")
 axs[1].legend(fontsize=8)
 plt.show()
 
-print("fitted shear moduli: QLKV G = {:.3g} Pa (alpha = {:.3g}), NH G = {:.3g} Pa".format(
-    fits["qlkv"].params["shear_modulus"], fits["qlkv"].params["stiffening"],
-    fits["nh"].params["shear_modulus"]))
+print(
+    "fitted shear moduli: QLKV G = {:.3g} Pa (alpha = {:.3g}), NH G = {:.3g} Pa".format(
+        fits["qlkv"].params["shear_modulus"],
+        fits["qlkv"].params["stiffening"],
+        fits["nh"].params["shear_modulus"],
+    )
+)
 
 # %% [markdown]
 # With 1 % noise and only the frames up to the first collapse, both models explain this

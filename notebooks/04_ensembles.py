@@ -44,8 +44,9 @@ N_GRID = 5 if SMALL else 12  # the (G, alpha) grid is N_GRID x N_GRID
 N_NUCLEI = N_GRID**2  # members of the nucleus-size ensemble
 N_SAVE = 800 if SMALL else 2000
 T_END = 30e-6
-plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3,
-                     "legend.frameon": False})
+plt.rcParams.update(
+    {"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3, "legend.frameon": False}
+)
 
 # %% [markdown]
 # ## The base bubble
@@ -63,8 +64,10 @@ G0 = float(base.gel.shear_modulus)
 A0 = float(base.gel.stiffening)
 R00 = float(base.R0)
 ts = imrax.paper.paper_times(T_END, np.nan, n=N_SAVE)
-print(f"base: G = {G0:.0f} Pa, alpha = {A0}, mu = {float(base.gel.viscosity)} Pa s, "
-      f"R0 = {R00 * 1e6:.2f} um")
+print(
+    f"base: G = {G0:.0f} Pa, alpha = {A0}, mu = {float(base.gel.viscosity)} Pa s, "
+    f"R0 = {R00 * 1e6:.2f} um"
+)
 
 
 def stress_at(out, bubble, r0=10e-6):
@@ -73,9 +76,11 @@ def stress_at(out, bubble, r0=10e-6):
     members = imrax.with_parameters(bubble, **{k: v[:, None] for k, v in out.parameters.items()})
     R, Rd, R0 = out.R, out.Rdot, members.R0
     r = fields.current_radius(r0, R, R0)
-    parts = {"total": fields.radial_stress(members.gel, R0, R, Rd, r),
-             "elastic": fields.elastic_stress(members.gel, R0, R, r),
-             "viscous": fields.viscous_stress(members.gel, R, Rd, r)}
+    parts = {
+        "total": fields.radial_stress(members.gel, R0, R, Rd, r),
+        "elastic": fields.elastic_stress(members.gel, R0, R, r),
+        "viscous": fields.viscous_stress(members.gel, R, Rd, r),
+    }
     return {k: np.nanmax(np.maximum(-np.asarray(v), 0.0), axis=1) for k, v in parts.items()}
 
 
@@ -92,17 +97,21 @@ alphas = np.linspace(0.0, 0.06, N_GRID)
 params = imrax.sweep.grid(shear_modulus=Gs, stiffening=alphas)
 params["R0"] = np.full(N_GRID**2, R00)
 grid_out = imrax.sweep.run(base, T_END, parameters=params, ts=ts, chunk_size=N_GRID**2)
-print(f"{len(grid_out)} members in {grid_out.wall_time:.1f} s (including compilation); "
-      f"{int(grid_out.ok.sum())} succeeded")
+print(
+    f"{len(grid_out)} members in {grid_out.wall_time:.1f} s (including compilation); "
+    f"{int(grid_out.ok.sum())} succeeded"
+)
 assert grid_out.ok.all()
 grid_stress = stress_at(grid_out, base)
 
 # %%
 shape = (N_GRID, N_GRID)  # [i_G, i_alpha]
 fig, axs = plt.subplots(1, 3, figsize=(14, 4), constrained_layout=True)
-panels = ((grid_out.R_max * 1e6, "$R_{max}$ (µm)", "viridis"),
-          (grid_stress["total"] / 1e6, "max compressive stress at 10 µm (MPa)", "magma"),
-          (grid_out.t_collapse * 1e6, "first collapse (µs)", "cividis"))
+panels = (
+    (grid_out.R_max * 1e6, "$R_{max}$ (µm)", "viridis"),
+    (grid_stress["total"] / 1e6, "max compressive stress at 10 µm (MPa)", "magma"),
+    (grid_out.t_collapse * 1e6, "first collapse (µs)", "cividis"),
+)
 for ax, (val, title, cmap) in zip(axs, panels):
     m = ax.pcolormesh(alphas, Gs / 1e3, val.reshape(shape), shading="nearest", cmap=cmap)
     fig.colorbar(m, ax=ax)
@@ -130,17 +139,40 @@ plt.show()
 fig, axs = plt.subplots(1, 2, figsize=(11, 3.8), constrained_layout=True)
 norm = plt.Normalize(alphas.min(), alphas.max())
 for i in range(len(grid_out)):
-    axs[0].plot(grid_out.t * 1e6, grid_out.R[i] * 1e6, color=plt.cm.plasma(norm(params["stiffening"][i])),
-                lw=0.7, alpha=0.8)
+    axs[0].plot(
+        grid_out.t * 1e6,
+        grid_out.R[i] * 1e6,
+        color=plt.cm.plasma(norm(params["stiffening"][i])),
+        lw=0.7,
+        alpha=0.8,
+    )
 fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="plasma"), ax=axs[0], label=r"$\alpha$")
 axs[0].set(xlabel="t (µs)", ylabel="R (µm)", title=f"R(t) of the {len(grid_out)} grid members")
-axs[1].scatter(params["shear_modulus"] / 1e3, grid_stress["elastic"] / 1e6,
-               c=params["stiffening"], cmap="plasma", norm=norm, s=22,
-               label="elastic origin (colour: $\\alpha$)")
-axs[1].scatter(params["shear_modulus"] / 1e3, grid_stress["viscous"] / 1e6, marker="s", s=40,
-               facecolors="none", edgecolors="k", label="viscous origin")
-axs[1].set(xscale="log", yscale="log", xlabel="G (kPa)", ylabel="MPa",
-           title="max compressive stress at 10 µm, by origin")
+axs[1].scatter(
+    params["shear_modulus"] / 1e3,
+    grid_stress["elastic"] / 1e6,
+    c=params["stiffening"],
+    cmap="plasma",
+    norm=norm,
+    s=22,
+    label="elastic origin (colour: $\\alpha$)",
+)
+axs[1].scatter(
+    params["shear_modulus"] / 1e3,
+    grid_stress["viscous"] / 1e6,
+    marker="s",
+    s=40,
+    facecolors="none",
+    edgecolors="k",
+    label="viscous origin",
+)
+axs[1].set(
+    xscale="log",
+    yscale="log",
+    xlabel="G (kPa)",
+    ylabel="MPa",
+    title="max compressive stress at 10 µm, by origin",
+)
 axs[1].set_xticks([2, 5, 10, 20], ["2", "5", "10", "20"])
 axs[1].xaxis.set_minor_formatter(plt.NullFormatter())
 axs[1].legend(fontsize=8)
@@ -159,32 +191,38 @@ plt.show()
 # %%
 rng = np.random.default_rng(2021)
 R0s = rng.lognormal(np.log(1.0e-6), 0.4, N_NUCLEI)
-params_n = {"shear_modulus": np.full(N_NUCLEI, G0), "stiffening": np.full(N_NUCLEI, A0),
-            "R0": R0s}
+params_n = {"shear_modulus": np.full(N_NUCLEI, G0), "stiffening": np.full(N_NUCLEI, A0), "R0": R0s}
 nuc_out = imrax.sweep.run(base, T_END, parameters=params_n, ts=ts, chunk_size=N_GRID**2)
-print(f"{len(nuc_out)} members in {nuc_out.wall_time:.2f} s (no recompilation: same names, "
-      f"same chunk size); {int(nuc_out.ok.sum())} succeeded")
+print(
+    f"{len(nuc_out)} members in {nuc_out.wall_time:.2f} s (no recompilation: same names, "
+    f"same chunk size); {int(nuc_out.ok.sum())} succeeded"
+)
 nuc_stress = stress_at(nuc_out, base)
 ok = nuc_out.ok
 
 fig, axs = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
 axs[0].hist(R0s * 1e6, bins=12, color="0.6")
 axs[0].set(xlabel="$R_0$ (µm)", ylabel="nuclei", title="nucleus sizes (lognormal)")
-sc = axs[1].scatter(R0s[ok] * 1e6, nuc_out.R_max[ok] * 1e6, c=nuc_stress["total"][ok] / 1e6,
-                    cmap="magma", s=20)
+sc = axs[1].scatter(
+    R0s[ok] * 1e6, nuc_out.R_max[ok] * 1e6, c=nuc_stress["total"][ok] / 1e6, cmap="magma", s=20
+)
 fig.colorbar(sc, ax=axs[1], label="stress at 10 µm (MPa)")
 axs[1].set(xlabel="$R_0$ (µm)", ylabel="$R_{max}$ (µm)", title="bigger nuclei grow bigger bubbles")
 axs[2].hist(nuc_stress["total"][ok] / 1e6, bins=12, color="tab:red", alpha=0.8)
-axs[2].set(xlabel="max compressive stress at 10 µm (MPa)", ylabel="nuclei",
-           title="the spread of the stress")
+axs[2].set(
+    xlabel="max compressive stress at 10 µm (MPa)",
+    ylabel="nuclei",
+    title="the spread of the stress",
+)
 plt.show()
 
-for name, v in (("R_max (um)", nuc_out.R_max[ok] * 1e6),
-                ("stress at 10 um (MPa)", nuc_stress["total"][ok] / 1e6),
-                ("first collapse (us)", nuc_out.t_collapse[ok] * 1e6)):
+for name, v in (
+    ("R_max (um)", nuc_out.R_max[ok] * 1e6),
+    ("stress at 10 um (MPa)", nuc_stress["total"][ok] / 1e6),
+    ("first collapse (us)", nuc_out.t_collapse[ok] * 1e6),
+):
     lo, med, hi = np.percentile(v, [5, 50, 95])
-    print(f"{name:24s} median {med:7.3f}, 5-95 % range [{lo:7.3f}, {hi:7.3f}] "
-          f"({hi / lo:.2f}x)")
+    print(f"{name:24s} median {med:7.3f}, 5-95 % range [{lo:7.3f}, {hi:7.3f}] ({hi / lo:.2f}x)")
 
 # %% [markdown]
 # A spread of nucleus sizes becomes a spread of bubble sizes and of the stresses the gel

@@ -47,10 +47,13 @@ NAME = "agarose-0.3-qlkv"
 T_END = 40e-6
 TS = np.linspace(0.0, T_END, 1001)  # common save grid of every run
 REPEATS = 2 if SMALL else 5  # warm timings: the best of REPEATS solves
-plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3,
-                     "legend.frameon": False})
-print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores visible, "
-      f"jax {jax.__version__} on {jax.devices()[0].platform}")
+plt.rcParams.update(
+    {"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3, "legend.frameon": False}
+)
+print(
+    f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores visible, "
+    f"jax {jax.__version__} on {jax.devices()[0].platform}"
+)
 
 # %% [markdown]
 # ## The reference
@@ -66,15 +69,18 @@ REF_RTOL, REF_ATOL = 1e-10, 1e-12
 def solve(gas="energy", n_points=25, solver="Kvaerno5", rtol=1e-6, atol=None, **params):
     bubble = imrax.preset(NAME, gas=gas, n_points=n_points, **params)
     atol = rtol * 1e-2 if atol is None else atol
-    return imrax.simulate(bubble, T_END, ts=TS, solver=solver, rtol=rtol, atol=atol,
-                          max_steps=200_000)
+    return imrax.simulate(
+        bubble, T_END, ts=TS, solver=solver, rtol=rtol, atol=atol, max_steps=200_000
+    )
 
 
 t0 = time.perf_counter()
 ref = solve(rtol=REF_RTOL, atol=REF_ATOL)
 ref.raise_if_failed()
-print(f"reference: {time.perf_counter() - t0:.1f} s including compilation, "
-      f"{int(ref.stats['num_steps'])} steps")
+print(
+    f"reference: {time.perf_counter() - t0:.1f} s including compilation, "
+    f"{int(ref.stats['num_steps'])} steps"
+)
 R_max_ref, _ = (float(x) for x in ref.max_radius())
 t_c_ref = float(ref.first_collapse()[1])
 growth_and_collapse = TS <= 0.97 * t_c_ref  # where R(t) is compared, before the collapse spike
@@ -86,9 +92,11 @@ def errors(tr):
     if not bool(tr.ok):
         return dict(R=np.nan, R_max=np.nan, t_collapse=np.nan)
     dR = np.abs(np.asarray(tr.R) - np.asarray(ref.R))[growth_and_collapse]
-    return dict(R=float(np.max(dR)) / R_max_ref,
-                R_max=abs(float(tr.max_radius()[0]) / R_max_ref - 1),
-                t_collapse=abs(float(tr.first_collapse()[1]) / t_c_ref - 1))
+    return dict(
+        R=float(np.max(dR)) / R_max_ref,
+        R_max=abs(float(tr.max_radius()[0]) / R_max_ref - 1),
+        t_collapse=abs(float(tr.first_collapse()[1]) / t_c_ref - 1),
+    )
 
 
 if not SMALL:  # one more compilation: skipped in the small run
@@ -109,21 +117,34 @@ if SMALL:
         dict(gas="energy", n_points=25, solver="Kvaerno5", rtol=1e-6),  # the default
         dict(gas="polytropic", solver="Tsit5", rtol=1e-6),  # explicit: compiles fastest
         dict(gas="reduced", solver="Kvaerno5", rtol=1e-6),
-        dict(gas="energy", n_points=25, solver="Rodas5P", rtol=1e-6) if HAVE_RODAS
+        dict(gas="energy", n_points=25, solver="Rodas5P", rtol=1e-6)
+        if HAVE_RODAS
         else dict(gas="energy", n_points=25, solver="Kvaerno5", rtol=1e-4),
     ]
 else:
     settings = (
-        [dict(gas="energy", n_points=25, solver=s, rtol=r)
-         for s in ("Kvaerno3", "Kvaerno4", "Kvaerno5") for r in (1e-4, 1e-6, 1e-8)]
-        + [dict(gas="energy", n_points=n, solver="Kvaerno5", rtol=r) for n in (8, 16)
-           for r in (1e-4, 1e-6)]
-        + [dict(gas="polytropic", solver=s, rtol=r) for s in ("Kvaerno5", "Tsit5")
-           for r in (1e-4, 1e-6, 1e-8)]
+        [
+            dict(gas="energy", n_points=25, solver=s, rtol=r)
+            for s in ("Kvaerno3", "Kvaerno4", "Kvaerno5")
+            for r in (1e-4, 1e-6, 1e-8)
+        ]
+        + [
+            dict(gas="energy", n_points=n, solver="Kvaerno5", rtol=r)
+            for n in (8, 16)
+            for r in (1e-4, 1e-6)
+        ]
+        + [
+            dict(gas="polytropic", solver=s, rtol=r)
+            for s in ("Kvaerno5", "Tsit5")
+            for r in (1e-4, 1e-6, 1e-8)
+        ]
         + [dict(gas="reduced", solver="Kvaerno5", rtol=r) for r in (1e-4, 1e-6, 1e-8)]
-        + ([dict(gas="energy", n_points=25, solver="Rodas5P", rtol=r) for r in (1e-4, 1e-6, 1e-8)]
-           + [dict(gas="reduced", solver="Rodas5P", rtol=r) for r in (1e-4, 1e-6)]
-           if HAVE_RODAS else [])
+        + (
+            [dict(gas="energy", n_points=25, solver="Rodas5P", rtol=r) for r in (1e-4, 1e-6, 1e-8)]
+            + [dict(gas="reduced", solver="Rodas5P", rtol=r) for r in (1e-4, 1e-6)]
+            if HAVE_RODAS
+            else []
+        )
     )
 
 G0 = float(imrax.preset(NAME).gel.shear_modulus)
@@ -147,18 +168,30 @@ for s in settings:
         t0 = time.perf_counter()
         solve(**s, shear_modulus=G0 * (1 + 1e-3 * (k + 1))).R.block_until_ready()
         warm = min(warm, time.perf_counter() - t0)
-    results.append(dict(setting=s, label=label(s), first=first, warm=warm,
-                        steps=int(tr.stats["num_steps"]), ok=bool(tr.ok), **err))
+    results.append(
+        dict(
+            setting=s,
+            label=label(s),
+            first=first,
+            warm=warm,
+            steps=int(tr.stats["num_steps"]),
+            ok=bool(tr.ok),
+            **err,
+        )
+    )
     r = results[-1]
-    print(f"{r['label']:36s} first {first:5.1f} s, warm {warm * 1e3:7.1f} ms, "
-          f"{r['steps']:6d} steps, error R(t) {r['R']:.1e}, R_max {r['R_max']:.1e}, "
-          f"t_collapse {r['t_collapse']:.1e}")
+    print(
+        f"{r['label']:36s} first {first:5.1f} s, warm {warm * 1e3:7.1f} ms, "
+        f"{r['steps']:6d} steps, error R(t) {r['R']:.1e}, R_max {r['R_max']:.1e}, "
+        f"t_collapse {r['t_collapse']:.1e}"
+    )
 
 # %% [markdown]
 # ## The work–precision diagram
 #
 # Error of $R(t)$ over the first cycle (left) and of the first-collapse time (right) against
 # the warm solve time. Down and to the left is better.
+
 
 # %%
 def series(s):
@@ -172,18 +205,25 @@ for r in results:
         groups.setdefault(series(r["setting"]), []).append(r)
 markers = {"Kvaerno3": "v", "Kvaerno4": "s", "Kvaerno5": "o", "Tsit5": "^", "Rodas5P": "D"}
 fig, axs = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
-for ax, key, name in zip(axs, ("R", "t_collapse"),
-                         ("max |R - R_ref| / R_max over the first cycle",
-                          "relative error of the first-collapse time")):
+for ax, key, name in zip(
+    axs,
+    ("R", "t_collapse"),
+    ("max |R - R_ref| / R_max over the first cycle", "relative error of the first-collapse time"),
+):
     for lab, rs in groups.items():
         rs = sorted(rs, key=lambda r: r["setting"]["rtol"])
         x = [r["warm"] * 1e3 for r in rs]
         y = [max(r[key], 1e-13) for r in rs]
-        ax.loglog(x, y, "-", marker=markers.get(rs[0]["setting"]["solver"], "o"), ms=6,
-                  label=lab)
+        ax.loglog(x, y, "-", marker=markers.get(rs[0]["setting"]["solver"], "o"), ms=6, label=lab)
         for xi, yi, r in zip(x, y, rs):
-            ax.annotate(f"{r['setting']['rtol']:.0e}", (xi, yi), xytext=(4, 3),
-                        textcoords="offset points", fontsize=6.5, color="0.3")
+            ax.annotate(
+                f"{r['setting']['rtol']:.0e}",
+                (xi, yi),
+                xytext=(4, 3),
+                textcoords="offset points",
+                fontsize=6.5,
+                color="0.3",
+            )
     ax.margins(0.15)
     ax.set(xlabel="warm solve time (ms)", ylabel=name)
 axs[0].legend(fontsize=7, loc="best")
@@ -209,13 +249,18 @@ ax.set(xlabel="seconds (log scale)", title="compile once, then solve fast")
 ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
 plt.show()
 
-default = next(r for r in results if r["setting"] == dict(gas="energy", n_points=25,
-                                                         solver="Kvaerno5", rtol=1e-6))
+default = next(
+    r
+    for r in results
+    if r["setting"] == dict(gas="energy", n_points=25, solver="Kvaerno5", rtol=1e-6)
+)
 print(f"default setting: warm {default['warm'] * 1e3:.0f} ms, error of R(t) {default['R']:.1e}")
 for r in sorted(results, key=lambda r: r["warm"]):
     if r["ok"]:
-        print(f"  {r['label']:36s} {r['warm'] / default['warm']:5.2f}x the default's time, "
-              f"R(t) error {r['R']:.1e}, t_collapse error {r['t_collapse']:.1e}")
+        print(
+            f"  {r['label']:36s} {r['warm'] / default['warm']:5.2f}x the default's time, "
+            f"R(t) error {r['R']:.1e}, t_collapse error {r['t_collapse']:.1e}"
+        )
 
 # %% [markdown]
 # What to take from it (the numbers above are this machine's, under its current load; the

@@ -9,8 +9,9 @@ os.environ.setdefault("EQX_ON_ERROR", "nan")
 # this 2-core machine without XLA's intra-op threads (README, docs/performance.md).
 _flags = os.environ.get("XLA_FLAGS", "")
 if "xla_cpu_multi_thread_eigen" not in _flags:
-    os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_multi_thread_eigen=false "
-                               "intra_op_parallelism_threads=1").strip()
+    os.environ["XLA_FLAGS"] = (
+        _flags + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    ).strip()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

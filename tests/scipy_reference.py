@@ -244,7 +244,11 @@ class _Model:
         J_E, dJ_dR = elastic_stress_integral(R, self.R0, self.G, self.alpha)
         R2 = R * R
         if S_arm is None:
-            visc, visc_rate, eta = -4.0 * self.mu * Rd / R, 4.0 * self.mu * Rd * Rd / R2, 4.0 * self.mu
+            visc, visc_rate, eta = (
+                -4.0 * self.mu * Rd / R,
+                4.0 * self.mu * Rd * Rd / R2,
+                4.0 * self.mu,
+            )
         else:
             visc, visc_rate, eta = S_arm, self.zener_rate(R, Rd, S_arm), 0.0
         p_w = p - 2.0 * self.S / R + J_E + visc

@@ -15,17 +15,37 @@ RODAS = imrax.RodasAdjoint()
 
 
 def _loss_factory(bubble, solver, n_save=41, use_steps=True):
-    th0 = np.array([float(bubble.gel.shear_modulus), float(bubble.gel.stiffening),
-                    float(bubble.gel.viscosity), float(bubble.R0)])
-    target = 1.02 * np.asarray(imrax.simulate(bubble, T_END, n_save=n_save, solver=solver,
-                                              rtol=1e-7, atol=1e-7).R) / th0[3]
+    th0 = np.array(
+        [
+            float(bubble.gel.shear_modulus),
+            float(bubble.gel.stiffening),
+            float(bubble.gel.viscosity),
+            float(bubble.R0),
+        ]
+    )
+    target = (
+        1.02
+        * np.asarray(
+            imrax.simulate(bubble, T_END, n_save=n_save, solver=solver, rtol=1e-7, atol=1e-7).R
+        )
+        / th0[3]
+    )
 
     def loss(u, adjoint=RODAS):
         th = u * th0
-        bb = imrax.with_parameters(bubble, shear_modulus=th[0], stiffening=th[1],
-                                   viscosity=th[2], R0=th[3])
-        tr = imrax.simulate(bb, T_END, n_save=n_save, solver=solver, rtol=1e-7, atol=1e-7,
-                            max_steps=4096, adjoint=adjoint)
+        bb = imrax.with_parameters(
+            bubble, shear_modulus=th[0], stiffening=th[1], viscosity=th[2], R0=th[3]
+        )
+        tr = imrax.simulate(
+            bb,
+            T_END,
+            n_save=n_save,
+            solver=solver,
+            rtol=1e-7,
+            atol=1e-7,
+            max_steps=4096,
+            adjoint=adjoint,
+        )
         out = jnp.mean((tr.R / th0[3] - target) ** 2)
         if use_steps:  # R_max located on the accepted steps: the steps' own cotangent
             R_steps = jnp.where(jnp.isfinite(tr.steps[1]), tr.steps[1], 0.0)
@@ -67,8 +87,9 @@ def test_polytropic_gradient_equals_diffrax_and_finite_differences():
     np.testing.assert_allclose(g_ours, g_ad, rtol=1e-8)
     eps = 1e-5
     lf = jax.jit(loss)
-    g_fd = np.array([(lf(u0.at[i].add(eps)) - lf(u0.at[i].add(-eps))) / (2 * eps)
-                     for i in range(4)])
+    g_fd = np.array(
+        [(lf(u0.at[i].add(eps)) - lf(u0.at[i].add(-eps))) / (2 * eps) for i in range(4)]
+    )
     # The solve's own error (rtol 1e-7) bounds the agreement with finite differences.
     np.testing.assert_allclose(g_ours, g_fd, rtol=2e-3, atol=1e-4 * np.max(np.abs(g_fd)))
 
@@ -78,9 +99,16 @@ def test_vmapped_gradients_equal_one_at_a_time():
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
 
     def loss(G):
-        tr = imrax.simulate(imrax.with_parameters(b, shear_modulus=G), T_END, n_save=21,
-                            solver="Rodas5P", rtol=1e-7, atol=1e-7, max_steps=4096,
-                            adjoint=RODAS)
+        tr = imrax.simulate(
+            imrax.with_parameters(b, shear_modulus=G),
+            T_END,
+            n_save=21,
+            solver="Rodas5P",
+            rtol=1e-7,
+            atol=1e-7,
+            max_steps=4096,
+            adjoint=RODAS,
+        )
         return jnp.sum((tr.R / 1e-6) ** 2)
 
     Gs = jnp.array([300.0, 440.0, 700.0])

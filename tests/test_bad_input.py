@@ -211,8 +211,9 @@ def test_float32_is_refused_with_a_clear_message():
     env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
     env["JAX_ENABLE_X64"] = "0"
     env.setdefault("JAX_PLATFORMS", "cpu")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
     assert out.returncode == 0, out.stderr
     assert "REFUSED:" in out.stdout, out.stdout
     assert "float64" in out.stdout and "jax_enable_x64" in out.stdout

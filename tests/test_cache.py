@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 import imrax
-from imrax import _cache
-from imrax import _solve
+from imrax import _cache, _solve
 
 KW = dict(solver="Rodas5P", rtol=1e-6, atol=1e-8, n_save=41)
 T_END = 4e-6
@@ -27,8 +26,9 @@ def cache_dir(tmp_path):
     _cache.forget()
     root = _cache.enable(tmp_path / "cache")
     if root is None or not _cache._state["exported"]:
-        pytest.skip("program cache switched off in this environment (IMRAX_NO_CACHE or "
-                    "EQX_ON_ERROR)")
+        pytest.skip(
+            "program cache switched off in this environment (IMRAX_NO_CACHE or EQX_ON_ERROR)"
+        )
     yield root
     _cache.forget()
     if before is None:
@@ -51,22 +51,22 @@ def _fields(tr):
 
 def test_cached_program_equals_fresh_trace(cache_dir):
     b = _bubble()
-    built = imrax.simulate(b, T_END, **KW)              # traced, exported, written
+    built = imrax.simulate(b, T_END, **KW)  # traced, exported, written
     assert len(_programs(cache_dir)) == 1
-    _cache.forget()                                     # as a new process: read from disk
+    _cache.forget()  # as a new process: read from disk
     loaded0 = _cache.stats["loaded"]
     traces = _solve.trace_count()
     loaded = imrax.simulate(b, T_END, **KW)
     assert _cache.stats["loaded"] == loaded0 + 1
-    assert _solve.trace_count() == traces                 # nothing traced
+    assert _solve.trace_count() == traces  # nothing traced
     _cache.disable()
-    fresh = imrax.simulate(b, T_END, **KW)              # the plain equinox.filter_jit path
+    fresh = imrax.simulate(b, T_END, **KW)  # the plain equinox.filter_jit path
     for a, c, f in zip(_fields(built), _fields(loaded), _fields(fresh)):
         np.testing.assert_array_equal(a, c)
         np.testing.assert_array_equal(c, f)
     assert int(loaded.stats["num_steps"]) == int(fresh.stats["num_steps"])
     assert loaded.message == fresh.message == "successful"
-    np.testing.assert_equal(loaded.summary(), fresh.summary())   # NaN == NaN here
+    np.testing.assert_equal(loaded.summary(), fresh.summary())  # NaN == NaN here
 
 
 def test_new_traced_values_reuse_the_entry(cache_dir):
@@ -83,8 +83,19 @@ def _sim_key(bubble, **kw):
     return _solve._simulate_arrays.key(*args, **options)
 
 
-_DEFAULTS = dict(ts=None, n_save=2001, solver=None, rtol=1e-6, atol=1e-8, max_steps=100_000,
-                 dt0=None, pcoeff=0.3, icoeff=0.3, adjoint=None, save_steps=True)
+_DEFAULTS = dict(
+    ts=None,
+    n_save=2001,
+    solver=None,
+    rtol=1e-6,
+    atol=1e-8,
+    max_steps=100_000,
+    dt0=None,
+    pcoeff=0.3,
+    icoeff=0.3,
+    adjoint=None,
+    save_steps=True,
+)
 
 
 def test_every_static_setting_is_in_the_key_and_traced_values_are_not():
@@ -102,17 +113,20 @@ def test_every_static_setting_is_in_the_key_and_traced_values_are_not():
         "grid2": _sim_key(imrax.preset("agarose-0.3-qlkv", n_points=13), **KW),
         "gel": _sim_key(imrax.preset("agarose-0.3-nh", gas="polytropic"), **KW),
         "wall": _sim_key(imrax.preset("agarose-0.3-qlkv", gas="polytropic", wall="rp"), **KW),
-        "convention": _sim_key(imrax.preset("agarose-0.3-qlkv", gas="polytropic",
-                                            wall="km-imr"), **KW),
+        "convention": _sim_key(
+            imrax.preset("agarose-0.3-qlkv", gas="polytropic", wall="km-imr"), **KW
+        ),
         "save times": _sim_key(b, **{**KW, "n_save": None, "ts": np.linspace(0, T_END, 41)}),
     }
     keys = [base, *changed.values()]
     assert None not in keys
     assert len(set(keys)) == len(keys), changed
     # Traced values (parameters, end time, tolerances) share the entry.
-    same = [_sim_key(imrax.with_parameters(b, shear_modulus=2e3, viscosity=0.3), **KW),
-            _sim_key(b, **{**KW, "rtol": 1e-7, "atol": 1e-9}),
-            _sim_key(imrax.preset("agarose-1.0-qlkv", gas="polytropic"), **KW)]
+    same = [
+        _sim_key(imrax.with_parameters(b, shear_modulus=2e3, viscosity=0.3), **KW),
+        _sim_key(b, **{**KW, "rtol": 1e-7, "atol": 1e-9}),
+        _sim_key(imrax.preset("agarose-1.0-qlkv", gas="polytropic"), **KW),
+    ]
     assert set(same) == {base}
 
 
@@ -125,8 +139,9 @@ def test_version_platform_or_source_change_changes_every_key(monkeypatch):
         real_env.cache_clear()
         with monkeypatch.context() as m:
             if patch in ("imrax", "jax", "equinox"):
-                m.setattr(_cache, "_version",
-                          lambda n, p=patch: "999.0" if n == p else real_version(n))
+                m.setattr(
+                    _cache, "_version", lambda n, p=patch: "999.0" if n == p else real_version(n)
+                )
             elif patch == "source":
                 m.setattr(_cache, "_source_hash", lambda: "edited-checkout")
             else:
@@ -161,9 +176,9 @@ def test_a_stale_entry_is_not_loaded(cache_dir, monkeypatch):
 def test_static_argument_selects_its_own_program(cache_dir):
     x = jnp.arange(4.0)
     assert float(_toy(x, power=2)["y"]) == 14.0
-    assert float(_toy(x, power=3)["y"]) == 36.0      # not the power-2 program
+    assert float(_toy(x, power=3)["y"]) == 36.0  # not the power-2 program
     _cache.forget()
-    assert float(_toy(x, power=3)["y"]) == 36.0      # ... nor when both are read from disk
+    assert float(_toy(x, power=3)["y"]) == 36.0  # ... nor when both are read from disk
     assert float(_toy(x, power=2)["y"]) == 14.0
     assert len(_programs(cache_dir)) == 2
 
@@ -189,7 +204,7 @@ def test_damaged_entry_is_ignored_with_one_warning_and_rebuilt(cache_dir, damage
         warnings.simplefilter("always")
         again = _toy(x, power=2)
         _cache.forget()
-        _toy(x, power=2)                                  # the rebuilt entry: no warning
+        _toy(x, power=2)  # the rebuilt entry: no warning
     msgs = [str(w.message) for w in caught if "imrax.cache" in str(w.message)]
     assert len(msgs) == 1 and "rebuilding" in msgs[0], msgs
     assert _cache.stats["rejected"] == rejected0 + 1
@@ -224,8 +239,20 @@ def test_cli_second_process_loads_instead_of_tracing(tmp_path):
     env = {**os.environ, "IMRAX_CACHE_DIR": str(tmp_path / "c")}
     env.pop("IMRAX_NO_CACHE", None)
     env.pop("EQX_ON_ERROR", None)
-    cmd = [sys.executable, "-m", "imrax", "simulate", "--gas", "polytropic", "--t-end",
-           "4e-6", "--n-save", "41", "--solver", "Rodas5P"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "imrax",
+        "simulate",
+        "--gas",
+        "polytropic",
+        "--t-end",
+        "4e-6",
+        "--n-save",
+        "41",
+        "--solver",
+        "Rodas5P",
+    ]
     outs, stamp = [], []
     for _ in range(2):
         p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
@@ -233,16 +260,17 @@ def test_cli_second_process_loads_instead_of_tracing(tmp_path):
         assert "imrax.cache" not in p.stderr
         outs.append(p.stdout)
         files = sorted((tmp_path / "c" / "programs").glob("*.bin"))
-        assert len(files) == 1                # the solve (the summary is computed on the host)
+        assert len(files) == 1  # the solve (the summary is computed on the host)
         if not stamp:
             stamp = [f.stat().st_mtime_ns for f in files]
-    assert [f.stat().st_mtime_ns for f in files] == stamp   # read, not rewritten
+    assert [f.stat().st_mtime_ns for f in files] == stamp  # read, not rewritten
     assert outs[0] == outs[1]
     env_off = {**env, "IMRAX_CACHE_DIR": str(tmp_path / "off")}
-    p = subprocess.run(cmd[:3] + ["--no-cache"] + cmd[3:], env=env_off, capture_output=True,
-                       text=True, timeout=300)
+    p = subprocess.run(
+        cmd[:3] + ["--no-cache"] + cmd[3:], env=env_off, capture_output=True, text=True, timeout=300
+    )
     assert p.returncode == 0, p.stderr
-    assert p.stdout == outs[0]                 # the fresh trace prints the same numbers
+    assert p.stdout == outs[0]  # the fresh trace prints the same numbers
     assert not (tmp_path / "off").exists()
 
 
@@ -259,10 +287,17 @@ def test_a_fit_after_a_fit_with_progress_is_still_exported(cache_dir):
     t = 0.2e-6 * np.arange(128)
     R = rh.simulate_record(b, t, offset=-0.5e-6, rtol=1e-9, atol=1e-11, solver="Tsit5")
     keep = R > 0.01 * R.max()
-    m = rh.make_misfit(rh.from_arrays(t[keep], R[keep]), "nh", gas="polytropic",
-                       solver="Tsit5", rtol=1e-8, atol=1e-10)
-    z0 = m.space.to_unconstrained({"shear_modulus": 25e3, "viscosity": 0.12, "R0": 1.2e-6,
-                                   "t_offset": -0.4e-6})
+    m = rh.make_misfit(
+        rh.from_arrays(t[keep], R[keep]),
+        "nh",
+        gas="polytropic",
+        solver="Tsit5",
+        rtol=1e-8,
+        atol=1e-10,
+    )
+    z0 = m.space.to_unconstrained(
+        {"shear_modulus": 25e3, "viscosity": 0.12, "R0": 1.2e-6, "t_offset": -0.4e-6}
+    )
     lines = []
     # scaled: the start's Jacobian, an inner jitted program, is traced inside the solve
     first = rh.engine.solve(m, z0, scaled=True, max_iterations=30, progress=lines.append)

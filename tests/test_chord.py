@@ -35,11 +35,13 @@ def test_jacobian_is_the_stage_relations(sparse):
     def fn(z, args):
         return z - h * 0.25 * b.vector_field(0.0, y + 0.3 * z, None), None
 
-    finder = _chord.MatrixChord(rtol=1e-6, atol=1e-9,
-                                sparsity=b.jacobian_sparsity() if sparse else None)
+    finder = _chord.MatrixChord(
+        rtol=1e-6, atol=1e-9, sparsity=b.jacobian_sparsity() if sparse else None
+    )
     z = jnp.linspace(-1.0, 1.0, y0.size)
-    J = jax.jit(lambda q: finder.init(fn, q, None, {}, None, None, frozenset())
-                .linear_state[0].as_matrix())(z)
+    J = jax.jit(
+        lambda q: finder.init(fn, q, None, {}, None, None, frozenset()).linear_state[0].as_matrix()
+    )(z)
     J_ref = jax.jacfwd(lambda q: fn(q, None)[0])(z)
     assert b.jacobian_sparsity() is not None  # the energy gas declares its pattern
     np.testing.assert_allclose(J, J_ref, rtol=1e-13, atol=1e-15)

@@ -11,8 +11,19 @@ from imrax.cli import main
 
 def test_simulate_writes_csv_and_prints_summary(tmp_path, capsys):
     out = tmp_path / "run.csv"
-    rc = main(["simulate", "--preset", "agarose-1.0-qlkv", "--gas", "polytropic",
-               "--t-end", "25e-6", "--out", str(out)])
+    rc = main(
+        [
+            "simulate",
+            "--preset",
+            "agarose-1.0-qlkv",
+            "--gas",
+            "polytropic",
+            "--t-end",
+            "25e-6",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     assert "R_max" in text and "first collapse" in text
@@ -52,8 +63,11 @@ def test_refuses_to_overwrite_without_force(tmp_path, capsys):
 
 
 def test_unknown_preset_via_subprocess():
-    p = subprocess.run([sys.executable, "-m", "imrax", "simulate", "--preset", "nope"],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "imrax", "simulate", "--preset", "nope"],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "invalid choice" in p.stderr
 
 
@@ -74,8 +88,7 @@ def test_imports_are_lazy():
         "assert callable(imrax.simulate) and imrax.rheometry.fit.__module__ == 'imrax.rheometry.fit'\n"
         "assert 'optax' in sys.modules\n"
     )
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=120)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
 
 
@@ -90,8 +103,9 @@ def test_negative_amplitude_lists_parse_without_equals():
     assert cli._main._negative_lists(["fit", "-", "--amplitudes"]) == ["fit", "-", "--amplitudes"]
 
 
-def test_without_matplotlib_a_plot_fails_first_and_says_how_to_install(tmp_path, capsys,
-                                                                       monkeypatch):
+def test_without_matplotlib_a_plot_fails_first_and_says_how_to_install(
+    tmp_path, capsys, monkeypatch
+):
     """matplotlib is the optional `plot` extra: with it missing, `imrax fit --plot` stops
     before the fit with one line naming the extra, and `imrax reproduce` before simulating;
     a fit without --plot does not need it."""

@@ -34,16 +34,19 @@ def _fd_fisher(bubble, amplitude, names, h=1e-3):
     t = j / frame_rate up to the first collapse, residuals
     in units of noise * R_max."""
     b = imrax.with_parameters(bubble, amplitude=amplitude)
-    tr = imrax.simulate(b, 80e-6, n_save=4001, rtol=KW["rtol"], atol=KW["atol"],
-                        max_steps=50_000, save_steps=True)
+    tr = imrax.simulate(
+        b, 80e-6, n_save=4001, rtol=KW["rtol"], atol=KW["atol"], max_steps=50_000, save_steps=True
+    )
     R_max, t_c = float(tr.max_radius()[0]), float(tr.first_collapse()[1])
     t = np.arange(0.0, t_c, 1.0 / KW["frame_rate"])
-    R = np.asarray(imrax.simulate(b, float(t[-1]), ts=t, rtol=KW["rtol"], atol=KW["atol"],
-                                  max_steps=50_000).R)
+    R = np.asarray(
+        imrax.simulate(b, float(t[-1]), ts=t, rtol=KW["rtol"], atol=KW["atol"], max_steps=50_000).R
+    )
     sigma = KW["noise"] * R_max
     data = rheometry.from_arrays(t, R, weights=np.full(t.size, (float(R.max()) / sigma) ** 2))
-    m = rheometry.make_misfit(data, b, fit=names, window="all", rtol=KW["rtol"],
-                              atol=KW["atol"], max_steps=50_000)
+    m = rheometry.make_misfit(
+        data, b, fit=names, window="all", rtol=KW["rtol"], atol=KW["atol"], max_steps=50_000
+    )
     truth = {n: float(v) for n, v in zip(names, [31e3, 0.15, 1.3e-6, 0.0])}
     z0 = np.asarray(m.space.to_unconstrained(truth))
     cols = []
@@ -103,8 +106,21 @@ def test_bad_input_names_the_argument(nh):
 def test_cli_prints_the_table_and_rejects_bad_lists(report):
     """`imrax design` on the same scene (served from the program cache the fixture filled)
     prints the same standard errors; a malformed list is one line on stderr, status 2."""
-    cmd = [sys.executable, "-m", "imrax", "design", "--preset", "agarose-1.0-nh", "--gas", GAS,
-           "--amplitudes=-24e6", "--frame-rate", "2e6", "--noise", "0.02"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "imrax",
+        "design",
+        "--preset",
+        "agarose-1.0-nh",
+        "--gas",
+        GAS,
+        "--amplitudes=-24e6",
+        "--frame-rate",
+        "2e6",
+        "--noise",
+        "0.02",
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     table = p.stdout.split("combinations")[0]  # the parameter rows (not the products)
@@ -123,12 +139,11 @@ def test_joint_misfit_takes_one_template_per_record(nh):
     from imrax.rheometry import joint
 
     t = np.linspace(0.0, 10e-6, 21)
-    recs = [rheometry.from_arrays(t, 1e-6 + 1e-5 * np.sin(np.pi * t / 10e-6) + 1e-7)
-            for _ in range(2)]
+    recs = [
+        rheometry.from_arrays(t, 1e-6 + 1e-5 * np.sin(np.pi * t / 10e-6) + 1e-7) for _ in range(2)
+    ]
     models = [imrax.with_parameters(nh, amplitude=a) for a in (-20e6, -28e6)]
     jm = joint.make_joint_misfit(recs, models, shared=("G", "mu"), local=("R0", "t_offset"))
-    np.testing.assert_array_equal(np.asarray(jm.stacked.bubble.forcing.amplitude),
-                                  [-20e6, -28e6])
+    np.testing.assert_array_equal(np.asarray(jm.stacked.bubble.forcing.amplitude), [-20e6, -28e6])
     with pytest.raises(ValueError, match="`model` holds 1 templates for 2 records"):
-        joint.make_joint_misfit(recs, models[:1], shared=("G", "mu"),
-                                local=("R0", "t_offset"))
+        joint.make_joint_misfit(recs, models[:1], shared=("G", "mu"), local=("R0", "t_offset"))

@@ -37,8 +37,9 @@ def _cases():
     # A maximum, then a monotone fall with the minimum on a block boundary.
     R = np.full(n, np.nan)
     k = 3 * _BLOCK
-    R[:k + 5] = np.concatenate([np.linspace(0, 5, 100), np.linspace(5, -1, k - 100),
-                                np.linspace(-0.5, 1, 5)])
+    R[: k + 5] = np.concatenate(
+        [np.linspace(0, 5, 100), np.linspace(5, -1, k - 100), np.linspace(-0.5, 1, 5)]
+    )
     out.append((R, k + 5))
     # No collapse after the maximum (monotone rise), all non-finite, a plateau at the max.
     R = np.full(n, np.inf)
@@ -95,7 +96,6 @@ def test_trajectory_extrema_on_steps_equal_full_search():
     assert abs(float(t_c) - t[j_ref]) <= max(t[j_ref + 1] - t[j_ref], t[j_ref] - t[j_ref - 1])
 
 
-
 # Both slow (~40 s each, reverse mode through a tight solve); the refinement's own values are
 # checked in the default run, and derivatives of solves against finite differences in
 # test_adjoint and test_rheometry_fit.
@@ -106,8 +106,13 @@ def test_extremum_gradients_match_central_differences(solver):
     finite and equal to central differences (a NaN from the refinement's unused branch once
     made the Kvaerno5 gradient fail in lineax and the Rodas5P one silently wrong)."""
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
-    kw = dict(n_save=61, max_steps=20000, rtol=1e-9, atol=1e-9,
-              solver=imrax.Rodas5P() if solver == "Rodas5P" else None)
+    kw = dict(
+        n_save=61,
+        max_steps=20000,
+        rtol=1e-9,
+        atol=1e-9,
+        solver=imrax.Rodas5P() if solver == "Rodas5P" else None,
+    )
 
     def both(G):
         tr = imrax.simulate(imrax.with_parameters(b, shear_modulus=G), 40e-6, **kw)
@@ -137,9 +142,9 @@ def test_a_bubble_released_at_rest_has_its_maximum_at_t_0():
     R_min, t_min = _refine_extremum(t, R, Rd, 1, -1)
     assert float(t_min) == pytest.approx(2 / 3, rel=1e-12)
     assert float(R_min) == pytest.approx(1 - 4 / 9 + 8 / 27, rel=1e-12)
-    b = imrax.scenes.laser_bubble(300e-6, 40e-6, imrax.NeoHookean(shear_modulus=5e3,
-                                                                   viscosity=0.05),
-                                  gas="polytropic")
+    b = imrax.scenes.laser_bubble(
+        300e-6, 40e-6, imrax.NeoHookean(shear_modulus=5e3, viscosity=0.05), gas="polytropic"
+    )
     tr = imrax.simulate(b, 60e-6, n_save=301)
     R_max, t_max = tr.max_radius()
     assert float(t_max) == 0.0
@@ -152,14 +157,16 @@ def test_host_summary_equals_the_jittable_extrema():
     steps buffer, and with no collapse inside the run, it returns what the jittable
     `max_radius()` / `first_collapse()` return."""
     poly = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
-    laser = imrax.scenes.laser_bubble(300e-6, 40e-6, imrax.NeoHookean(shear_modulus=5e3,
-                                                                       viscosity=0.05),
-                                      gas="polytropic")
+    laser = imrax.scenes.laser_bubble(
+        300e-6, 40e-6, imrax.NeoHookean(shear_modulus=5e3, viscosity=0.05), gas="polytropic"
+    )
     kw = dict(n_save=61, max_steps=20000)  # one structure: one program for three runs
-    runs = [imrax.simulate(poly, 40e-6, **kw),
-            imrax.simulate(poly, 40e-6, n_save=401, save_steps=False),
-            imrax.simulate(poly, 8e-6, **kw),                # still growing: no collapse
-            imrax.simulate(laser, 60e-6, **kw)]
+    runs = [
+        imrax.simulate(poly, 40e-6, **kw),
+        imrax.simulate(poly, 40e-6, n_save=401, save_steps=False),
+        imrax.simulate(poly, 8e-6, **kw),  # still growing: no collapse
+        imrax.simulate(laser, 60e-6, **kw),
+    ]
     for tr in runs:
         host = tr._extrema_host()
         jit = [float(x) for x in jax.jit(lambda tr: tr._extrema())(tr)]

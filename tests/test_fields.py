@@ -69,10 +69,12 @@ def test_round_trip_and_wall():
     err = np.abs(np.asarray(F.reference_radius(r, R, R0)) / r0 - 1)
     np.testing.assert_array_less(err, 8 * np.finfo(float).eps * (1 + lam3))
     rr = R * (1 + 10 ** rng.uniform(-9, 2, 400))
-    np.testing.assert_allclose(F.current_radius(F.reference_radius(rr, R, R0), R, R0), rr,
-                               rtol=1e-13)
-    np.testing.assert_allclose(np.asarray(r) ** 3 - r0**3, R**3 - R0**3,
-                               rtol=1e-10, atol=1e-12 * np.max(r0) ** 3)
+    np.testing.assert_allclose(
+        F.current_radius(F.reference_radius(rr, R, R0), R, R0), rr, rtol=1e-13
+    )
+    np.testing.assert_allclose(
+        np.asarray(r) ** 3 - r0**3, R**3 - R0**3, rtol=1e-10, atol=1e-12 * np.max(r0) ** 3
+    )
     assert np.all(np.asarray(F.reference_radius(R, R, R0)) == R0)
     assert np.all(np.asarray(F.current_radius(np.full_like(R, R0), R, R0)) == R)
 
@@ -84,8 +86,11 @@ def test_wall_of_a_trajectory(trajectories):
     f = F.eulerian(tr, np.zeros(1), from_wall=True)
     assert np.all(np.asarray(f.r0) == float(tr.bubble.R0))
     np.testing.assert_allclose(
-        f.elastic_stress[:, 0], tr.bubble.gel.elastic_stress(tr.R / tr.bubble.R0), rtol=1e-13,
-        atol=1e-12 * float(tr.bubble.gel.shear_modulus))
+        f.elastic_stress[:, 0],
+        tr.bubble.gel.elastic_stress(tr.R / tr.bubble.R0),
+        rtol=1e-13,
+        atol=1e-12 * float(tr.bubble.gel.shear_modulus),
+    )
 
 
 def test_lagrangian_matches_eulerian(trajectories):
@@ -97,10 +102,15 @@ def test_lagrangian_matches_eulerian(trajectories):
     np.testing.assert_allclose(lag.r, F.path(tr, r0))
     R, Rd = tr.R[:, None], tr.Rdot[:, None]
     gel, R0 = tr.bubble.gel, tr.bubble.R0
-    np.testing.assert_allclose(lag.radial_stress, F.radial_stress(gel, R0, R, Rd, lag.r),
-                               rtol=1e-9, atol=1e-9 * float(gel.shear_modulus))
-    np.testing.assert_allclose(lag.radial_strain, F.radial_strain(R0, R, lag.r),
-                               rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(
+        lag.radial_stress,
+        F.radial_stress(gel, R0, R, Rd, lag.r),
+        rtol=1e-9,
+        atol=1e-9 * float(gel.shear_modulus),
+    )
+    np.testing.assert_allclose(
+        lag.radial_strain, F.radial_strain(R0, R, lag.r), rtol=1e-9, atol=1e-10
+    )
     np.testing.assert_allclose(lag.r0, np.broadcast_to(r0, lag.r0.shape), rtol=1e-9)
     grid = np.linspace(0.0, 200e-6, 101)
     eu = F.eulerian(tr, grid)
@@ -133,12 +143,12 @@ def test_stress_integral_reproduces_J(trajectories, case):
     assert idx.size > 25
     if case[0] == "agarose-0.3":
         assert np.min(np.asarray(tr.R)[idx]) < R0  # the collapse below R0 is covered
-    edges = np.concatenate([[1e-12], np.geomspace(1e-11, 0.5, 100),
-                            1 - np.geomspace(0.5, 1e-12, 100)[1:], [1.0]])
+    edges = np.concatenate(
+        [[1e-12], np.geomspace(1e-11, 0.5, 100), 1 - np.geomspace(0.5, 1e-12, 100)[1:], [1.0]]
+    )
     q, w = _gauss_panels(edges, 24)
     r0 = R0 / q
-    sub = eqx.tree_at(lambda t: (t.t, t.R, t.Rdot), tr,
-                      (tr.t[idx], tr.R[idx], tr.Rdot[idx]))
+    sub = eqx.tree_at(lambda t: (t.t, t.R, t.Rdot), tr, (tr.t[idx], tr.R[idx], tr.Rdot[idx]))
     lag = F.lagrangian(sub, r0)
     jac = 3.0 * R0**3 / q**4
     J_lag = np.sum(np.asarray(lag.radial_stress) / np.asarray(lag.r) ** 3 * (jac * w), axis=1)
@@ -165,8 +175,11 @@ def _qlkv_energy(G, a):
     return W
 
 
-@pytest.mark.parametrize("gel", [imrax.QuadraticKelvinVoigt(7.5e3, 0.028, 0.15),
-                                 imrax.NeoHookean(31e3, 0.15)], ids=["qlkv", "nh"])
+@pytest.mark.parametrize(
+    "gel",
+    [imrax.QuadraticKelvinVoigt(7.5e3, 0.028, 0.15), imrax.NeoHookean(31e3, 0.15)],
+    ids=["qlkv", "nh"],
+)
 def test_stresses_from_strain_energy_and_velocity(gel):
     """Elastic part: the deviatoric Cauchy stress of the strain energy,
     sigma_i = lam_i dW/dlam_i - p with lam = (l^-2, l, l), gives tau_rr and tau_tt =
@@ -197,15 +210,20 @@ def test_stresses_from_strain_energy_and_velocity(gel):
 def test_fields_hoop_is_minus_half_radial(trajectories):
     """On the Fields of a real run, tau_tt = -tau_rr / 2 (a traceless deviator)."""
     tr = trajectories[("agarose-1.0", "qlkv")]
-    for f in (F.lagrangian(tr, np.asarray(F.PAPER_DISTANCES)),
-              F.eulerian(tr, np.linspace(1e-6, 300e-6, 50))):
+    for f in (
+        F.lagrangian(tr, np.asarray(F.PAPER_DISTANCES)),
+        F.eulerian(tr, np.linspace(1e-6, 300e-6, 50)),
+    ):
         ok = np.asarray(f.valid)
-        np.testing.assert_allclose(np.asarray(f.hoop_stress)[ok],
-                                   -0.5 * np.asarray(f.radial_stress)[ok], rtol=1e-15)
+        np.testing.assert_allclose(
+            np.asarray(f.hoop_stress)[ok], -0.5 * np.asarray(f.radial_stress)[ok], rtol=1e-15
+        )
         np.testing.assert_allclose(
             np.asarray(f.radial_stress)[ok],
-            np.asarray(f.elastic_stress)[ok] + np.asarray(f.viscous_stress)[ok], rtol=1e-12,
-            atol=1e-9)
+            np.asarray(f.elastic_stress)[ok] + np.asarray(f.viscous_stress)[ok],
+            rtol=1e-12,
+            atol=1e-9,
+        )
 
 
 def _synthetic(R0=1.0e-6, a=60.0, T=10e-6, n=20001, gel=None):
@@ -215,10 +233,18 @@ def _synthetic(R0=1.0e-6, a=60.0, T=10e-6, n=20001, gel=None):
     R = R0 * (1 + a * np.sin(np.pi * t / T) ** 2)
     Rd = R0 * a * (np.pi / T) * np.sin(2 * np.pi * t / T)
     bubble = imrax.Bubble(R0=R0, gel=gel or imrax.QuadraticKelvinVoigt(7.5e3, 0.028, 0.15))
-    return imrax.Trajectory(t=jnp.asarray(t), R=jnp.asarray(R), Rdot=jnp.asarray(Rd),
-                            p_b=jnp.ones_like(t), T=None, y=None, bubble=bubble,
-                            result=imrax.RESULTS.successful, t_final=jnp.asarray(t[-1]),
-                            stats={})
+    return imrax.Trajectory(
+        t=jnp.asarray(t),
+        R=jnp.asarray(R),
+        Rdot=jnp.asarray(Rd),
+        p_b=jnp.ones_like(t),
+        T=None,
+        y=None,
+        bubble=bubble,
+        result=imrax.RESULTS.successful,
+        t_final=jnp.asarray(t[-1]),
+        stats={},
+    )
 
 
 def test_strain_rate_is_time_derivative_of_strain(trajectories):
@@ -247,15 +273,23 @@ def test_qlkv_alpha_zero_equals_neo_hookean(trajectories):
     """QLKV with alpha = 0 gives the neo-Hookean fields, on both kinds of grid."""
     tr = trajectories[("agarose-1.0", "nh")]
     q = _with_gel(tr, imrax.QuadraticKelvinVoigt(31e3, 0.0, 0.15))
-    for fn, x in ((F.lagrangian, np.asarray(F.PAPER_DISTANCES)),
-                  (F.eulerian, np.linspace(0, 150e-6, 40))):
+    for fn, x in (
+        (F.lagrangian, np.asarray(F.PAPER_DISTANCES)),
+        (F.eulerian, np.linspace(0, 150e-6, 40)),
+    ):
         a, b = fn(tr, x), fn(q, x)
-        for name in ("elastic_stress", "viscous_stress", "radial_stress", "hoop_stress",
-                     "radial_strain", "radial_strain_rate"):
-            np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-13,
-                                       atol=1e-12, err_msg=name)
-    np.testing.assert_allclose(F.transition_distance(q), F.transition_distance(tr),
-                               rtol=1e-12)
+        for name in (
+            "elastic_stress",
+            "viscous_stress",
+            "radial_stress",
+            "hoop_stress",
+            "radial_strain",
+            "radial_strain_rate",
+        ):
+            np.testing.assert_allclose(
+                getattr(b, name), getattr(a, name), rtol=1e-13, atol=1e-12, err_msg=name
+            )
+    np.testing.assert_allclose(F.transition_distance(q), F.transition_distance(tr), rtol=1e-12)
 
 
 # ---------------------------------------------------------------------------------------
@@ -271,8 +305,7 @@ def test_mirror_asymmetry_limits():
     np.testing.assert_allclose(ph.t_max, 5e-6, rtol=1e-9)
     np.testing.assert_allclose(ph.t_collapse, 10e-6, rtol=1e-9)
     # R = 2 R0 when sin^2(pi t/T) = 1/a.
-    np.testing.assert_allclose(ph.t_onset, 10e-6 / np.pi * np.arcsin(np.sqrt(1 / 60)),
-                               rtol=1e-5)
+    np.testing.assert_allclose(ph.t_onset, 10e-6 / np.pi * np.arcsin(np.sqrt(1 / 60)), rtol=1e-5)
 
 
 def test_phase_durations(trajectories):
@@ -281,13 +314,12 @@ def test_phase_durations(trajectories):
     for c in CASES:
         tr = trajectories[c]
         ph = F.phase_durations(tr)
-        np.testing.assert_allclose(ph.growth + ph.collapse, ph.t_collapse - ph.t_onset,
-                                   rtol=1e-12)
+        np.testing.assert_allclose(ph.growth + ph.collapse, ph.t_collapse - ph.t_onset, rtol=1e-12)
         np.testing.assert_allclose(ph.ratio, ph.collapse / ph.growth, rtol=1e-14)
-        np.testing.assert_allclose(ph.rayleigh_time,
-                                   0.915 * ph.R_max * np.sqrt(998.2 / 101325.0), rtol=1e-14)
-        np.testing.assert_allclose(ph.collapse_scaled * ph.rayleigh_time, ph.collapse,
-                                   rtol=1e-14)
+        np.testing.assert_allclose(
+            ph.rayleigh_time, 0.915 * ph.R_max * np.sqrt(998.2 / 101325.0), rtol=1e-14
+        )
+        np.testing.assert_allclose(ph.collapse_scaled * ph.rayleigh_time, ph.collapse, rtol=1e-14)
         t, R = np.asarray(tr.t), np.asarray(tr.R)
         R_on = np.interp(float(ph.t_onset), t, R)
         np.testing.assert_allclose(R_on, 2 * float(tr.bubble.R0), rtol=2e-2)
@@ -341,8 +373,9 @@ def test_field_gradients_match_finite_differences(trajectories):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", [("agarose-1.0", "qlkv"), ("agarose-0.3", "qlkv")],
-                         ids=lambda c: "-".join(c))
+@pytest.mark.parametrize(
+    "case", [("agarose-1.0", "qlkv"), ("agarose-0.3", "qlkv")], ids=lambda c: "-".join(c)
+)
 def test_gradient_through_solver_matches_finite_differences(case):
     """Reverse-mode gradient of the maximum compressive stress at 10 um (max over saved
     samples) with respect to G and alpha, through `simulate` (energy gas, 12 points,
@@ -360,8 +393,7 @@ def test_gradient_through_solver_matches_finite_differences(case):
     p = jnp.asarray({"agarose-1.0": (7.5e3, 0.028), "agarose-0.3": (440.0, 0.015)}[gel])
     g = np.asarray(jax.grad(f)(p))
     h = np.asarray(p) * 1e-4
-    fd = np.asarray([(f(p.at[i].add(h[i])) - f(p.at[i].add(-h[i]))) / (2 * h[i])
-                     for i in range(2)])
+    fd = np.asarray([(f(p.at[i].add(h[i])) - f(p.at[i].add(-h[i]))) / (2 * h[i]) for i in range(2)])
     assert np.all(np.isfinite(g))
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9 * float(f(p)))
 
@@ -375,10 +407,12 @@ R10 = np.asarray([10e-6])
 def test_finding_a_qlkv_larger_elastic_compression_in_stiff_gel(trajectories):
     """(a) In the 1 % gel, QLKV gives a larger maximum compressive elastic stress at 10 um
     than neo-Hookean (strain stiffening)."""
-    q = float(F.max_compressive_stress(trajectories[("agarose-1.0", "qlkv")], R10,
-                                       component="elastic")[0])
-    n = float(F.max_compressive_stress(trajectories[("agarose-1.0", "nh")], R10,
-                                       component="elastic")[0])
+    q = float(
+        F.max_compressive_stress(trajectories[("agarose-1.0", "qlkv")], R10, component="elastic")[0]
+    )
+    n = float(
+        F.max_compressive_stress(trajectories[("agarose-1.0", "nh")], R10, component="elastic")[0]
+    )
     assert q > 1.5 * n, (q, n)
 
 
@@ -464,7 +498,8 @@ def test_reproduce_quick(tmp_path, trajectories):
         c = data[f"{g}-{m}"]
         tr = trajectories[(g, m)]
         np.testing.assert_allclose(c["R_max_m"], float(tr.max_radius()[0]))
-        np.testing.assert_allclose(c["max_tensile_stress_Pa"],
-                                   float(F.max_tensile_stress(tr, R10)[0]))
+        np.testing.assert_allclose(
+            c["max_tensile_stress_Pa"], float(F.max_tensile_stress(tr, R10)[0])
+        )
     s2 = paper.main(str(tmp_path), quick=True, force=True, verbose=False)
     assert s2 == s

@@ -39,9 +39,14 @@ def test_equilibrium_is_a_fixed_point(gel, gas):
 
 # One solve in the default run (the others are slow: each is its own compile, ~11 s, and
 # the fixed point above already holds for every combination).
-@pytest.mark.parametrize("gel,gas", [
-    pytest.param(g, s, marks=() if (g, s) == ("qlkv", "energy") else pytest.mark.slow)
-    for g in GELS for s in GASES])
+@pytest.mark.parametrize(
+    "gel,gas",
+    [
+        pytest.param(g, s, marks=() if (g, s) == ("qlkv", "energy") else pytest.mark.slow)
+        for g in GELS
+        for s in GASES
+    ],
+)
 def test_equilibrium_is_stationary(gel, gas):
     """No forcing, at rest at R0 with p_b = P0 + 2S/R0: the bubble stays put."""
     b = imrax.Bubble(R0=2e-6, gel=GELS[gel], gas=GASES[gas], forcing=imrax.NoForcing())
@@ -116,8 +121,13 @@ def test_keller_miksis_tends_to_rayleigh_plesset():
 
 
 def _oscillating(gas, R0=10e-6, start=2.0):
-    return imrax.Bubble(R0=R0, gel=imrax.Newtonian(1e-3), gas=gas, forcing=imrax.NoForcing(),
-                        initial=imrax.FreeOscillation(start * R0))
+    return imrax.Bubble(
+        R0=R0,
+        gel=imrax.Newtonian(1e-3),
+        gas=gas,
+        forcing=imrax.NoForcing(),
+        initial=imrax.FreeOscillation(start * R0),
+    )
 
 
 def test_energy_equation_limits():
@@ -126,11 +136,19 @@ def test_energy_equation_limits():
     iso = imrax.simulate(_oscillating(imrax.Isothermal()), t_end, n_save=400)
     adi = imrax.simulate(_oscillating(imrax.Polytropic(1.4)), t_end, n_save=400)
     fast = imrax.simulate(
-        _oscillating(imrax.EnergyEquation(n_points=8, conductivity_slope=1e-8,
-                                          conductivity_offset=1e4)), t_end, n_save=400)
+        _oscillating(
+            imrax.EnergyEquation(n_points=8, conductivity_slope=1e-8, conductivity_offset=1e4)
+        ),
+        t_end,
+        n_save=400,
+    )
     off = imrax.simulate(
-        _oscillating(imrax.EnergyEquation(n_points=8, conductivity_slope=1e-16,
-                                          conductivity_offset=1e-14)), t_end, n_save=400)
+        _oscillating(
+            imrax.EnergyEquation(n_points=8, conductivity_slope=1e-16, conductivity_offset=1e-14)
+        ),
+        t_end,
+        n_save=400,
+    )
     for tr in (iso, adi, fast, off):
         assert bool(tr.ok), tr.message
     err = lambda a, b: np.max(np.abs(np.asarray(a.R) - np.asarray(b.R))) / 20e-6
@@ -146,9 +164,13 @@ def test_grid_convergence_second_order():
     t_end = 4e-6
     Rs = []
     for N in (8, 16, 32, 64):
-        tr = imrax.simulate(_oscillating(imrax.EnergyEquation(n_points=N), start=1.2), t_end,
-                            n_save=100,
-                            rtol=1e-10, atol=1e-12)
+        tr = imrax.simulate(
+            _oscillating(imrax.EnergyEquation(n_points=N), start=1.2),
+            t_end,
+            n_save=100,
+            rtol=1e-10,
+            atol=1e-12,
+        )
         assert bool(tr.ok), tr.message
         Rs.append(np.asarray(tr.R))
     d = [np.max(np.abs(Rs[i] - Rs[i + 1])) for i in range(3)]
@@ -163,8 +185,10 @@ def test_tolerance_convergence():
     errs = []
     for rtol in (1e-4, 1e-6, 1e-8):
         tr = imrax.simulate(b, 20e-6, rtol=rtol, atol=rtol * 1e-2)
-        errs.append(abs(float(tr.max_radius()[0]) / float(ref.max_radius()[0]) - 1)
-                    + abs(float(tr.first_collapse()[1]) / float(ref.first_collapse()[1]) - 1))
+        errs.append(
+            abs(float(tr.max_radius()[0]) / float(ref.max_radius()[0]) - 1)
+            + abs(float(tr.first_collapse()[1]) / float(ref.first_collapse()[1]) - 1)
+        )
     assert errs[0] > errs[1] > errs[2], errs
     assert errs[2] < 1e-6
 
@@ -193,8 +217,9 @@ def test_vmap_equals_loop_and_no_recompile():
 
 def _scalar_of_R(theta, adjoint):
     G, a, mu, R0 = theta
-    b = imrax.Bubble(R0=R0, gel=imrax.QuadraticKelvinVoigt(G, a, mu),
-                     gas=imrax.EnergyEquation(n_points=6))
+    b = imrax.Bubble(
+        R0=R0, gel=imrax.QuadraticKelvinVoigt(G, a, mu), gas=imrax.EnergyEquation(n_points=6)
+    )
     tr = imrax.simulate(b, 6e-6, n_save=61, rtol=1e-10, atol=1e-12, adjoint=adjoint)
     return jnp.mean(tr.R) / 1e-4
 

@@ -15,14 +15,36 @@ import pathlib
 SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "imrax"
 
 LAYERS = [
-    ("base", ["imrax._checks", "imrax._results", "imrax._table1", "imrax._plotting",
-              "imrax._cache"]),
-    ("physics components", ["imrax._medium", "imrax._initial", "imrax._components",
-                            "imrax.forcing", "imrax.gas", "imrax.gel", "imrax.wall"]),
+    (
+        "base",
+        ["imrax._checks", "imrax._results", "imrax._table1", "imrax._plotting", "imrax._cache"],
+    ),
+    (
+        "physics components",
+        [
+            "imrax._medium",
+            "imrax._initial",
+            "imrax._components",
+            "imrax.forcing",
+            "imrax.gas",
+            "imrax.gel",
+            "imrax.wall",
+        ],
+    ),
     ("bubble", ["imrax._bubble"]),
-    ("solve / parameters", ["imrax._solve", "imrax._adjoint", "imrax._chord",
-                            "imrax._rosenbrock", "imrax._trajectory", "imrax._parameters",
-                            "imrax.fields", "imrax.cache"]),
+    (
+        "solve / parameters",
+        [
+            "imrax._solve",
+            "imrax._adjoint",
+            "imrax._chord",
+            "imrax._rosenbrock",
+            "imrax._trajectory",
+            "imrax._parameters",
+            "imrax.fields",
+            "imrax.cache",
+        ],
+    ),
     ("scenes / presets / sweep", ["imrax.scenes", "imrax.presets", "imrax.sweep"]),
     ("rheometry", ["imrax.rheometry"]),
     ("cli / paper", ["imrax.cli", "imrax.paper", "imrax.__main__"]),
@@ -53,8 +75,9 @@ def _imports(name: str, path: pathlib.Path, modules) -> set[str]:
                 target = node.module
             else:
                 continue
-            submodules = {f"{target}.{a.name}" for a in node.names
-                          if f"{target}.{a.name}" in modules}
+            submodules = {
+                f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in modules
+            }
             deps.update(submodules)
             if node.module or len(submodules) < len(node.names):
                 deps.add(target)  # `from . import sub` needs only the submodule
@@ -102,7 +125,7 @@ def test_the_import_graph_has_no_cycle():
         stack.append(node)
         for d in sorted(graph[node]):
             if state.get(d) == "open":
-                cycles.append(stack[stack.index(d):] + [d])
+                cycles.append(stack[stack.index(d) :] + [d])
             elif d not in state:
                 visit(d)
         stack.pop()

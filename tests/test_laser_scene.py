@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 import imrax
-from imrax.rheometry import from_arrays
-from imrax.rheometry import joint
+from imrax.rheometry import from_arrays, joint
 from imrax.scenes import (
     WithVapor,
     laser_bubble,
@@ -30,7 +29,8 @@ def test_saturation_vapor_pressure_formula():
     # code of Zhu et al. uses, 3116.7757 Pa, is reproduced to 1e-6).
     assert float(saturation_vapor_pressure(298.15)) == pytest.approx(3116.7757, rel=1e-6)
     assert float(saturation_vapor_pressure(373.15)) == pytest.approx(
-        1.17e11 * math.exp(-5200 / 373.15), rel=1e-14)
+        1.17e11 * math.exp(-5200 / 373.15), rel=1e-14
+    )
 
 
 def test_laser_scene_takes_every_gas_name_of_the_presets():
@@ -99,8 +99,15 @@ def test_rayleigh_collapse_time(vapor):
     # compressed with the gas would not give the (P0 - p_v) law.
     medium = imrax.Medium(surface_tension=0.0)
     R_max = 200e-6
-    b = laser_bubble(R_max, R_max / 200, imrax.Newtonian(0.0), vapor=vapor, medium=medium,
-                     gas="isothermal", wall="rp")
+    b = laser_bubble(
+        R_max,
+        R_max / 200,
+        imrax.Newtonian(0.0),
+        vapor=vapor,
+        medium=medium,
+        gas="isothermal",
+        wall="rp",
+    )
     pv = float(saturation_vapor_pressure(medium.temperature)) if vapor else 0.0
     t_R = float(rayleigh_collapse_time(R_max, medium, vapor_pressure=pv))
     tr = imrax.simulate(b, 1.05 * t_R, n_save=201, rtol=1e-8, atol=1e-10)
@@ -128,8 +135,9 @@ def test_vapor_is_a_constant_partial_pressure():
 def test_frozen_vapor_initial_state():
     # vapor="frozen": the vapour of R_max is part of the gas (no WithVapor wrapper), so
     # p_b(0) holds it, and a bad `vapor` string is refused (no solve: a fast test).
-    frozen = laser_bubble(300e-6, 30e-6, imrax.NeoHookean(2e3, 0.2), vapor="frozen",
-                          gas="polytropic")
+    frozen = laser_bubble(
+        300e-6, 30e-6, imrax.NeoHookean(2e3, 0.2), vapor="frozen", gas="polytropic"
+    )
     assert not isinstance(frozen.gas, WithVapor)
     _, _, p0 = frozen.initial.state(frozen.R0, frozen.medium)
     assert float(p0) == pytest.approx((P0 + 2 * S / 30e-6) * 0.1**3 + 3116.7757, rel=1e-6)
@@ -166,8 +174,9 @@ def test_frozen_vapor_is_compressed_with_the_gas():
 
 
 def test_energy_equation_gas_with_vapor_runs_and_rests():
-    b = laser_bubble(200e-6, 25e-6, imrax.NeoHookean(3e3, 0.2), vapor=True, gas="energy",
-                     n_points=8)
+    b = laser_bubble(
+        200e-6, 25e-6, imrax.NeoHookean(3e3, 0.2), vapor=True, gas="energy", n_points=8
+    )
     tr = imrax.simulate(b, 200e-6, n_save=5)
     assert tr.ok and tr.T.shape == (5, 9)
     # the temperature relaxes to T_inf and the bubble to just above R_eq
@@ -203,8 +212,10 @@ def test_vapor_pressure_is_one_parameter():
     assert float(b8.initial.vapor_pressure) == 8e3 == float(b8.gas.vapor_partial_pressure)
     ref = laser_bubble(300e-6, 40e-6, gel, vapor=8e3, gas="polytropic")
     kw = dict(ts=np.linspace(0.0, 40e-6, 41), rtol=1e-9, atol=1e-11)
-    np.testing.assert_array_equal(np.asarray(imrax.simulate(b8, 40e-6, **kw).R),
-                                  np.asarray(imrax.simulate(ref, 40e-6, **kw).R))
+    np.testing.assert_array_equal(
+        np.asarray(imrax.simulate(b8, 40e-6, **kw).R),
+        np.asarray(imrax.simulate(ref, 40e-6, **kw).R),
+    )
 
     def R_end(pv):
         return imrax.simulate(imrax.with_parameters(b, vapor_pressure=pv), 40e-6, **kw).R[-1]
@@ -213,8 +224,7 @@ def test_vapor_pressure_is_one_parameter():
     fd = (float(R_end(8e3 + 10.0)) - float(R_end(8e3 - 10.0))) / 20.0
     assert g == pytest.approx(fd, rel=1e-4)
     # The frozen scene has no condensing vapour: only the initial state moves.
-    bf = imrax.with_parameters(laser_bubble(300e-6, 40e-6, gel, vapor="frozen"),
-                               vapor_pressure=8e3)
+    bf = imrax.with_parameters(laser_bubble(300e-6, 40e-6, gel, vapor="frozen"), vapor_pressure=8e3)
     assert float(bf.initial.vapor_pressure) == 8e3
 
 
@@ -236,8 +246,9 @@ def test_bad_input():
 # Window rule and joint fit on synthetic laser records
 
 
-def _synthetic(R_max, R_eq, G, mu, *, dt=1e-6, t_end=120e-6, offset=0.4e-6, noise=0.0,
-               seed=0, gas="polytropic"):
+def _synthetic(
+    R_max, R_eq, G, mu, *, dt=1e-6, t_end=120e-6, offset=0.4e-6, noise=0.0, seed=0, gas="polytropic"
+):
     from imrax.rheometry.losses import simulate_record
 
     b = laser_bubble(R_max, R_eq, imrax.NeoHookean(G, mu), gas=gas)
@@ -247,8 +258,9 @@ def _synthetic(R_max, R_eq, G, mu, *, dt=1e-6, t_end=120e-6, offset=0.4e-6, nois
     # frames before the simulation's start: the growth phase, which the window removes
     pre = np.arange(-8, 0) * dt
     R_pre = R_max * (1 - ((pre + offset) / (10 * dt)) ** 2)
-    return from_arrays(np.concatenate([pre, t]), np.concatenate([R_pre, R]),
-                       name=f"syn-{R_eq * 1e6:.0f}")
+    return from_arrays(
+        np.concatenate([pre, t]), np.concatenate([R_pre, R]), name=f"syn-{R_eq * 1e6:.0f}"
+    )
 
 
 def test_window_rule_starts_at_Rmax_and_stops_at_a_collapse():
@@ -275,8 +287,10 @@ def test_joint_residuals_vanish_at_the_truth_and_padding_does_not_count():
 
     cases = [(260e-6, 32e-6, 0.4e-6, 2), (200e-6, 22e-6, 0.7e-6, 1)]
     # t_end as in the window test above: the same record length, one compiled solve
-    raw = [_synthetic(R_max, R_eq, 3e3, 0.15, t_end=150e-6, offset=off)
-           for R_max, R_eq, off, _ in cases]
+    raw = [
+        _synthetic(R_max, R_eq, 3e3, 0.15, t_end=150e-6, offset=off)
+        for R_max, R_eq, off, _ in cases
+    ]
     recs = [joint.free_oscillation_record(d, n) for d, (*_, n) in zip(raw, cases)]
     assert len(recs[1]) < len(recs[0])
     tmpl = laser_bubble(260e-6, 32e-6, imrax.NeoHookean(3e3, 0.15), gas="polytropic")
@@ -285,11 +299,13 @@ def test_joint_residuals_vanish_at_the_truth_and_padding_does_not_count():
     # truth: the record clock starts at its R_max frame, so t_offset = offset + t(frame)
     truth = {("shear_modulus", None): 3e3, ("viscosity", None): 0.15}
     for k, (d, (R_max, R_eq, off, _)) in enumerate(zip(raw, cases)):
-        truth.update({("R0", k): R_eq, ("start_radius", k): R_max,
-                      ("t_offset", k): off + float(d.t_Rmax)})
+        truth.update(
+            {("R0", k): R_eq, ("start_radius", k): R_max, ("t_offset", k): off + float(d.t_Rmax)}
+        )
     names = jm.full_names()
-    z = jnp.asarray([float(jm.transform(n, k).inverse(jnp.asarray(truth[(n, k)])))
-                     for n, k in names])
+    z = jnp.asarray(
+        [float(jm.transform(n, k).inverse(jnp.asarray(truth[(n, k)]))) for n, k in names]
+    )
     jm_c = dataclasses.replace(jm, names=("", ""))  # as fit_joint calls it
     r = np.asarray(joint._joint_residuals(z, jm_c))
     w = np.asarray(jm.stacked.weights) > 0
@@ -310,14 +326,23 @@ def test_joint_fit_recovers_synthetic_records():
     # start at G/2, 2 mu without the grid, LM ends in a local minimum: the misfit of an
     # oscillating record has one per mismatched collapse.)
     truth = {"G": 3e3, "mu": 0.15}
-    recs = [_synthetic(260e-6, 32e-6, 3e3, 0.15, t_end=70e-6, offset=0.4e-6),
-            _synthetic(200e-6, 22e-6, 3e3, 0.15, t_end=70e-6, offset=0.7e-6)]
+    recs = [
+        _synthetic(260e-6, 32e-6, 3e3, 0.15, t_end=70e-6, offset=0.4e-6),
+        _synthetic(200e-6, 22e-6, 3e3, 0.15, t_end=70e-6, offset=0.7e-6),
+    ]
     # a small grid that does not hold the truth (2 x 2 gel points, 4 R_eq factors) and one
     # start, to keep this test short; the studies use the default grid and 3 starts
-    res = joint.fit_laser(recs, "nh", gas="polytropic", n_collapses=2,
-                          R_eq_init=[28e-6, 25e-6], max_iterations=30, n_starts=1,
-                          grid={"shear_modulus": (1e3, 5e3), "viscosity": (0.08, 0.25)},
-                          R_eq_factors=(0.85, 1.0, 1.2, 1.45))
+    res = joint.fit_laser(
+        recs,
+        "nh",
+        gas="polytropic",
+        n_collapses=2,
+        R_eq_init=[28e-6, 25e-6],
+        max_iterations=30,
+        n_starts=1,
+        grid={"shear_modulus": (1e3, 5e3), "viscosity": (0.08, 0.25)},
+        R_eq_factors=(0.85, 1.0, 1.2, 1.45),
+    )
     p = res.sections()
     assert res.converged, res.message
     assert p["shared"]["shear_modulus"] == pytest.approx(truth["G"], rel=2e-3)
@@ -337,8 +362,8 @@ def test_joint_fit_recovers_synthetic_records():
         assert row["lower"] <= row["value"] <= row["upper"]
     # the joint Jacobian is block sparse: record 0's residuals do not depend on record 1's
     n = res.residuals.shape[1]
-    assert np.all(res.jacobian[:n, 2 + 3:] == 0.0)
-    assert np.any(res.jacobian[n:, 2 + 3:] != 0.0)
+    assert np.all(res.jacobian[:n, 2 + 3 :] == 0.0)
+    assert np.any(res.jacobian[n:, 2 + 3 :] != 0.0)
 
 
 def test_one_rayleigh_collapse_time():
@@ -355,4 +380,5 @@ def test_one_rayleigh_collapse_time():
     tr = imrax.simulate(imrax.preset("agarose-1.0-nh", gas="polytropic"), 20e-6, n_save=201)
     ph = F.phase_durations(tr)
     assert float(ph.rayleigh_time) == pytest.approx(
-        0.915 * float(ph.R_max) * np.sqrt(998.2 / 101325.0), rel=1e-14)
+        0.915 * float(ph.R_max) * np.sqrt(998.2 / 101325.0), rel=1e-14
+    )

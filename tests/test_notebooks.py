@@ -32,8 +32,9 @@ KERNEL_NAME = "imrax-notebook-test"
 #: Per-cell limit [s]; the whole set is meant to take a few minutes on 2 cores.
 CELL_TIMEOUT = 900
 
-pytestmark = pytest.mark.skipif(os.environ.get("IMRAX_SKIP_NOTEBOOKS", "0") == "1",
-                                reason="IMRAX_SKIP_NOTEBOOKS=1")
+pytestmark = pytest.mark.skipif(
+    os.environ.get("IMRAX_SKIP_NOTEBOOKS", "0") == "1", reason="IMRAX_SKIP_NOTEBOOKS=1"
+)
 
 
 def _source(nb_path):
@@ -46,15 +47,21 @@ def kernel_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("kernels")
     spec = d / KERNEL_NAME
     spec.mkdir()
-    env = {"IMRAX_NOTEBOOK_SMALL": os.environ.get("IMRAX_NOTEBOOK_SMALL", "1"),
-           "MPLBACKEND": "module://matplotlib_inline.backend_inline",
-           "PYTHONWARNINGS": "ignore::DeprecationWarning"}
-    (spec / "kernel.json").write_text(json.dumps({
-        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
-        "display_name": "imrax notebook tests",
-        "language": "python",
-        "env": env,
-    }))
+    env = {
+        "IMRAX_NOTEBOOK_SMALL": os.environ.get("IMRAX_NOTEBOOK_SMALL", "1"),
+        "MPLBACKEND": "module://matplotlib_inline.backend_inline",
+        "PYTHONWARNINGS": "ignore::DeprecationWarning",
+    }
+    (spec / "kernel.json").write_text(
+        json.dumps(
+            {
+                "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+                "display_name": "imrax notebook tests",
+                "language": "python",
+                "env": env,
+            }
+        )
+    )
     return d
 
 
@@ -68,11 +75,20 @@ def _execute(nb_path, kernel_dir):
     nb = jupytext.read(nb_path)
     ksm = KernelSpecManager(kernel_dirs=[str(kernel_dir)])
     # IPC sockets in a private folder: no TCP ports to pick, nothing listening on the network.
-    km = KernelManager(kernel_name=KERNEL_NAME, kernel_spec_manager=ksm, transport="ipc",
-                       ip=str(kernel_dir / f"{nb_path.stem}-ipc"))
-    client = NotebookClient(nb, km=km, kernel_name=KERNEL_NAME, timeout=CELL_TIMEOUT,
-                            allow_errors=False,
-                            resources={"metadata": {"path": str(NB_DIR)}})
+    km = KernelManager(
+        kernel_name=KERNEL_NAME,
+        kernel_spec_manager=ksm,
+        transport="ipc",
+        ip=str(kernel_dir / f"{nb_path.stem}-ipc"),
+    )
+    client = NotebookClient(
+        nb,
+        km=km,
+        kernel_name=KERNEL_NAME,
+        timeout=CELL_TIMEOUT,
+        allow_errors=False,
+        resources={"metadata": {"path": str(NB_DIR)}},
+    )
     t0 = time.perf_counter()
     client.execute(cleanup_kc=True)  # shut the kernel down (we own the manager), even on failure
     elapsed = time.perf_counter() - t0
@@ -102,8 +118,9 @@ def test_notebook_uses_public_api(nb_path):
     assert "scipy_reference" not in src and "conftest" not in src
     jupytext = pytest.importorskip("jupytext")
     first = next(c for c in jupytext.read(nb_path).cells if c.cell_type == "code")
-    assert 'jax.config.update("jax_enable_x64", True)' in first.source, \
+    assert 'jax.config.update("jax_enable_x64", True)' in first.source, (
         "the first code cell must switch float64 on"
+    )
     assert "IMRAX_NOTEBOOK_SMALL" in src, "the notebook must honour the small-size switch"
 
 
@@ -111,9 +128,11 @@ def test_notebook_uses_public_api(nb_path):
 DEFAULT_RUN = ("04_ensembles",)
 
 
-@pytest.mark.parametrize("nb_path", [
-    p if p.stem in DEFAULT_RUN else pytest.param(p, marks=pytest.mark.slow) for p in NOTEBOOKS
-], ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize(
+    "nb_path",
+    [p if p.stem in DEFAULT_RUN else pytest.param(p, marks=pytest.mark.slow) for p in NOTEBOOKS],
+    ids=[p.stem for p in NOTEBOOKS],
+)
 def test_notebook_runs(nb_path, kernel_dir):
     nb, elapsed = _execute(nb_path, kernel_dir)
     print(f"{nb_path.name}: executed in {elapsed:.1f} s")

@@ -56,12 +56,14 @@ def test_linear_model_posterior_is_exact(known_sigma):
     n, p = A.shape
     flat = {k: post.Flat() for k in space.names}
     if known_sigma:
-        res = post.sample_least_squares(fn, z_ls, space, priors=flat, sigma=0.5, chains=4,
-                                        draws=1000, warmup=200, seed=3)
+        res = post.sample_least_squares(
+            fn, z_ls, space, priors=flat, sigma=0.5, chains=4, draws=1000, warmup=200, seed=3
+        )
         cov = 0.25 * np.linalg.inv(A.T @ A)
     else:
-        res = post.sample_least_squares(fn, z_ls, space, priors=flat, chains=4, draws=1000,
-                                        warmup=200, seed=4)
+        res = post.sample_least_squares(
+            fn, z_ls, space, priors=flat, chains=4, draws=1000, warmup=200, seed=4
+        )
         S = float(np.sum((A @ z_ls - b) ** 2))
         cov = S / (n - p - 2) * np.linalg.inv(A.T @ A)
     z = res.z.reshape(-1, p)
@@ -87,35 +89,46 @@ def test_priors_alone_through_the_change_of_variables():
     Jacobian ln|dx/dz|); a Normal prior on an affine one gives the normal. Checked by
     deciles and by Kolmogorov-Smirnov distance (the bound 0.05 is ~3 standard errors for
     ESS ~ 1000)."""
-    space = ParameterSpace(("g", "alpha", "t"),
-                           (LogTransform(), LogTransform(), AffineTransform(0.0, 2.0)))
-    priors = {"g": post.LogUniform(1e-3, 1e3), "alpha": post.Uniform(0.0, 1.0),
-              "t": post.Normal(1.0, 0.5)}
+    space = ParameterSpace(
+        ("g", "alpha", "t"), (LogTransform(), LogTransform(), AffineTransform(0.0, 2.0))
+    )
+    priors = {
+        "g": post.LogUniform(1e-3, 1e3),
+        "alpha": post.Uniform(0.0, 1.0),
+        "t": post.Normal(1.0, 0.5),
+    }
     z0 = np.array([0.0, math.log(0.5), 0.5])
 
     def zero(z):
         return jnp.zeros(10) * z[0]
 
-    res = post.sample_least_squares(zero, z0, space, priors=priors, sigma=1.0, chains=4,
-                                    draws=1500, warmup=200, seed=0)
+    res = post.sample_least_squares(
+        zero, z0, space, priors=priors, sigma=1.0, chains=4, draws=1500, warmup=200, seed=0
+    )
     lg = np.log(np.ravel(res.draws["g"]))
     al = np.ravel(res.draws["alpha"])
     t = np.ravel(res.draws["t"])
     assert lg.min() >= math.log(1e-3) and lg.max() <= math.log(1e3)
     assert al.min() > 0 and al.max() <= 1
     qs = np.linspace(0.1, 0.9, 9)
-    np.testing.assert_allclose(np.quantile(lg, qs), math.log(1e-3) + qs * math.log(1e6),
-                               atol=0.07 * math.log(1e6))
+    np.testing.assert_allclose(
+        np.quantile(lg, qs), math.log(1e-3) + qs * math.log(1e6), atol=0.07 * math.log(1e6)
+    )
     np.testing.assert_allclose(np.quantile(al, qs), qs, atol=0.07)
-    np.testing.assert_allclose(np.quantile(t, qs), scipy.stats.norm.ppf(qs, 1.0, 0.5),
-                               atol=0.07)
+    np.testing.assert_allclose(np.quantile(t, qs), scipy.stats.norm.ppf(qs, 1.0, 0.5), atol=0.07)
     assert scipy.stats.kstest(al, "uniform").statistic < 0.05
     assert scipy.stats.kstest(t, "norm", args=(1.0, 0.5)).statistic < 0.05
     # without the data every log density in the trace is the log prior in z
     np.testing.assert_allclose(
         np.ravel(res.sample_stats["lp"]),
-        np.ravel(-math.log(math.log(1e6)) + np.log(al)
-                 + scipy.stats.norm.logpdf(t, 1.0, 0.5) + math.log(2.0)), atol=1e-9)
+        np.ravel(
+            -math.log(math.log(1e6))
+            + np.log(al)
+            + scipy.stats.norm.logpdf(t, 1.0, 0.5)
+            + math.log(2.0)
+        ),
+        atol=1e-9,
+    )
 
 
 def test_nonfinite_log_density_is_rejected():
@@ -128,9 +141,18 @@ def test_nonfinite_log_density_is_rejected():
         r = jnp.full(4, z[0] / 2.0)  # sum r^2 = z^2: N(0, 1) with sigma = 1
         return jnp.where(z[0] > 0.5, jnp.nan, r)
 
-    res = post.sample_least_squares(fn, np.array([-0.5]), space, priors={"u": post.Flat()},
-                                    sigma=1.0, chains=4, draws=1500, warmup=200, seed=1,
-                                    jacobian=np.full((4, 1), 0.5))
+    res = post.sample_least_squares(
+        fn,
+        np.array([-0.5]),
+        space,
+        priors={"u": post.Flat()},
+        sigma=1.0,
+        chains=4,
+        draws=1500,
+        warmup=200,
+        seed=1,
+        jacobian=np.full((4, 1), 0.5),
+    )
     u = np.ravel(res.z)
     assert np.all(u <= 0.5) and np.all(np.isfinite(res.sample_stats["lp"]))
     b = 0.5
@@ -145,18 +167,22 @@ def test_nonfinite_log_density_is_rejected():
 # Priors
 
 
-@pytest.mark.parametrize("prior,ref", [
-    (post.Uniform(-2.0, 3.0), scipy.stats.uniform(-2.0, 5.0)),
-    (post.LogUniform(1e-2, 1e4), scipy.stats.loguniform(1e-2, 1e4)),
-    (post.Normal(2.0, 0.3), scipy.stats.norm(2.0, 0.3)),
-    (post.LogNormal(5e-7, 0.4), scipy.stats.lognorm(0.4, scale=5e-7)),
-])
+@pytest.mark.parametrize(
+    "prior,ref",
+    [
+        (post.Uniform(-2.0, 3.0), scipy.stats.uniform(-2.0, 5.0)),
+        (post.LogUniform(1e-2, 1e4), scipy.stats.loguniform(1e-2, 1e4)),
+        (post.Normal(2.0, 0.3), scipy.stats.norm(2.0, 0.3)),
+        (post.LogNormal(5e-7, 0.4), scipy.stats.lognorm(0.4, scale=5e-7)),
+    ],
+)
 def test_prior_densities_and_quantiles_match_scipy(prior, ref):
     qs = np.array([0.01, 0.2, 0.5, 0.9, 0.999])
     xs = np.array([prior.quantile(q) for q in qs])
     np.testing.assert_allclose(xs, ref.ppf(qs), rtol=1e-9)
-    np.testing.assert_allclose(np.asarray(prior.log_prob(jnp.asarray(xs))), ref.logpdf(xs),
-                               rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        np.asarray(prior.log_prob(jnp.asarray(xs))), ref.logpdf(xs), rtol=1e-9, atol=1e-9
+    )
     lo, hi = prior.support()
     if math.isfinite(lo):
         assert float(prior.log_prob(lo - 1e-3 * (hi - lo))) == -math.inf
@@ -191,18 +217,29 @@ def test_bad_prior_input_names_the_argument():
 
 
 def test_default_priors_and_overrides():
-    pri = post.resolve_priors(("shear_modulus", "stiffening", "viscosity", "R0", "t_offset"),
-                              {"G": post.LogUniform(10.0, 1e5), "mu": post.Flat()})
+    pri = post.resolve_priors(
+        ("shear_modulus", "stiffening", "viscosity", "R0", "t_offset"),
+        {"G": post.LogUniform(10.0, 1e5), "mu": post.Flat()},
+    )
     assert pri["shear_modulus"] == post.LogUniform(10.0, 1e5)
     assert isinstance(pri["viscosity"], post.Flat)
     assert pri["stiffening"] == post.Uniform(0.0, 1.0)
     assert pri["R0"] == post.LogUniform(2e-9, 5e-6)
     # a laser scene: R0 is R_eq (tens of um); several records: a base key applies to all,
     # a record's own key wins
-    pri = post.resolve_priors(("shear_modulus", "viscosity", "R0[a]", "start_radius[a]",
-                               "R0[b]", "start_radius[b]", "t_offset[a]", "t_offset[b]"),
-                              {"R_max": post.LogUniform(1e-4, 1e-3),
-                               "R0[b]": post.LogUniform(1e-5, 1e-4)})
+    pri = post.resolve_priors(
+        (
+            "shear_modulus",
+            "viscosity",
+            "R0[a]",
+            "start_radius[a]",
+            "R0[b]",
+            "start_radius[b]",
+            "t_offset[a]",
+            "t_offset[b]",
+        ),
+        {"R_max": post.LogUniform(1e-4, 1e-3), "R0[b]": post.LogUniform(1e-5, 1e-4)},
+    )
     assert pri["R0[a]"] == post.LASER_R0_PRIOR and pri["R0[a]"].hi >= 68e-6 * 10
     assert pri["R0[b]"] == post.LogUniform(1e-5, 1e-4)
     assert pri["start_radius[a]"] == pri["start_radius[b]"] == post.LogUniform(1e-4, 1e-3)
@@ -224,8 +261,7 @@ def nh_fit():
     Rn = R + sigma * np.random.default_rng(2021).standard_normal(t.size)
     keep = R > 4 * sigma
     d = rh.from_arrays(t[keep], Rn[keep], name="agarose-1.0-nh")
-    m = rh.make_misfit(d, "nh", gas="polytropic", solver="Tsit5", rtol=1e-6, atol=1e-8,
-                       pad_to=128)
+    m = rh.make_misfit(d, "nh", gas="polytropic", solver="Tsit5", rtol=1e-6, atol=1e-8, pad_to=128)
     init = {"shear_modulus": 1.3 * 31e3, "viscosity": 0.7 * 0.15, "R0": 1.3 * 1.3e-6}
     return rh.fit_lm(m, init, decrement_tol=0.01)
 
@@ -239,24 +275,36 @@ def test_log_posterior_gradient_is_the_transposed_jacobian(nh_fit):
     fit = nh_fit
     space = fit.space
     pri = post.resolve_priors(fit.names, {"mu": post.Flat()})
-    lp = post.LogPosterior(residual_fn=post._ProblemResiduals(rh.engine.as_problem(fit.misfit)),
-                           space=space, priors=tuple(pri[n] for n in fit.names),
-                           n_frames=fit.n_frames)
+    lp = post.LogPosterior(
+        residual_fn=post._ProblemResiduals(rh.engine.as_problem(fit.misfit)),
+        space=space,
+        priors=tuple(pri[n] for n in fit.names),
+        n_frames=fit.n_frames,
+    )
     v, g = jax.jit(jax.value_and_grad(lambda z, f: f(z)))(jnp.asarray(fit.z), lp)
     r, J = np.asarray(fit.residuals), np.asarray(fit.jacobian)
     S = float(r @ r)
     expect = -fit.n_frames / S * (J.T @ r)
     expect[fit.names.index("viscosity")] += 1.0
     np.testing.assert_allclose(np.asarray(g), expect, rtol=1e-6, atol=1e-8)
-    prior_const = sum(-math.log(math.log(p.hi / p.lo)) if isinstance(p, post.LogUniform)
-                      else -math.log(p.hi - p.lo) if isinstance(p, post.Uniform) else 0.0
-                      for p in pri.values())
+    prior_const = sum(
+        -math.log(math.log(p.hi / p.lo))
+        if isinstance(p, post.LogUniform)
+        else -math.log(p.hi - p.lo)
+        if isinstance(p, post.Uniform)
+        else 0.0
+        for p in pri.values()
+    )
     # ln|dx/dz|: z for the log parameters (cancelling the LogUniform's 1/x), the frame
     # interval for the offset
     dt = float(space.transforms[fit.names.index("t_offset")].scale)
-    assert float(v) == pytest.approx(-0.5 * fit.n_frames * math.log(S) + prior_const
-                                     + float(fit.z[fit.names.index("viscosity")])
-                                     + math.log(dt), rel=1e-10)
+    assert float(v) == pytest.approx(
+        -0.5 * fit.n_frames * math.log(S)
+        + prior_const
+        + float(fit.z[fit.names.index("viscosity")])
+        + math.log(dt),
+        rel=1e-10,
+    )
     # an optimum outside a prior is refused before any sampling, naming the parameter
     with pytest.raises(ValueError, match="shear_modulus.*outside its prior"):
         post.sample(fit, priors={"G": post.LogUniform(1.0, 1e3)})
@@ -271,8 +319,7 @@ def test_real_fit_posterior_matches_laplace_where_identified(nh_fit):
     posterior is skewed along the mu-R0 trade-off, whose whitened variance is ~2, so
     shorter runs scatter by ~10 % of the width. ~2 min on one core.)"""
     fit = nh_fit
-    res = post.sample(fit, priors={"mu": post.Flat()}, chains=4, draws=300, warmup=150,
-                      seed=0)
+    res = post.sample(fit, priors={"mu": post.Flat()}, chains=4, draws=300, warmup=150, seed=0)
     lap = fit.uncertainty()
     k = lap.index("viscosity")
     width = lap.upper[k] - lap.lower[k]
@@ -294,8 +341,9 @@ def test_real_fit_posterior_outputs(nh_fit, tmp_path):
     a finite log density, and the outputs (JSON summary, InferenceData, corner plot) carry
     the same draws and numbers."""
     fit = nh_fit
-    res = post.sample(fit, priors={"mu": post.Flat()}, chains=2, draws=20, warmup=20, seed=1,
-                      max_tree_depth=4)
+    res = post.sample(
+        fit, priors={"mu": post.Flat()}, chains=2, draws=20, warmup=20, seed=1, max_tree_depth=4
+    )
     assert np.all(np.isfinite(res.sample_stats["lp"]))
     for n in fit.names:
         lo, hi = res.priors[n].support()
@@ -326,8 +374,9 @@ def test_real_fit_posterior_outputs(nh_fit, tmp_path):
         ax = fig.axes[i * len(res.names) + i]
         xs = sorted(line.get_xdata()[0] for line in ax.lines)
         f = 1e6 if name in ("R0", "t_offset") else 1.0
-        expect = sorted([*res.interval(name), float(np.median(res.draws[name])),
-                         *res.laplace[name][1:]])
+        expect = sorted(
+            [*res.interval(name), float(np.median(res.draws[name])), *res.laplace[name][1:]]
+        )
         np.testing.assert_allclose(xs, f * np.array(expect), rtol=1e-12)
         # the view spans the draws
         x = f * np.ravel(res.draws[name])

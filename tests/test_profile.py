@@ -91,8 +91,12 @@ def test_profile_report_plot_and_bad_input(nh_fit, nh_profiles, tmp_path):
     assert png.stat().st_size > 20_000
     row = nh_profiles["viscosity"].as_dict()
     assert row["method"] == "profile" and row["lower_bounded"] and row["failed_points"] == 0
-    for what, needle in (("nonsense", "`what`"), ({"t_offset": 1.0}, "log-transformed"),
-                         ({"stiffening": 1}, "not fitted"), (3, "`what`")):
+    for what, needle in (
+        ("nonsense", "`what`"),
+        ({"t_offset": 1.0}, "log-transformed"),
+        ({"stiffening": 1}, "not fitted"),
+        (3, "`what`"),
+    ):
         with pytest.raises(ValueError, match=needle):
             profile(nh_fit, what)
     with pytest.raises(ValueError, match="`level`"):
@@ -119,15 +123,24 @@ def test_an_unidentified_parameter_is_reported_unbounded():
 
 # the CLI fits of the record start near its optimum, at a solver tolerance far below the
 # noise (from the generic start this record's fit stops in a worse basin)
-START = ["--init", "G=37200", "--init", "mu=0.18", "--init", "R0=1.56e-6", "--init",
-         "t_offset=-0.6e-6", "--rtol", "1e-8"]
+START = [
+    "--init",
+    "G=37200",
+    "--init",
+    "mu=0.18",
+    "--init",
+    "R0=1.56e-6",
+    "--init",
+    "t_offset=-0.6e-6",
+    "--rtol",
+    "1e-8",
+]
 
 
 def _write_record(folder):
     d = _record(NH, offset=-0.6e-6, noise=0.01, seed=3)
     csv = folder / "rec.csv"
-    np.savetxt(csv, np.column_stack([d.t, d.R]), delimiter=",", header="t_s,R_m",
-               comments="")
+    np.savetxt(csv, np.column_stack([d.t, d.R]), delimiter=",", header="t_s,R_m", comments="")
     return csv
 
 
@@ -136,9 +149,24 @@ def _write_record(folder):
 def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
     csv = _write_record(tmp_path)
     out, png = tmp_path / "fit.json", tmp_path / "prof.png"
-    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *START,
-               "--uncertainty", "profile", "--uncertainty-plot", str(png), "--out", str(out),
-               "--quiet"])
+    rc = main(
+        [
+            "fit",
+            str(csv),
+            "--model",
+            "nh",
+            "--gas",
+            "polytropic",
+            *START,
+            "--uncertainty",
+            "profile",
+            "--uncertainty-plot",
+            str(png),
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert "profile-likelihood 95 % intervals" in cap.out and "Laplace interval" in cap.out
@@ -151,8 +179,9 @@ def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
     assert js["profiles"]["viscosity"]["upper"] == mu["upper"]
     assert png.stat().st_size > 20_000
     # laplace (the default) says so too; a profile plot without profiles is refused
-    assert main(["fit", str(csv), "--model", "nh", "--uncertainty-plot", str(tmp_path / "x.png")
-                 ]) == 2
+    assert (
+        main(["fit", str(csv), "--model", "nh", "--uncertainty-plot", str(tmp_path / "x.png")]) == 2
+    )
     assert "--uncertainty profile" in capsys.readouterr().err
 
 
@@ -162,9 +191,30 @@ def test_cli_posterior_intervals_in_table_and_json(tmp_path, capsys):
     intervals, R-hat and prior per row beside the Laplace interval, and the corner plot."""
     csv = _write_record(tmp_path)
     out, png = tmp_path / "fit.json", tmp_path / "corner.png"
-    rc = main(["fit", str(csv), "--model", "nh", "--gas", "polytropic", *START,
-               "--uncertainty", "posterior", "--chains", "2", "--draws", "40", "--warmup",
-               "40", "--uncertainty-plot", str(png), "--out", str(out), "--quiet"])
+    rc = main(
+        [
+            "fit",
+            str(csv),
+            "--model",
+            "nh",
+            "--gas",
+            "polytropic",
+            *START,
+            "--uncertainty",
+            "posterior",
+            "--chains",
+            "2",
+            "--draws",
+            "40",
+            "--warmup",
+            "40",
+            "--uncertainty-plot",
+            str(png),
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert "posterior" in cap.out and "R-hat" in cap.out

@@ -20,6 +20,7 @@ import imrax
 from imrax.rheometry import (
     find_collapses,
     from_arrays,
+    joint,
     load_bdt_yang_trial,
     load_collapse_table,
     load_csv,
@@ -27,7 +28,6 @@ from imrax.rheometry import (
     make_misfit,
     real_data_dir,
 )
-from imrax.rheometry import joint
 from imrax.rheometry.transforms import AffineTransform
 from imrax.scenes import laser_bubble, rayleigh_collapse_time
 
@@ -35,7 +35,8 @@ REAL = real_data_dir()
 needs_real = pytest.mark.skipif(
     REAL is None,
     reason="real LIC records not found: put `shared/data/real/` beside the repository or set "
-           "IMRAX_REAL_DATA (the files are read in place, never copied into the repo)")
+    "IMRAX_REAL_DATA (the files are read in place, never copied into the repo)",
+)
 
 
 def _estrada():
@@ -100,8 +101,9 @@ def test_estrada_study_optimum_reproduces_the_record():
     # of R_max. With R_eq at the record's tail median (47 um) instead, the fit is far
     # worse: the record does pin R_eq (and it is not the tail's radius).
     est = _estrada()
-    opt = laser_bubble(389.6e-6, 67.66e-6, imrax.NeoHookean(1.794e3, 0.1191), gas="energy",
-                       n_points=10)
+    opt = laser_bubble(
+        389.6e-6, 67.66e-6, imrax.NeoHookean(1.794e3, 0.1191), gas="energy", n_points=10
+    )
     rms = _rms_at(est, opt, 4.005e-6)
     assert rms < 0.015
     tail = joint.guess_equilibrium_radius(est)
@@ -127,8 +129,14 @@ def test_softpa_meta_R_eq_lies_between_the_two_vapour_limits():
     assert 75e-6 < data_rebound < 80e-6
 
     def rebound(vapor):
-        b = laser_bubble(float(soft.R_max), R_eq, imrax.NeoHookean(0.0, 0.054), vapor=vapor,
-                         gas="energy", n_points=10)
+        b = laser_bubble(
+            float(soft.R_max),
+            R_eq,
+            imrax.NeoHookean(0.0, 0.054),
+            vapor=vapor,
+            gas="energy",
+            n_points=10,
+        )
         tr = imrax.simulate(b, float(t[-1]), n_save=801)
         _, tc = tr.first_collapse()
         return float(np.max(np.asarray(tr.R)[np.asarray(tr.t) > float(tc)]))
@@ -145,14 +153,23 @@ def test_zhu_measured_collapse_is_faster_than_the_water_prediction():
     # collapse, pulls the wall in and the measured collapses are ~8 % faster.
     tab = load_collapse_table(REAL / "pa_pimr_zhu_2025" / "pIMR_PA_10_Refined.csv")
     medium = imrax.Medium(surface_tension=0.070)
-    R_max, lam, t1 = (tab["Rmax_m"][:8], tab["stretch_Rmax_over_Req"][:8],
-                      tab["t1_first_collapse_s"][:8])
+    R_max, lam, t1 = (
+        tab["Rmax_m"][:8],
+        tab["stretch_Rmax_over_Req"][:8],
+        tab["t1_first_collapse_s"][:8],
+    )
     tR = np.asarray(rayleigh_collapse_time(R_max, medium))
     tau = t1 / tR
     ratios = []
     for r, s, t in zip(R_max, lam, tR):
-        b = laser_bubble(float(r), float(r / s), imrax.Newtonian(1e-3), vapor=True,
-                         medium=medium, gas="polytropic")
+        b = laser_bubble(
+            float(r),
+            float(r / s),
+            imrax.Newtonian(1e-3),
+            vapor=True,
+            medium=medium,
+            gas="polytropic",
+        )
         tr = imrax.simulate(b, 1.6 * float(t), n_save=3)
         ratios.append(float(tr.first_collapse()[1]) / float(t))
     ratios = np.asarray(ratios)
@@ -173,8 +190,9 @@ def test_peg_first_collapse_is_slower_than_a_newtonian_liquid_allows():
         R_max = float(d.R_max)
         tR = float(rayleigh_collapse_time(R_max, medium))
         data = float(w.t[find_collapses(w)[0]]) / tR
-        b = laser_bubble(R_max, R_max / 5, imrax.Newtonian(0.07), vapor=True, medium=medium,
-                         gas="polytropic")
+        b = laser_bubble(
+            R_max, R_max / 5, imrax.Newtonian(0.07), vapor=True, medium=medium, gas="polytropic"
+        )
         tr = imrax.simulate(b, 1.6 * tR, n_save=3)
         model = float(tr.first_collapse()[1]) / tR
         assert data > 1.10 and model < 1.075 and data - model > 0.05, (i, data, model)
@@ -197,10 +215,14 @@ def test_joint_fit_of_one_record_matches_fit_lm_and_laplace():
     w = joint.free_oscillation_record(from_arrays(t, R, name="syn"), 2)
     init = dict(truth, shear_modulus=2.4e3, viscosity=0.1, R0=32e-6, t_offset=0.0)
     jm = joint.make_joint_misfit([w], tmpl)
-    res_j = joint.fit_joint(jm, {k: init[k] for k in ("shear_modulus", "viscosity")},
-                            [{k: init[k] for k in ("R0", "start_radius", "t_offset")}])
-    m = make_misfit(w, tmpl, fit=("shear_modulus", "viscosity", "R0", "start_radius",
-                                  "t_offset"), window="all")
+    res_j = joint.fit_joint(
+        jm,
+        {k: init[k] for k in ("shear_modulus", "viscosity")},
+        [{k: init[k] for k in ("R0", "start_radius", "t_offset")}],
+    )
+    m = make_misfit(
+        w, tmpl, fit=("shear_modulus", "viscosity", "R0", "start_radius", "t_offset"), window="all"
+    )
     res_s = fit_lm(m, init)
     assert res_j.converged and res_s.converged
     # the joint fit's stop waits for every direction, fit_lm's for the identified ones: the
@@ -234,12 +256,16 @@ def test_estrada_nh_fit_small():
 
 @needs_real
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "known disagreement (see inference/real_softpa_franck.py and docs/real_data.md): the "
-    "laser scene needs R_eq = 29-32 um to reproduce the rebounds of A_E2_002, +34..+46 % over the meta file's "
-    "21.79 um, with or without a constant vapour pressure; frozen vapour overshoots the "
-    "other way (test_softpa_meta_R_eq_lies_between_the_two_vapour_limits): the missing "
-    "physics is vapour that only partly condenses during the collapse (mass transfer)"))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "known disagreement (see inference/real_softpa_franck.py and docs/real_data.md): the "
+        "laser scene needs R_eq = 29-32 um to reproduce the rebounds of A_E2_002, +34..+46 % over the meta file's "
+        "21.79 um, with or without a constant vapour pressure; frozen vapour overshoots the "
+        "other way (test_softpa_meta_R_eq_lies_between_the_two_vapour_limits): the missing "
+        "physics is vapour that only partly condenses during the collapse (mass transfer)"
+    ),
+)
 def test_softpa_fitted_R_eq_agrees_with_meta():
     meta = load_meta(REAL / "softpa_franck_da" / "A_E2_002_meta.csv")
     res = joint.fit_laser(_softpa(), "nh", gas="energy", n_points=6)
@@ -255,10 +281,16 @@ def test_peg_G_consistent_with_zero_small():
     # inference/real_bdt_yang_peg.py.
     d = load_bdt_yang_trial(REAL / "bdt_yang" / "PEG8K_water", 4)
     guess = min(joint.guess_equilibrium_radius(d), float(d.R_max) / 4)
-    res = joint.fit_laser(d, "nh", gas="energy", n_points=6,
-                          transforms={"shear_modulus": AffineTransform(0.0, 1e3)},
-                          R_eq_init=guess, grid={"shear_modulus": (0.0, 1e3, 3e3)},
-                          R_eq_factors=(0.5, 0.7, 1.0, 1.4, 2.0))
+    res = joint.fit_laser(
+        d,
+        "nh",
+        gas="energy",
+        n_points=6,
+        transforms={"shear_modulus": AffineTransform(0.0, 1e3)},
+        R_eq_init=guess,
+        grid={"shear_modulus": (0.0, 1e3, 3e3)},
+        R_eq_factors=(0.5, 0.7, 1.0, 1.4, 2.0),
+    )
     G = res.table()[0]
     assert res.converged, res.message
     assert G["lower"] <= 0.0 <= G["upper"]

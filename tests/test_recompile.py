@@ -30,9 +30,15 @@ def test_new_parameter_values_do_not_retrace():
     first = imrax.simulate(b, 5e-6, **KW)
     count = solve_mod.trace_count()
     changes = [
-        dict(shear_modulus=900.0), dict(stiffening=0.05), dict(viscosity=0.02),
-        dict(R0=0.4e-6), dict(amplitude=-30e6), dict(frequency=0.8e6), dict(delay=0.7e-6),
-        dict(density=1060.0, sound_speed=1430.0), dict(polytropic_exponent=1.2),
+        dict(shear_modulus=900.0),
+        dict(stiffening=0.05),
+        dict(viscosity=0.02),
+        dict(R0=0.4e-6),
+        dict(amplitude=-30e6),
+        dict(frequency=0.8e6),
+        dict(delay=0.7e-6),
+        dict(density=1060.0, sound_speed=1430.0),
+        dict(polytropic_exponent=1.2),
     ]
     radii = []
     for kw in changes:

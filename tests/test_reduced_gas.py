@@ -20,8 +20,9 @@ def _with_gas(name, gas):
 
 def _err(tr, ref):
     """max |R - R_ref| / R_max on the common grid (the benchmark's R error)."""
-    return float(np.nanmax(np.abs(np.asarray(tr.R) - np.asarray(ref.R)))
-                 / float(ref.max_radius()[0]))
+    return float(
+        np.nanmax(np.abs(np.asarray(tr.R) - np.asarray(ref.R))) / float(ref.max_radius()[0])
+    )
 
 
 def test_transfer_coefficient_limits():
@@ -45,27 +46,32 @@ def test_negative_coefficient_is_rejected():
 def scene03():
     return {
         "energy": imrax.simulate(imrax.preset("agarose-0.3-qlkv"), T_END, **KW),
-        "polytropic": imrax.simulate(imrax.preset("agarose-0.3-qlkv", gas="polytropic"),
-                                     T_END, **KW),
-        "isothermal": imrax.simulate(imrax.preset("agarose-0.3-qlkv", gas="isothermal"),
-                                     T_END, **KW),
+        "polytropic": imrax.simulate(
+            imrax.preset("agarose-0.3-qlkv", gas="polytropic"), T_END, **KW
+        ),
+        "isothermal": imrax.simulate(
+            imrax.preset("agarose-0.3-qlkv", gas="isothermal"), T_END, **KW
+        ),
         "reduced": imrax.simulate(imrax.preset("agarose-0.3-qlkv", gas="reduced"), T_END, **KW),
     }
 
 
 def test_zero_transfer_is_adiabatic_polytropic(scene03):
-    tr = imrax.simulate(_with_gas("agarose-0.3-qlkv",
-                                  imrax.ReducedHeatTransfer(heat_transfer_coefficient=0.0)),
-                        T_END, **KW)
+    tr = imrax.simulate(
+        _with_gas("agarose-0.3-qlkv", imrax.ReducedHeatTransfer(heat_transfer_coefficient=0.0)),
+        T_END,
+        **KW,
+    )
     assert _err(tr, scene03["polytropic"]) < 1e-7
-    np.testing.assert_allclose(np.asarray(tr.p_b), np.asarray(scene03["polytropic"].p_b),
-                               rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(tr.p_b), np.asarray(scene03["polytropic"].p_b), rtol=1e-5)
 
 
 def test_infinite_transfer_is_isothermal(scene03):
-    tr = imrax.simulate(_with_gas("agarose-0.3-qlkv",
-                                  imrax.ReducedHeatTransfer(heat_transfer_coefficient=1e5)),
-                        T_END, **KW)
+    tr = imrax.simulate(
+        _with_gas("agarose-0.3-qlkv", imrax.ReducedHeatTransfer(heat_transfer_coefficient=1e5)),
+        T_END,
+        **KW,
+    )
     assert _err(tr, scene03["isothermal"]) < 1e-5
     assert float(np.nanmax(np.abs(np.asarray(tr.T) - 298.15))) < 20.0
 
@@ -95,10 +101,12 @@ def test_reduced_error_against_energy_equation_03(scene03):
     assert e_red < 2e-4
     assert e_red < 0.2 * e_iso < 0.2 * e_poly
     # Collapse time to 1 ns, R_max to 1e-6.
-    assert abs(float(scene03["reduced"].first_collapse()[1])
-               - float(ref.first_collapse()[1])) < 1e-9
+    assert (
+        abs(float(scene03["reduced"].first_collapse()[1]) - float(ref.first_collapse()[1])) < 1e-9
+    )
     assert float(scene03["reduced"].max_radius()[0]) == pytest.approx(
-        float(ref.max_radius()[0]), rel=1e-6)
+        float(ref.max_radius()[0]), rel=1e-6
+    )
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ import pytest
 from hypothesis import given, settings
 
 from imrax.rheometry import (
+    RadiusData,
     crop_free_oscillation,
     find_collapses,
     from_arrays,
@@ -25,7 +26,6 @@ from imrax.rheometry import (
     load_csv,
     load_meta,
     load_nondimensional,
-    RadiusData,
     real_data_dir,
 )
 
@@ -210,9 +210,7 @@ def test_load_nondimensional(tmp_path):
     R_nd = 0.5 + 0.5 * np.cos(t_nd)
     path = _write_csv(tmp_path / "nd.csv", ["t_nondim", "R_nondim"], t_nd, R_nd)
     data = load_nondimensional(path, R_max=R_max)
-    np.testing.assert_allclose(
-        np.asarray(data.t), t_nd * R_max * np.sqrt(rho / p_inf), rtol=1e-15
-    )
+    np.testing.assert_allclose(np.asarray(data.t), t_nd * R_max * np.sqrt(rho / p_inf), rtol=1e-15)
     np.testing.assert_allclose(np.asarray(data.R), R_nd * R_max, rtol=1e-15)
     with pytest.raises(ValueError, match="R_max"):
         load_nondimensional(path, R_max=-1.0)
@@ -555,9 +553,7 @@ def test_real_softpa_franck_da(real):
     # independent of the 4 dropped NaN rows.
     t_file = np.genfromtxt(path, delimiter=",", skip_header=1)[:, 0]
     found = find_collapses(data)
-    np.testing.assert_array_equal(
-        np.asarray(data.t)[found[:6]], t_file[np.asarray(tloc) - 1]
-    )
+    np.testing.assert_array_equal(np.asarray(data.t)[found[:6]], t_file[np.asarray(tloc) - 1])
     crop = crop_free_oscillation(data, n_collapses=2)
     assert float(crop.t[0]) == float(data.t_Rmax)
     assert float(crop.t[-1]) == t_file[tloc[1] - 1]
@@ -578,8 +574,12 @@ def test_real_pa_estrada_2018(real):
     )
     np.testing.assert_allclose(np.asarray(px.R), np.asarray(stiff.R), rtol=1e-15)
     with pytest.raises(ValueError, match="radius_column`='R_px'.*positive"):
-        load_csv(folder / "PAstiff_xy002_RofT.csv", radius_column="R_px",
-                 radius_unit="px", pixel_size=2.76e-6)
+        load_csv(
+            folder / "PAstiff_xy002_RofT.csv",
+            radius_column="R_px",
+            radius_unit="px",
+            pixel_size=2.76e-6,
+        )
     for name in ("PA1_exp2_RofTdata.csv", "PA1_exp3_RofTdata.csv"):
         rec = load_csv(folder / name)
         assert len(rec) == 91 and float(rec.t_Rmax) == 0.0

@@ -22,6 +22,7 @@ import pytest
 
 import imrax
 from imrax import rheometry as rh
+
 fitmod = importlib.import_module("imrax.rheometry.fit")  # the module (rh.fit is the function)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -32,8 +33,19 @@ FAST = dict(gas="polytropic", solver="Tsit5", rtol=1e-9, atol=1e-11, pad_to=128)
 DT = 0.2e-6  # 5 Mfps, as the records in data/
 
 
-def _record(name, *, offset, noise=0.0, seed=0, n=128, dt=DT, rtol=1e-10, atol=1e-12,
-            gas="polytropic", solver="Tsit5"):
+def _record(
+    name,
+    *,
+    offset,
+    noise=0.0,
+    seed=0,
+    n=128,
+    dt=DT,
+    rtol=1e-10,
+    atol=1e-12,
+    gas="polytropic",
+    solver="Tsit5",
+):
     """A camera-like record of a preset: frames k*dt, simulation time k*dt + offset,
     Gaussian noise of `noise` * R_max, bubbles below 4 sigma (or 1 % of R_max when
     noise-free) not detected."""
@@ -188,8 +200,11 @@ def test_noise_free_record_recovered_from_2x_off():
     d = _record(name, offset=-0.7e-6)
     m = rh.make_misfit(d, "nh", **FAST)
     truth = _truth(name)
-    init = {"shear_modulus": 2 * truth["shear_modulus"], "viscosity": 0.5 * truth["viscosity"],
-            "R0": 2 * truth["R0"]}
+    init = {
+        "shear_modulus": 2 * truth["shear_modulus"],
+        "viscosity": 0.5 * truth["viscosity"],
+        "R0": 2 * truth["R0"],
+    }
     res = rh.fit_lm(m, init, max_iterations=60)
     assert res.converged, res.message
     for k, v in truth.items():
@@ -206,8 +221,12 @@ def test_noise_free_qlkv_recovered_from_2x_off():
     d = _record(name, offset=-0.3e-6)
     m = rh.make_misfit(d, "qlkv", **FAST)
     t = _truth(name)
-    init = {"shear_modulus": 2 * t["shear_modulus"], "stiffening": 0.5 * t["stiffening"],
-            "viscosity": 2 * t["viscosity"], "R0": 0.5 * t["R0"]}
+    init = {
+        "shear_modulus": 2 * t["shear_modulus"],
+        "stiffening": 0.5 * t["stiffening"],
+        "viscosity": 2 * t["viscosity"],
+        "R0": 0.5 * t["R0"],
+    }
     res = rh.fit_lm(m, init, max_iterations=200)
     assert res.converged, res.message
     for k, v in t.items():
@@ -221,8 +240,7 @@ def test_schedule_lengthens_the_window(noisy_nh):
     skipped."""
     name, d, m, init, direct = noisy_nh
     res, stages = rh.fit_schedule(m, init, decrement_tol=0.01)
-    assert [s[0] for s in stages] == ["max_radius", "first_collapse", "second_collapse",
-                                      "all"]
+    assert [s[0] for s in stages] == ["max_radius", "first_collapse", "second_collapse", "all"]
     assert stages[0][3] and stages[1][3] and stages[0][1] < stages[1][1]
     assert not stages[2][3] and not stages[3][3]
     assert res.n_frames == direct.n_frames
@@ -251,13 +269,24 @@ def test_one_record_is_the_engine_with_k_1_and_a_joint_fit_agrees(noisy_nh):
     np.testing.assert_allclose(np.asarray(r), single.residuals, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(J), single.jacobian, rtol=1e-9, atol=1e-12)
     win = d.window(t_max=float(m.t_window))
-    jm = joint.make_joint_misfit([win], m.bubble, shared=("G", "mu"),
-                                 local=("R0", "t_offset"), solver="Tsit5", rtol=1e-9,
-                                 atol=1e-11, pad_to=128)
+    jm = joint.make_joint_misfit(
+        [win],
+        m.bubble,
+        shared=("G", "mu"),
+        local=("R0", "t_offset"),
+        solver="Tsit5",
+        rtol=1e-9,
+        atol=1e-11,
+        pad_to=128,
+    )
     lines = []
-    res = joint.fit_joint(jm, {"G": init["shear_modulus"], "mu": init["viscosity"]},
-                          [{"R0": init["R0"], "t_offset": single.params["t_offset"] + 0.2 * DT}],
-                          decrement_tol=0.01, progress=lines.append)
+    res = joint.fit_joint(
+        jm,
+        {"G": init["shear_modulus"], "mu": init["viscosity"]},
+        [{"R0": init["R0"], "t_offset": single.params["t_offset"] + 0.2 * DT}],
+        decrement_tol=0.01,
+        progress=lines.append,
+    )
     assert res.converged, res.message
     assert any(line.startswith("iteration") for line in lines), lines
     unc = single.uncertainty()
@@ -372,13 +401,13 @@ def _write(path, text):
     "text, match",
     [
         ("t_s,R_m\n0,1e-5\nnan,2e-5\n2e-7,3e-5\n3e-7,4e-5\n4e-7,5e-5\n5e-7,6e-5\n", "finite"),
-        ("t_s,R_m\n0,1e-5\n1e-7,-2e-5\n2e-7,3e-5\n3e-7,4e-5\n4e-7,5e-5\n5e-7,6e-5\n",
-         "positive"),
+        ("t_s,R_m\n0,1e-5\n1e-7,-2e-5\n2e-7,3e-5\n3e-7,4e-5\n4e-7,5e-5\n5e-7,6e-5\n", "positive"),
         ("t_s,R_m\n0,1e-5\n1e-7,2e-5\n", "at least 5"),
-        ("t_s,R_m\n0,1e-5\n2e-7,2e-5\n1e-7,3e-5\n3e-7,4e-5\n4e-7,5e-5\n5e-7,6e-5\n",
-         "increasing"),
-        ("time,radius\n0,1e-5\n1e-7,2e-5\n2e-7,3e-5\n3e-7,4e-5\n4e-7,5e-5\n5e-7,6e-5\n",
-         "not a column"),
+        ("t_s,R_m\n0,1e-5\n2e-7,2e-5\n1e-7,3e-5\n3e-7,4e-5\n4e-7,5e-5\n5e-7,6e-5\n", "increasing"),
+        (
+            "time,radius\n0,1e-5\n1e-7,2e-5\n2e-7,3e-5\n3e-7,4e-5\n4e-7,5e-5\n5e-7,6e-5\n",
+            "not a column",
+        ),
     ],
     ids=["nan-time", "negative-radius", "two-points", "unsorted", "wrong-columns"],
 )
@@ -388,8 +417,11 @@ def test_bad_data_gives_a_clear_error(tmp_path, text, match):
         rh.load_csv(path)
     # the CLI turns it into one line on stderr and exit status 2, before any fit
     out = tmp_path / "fit.json"
-    proc = subprocess.run([sys.executable, "-m", "imrax", "fit", str(path), "--out", str(out)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "imrax", "fit", str(path), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2
     assert "error" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
@@ -407,8 +439,11 @@ def test_nan_radius_is_dropped_or_rejected():
 
 def test_cli_refuses_to_overwrite(tmp_path):
     out = _write(tmp_path / "fit.json", "{}")
-    proc = subprocess.run([sys.executable, "-m", "imrax", "fit", str(DATA / "agarose-1.0-nh.csv"),
-                           "--out", str(out)], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "imrax", "fit", str(DATA / "agarose-1.0-nh.csv"), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and "--force" in proc.stderr
     assert out.read_text() == "{}"
 
@@ -449,10 +484,17 @@ def test_energy_gradients_match_finite_differences():
 # coverage 0.94-0.975 per parameter) all parameters of one record are inside only about
 # 88 % of the time, so four records pass together only about 60 % of the time. The case
 # is kept, marked as the known (strict) failure of this draw, rather than re-seeding.
-_TABLE1 = ["agarose-0.3-nh", "agarose-0.3-qlkv",
-           pytest.param("agarose-1.0-nh", marks=pytest.mark.xfail(
-               strict=True, reason="this noise draw is a 1 % tail event (see comment)")),
-           "agarose-1.0-qlkv"]
+_TABLE1 = [
+    "agarose-0.3-nh",
+    "agarose-0.3-qlkv",
+    pytest.param(
+        "agarose-1.0-nh",
+        marks=pytest.mark.xfail(
+            strict=True, reason="this noise draw is a 1 % tail event (see comment)"
+        ),
+    ),
+    "agarose-1.0-qlkv",
+]
 
 
 @pytest.mark.slow
@@ -491,8 +533,9 @@ def test_intervals_are_calibrated():
     truth = {**_truth(name), "t_offset": -0.5e-6}
     bubble = imrax.preset(name, gas="polytropic")
     t = DT * np.arange(128)
-    R = rh.simulate_record(bubble, t, offset=truth["t_offset"], rtol=1e-10, atol=1e-12,
-                           solver="Tsit5")
+    R = rh.simulate_record(
+        bubble, t, offset=truth["t_offset"], rtol=1e-10, atol=1e-12, solver="Tsit5"
+    )
     sigma = 0.01 * R.max()
     seen = R >= 4 * sigma
     rng = np.random.default_rng(7)
@@ -500,8 +543,7 @@ def test_intervals_are_calibrated():
     for _ in range(60):
         d = rh.from_arrays(t, np.where(seen, R + sigma * rng.standard_normal(R.size), np.nan))
         m = rh.make_misfit(d, "nh", **FAST)
-        res = rh.fit_lm(m, {k: v for k, v in truth.items() if k != "t_offset"},
-                        decrement_tol=0.01)
+        res = rh.fit_lm(m, {k: v for k, v in truth.items() if k != "t_offset"}, decrement_tol=0.01)
         assert res.converged
         u = res.uncertainty()
         inside.append([u.contains(k, truth[k]) for k in u.names])
@@ -523,8 +565,11 @@ def test_noise_free_energy_record_recovered_from_2x_off():
     d = _record(name, offset=-0.3e-6, gas="energy", solver=None, **kw)
     m = rh.make_misfit(d, "nh", **kw)
     t = _truth(name)
-    init = {"shear_modulus": 2 * t["shear_modulus"], "viscosity": 0.5 * t["viscosity"],
-            "R0": 2 * t["R0"]}
+    init = {
+        "shear_modulus": 2 * t["shear_modulus"],
+        "viscosity": 0.5 * t["viscosity"],
+        "R0": 2 * t["R0"],
+    }
     res = rh.fit_lm(m, init, max_iterations=60)
     assert res.converged, res.message
     for k, v in t.items():
@@ -536,9 +581,23 @@ def test_noise_free_energy_record_recovered_from_2x_off():
 def test_cli_fit_on_a_record(tmp_path):
     out, png = tmp_path / "fit.json", tmp_path / "fit.png"
     name = "agarose-0.3-nh"
-    proc = subprocess.run([sys.executable, "-m", "imrax", "fit", str(DATA / f"{name}.csv"),
-                           "--model", "nh", "--out", str(out), "--plot", str(png)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "imrax",
+            "fit",
+            str(DATA / f"{name}.csv"),
+            "--model",
+            "nh",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "mu" in proc.stdout and "correlation" in proc.stdout
     res = json.loads(out.read_text())

@@ -15,16 +15,32 @@ def _pendulum(t, y, args):
 
 
 def _solve(vf, solver, y0, t1, ts, **kw):
-    return diffrax.diffeqsolve(diffrax.ODETerm(vf), solver, 0.0, t1, kw.pop("dt0", None), y0,
-                               saveat=diffrax.SaveAt(ts=ts), max_steps=100_000, **kw)
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(vf),
+        solver,
+        0.0,
+        t1,
+        kw.pop("dt0", None),
+        y0,
+        saveat=diffrax.SaveAt(ts=ts),
+        max_steps=100_000,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
 def pendulum_reference():
     ts = jnp.linspace(0.0, 5.0, 11)
     ctrl = diffrax.PIDController(rtol=1e-13, atol=1e-13)
-    sol = _solve(_pendulum, diffrax.Dopri8(), jnp.array([1.0, 0.0]), 5.0, ts,
-                 dt0=1e-3, stepsize_controller=ctrl)
+    sol = _solve(
+        _pendulum,
+        diffrax.Dopri8(),
+        jnp.array([1.0, 0.0]),
+        5.0,
+        ts,
+        dt0=1e-3,
+        stepsize_controller=ctrl,
+    )
     return ts, np.asarray(sol.ys)
 
 
@@ -47,8 +63,15 @@ def test_dense_output_converges_between_steps():
     for n in (40, 80, 160):
         dt = 5.0 / n
         ts = jnp.asarray(dt * (np.arange(0, n, 7) + 0.37))
-        ref = _solve(_pendulum, diffrax.Dopri8(), jnp.array([1.0, 0.0]), 5.0, ts,
-                     dt0=1e-3, stepsize_controller=ctrl).ys
+        ref = _solve(
+            _pendulum,
+            diffrax.Dopri8(),
+            jnp.array([1.0, 0.0]),
+            5.0,
+            ts,
+            dt0=1e-3,
+            stepsize_controller=ctrl,
+        ).ys
         sol = _solve(_pendulum, imrax.Rodas5P(), jnp.array([1.0, 0.0]), 5.0, ts, dt0=dt)
         errs.append(float(jnp.max(jnp.abs(sol.ys - ref))))
     rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
@@ -64,10 +87,17 @@ def test_stiff_prothero_robinson_is_exact_to_tolerance():
     def vf(t, y, args):
         return lam * (y - jnp.sin(t)) + jnp.cos(t)
 
-    sol = diffrax.diffeqsolve(diffrax.ODETerm(vf), imrax.Rodas5P(), 0.0, 3.0, 1e-3,
-                              jnp.array(0.0), saveat=diffrax.SaveAt(steps=True),
-                              stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10),
-                              max_steps=1000)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vf),
+        imrax.Rodas5P(),
+        0.0,
+        3.0,
+        1e-3,
+        jnp.array(0.0),
+        saveat=diffrax.SaveAt(steps=True),
+        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10),
+        max_steps=1000,
+    )
     t, y = np.asarray(sol.ts), np.asarray(sol.ys)
     keep = np.isfinite(t)
     assert np.max(np.abs(y[keep] - np.sin(t[keep]))) < 1e-8  # at every step
@@ -82,17 +112,26 @@ def test_derivatives_are_those_of_the_discrete_solution():
         def vf(t, y, args):
             return jnp.stack([y[1], -p[0] * jnp.sin(y[0]) - p[1] * y[1] * (1 + y[0] ** 2)])
 
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vf), imrax.Rodas5P(), 0.0, 4.0, 0.1,
-                                  jnp.array([1.0, 0.0]), saveat=diffrax.SaveAt(t1=True),
-                                  max_steps=100, adjoint=adjoint)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vf),
+            imrax.Rodas5P(),
+            0.0,
+            4.0,
+            0.1,
+            jnp.array([1.0, 0.0]),
+            saveat=diffrax.SaveAt(t1=True),
+            max_steps=100,
+            adjoint=adjoint,
+        )
         return jnp.sum(sol.ys[-1] ** 2)
 
     p0 = jnp.array([2.0, 30.0])  # stiff damping
     g_rev = np.asarray(jax.grad(solve)(p0))
     g_fwd = np.asarray(jax.jacfwd(lambda p: solve(p, diffrax.ForwardMode()))(p0))
     eps = 1e-6
-    g_fd = np.array([(solve(p0.at[i].add(eps)) - solve(p0.at[i].add(-eps))) / (2 * eps)
-                     for i in range(2)])
+    g_fd = np.array(
+        [(solve(p0.at[i].add(eps)) - solve(p0.at[i].add(-eps))) / (2 * eps) for i in range(2)]
+    )
     np.testing.assert_allclose(g_rev, g_fwd, rtol=1e-10)
     np.testing.assert_allclose(g_rev, g_fd, rtol=1e-6, atol=1e-9)
 
@@ -103,8 +142,15 @@ def test_frozen_jacobian_gradient_is_approximate_but_close():
         def vf(t, y, args):
             return jnp.stack([y[1], -p[0] * jnp.sin(y[0]) - p[1] * y[1] * (1 + y[0] ** 2)])
 
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vf), solver, 0.0, 4.0, 0.1,
-                                  jnp.array([1.0, 0.0]), saveat=diffrax.SaveAt(t1=True))
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vf),
+            solver,
+            0.0,
+            4.0,
+            0.1,
+            jnp.array([1.0, 0.0]),
+            saveat=diffrax.SaveAt(t1=True),
+        )
         return jnp.sum(sol.ys[-1] ** 2)
 
     p0 = jnp.array([2.0, 3.0])
@@ -139,9 +185,16 @@ def test_simulate_default_adjoint_gradient_equals_forward_mode():
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
 
     def loss(G, adjoint=None):
-        tr = imrax.simulate(imrax.with_parameters(b, shear_modulus=G), 20e-6, n_save=51,
-                            solver="Rodas5P", rtol=1e-7, atol=1e-7, max_steps=4096,
-                            adjoint=adjoint)
+        tr = imrax.simulate(
+            imrax.with_parameters(b, shear_modulus=G),
+            20e-6,
+            n_save=51,
+            solver="Rodas5P",
+            rtol=1e-7,
+            atol=1e-7,
+            max_steps=4096,
+            adjoint=adjoint,
+        )
         return jnp.sum((tr.R / 1e-6) ** 2)
 
     g_rev = float(jax.grad(loss)(440.0))

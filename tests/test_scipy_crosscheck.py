@@ -2,21 +2,37 @@
 
 import numpy as np
 import pytest
+from scipy_reference import solve_reference
 
 import imrax
 from imrax.presets import TABLE_I
-from scipy_reference import solve_reference
 
 
 # Two cases in the default run (one per gel, both models); the other two are `slow`.
-@pytest.mark.parametrize("name", [
-    n if n in ("agarose-0.3-qlkv", "agarose-1.0-nh") else pytest.param(n, marks=pytest.mark.slow)
-    for n in imrax.presets.PRESETS])
+@pytest.mark.parametrize(
+    "name",
+    [
+        n
+        if n in ("agarose-0.3-qlkv", "agarose-1.0-nh")
+        else pytest.param(n, marks=pytest.mark.slow)
+        for n in imrax.presets.PRESETS
+    ],
+)
 def test_table1_cases_match_scipy_radau(name):
     gel, model = name.rsplit("-", 1)
     G, a, mu, R0 = TABLE_I[(gel, model)]
-    ref = solve_reference(40e-6, gas="energy", n_points=25, method="Radau", rtol=1e-9,
-                          atol=1e-11, G=G, alpha=a, mu=mu, R0=R0)
+    ref = solve_reference(
+        40e-6,
+        gas="energy",
+        n_points=25,
+        method="Radau",
+        rtol=1e-9,
+        atol=1e-11,
+        G=G,
+        alpha=a,
+        mu=mu,
+        R0=R0,
+    )
     assert ref["success"], ref["message"]
     tr = imrax.simulate(imrax.preset(name), 40e-6)
     assert bool(tr.ok), tr.message

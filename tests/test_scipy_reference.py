@@ -48,9 +48,10 @@ def test_elastic_integral_zero_at_R0_and_derivative(alpha):
     assert dJ == pytest.approx(-4.0 * G / R0, rel=1e-12)
     for R in (0.3 * R0, 2.0 * R0, 50.0 * R0):
         h = 1e-6 * R
-        fd = (elastic_stress_integral(R + h, R0, G, alpha)[0] - elastic_stress_integral(R - h, R0, G, alpha)[0]) / (
-            2 * h
-        )
+        fd = (
+            elastic_stress_integral(R + h, R0, G, alpha)[0]
+            - elastic_stress_integral(R - h, R0, G, alpha)[0]
+        ) / (2 * h)
         assert elastic_stress_integral(R, R0, G, alpha)[1] == pytest.approx(fd, rel=1e-6)
 
 
@@ -86,7 +87,9 @@ def test_kirchhoff_inverse():
 def test_equilibrium_without_forcing(gas, wall):
     """Unforced bubble starting in equilibrium stays at R0 (to 1e-10 relative) and T_inf."""
     params = dict(GEL_1_QLKV)
-    out = solve_reference(20e-6, gas=gas, wall=wall, forcing="none", t_eval=np.linspace(0, 20e-6, 201), **params)
+    out = solve_reference(
+        20e-6, gas=gas, wall=wall, forcing="none", t_eval=np.linspace(0, 20e-6, 201), **params
+    )
     assert out["success"], out["message"]
     R0 = params["R0"]
     assert np.max(np.abs(out["R"] / R0 - 1.0)) < 1e-10
@@ -103,7 +106,12 @@ def test_equilibrium_without_forcing(gas, wall):
 
 @pytest.mark.parametrize(
     "gas, G, alpha",
-    [("polytropic", 0.0, 0.0), ("polytropic", 2e4, 0.0), ("polytropic", 2e4, 0.1), ("isothermal", 5e3, 0.02)],
+    [
+        ("polytropic", 0.0, 0.0),
+        ("polytropic", 2e4, 0.0),
+        ("polytropic", 2e4, 0.1),
+        ("isothermal", 5e3, 0.02),
+    ],
 )
 def test_linear_natural_frequency(gas, G, alpha):
     r"""Small free oscillations of an inviscid bubble (Rayleigh-Plesset wall).
@@ -122,7 +130,16 @@ def test_linear_natural_frequency(gas, G, alpha):
     t_end = 8.25 * period
     t = np.linspace(0.0, t_end, 16001)
     out = solve_reference(
-        t_end, gas=gas, wall="rp", forcing="none", R0=R0, R_init=R0 * (1 + 1e-4), G=G, alpha=alpha, mu=0.0, t_eval=t
+        t_end,
+        gas=gas,
+        wall="rp",
+        forcing="none",
+        R0=R0,
+        R_init=R0 * (1 + 1e-4),
+        G=G,
+        alpha=alpha,
+        mu=0.0,
+        t_eval=t,
     )
     assert out["success"], out["message"]
     crossings = _downward_crossing_times(t, out["R"] - R0)
@@ -166,7 +183,9 @@ def test_rayleigh_collapse_time():
 
 def test_scaled_and_raw_si_agree_polytropic():
     """The scaled and raw-SI integrations of the same (forced) polytropic run agree."""
-    kw = dict(gas="polytropic", t_eval=np.linspace(0, 12e-6, 401), rtol=1e-10, atol=1e-12, **GEL_1_QLKV)
+    kw = dict(
+        gas="polytropic", t_eval=np.linspace(0, 12e-6, 401), rtol=1e-10, atol=1e-12, **GEL_1_QLKV
+    )
     a = solve_reference(12e-6, scaled=True, **kw)
     b = solve_reference(12e-6, scaled=False, **{**kw, "atol": 1e-16})
     assert a["success"] and b["success"]

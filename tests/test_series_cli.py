@@ -28,8 +28,9 @@ def _folder(tmp_path, manifest: str, files=("a.csv", "b.csv", "c.csv")):
 def test_manifest_reads_records_amplitudes_and_metadata(tmp_path, monkeypatch):
     sub = tmp_path / "series"
     sub.mkdir()
-    path = _folder(sub, "file,amplitude_Pa,operator,focus_mm\na.csv,-12e6,ab,1.5\n"
-                        "b.csv,-2.4e7,cd,\n")
+    path = _folder(
+        sub, "file,amplitude_Pa,operator,focus_mm\na.csv,-12e6,ab,1.5\nb.csv,-2.4e7,cd,\n"
+    )
     monkeypatch.chdir(tmp_path)  # paths are relative to the manifest, not the cwd
     recs = series.load_manifest(path)
     assert [r.name for r in recs] == ["a", "b"]
@@ -42,8 +43,7 @@ def test_manifest_reads_records_amplitudes_and_metadata(tmp_path, monkeypatch):
 
 
 def test_a_manifest_frequency_sets_that_records_pulse(tmp_path):
-    path = _folder(tmp_path, "file,amplitude_Pa,frequency_Hz\na.csv,-12e6,1.5e6\n"
-                             "b.csv,-24e6,\n")
+    path = _folder(tmp_path, "file,amplitude_Pa,frequency_Hz\na.csv,-12e6,1.5e6\nb.csv,-24e6,\n")
     recs = series.load_manifest(path)
     pulses = series._pulses(recs)
     assert pulses == [{"frequency": 1.5e6}, {}]
@@ -75,14 +75,12 @@ def test_a_bubble_template_is_a_series_model():
         ("file,amplitude_Pa\na.csv,-12e6\nmissing.csv,-16e6\n", ["row 2", "not found"]),
         ("file,amplitude_Pa\na.csv,\nb.csv,-16e6\n", ["row 1", "empty"]),
         ("file,amplitude_Pa\na.csv,-12e6\nb.csv,minus 16\n", ["row 2", "as a number"]),
-        ("file,amplitude_Pa\na.csv,-12e6\nb.csv,-16e6\na.csv,-20e6\n",
-         ["row 3", "repeats row 1"]),
+        ("file,amplitude_Pa\na.csv,-12e6\nb.csv,-16e6\na.csv,-20e6\n", ["row 3", "repeats row 1"]),
         ("file,amplitude_MPa\na.csv,-12\nb.csv,-16\n", ["amplitude_MPa", "must be in Pa"]),
         ("file,amplitude\na.csv,-12e6\n", ["'amplitude'", "must be in Pa"]),
         ("file,amplitude_Pa,amplitude_MPa\na.csv,-12e6,-12\n", ["mixed units"]),
         ("file,amplitude_Pa\na.csv,-12e6\nb.csv,-16 MPa\n", ["row 2", "unit"]),
-        ("file,amplitude_Pa\na.csv,-12e6\nb.csv,-16\nc.csv,-20e6\n",
-         ["row 2", "mixed units"]),
+        ("file,amplitude_Pa\na.csv,-12e6\nb.csv,-16\nc.csv,-20e6\n", ["row 2", "mixed units"]),
         ("file,amplitude_Pa\na.csv,-12\nb.csv,-16\n", ["look like MPa"]),
         ("file,amplitude_Pa\na.csv,-12e6\nb.csv,nan\n", ["row 2", "not finite"]),
         ("file,amplitude_Pa\na.csv,0\n", ["row 1", "is 0"]),
@@ -90,9 +88,23 @@ def test_a_bubble_template_is_a_series_model():
         ("file,operator\na.csv,ab\n", ["no amplitude_Pa column"]),
         ("file,amplitude_Pa\na.csv,-12e6,extra\n", ["row 1", "fields"]),
     ],
-    ids=["missing-file", "empty-amplitude", "non-numeric", "repeated-file", "MPa-column",
-         "no-unit-column", "two-unit-columns", "unit-in-value", "mixed-units", "all-MPa",
-         "nan", "zero", "no-rows", "no-amplitude-column", "extra-field"],
+    ids=[
+        "missing-file",
+        "empty-amplitude",
+        "non-numeric",
+        "repeated-file",
+        "MPa-column",
+        "no-unit-column",
+        "two-unit-columns",
+        "unit-in-value",
+        "mixed-units",
+        "all-MPa",
+        "nan",
+        "zero",
+        "no-rows",
+        "no-amplitude-column",
+        "extra-field",
+    ],
 )
 def test_manifest_errors_are_one_line_naming_the_row(tmp_path, manifest, needles):
     path = _folder(tmp_path, manifest)
@@ -154,8 +166,14 @@ def synthetic(tmp_path_factory):
         b = imrax.preset("agarose-1.0-nh", gas="polytropic", amplitude=a, R0=r0, **TRUTH)
         R = rh.simulate_record(b, t, offset=t0, rtol=1e-9, atol=1e-11)
         keep = R > 3e-6
-        np.savetxt(folder / f"rec{k}.csv", np.column_stack([t[keep], R[keep]]),
-                   delimiter=",", header="t_s,R_m", comments="", fmt="%.12e")
+        np.savetxt(
+            folder / f"rec{k}.csv",
+            np.column_stack([t[keep], R[keep]]),
+            delimiter=",",
+            header="t_s,R_m",
+            comments="",
+            fmt="%.12e",
+        )
         rows.append(f"rec{k}.csv,{a:.6e},{r0}")
     (folder / "manifest.csv").write_text("\n".join(rows) + "\n")
     return folder
@@ -164,8 +182,12 @@ def synthetic(tmp_path_factory):
 @pytest.fixture(scope="module")
 def fitted(synthetic):
     lines = []
-    res = series.fit_series(series.load_manifest(synthetic / "manifest.csv"), model="nh",
-                            gas="polytropic", progress=lines.append)
+    res = series.fit_series(
+        series.load_manifest(synthetic / "manifest.csv"),
+        model="nh",
+        gas="polytropic",
+        progress=lines.append,
+    )
     return res, lines
 
 
@@ -189,7 +211,7 @@ def test_fit_series_recovers_a_noise_free_series_without_the_truth(fitted):
 def test_the_start_scan_lands_near_the_records_without_the_truth(synthetic):
     recs = series.load_manifest(synthetic / "manifest.csv")
     starts = series.series_start([r.data for r in recs], AMPS, "nh")
-    for s, r in zip(starts, recs):
+    for s in starts:
         assert 0.02e-6 < s["R0"] < 20e-6
         # the scan's R_max matches the record's (default gel, so not the true R0); the
         # offset puts the simulated maximum within a few frames of the record's
@@ -201,8 +223,21 @@ def test_the_start_scan_lands_near_the_records_without_the_truth(synthetic):
 # by the series data tests
 def test_cli_fits_a_manifest_end_to_end(synthetic, fitted, tmp_path, capsys):
     out, png = tmp_path / "fit.json", tmp_path / "fit.png"
-    rc = main(["fit", str(synthetic / "manifest.csv"), "--model", "nh", "--gas",
-               "polytropic", "--out", str(out), "--plot", str(png), "--quiet"])
+    rc = main(
+        [
+            "fit",
+            str(synthetic / "manifest.csv"),
+            "--model",
+            "nh",
+            "--gas",
+            "polytropic",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+            "--quiet",
+        ]
+    )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert cap.err == ""  # --quiet
@@ -230,8 +265,20 @@ def test_cli_fits_a_manifest_end_to_end(synthetic, fitted, tmp_path, capsys):
 def test_cli_fits_record_files_with_amplitudes(synthetic, fitted, tmp_path, capsys):
     out = tmp_path / "fit.json"
     files = [str(synthetic / f"rec{k}.csv") for k in range(3)]
-    rc = main(["fit", *files, "--amplitudes", "-16e6,-24e6,-30e6", "--model", "nh",
-               "--gas", "polytropic", "--out", str(out)])
+    rc = main(
+        [
+            "fit",
+            *files,
+            "--amplitudes",
+            "-16e6,-24e6,-30e6",
+            "--model",
+            "nh",
+            "--gas",
+            "polytropic",
+            "--out",
+            str(out),
+        ]
+    )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     progress = [s for s in cap.err.splitlines() if s.startswith("imrax fit: ")]
@@ -239,7 +286,8 @@ def test_cli_fits_record_files_with_amplitudes(synthetic, fitted, tmp_path, caps
     js = json.loads(out.read_text())
     assert [r["amplitude_Pa"] for r in js["records"]] == [-16e6, -24e6, -30e6]
     assert {r["name"]: r["value"] for r in js["parameters"]}["viscosity"] == pytest.approx(
-        0.12, rel=2e-3)
+        0.12, rel=2e-3
+    )
 
 
 @pytest.mark.parametrize(
@@ -269,14 +317,23 @@ def test_a_record_that_cannot_be_solved_is_named(synthetic, fitted, tmp_path, ca
     amps = [-16e6, -24e6, -5e9]
     with pytest.raises(ValueError, match="rec2"):
         series.fit_series(recs, amps, "nh", gas="polytropic")
-    res = series.fit_series(recs, amps, "nh", gas="polytropic", init=TRUTH, max_iterations=2,
-                            local_init=[{"R0": r, "t_offset": o} for r, o in zip(R0S, OFFSETS)])
+    res = series.fit_series(
+        recs,
+        amps,
+        "nh",
+        gas="polytropic",
+        init=TRUTH,
+        max_iterations=2,
+        local_init=[{"R0": r, "t_offset": o} for r, o in zip(R0S, OFFSETS)],
+    )
     assert series.failed_records(res) == ["rec2"]
     assert "rec2" in res.message and not res.converged
     # the command: one line naming the record, exit status 2
     bad = tmp_path / "manifest.csv"
-    bad.write_text("file,amplitude_Pa\n" + "".join(
-        f"{synthetic / f'rec{k}.csv'},{a}\n" for k, a in enumerate(amps)))
+    bad.write_text(
+        "file,amplitude_Pa\n"
+        + "".join(f"{synthetic / f'rec{k}.csv'},{a}\n" for k, a in enumerate(amps))
+    )
     assert main(["fit", str(bad), "--model", "nh", "--gas", "polytropic"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "rec2" in err[-1] and err[-1].startswith("imrax fit: error")
@@ -294,17 +351,33 @@ def test_a_per_record_amplitude_scale_recovers_a_hydrophone_error():
     t = 0.2e-6 * np.arange(100)
     recs = []
     for k, a in enumerate(true):
-        R = rh.simulate_record(imrax.with_parameters(base, amplitude=a), t, offset=-0.5e-6,
-                               solver="Tsit5", rtol=1e-9, atol=1e-11)
+        R = rh.simulate_record(
+            imrax.with_parameters(base, amplitude=a),
+            t,
+            offset=-0.5e-6,
+            solver="Tsit5",
+            rtol=1e-9,
+            atol=1e-11,
+        )
         keep = R > 0.01 * R.max()
         recs.append(rh.from_arrays(t[keep], R[keep], name=f"r{k}"))
     models = [imrax.with_parameters(base, amplitude=a) for a in known]
-    jm = joint.make_joint_misfit(recs, models, shared=("G", "mu"),
-                                 local=("R0", "t_offset", "amplitude"),
-                                 transforms={"amplitude": AffineTransform(0.0, 1e6)},
-                                 solver="Tsit5", rtol=1e-9, atol=1e-11, pad_to=128)
-    res = joint.fit_joint(jm, {"G": 25e3, "mu": 0.12},
-                          [{"R0": 1.3e-6, "t_offset": -0.5e-6, "amplitude": a} for a in known])
+    jm = joint.make_joint_misfit(
+        recs,
+        models,
+        shared=("G", "mu"),
+        local=("R0", "t_offset", "amplitude"),
+        transforms={"amplitude": AffineTransform(0.0, 1e6)},
+        solver="Tsit5",
+        rtol=1e-9,
+        atol=1e-11,
+        pad_to=128,
+    )
+    res = joint.fit_joint(
+        jm,
+        {"G": 25e3, "mu": 0.12},
+        [{"R0": 1.3e-6, "t_offset": -0.5e-6, "amplitude": a} for a in known],
+    )
     assert res.converged, res.message
     assert res.shared["shear_modulus"] == pytest.approx(31e3, rel=1e-5)
     assert res.shared["viscosity"] == pytest.approx(0.15, rel=1e-5)

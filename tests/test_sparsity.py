@@ -11,18 +11,23 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 import imrax
-from imrax._rosenbrock import (_bordered, _bordered_inverse, _colouring, _sparse_jacobian,
-                               _take)
+from imrax._rosenbrock import _bordered, _bordered_inverse, _colouring, _sparse_jacobian, _take
 
 
 def _bubbles():
     yield "histotripsy energy N25", imrax.preset("agarose-0.3-qlkv")
     yield "histotripsy energy N3 rp", imrax.preset("agarose-1.0-nh", n_points=3, wall="rp")
     yield "histotripsy energy N4", imrax.preset("agarose-1.0-qlkv", n_points=4)
-    yield "laser energy N12 vapour", imrax.scenes.laser_bubble(
-        300e-6, 40e-6, imrax.NeoHookean(3e3, 0.1), vapor=True, n_points=12)
-    yield "laser energy N10 newtonian", imrax.scenes.laser_bubble(
-        250e-6, 50e-6, imrax.Newtonian(0.05), n_points=10)
+    yield (
+        "laser energy N12 vapour",
+        imrax.scenes.laser_bubble(
+            300e-6, 40e-6, imrax.NeoHookean(3e3, 0.1), vapor=True, n_points=12
+        ),
+    )
+    yield (
+        "laser energy N10 newtonian",
+        imrax.scenes.laser_bubble(250e-6, 50e-6, imrax.Newtonian(0.05), n_points=10),
+    )
 
 
 BUBBLES = list(_bubbles())
@@ -134,13 +139,13 @@ def test_take_by_runs_equals_gather():
     scattered, permuted and contiguous index arrays, on either axis."""
     rng = np.random.default_rng(5)
     x = jnp.asarray(rng.normal(size=(9, 11)))
-    for idx in ([0, 1, 2, 9, 10], [3, 4, 5], [4, 2, 3, 0, 1, 10], list(rng.permutation(9)),
-                [7]):
+    for idx in ([0, 1, 2, 9, 10], [3, 4, 5], [4, 2, 3, 0, 1, 10], list(rng.permutation(9)), [7]):
         for axis in (0, 1):
             if max(idx) >= x.shape[axis]:
                 continue
-            np.testing.assert_array_equal(np.asarray(_take(x, np.asarray(idx), axis)),
-                                          np.take(np.asarray(x), idx, axis=axis))
+            np.testing.assert_array_equal(
+                np.asarray(_take(x, np.asarray(idx), axis)), np.take(np.asarray(x), idx, axis=axis)
+            )
 
 
 def test_bordered_split_refuses_other_patterns():

@@ -19,8 +19,14 @@ from hypothesis import strategies as st
 import imrax
 
 N_SAVE = 201
-FAILURES = ("max_steps_reached", "step_size_collapse", "supersonic_wall",
-            "temperature_invalid", "nonphysical_state", "other_failure")
+FAILURES = (
+    "max_steps_reached",
+    "step_size_collapse",
+    "supersonic_wall",
+    "temperature_invalid",
+    "nonphysical_state",
+    "other_failure",
+)
 C = 1484.0  # medium sound speed [m/s]
 
 
@@ -170,8 +176,9 @@ def test_supersonic_expansion_stops_with_supersonic_wall():
     """Keller-Miksis is singular where (1 - Rdot/c) R + 4 mu/(rho c) vanishes. Its radiation
     term keeps a gas-driven wall below ~c/(3 kappa - 1), but a far-field tension beyond
     rho c^2 / 2 ~ 1.1 GPa pulls the wall to the sound speed: imrax must stop there."""
-    b = _scene("polytropic", R0=50e-6, viscosity=1e-3, shear_modulus=0.0, stiffening=0.0,
-               amplitude=-2e9)
+    b = _scene(
+        "polytropic", R0=50e-6, viscosity=1e-3, shear_modulus=0.0, stiffening=0.0, amplitude=-2e9
+    )
     tr = imrax.simulate(b, 2e-6, n_save=N_SAVE)
     assert tr.result == imrax.RESULTS.supersonic_wall
     assert 0.1e-6 < float(tr.t_final) < 1e-6  # during the 1 us pulse
@@ -203,8 +210,9 @@ def test_unresolvable_collapse_fails_fast_with_step_size_collapse():
     SciPy reference also stops there ("step size less than spacing between numbers").
     imrax must say so quickly (dtmin), not spend 100 000 steps, and keep R_max:
     489.887 um from `tests/scipy_reference.py` (Radau, rtol 1e-9)."""
-    b = _scene("polytropic", R0=0.05e-6, viscosity=1e-3, shear_modulus=0.0, stiffening=0.0,
-               amplitude=-60e6)
+    b = _scene(
+        "polytropic", R0=0.05e-6, viscosity=1e-3, shear_modulus=0.0, stiffening=0.0, amplitude=-60e6
+    )
     tr = imrax.simulate(b, 200e-6, n_save=N_SAVE)
     assert tr.result == imrax.RESULTS.step_size_collapse
     assert int(tr.stats["num_steps"]) < 10_000

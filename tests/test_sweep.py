@@ -29,8 +29,14 @@ def _bubble():
 
 @pytest.fixture(scope="module")
 def base_sweep():
-    return imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": G}, chunk_size=4,
-                           devices=jax.devices()[:1], **KW)
+    return imrax.sweep.run(
+        _bubble(),
+        T_END,
+        parameters={"shear_modulus": G},
+        chunk_size=4,
+        devices=jax.devices()[:1],
+        **KW,
+    )
 
 
 def test_members_equal_single_solves(base_sweep):
@@ -51,37 +57,66 @@ def test_members_equal_single_solves(base_sweep):
 
 def test_chunking_padding_and_no_recompilation(base_sweep):
     """4 + 2 (padded) members equal one chunk of 6; new values reuse the compiled chunk."""
-    one = imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": G}, chunk_size=6,
-                          devices=jax.devices()[:1], **KW)
+    one = imrax.sweep.run(
+        _bubble(),
+        T_END,
+        parameters={"shear_modulus": G},
+        chunk_size=6,
+        devices=jax.devices()[:1],
+        **KW,
+    )
     np.testing.assert_allclose(one.R, base_sweep.R, rtol=1e-9, atol=0)
     before = solve_mod.trace_count()
-    again = imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": G * 1.1 + 3.0},
-                            chunk_size=4, devices=jax.devices()[:1], **KW)
+    again = imrax.sweep.run(
+        _bubble(),
+        T_END,
+        parameters={"shear_modulus": G * 1.1 + 3.0},
+        chunk_size=4,
+        devices=jax.devices()[:1],
+        **KW,
+    )
     assert solve_mod.trace_count() == before  # same chunk shape, new values: no new trace
     assert np.all(again.R_max < base_sweep.R_max)
 
 
 def test_failed_and_invalid_members_are_masked_not_raised():
     vals = np.array([440.0, np.nan, -100.0, 600.0])
-    out = imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": vals}, chunk_size=4,
-                          devices=jax.devices()[:1], **KW)
+    out = imrax.sweep.run(
+        _bubble(),
+        T_END,
+        parameters={"shear_modulus": vals},
+        chunk_size=4,
+        devices=jax.devices()[:1],
+        **KW,
+    )
     np.testing.assert_array_equal(out.ok, [True, False, False, True])
     np.testing.assert_array_equal(out.result[1:3], [-1, -1])
     assert np.all(np.isnan(out.R[1:3])) and np.all(np.isnan(out.R_max[1:3]))
     assert "invalid input" in out.message(2)
     # A solver failure (step budget) is reported per member as well.
-    short = imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": vals[:1]},
-                            devices=jax.devices()[:1], chunk_size=4,
-                            **{**KW, "max_steps": 20})
+    short = imrax.sweep.run(
+        _bubble(),
+        T_END,
+        parameters={"shear_modulus": vals[:1]},
+        devices=jax.devices()[:1],
+        chunk_size=4,
+        **{**KW, "max_steps": 20},
+    )
     assert not short.ok[0] and "max_steps" in short.message(0)
 
 
 def test_nuclei_outer_product_and_grid():
     grid = imrax.sweep.grid(shear_modulus=[300.0, 3000.0], viscosity=[0.05, 0.1, 0.2])
     assert grid["shear_modulus"].tolist() == [300.0] * 3 + [3000.0] * 3
-    out = imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": [300.0, 3000.0]},
-                          nuclei=[0.15e-6, 0.21e-6, 0.3e-6], chunk_size=4,
-                          devices=jax.devices()[:1], **KW)
+    out = imrax.sweep.run(
+        _bubble(),
+        T_END,
+        parameters={"shear_modulus": [300.0, 3000.0]},
+        nuclei=[0.15e-6, 0.21e-6, 0.3e-6],
+        chunk_size=4,
+        devices=jax.devices()[:1],
+        **KW,
+    )
     assert out.shape == (2, 3)
     np.testing.assert_allclose(out.reshaped("R0")[1], [0.15e-6, 0.21e-6, 0.3e-6])
     R_max = out.reshaped("R_max")
@@ -89,13 +124,21 @@ def test_nuclei_outer_product_and_grid():
     with pytest.raises(ValueError, match="unknown parameter"):
         imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulu": [1.0]})
     with pytest.raises(ValueError, match="one length"):
-        imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": [1.0, 2.0],
-                                                      "viscosity": [0.1]})
+        imrax.sweep.run(
+            _bubble(), T_END, parameters={"shear_modulus": [1.0, 2.0], "viscosity": [0.1]}
+        )
 
 
 def test_progress_bar(capsys):
-    imrax.sweep.run(_bubble(), T_END, parameters={"shear_modulus": G}, chunk_size=4,
-                    progress=True, devices=jax.devices()[:1], **KW)
+    imrax.sweep.run(
+        _bubble(),
+        T_END,
+        parameters={"shear_modulus": G},
+        chunk_size=4,
+        progress=True,
+        devices=jax.devices()[:1],
+        **KW,
+    )
     err = capsys.readouterr().err
     assert "imrax.sweep" in err and "4/6" in err and "6/6" in err
 
@@ -135,15 +178,22 @@ def _env(n_devices):
 
 
 #: The default (fast) sharded runs: growth phase only, explicit solver, one member per device.
-SMALL = dict(G=[250.0, 900.0, 2000.0, 9000.0, 440.0], t_end=6e-6,
-             kw=dict(solver="Tsit5", rtol=1e-7, atol=1e-9, n_save=31))
+SMALL = dict(
+    G=[250.0, 900.0, 2000.0, 9000.0, 440.0],
+    t_end=6e-6,
+    kw=dict(solver="Tsit5", rtol=1e-7, atol=1e-9, n_save=31),
+)
 FULL = dict(G=G.tolist(), t_end=T_END, kw=KW)
 
 
 def _four_devices(tmp_path, cfg):
     out = tmp_path / "shard.npz"
-    subprocess.run([sys.executable, "-c", _SHARD_SCRIPT, json.dumps(cfg), str(out)],
-                   env=_env(4), check=True, timeout=900)
+    subprocess.run(
+        [sys.executable, "-c", _SHARD_SCRIPT, json.dumps(cfg), str(out)],
+        env=_env(4),
+        check=True,
+        timeout=900,
+    )
     d = np.load(out)
     assert int(d["n"]) == 4 and np.all(d["ok"])
     assert d["R4"].shape == (len(cfg["G"]), cfg["kw"]["n_save"])
@@ -190,10 +240,15 @@ def _free_port():
 def _two_processes(tmp_path, cfg):
     port = str(_free_port())
     outs = [tmp_path / f"p{i}.npz" for i in range(2)]
-    procs = [subprocess.Popen([sys.executable, "-c", _DIST_SCRIPT, str(i), port, str(outs[i]),
-                               json.dumps(cfg)], env=_env(2),
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-             for i in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _DIST_SCRIPT, str(i), port, str(outs[i]), json.dumps(cfg)],
+            env=_env(2),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
+        for i in range(2)
+    ]
     logs = []
     for p in procs:
         try:
@@ -211,8 +266,14 @@ def _two_processes(tmp_path, cfg):
 def test_two_process_distributed_equals_single_process_small(tmp_path):
     """Two local CPU processes (2 devices each) share one sweep through jax.distributed;
     every process gets the whole result, equal to the single-process one."""
-    ref = imrax.sweep.run(_bubble(), SMALL["t_end"], parameters={"shear_modulus": SMALL["G"]},
-                          chunk_size=4, devices=jax.devices()[:1], **SMALL["kw"])
+    ref = imrax.sweep.run(
+        _bubble(),
+        SMALL["t_end"],
+        parameters={"shear_modulus": SMALL["G"]},
+        chunk_size=4,
+        devices=jax.devices()[:1],
+        **SMALL["kw"],
+    )
     for d in _two_processes(tmp_path, SMALL):
         assert int(d["n"]) == 4 and np.all(d["ok"])
         _assert_same_members(d["R"], d["R_max"], ref.R, ref.R_max)

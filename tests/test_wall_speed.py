@@ -72,11 +72,22 @@ def test_max_mach_none_integrates_the_analytic_rayleigh_collapse():
     wall speed diverges) is integrated through, at t_c = 0.914681 R_max sqrt(rho/P0)."""
     Rmax, rho, P0 = 100e-6, 998.2, 101325.0
     tc = 0.914681 * Rmax * np.sqrt(rho / P0)
-    kw = dict(R0=Rmax / 100, medium=imrax.Medium(surface_tension=0.0),
-              gel=imrax.Newtonian(0.0), gas=imrax.Polytropic(), forcing=imrax.NoForcing(),
-              initial=imrax.FreeOscillation(Rmax))
-    run = lambda wall: imrax.simulate(imrax.Bubble(wall=wall, **kw), 1.05 * tc, n_save=801,
-                                      solver="Rodas5P", rtol=1e-9, atol=1e-11)
+    kw = dict(
+        R0=Rmax / 100,
+        medium=imrax.Medium(surface_tension=0.0),
+        gel=imrax.Newtonian(0.0),
+        gas=imrax.Polytropic(),
+        forcing=imrax.NoForcing(),
+        initial=imrax.FreeOscillation(Rmax),
+    )
+    run = lambda wall: imrax.simulate(
+        imrax.Bubble(wall=wall, **kw),
+        1.05 * tc,
+        n_save=801,
+        solver="Rodas5P",
+        rtol=1e-9,
+        atol=1e-11,
+    )
     bare = run(imrax.RayleighPlesset(max_mach=None))
     assert bool(bare.ok), bare.message
     assert abs(float(bare.first_collapse()[1]) / tc - 1) < 1e-3

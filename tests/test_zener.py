@@ -8,10 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+from scipy_reference import solve_reference
 
 import imrax
 from imrax.presets import TABLE_I
-from scipy_reference import solve_reference
 
 
 def _with_gel(bubble, gel):
@@ -22,8 +22,9 @@ def _zener(lam, mu=None, kind="qlkv"):
     G, a, mu0, R0 = TABLE_I[("agarose-0.3", "qlkv")]
     mu = mu0 if mu is None else mu
     b = imrax.preset("agarose-0.3-qlkv", gas="polytropic")
-    gel = (imrax.QuadraticZener(G, a, mu, lam) if kind == "qlkv"
-           else imrax.NeoHookeanZener(G, mu, lam))
+    gel = (
+        imrax.QuadraticZener(G, a, mu, lam) if kind == "qlkv" else imrax.NeoHookeanZener(G, mu, lam)
+    )
     return _with_gel(b, gel), (G, a if kind == "qlkv" else 0.0, mu, R0)
 
 
@@ -34,8 +35,18 @@ def test_zener_matches_the_scipy_reference():
     and the memory visibly changes the answer (R_max 1.3 % above Kelvin-Voigt's)."""
     lam = 1e-7
     b, (G, a, mu, R0) = _zener(lam)
-    ref = solve_reference(40e-6, gas="polytropic", method="Radau", rtol=1e-9, atol=1e-11,
-                          G=G, alpha=a, mu=mu, R0=R0, lam=lam)
+    ref = solve_reference(
+        40e-6,
+        gas="polytropic",
+        method="Radau",
+        rtol=1e-9,
+        atol=1e-11,
+        G=G,
+        alpha=a,
+        mu=mu,
+        R0=R0,
+        lam=lam,
+    )
     assert ref["success"], ref["message"]
     tr = imrax.simulate(b, 40e-6, n_save=401, rtol=1e-8, atol=1e-8)
     assert bool(tr.ok), tr.message
@@ -47,8 +58,9 @@ def test_zener_matches_the_scipy_reference():
     S_ref = np.interp(np.asarray(tr.t)[grow], ref["t"], ref["S_arm"])
     S = np.asarray(tr.gel_state)[grow, 0]
     assert np.max(np.abs(S - S_ref)) < 1e-4 * np.max(np.abs(S_ref))
-    kv = imrax.simulate(imrax.preset("agarose-0.3-qlkv", gas="polytropic"), 40e-6,
-                        n_save=401, rtol=1e-8, atol=1e-8)
+    kv = imrax.simulate(
+        imrax.preset("agarose-0.3-qlkv", gas="polytropic"), 40e-6, n_save=401, rtol=1e-8, atol=1e-8
+    )
     assert s["R_max_m"] / kv.summary()["R_max_m"] - 1 > 0.01
 
 
@@ -63,10 +75,9 @@ def test_relaxation_time_to_zero_is_kelvin_voigt():
     Kelvin-Voigt gel's of the same spring and viscosity, at first order in lambda (growth
     and the start of the collapse, 20 us)."""
     R_kv = _growth(imrax.preset("agarose-0.3-qlkv", gas="polytropic"))
-    errs = [np.max(np.abs(_growth(_zener(lam)[0]) - R_kv)) / np.max(R_kv)
-            for lam in (1e-10, 1e-11)]
+    errs = [np.max(np.abs(_growth(_zener(lam)[0]) - R_kv)) / np.max(R_kv) for lam in (1e-10, 1e-11)]
     assert errs[1] < 2e-5
-    assert 5 < errs[0] / errs[1] < 20      # first order
+    assert 5 < errs[0] / errs[1] < 20  # first order
 
 
 def test_relaxation_time_to_infinity_is_the_spring_alone():
@@ -88,10 +99,15 @@ def test_small_amplitude_oscillation_is_the_linear_theory():
     nonlinear solve agrees with both to O(amplitude)."""
     G, mu, lam, R0, eps = 5e3, 0.05, 1e-6, 50e-6, 1e-4
     med = imrax.Medium()
-    b = imrax.Bubble(R0=R0, medium=med, gel=imrax.NeoHookeanZener(G, mu, lam),
-                     gas=imrax.Isothermal(), forcing=imrax.NoForcing(),
-                     wall=imrax.RayleighPlesset(),
-                     initial=imrax.FreeOscillation(start_radius=R0 * (1 + eps)))
+    b = imrax.Bubble(
+        R0=R0,
+        medium=med,
+        gel=imrax.NeoHookeanZener(G, mu, lam),
+        gas=imrax.Isothermal(),
+        forcing=imrax.NoForcing(),
+        wall=imrax.RayleighPlesset(),
+        initial=imrax.FreeOscillation(start_radius=R0 * (1 + eps)),
+    )
     rho, sig, P0 = float(med.density), float(med.surface_tension), float(med.ambient_pressure)
     p_b0 = P0 + 2 * sig / R0
     w0sq = (3 * p_b0 - 2 * sig / R0 + 4 * G) / (rho * R0**2)
@@ -99,23 +115,27 @@ def test_small_amplitude_oscillation_is_the_linear_theory():
     roots = np.roots([lam, 1.0, w0sq * lam + k, w0sq])
     pair = roots[np.abs(roots.imag) > 0][0]
     omega_d, decay = abs(pair.imag), -pair.real
-    assert decay > 0 and 0.1 < lam * omega_d < 1        # damped, and memory matters
+    assert decay > 0 and 0.1 < lam * omega_d < 1  # damped, and memory matters
     period = 2 * np.pi / omega_d
     t_end = 4 * period
     tr = imrax.simulate(b, t_end, n_save=801, rtol=1e-10, atol=1e-12)
     assert bool(tr.ok), tr.message
     t = np.asarray(tr.t)
     x = np.asarray(tr.R) / R0 - 1
-    A = np.array([[0.0, 1.0, 0.0], [-w0sq, 0.0, 1.0 / (rho * R0**2)],
-                  [0.0, -4 * mu / lam, -1.0 / lam]])
+    A = np.array(
+        [[0.0, 1.0, 0.0], [-w0sq, 0.0, 1.0 / (rho * R0**2)], [0.0, -4 * mu / lam, -1.0 / lam]]
+    )
     x_lin = np.array([(scipy.linalg.expm(A * ti) @ [eps, 0.0, 0.0])[0] for ti in t])
     assert np.max(np.abs(x - x_lin)) < 2e-3 * eps
     # the natural frequency from the solve: successive maxima, one damped period apart
     # (the real root's slow mode is removed by the linear solution's own decomposition)
     w, V = np.linalg.eig(A)
     coef = np.linalg.solve(V, [eps, 0.0, 0.0])
-    slow = np.real(V[0, np.abs(w.imag) == 0][0] * coef[np.abs(w.imag) == 0][0]
-                   * np.exp(w[np.abs(w.imag) == 0][0].real * t))
+    slow = np.real(
+        V[0, np.abs(w.imag) == 0][0]
+        * coef[np.abs(w.imag) == 0][0]
+        * np.exp(w[np.abs(w.imag) == 0][0].real * t)
+    )
     osc = x - slow
     i = np.flatnonzero((osc[1:-1] > osc[:-2]) & (osc[1:-1] >= osc[2:])) + 1
     assert len(i) >= 3
@@ -138,7 +158,7 @@ def test_fields_integrate_to_the_wall_stress(kind):
     r0 = R0 + np.concatenate([[0.0], np.geomspace(1e-13, 1.0, 6000)])
     f = imrax.fields.lagrangian(tr, r0)
     r, tau = np.asarray(f.r), np.asarray(f.radial_stress)
-    for k in (8, 25, 35):                       # growing, near R_max, collapsing
+    for k in (8, 25, 35):  # growing, near R_max, collapsing
         J_fields = np.trapezoid(3 * tau[k] * r0**2 / r[k] ** 3, r0)
         state = tr.gel_state[k] if tr.gel_state is not None else jnp.zeros((0,))
         J = float(b.gel.stress_integral(tr.R[k], tr.Rdot[k], b.R0, state))
@@ -166,8 +186,13 @@ def test_zener_declares_what_a_fit_estimates():
     from imrax.rheometry.losses import default_parameters
 
     b = _zener(1e-7, kind="nh")[0]
-    assert default_parameters(b) == ("shear_modulus", "viscosity", "relaxation_time", "R0",
-                                     "t_offset")
+    assert default_parameters(b) == (
+        "shear_modulus",
+        "viscosity",
+        "relaxation_time",
+        "R0",
+        "t_offset",
+    )
     with pytest.raises(ValueError, match="relaxation_time"):
         imrax.NeoHookeanZener(1e3, 0.1, 0.0)
     assert imrax.with_parameters(b, relaxation_time=2e-7).gel.relaxation_time == 2e-7
@@ -200,17 +225,31 @@ def test_a_zener_fit_recovers_its_relaxation_time():
     from imrax import rheometry as rh
 
     G, _, mu, R0 = TABLE_I[("agarose-1.0", "nh")]
-    b = _with_gel(imrax.preset("agarose-1.0-nh", gas="polytropic"),
-                  imrax.NeoHookeanZener(G, mu, 2e-7))
+    b = _with_gel(
+        imrax.preset("agarose-1.0-nh", gas="polytropic"), imrax.NeoHookeanZener(G, mu, 2e-7)
+    )
     t = 0.2e-6 * np.arange(128)
     R = rh.simulate_record(b, t, offset=-0.5e-6, rtol=1e-10, atol=1e-12, solver="Tsit5")
     Rn = R + 0.002 * R.max() * np.random.default_rng(0).standard_normal(128)
     keep = R > 0.01 * R.max()
     d = rh.from_arrays(t[keep], Rn[keep], name="zener")
-    init = {"shear_modulus": 1.3 * G, "viscosity": 0.8 * mu, "relaxation_time": 3e-7,
-            "R0": 1.05 * R0, "t_offset": -0.4e-6}
-    res = rh.fit(d, _with_gel(b, imrax.NeoHookeanZener(1.3 * G, 0.8 * mu, 3e-7)), init=init,
-                 gas="polytropic", solver="Tsit5", rtol=1e-9, atol=1e-11, pad_to=128)
+    init = {
+        "shear_modulus": 1.3 * G,
+        "viscosity": 0.8 * mu,
+        "relaxation_time": 3e-7,
+        "R0": 1.05 * R0,
+        "t_offset": -0.4e-6,
+    }
+    res = rh.fit(
+        d,
+        _with_gel(b, imrax.NeoHookeanZener(1.3 * G, 0.8 * mu, 3e-7)),
+        init=init,
+        gas="polytropic",
+        solver="Tsit5",
+        rtol=1e-9,
+        atol=1e-11,
+        pad_to=128,
+    )
     rows = {r["name"]: r for r in res.uncertainty().table()}
     for name, truth in (("shear_modulus", G), ("viscosity", mu), ("relaxation_time", 2e-7)):
         assert rows[name]["lower"] <= truth <= rows[name]["upper"], rows[name]

@@ -114,8 +114,9 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
 
         lo = jnp.searchsorted(k_of, k, side="left")
         hi = jnp.searchsorted(k_of, k, side="right")
-        _, kbar, y0bar, ts_bar = jax.lax.while_loop(lambda c: c[0] < hi, body,
-                                                    (lo, kbar, y0bar, ts_bar))
+        _, kbar, y0bar, ts_bar = jax.lax.while_loop(
+            lambda c: c[0] < hi, body, (lo, kbar, y0bar, ts_bar)
+        )
         return kbar, y0bar, ts_bar
 
     def step_bar(k, lam, dyn_bar, ts_bar):
@@ -124,9 +125,10 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
         y0 = y0s[k]
         ks = kss[k]
         if steps_bar is not None:
-            lam = lam.at[:steps_bar.shape[1]].add(steps_bar[k])
-        kbar, y0bar, ts_bar = saves_bar(k, t0, h, ks, jnp.asarray(B)[:, None] * lam[None, :],
-                                        lam, ts_bar)
+            lam = lam.at[: steps_bar.shape[1]].add(steps_bar[k])
+        kbar, y0bar, ts_bar = saves_bar(
+            k, t0, h, ks, jnp.asarray(B)[:, None] * lam[None, :], lam, ts_bar
+        )
         kbar = [kbar[j] for j in range(8)]
         # The stage states, and the vector field's Jacobian at each (one batch of coloured
         # forward products): the stage transposes below are then matrix-vector products.
@@ -146,8 +148,7 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
                 kbar[j] = kbar[j] + (C[i, j] / h) * rbar[i] + A[i, j] * ubar
         R = jnp.stack(rbar)
         # The parameters' share of all eight stages at once.
-        dbar = jax.vmap(lambda t, u, r: jax.vjp(lambda d: f(t, u, d), pert)[1](r)[0])(
-            t_st, us, R)
+        dbar = jax.vmap(lambda t, u, r: jax.vjp(lambda d: f(t, u, d), pert)[1](r)[0])(t_st, us, R)
         dyn_bar = jax.tree_util.tree_map(lambda a, b: a + jnp.sum(b, axis=0), dyn_bar, dbar)
         if exact:
             # J and f_t enter every stage: (y0, parameters) -> sum_i rbar_i . (J K_i)
@@ -163,8 +164,9 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
             dts_ = jnp.concatenate([jnp.zeros(8, dtype=dtype), jnp.ones(1, dtype=dtype)])
             dys = jnp.concatenate([ks, jnp.zeros((1, n), dtype=dtype)])
             cs = jnp.concatenate([R, ftbar[None]])
-            gy, gd = jax.vmap(lambda dt_, dy, c: jax.jvp(
-                lambda t, y: pullback(t, y, c), (t0, y0), (dt_, dy))[1])(dts_, dys, cs)
+            gy, gd = jax.vmap(
+                lambda dt_, dy, c: jax.jvp(lambda t, y: pullback(t, y, c), (t0, y0), (dt_, dy))[1]
+            )(dts_, dys, cs)
             gy = jnp.sum(gy, axis=0)
             gd = jax.tree_util.tree_map(lambda a: jnp.sum(a, axis=0), gd)
             y0bar = y0bar + gy
@@ -181,5 +183,6 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
 
     dyn_zero = jax.tree_util.tree_map(jnp.zeros_like, pert)
     _, lam, dyn_bar, ts_bar = jax.lax.while_loop(
-        cond, body, (n_acc - 1, lam0, dyn_zero, jnp.zeros_like(ts)))
+        cond, body, (n_acc - 1, lam0, dyn_zero, jnp.zeros_like(ts))
+    )
     return dyn_bar, ts_bar, lam + y_init_bar

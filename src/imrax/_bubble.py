@@ -69,8 +69,9 @@ class Bubble(eqx.Module):
         # not move, and forward/reverse derivatives with respect to R0 come out wrong.
         m = self.medium
         sg = jax.lax.stop_gradient
-        return Scales(sg(self.R0), sg(jnp.sqrt(m.ambient_pressure / m.density)),
-                      sg(m.ambient_pressure))
+        return Scales(
+            sg(self.R0), sg(jnp.sqrt(m.ambient_pressure / m.density)), sg(m.ambient_pressure)
+        )
 
     # ---- state packing -------------------------------------------------------------------
     @property
@@ -78,16 +79,19 @@ class Bubble(eqx.Module):
         """Where each part of the scaled state lies: `"wall"` (ln R/R0, Rdot/U, ln p_b/P0),
         `"gas"` (the gas model's extra state), `"gel"` (the gel's state); static."""
         n_gas, n_gel = self.gas.n_extra, self.gel.n_state
-        return {"wall": slice(0, 3), "gas": slice(3, 3 + n_gas),
-                "gel": slice(3 + n_gas, 3 + n_gas + n_gel)}
+        return {
+            "wall": slice(0, 3),
+            "gas": slice(3, 3 + n_gas),
+            "gel": slice(3 + n_gas, 3 + n_gas + n_gel),
+        }
 
     def initial_state(self):
         """Scaled state vector at $t = 0$."""
         R, Rd, p = self.initial.state(self.R0, self.medium)
         sc = self.scales
-        head = jnp.stack(
-            [jnp.log(R / self.R0), Rd / sc.velocity, jnp.log(p / sc.pressure)]
-        ).astype(float)
+        head = jnp.stack([jnp.log(R / self.R0), Rd / sc.velocity, jnp.log(p / sc.pressure)]).astype(
+            float
+        )
         parts = [head, self.gas.initial_extra(self.medium)]
         if self.gel.n_state:
             scale = jax.lax.stop_gradient(self.gel.state_scale(self.medium))
@@ -112,8 +116,9 @@ class Bubble(eqx.Module):
     def wall_pressure(self, R, Rd, p, pdot, gel_state, gel_rate) -> WallPressure:
         """The liquid's pressure at the wall, $p_w = p_b - 2S/R + J$, and its rates."""
         S = self.medium.surface_tension
-        return self.gel.wall_pressure(p - 2 * S / R, pdot + 2 * S * Rd / R**2, R, Rd, self.R0,
-                                      gel_state, gel_rate)
+        return self.gel.wall_pressure(
+            p - 2 * S / R, pdot + 2 * S * Rd / R**2, R, Rd, self.R0, gel_state, gel_rate
+        )
 
     def rates(self, t, R, Rd, p, extra, gel_state=None):
         """SI rates `(Rdot, Rddot, pdot, extra_dot, gel_state_dot)` at SI time `t`."""
@@ -176,8 +181,9 @@ class Bubble(eqx.Module):
         """Failure flags of a scaled state, as a dict of booleans (see `imrax.RESULTS`)."""
         R, Rd, p, extra = self.unpack(y)
         gel_state = self.unpack_gel(y)
-        p_w = self.gel.wall_pressure(p, jnp.zeros_like(p), R, Rd, self.R0, gel_state,
-                                     jnp.zeros_like(gel_state))
+        p_w = self.gel.wall_pressure(
+            p, jnp.zeros_like(p), R, Rd, self.R0, gel_state, jnp.zeros_like(gel_state)
+        )
         denom = self.wall.denominator(R, Rd, self.medium, p_w)
         supersonic = denom <= 1e-3 * R
         limit = self.wall.speed_limit(self.medium)

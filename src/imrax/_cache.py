@@ -127,10 +127,13 @@ def enable(path=None, *, compilation_cache: bool = True) -> Path | None:
         _state["dir"] = root
         _state["exported"] = not _checks_are_callbacks()
     if _checks_are_callbacks():
-        _warn_once("callbacks", "imrax.cache: equinox's runtime checks are on "
-                   "(EQX_ON_ERROR is not 'nan'), so programs cannot be exported: only their "
-                   "compiled code is cached. Set EQX_ON_ERROR=nan before importing imrax to "
-                   "cache the traced programs too (the imrax command does).")
+        _warn_once(
+            "callbacks",
+            "imrax.cache: equinox's runtime checks are on "
+            "(EQX_ON_ERROR is not 'nan'), so programs cannot be exported: only their "
+            "compiled code is cached. Set EQX_ON_ERROR=nan before importing imrax to "
+            "cache the traced programs too (the imrax command does).",
+        )
     return root
 
 
@@ -175,21 +178,29 @@ def _version(name: str) -> str:
         return "absent"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _environment(x64: bool, backend: str) -> bytes:
-    parts = [f"format={FORMAT}", f"python={sys.version_info[:2]}",
-             f"machine={platform.machine()}", f"backend={backend}", f"x64={x64}",
-             f"eqx_on_error={os.environ.get('EQX_ON_ERROR', 'raise')}",
-             f"source={_source_hash()}"]
-    parts += [f"{n}={_version(n)}" for n in ("imrax", "jax", "jaxlib", "diffrax", "equinox",
-                                               "lineax", "optimistix", "optax")]
+    parts = [
+        f"format={FORMAT}",
+        f"python={sys.version_info[:2]}",
+        f"machine={platform.machine()}",
+        f"backend={backend}",
+        f"x64={x64}",
+        f"eqx_on_error={os.environ.get('EQX_ON_ERROR', 'raise')}",
+        f"source={_source_hash()}",
+    ]
+    parts += [
+        f"{n}={_version(n)}"
+        for n in ("imrax", "jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix", "optax")
+    ]
     return "\n".join(parts).encode()
 
 
 def fingerprint() -> str:
     """The part of every key that is not the call: versions, platform, source, flags."""
-    return hashlib.sha256(_environment(bool(jax.config.jax_enable_x64),
-                                       jax.default_backend())).hexdigest()
+    return hashlib.sha256(
+        _environment(bool(jax.config.jax_enable_x64), jax.default_backend())
+    ).hexdigest()
 
 
 def _split(args, kwargs):
@@ -204,7 +215,8 @@ def _merge(dyn, layout):
     treedef, static, is_arr = layout
     it = iter(dyn)
     return jax.tree_util.tree_unflatten(
-        treedef, [next(it) if a else s for s, a in zip(static, is_arr)])
+        treedef, [next(it) if a else s for s, a in zip(static, is_arr)]
+    )
 
 
 def _spec(x) -> jax.ShapeDtypeStruct:
@@ -230,8 +242,7 @@ def _entry_path(key: str) -> Path:
 
 
 def _write(path: Path, key: str, blob: bytes) -> None:
-    payload = pickle.dumps({"key": key, "format": FORMAT, "exported": bytes(blob)},
-                           protocol=4)
+    payload = pickle.dumps({"key": key, "format": FORMAT, "exported": bytes(blob)}, protocol=4)
     digest = hashlib.sha256(payload).digest()
     tmp = path.with_suffix(f".tmp{os.getpid()}")
     tmp.write_bytes(_MAGIC + digest + payload)
@@ -249,7 +260,7 @@ def _read(path: Path, key: str):
     if len(raw) < head or raw[: len(_MAGIC)] != _MAGIC:
         raise ValueError("not an imrax cache entry (truncated or foreign)")
     payload = raw[head:]
-    if hashlib.sha256(payload).digest() != raw[len(_MAGIC):head]:
+    if hashlib.sha256(payload).digest() != raw[len(_MAGIC) : head]:
         raise ValueError("checksum mismatch (truncated or corrupt)")
     entry = pickle.loads(payload)
     if entry.get("format") != FORMAT or entry.get("key") != key:
@@ -275,8 +286,10 @@ def _build(fn, layout, specs):
         # same jax, jaxlib and platform (they are in its key), so that guarantee is not
         # needed here. (Tried first without: finding the targets costs a second lowering.)
         text = jitted.trace(*specs).lower().as_text()
-        checks = [jax.export.DisabledSafetyCheck.custom_call(t)
-                  for t in sorted(set(re.findall(r"custom_call @([\w.$-]+)", text)))]
+        checks = [
+            jax.export.DisabledSafetyCheck.custom_call(t)
+            for t in sorted(set(re.findall(r"custom_call @([\w.$-]+)", text)))
+        ]
         return jax.export.export(jitted, disabled_checks=checks)(*specs)
     finally:
         _exporting.depth -= 1
@@ -384,8 +397,11 @@ def _load_or_build(key, qual, fn, layout, specs):
                 exported = _build(fn, layout, specs)
         except NotImplementedError as e:  # host callbacks (equinox checks) or similar
             _uncacheable.add(key)
-            _warn_once("export", f"imrax.cache: {qual} cannot be exported ({e}); it is "
-                       "traced as usual. Set EQX_ON_ERROR=nan before importing imrax.")
+            _warn_once(
+                "export",
+                f"imrax.cache: {qual} cannot be exported ({e}); it is "
+                "traced as usual. Set EQX_ON_ERROR=nan before importing imrax.",
+            )
             return None
         stats["built"] += 1
         blob = exported.serialize()

@@ -34,9 +34,7 @@ def check_positive(value, name: str, unit: str = "") -> None:
     check_finite(value, name)
     arr = _concrete(value)
     if arr is not None and not np.all(arr > 0):
-        raise ValueError(
-            f"`{name}` must be positive, got {_fmt(arr)}{unit}: pass a value > 0."
-        )
+        raise ValueError(f"`{name}` must be positive, got {_fmt(arr)}{unit}: pass a value > 0.")
 
 
 def check_nonnegative(value, name: str, unit: str = "") -> None:

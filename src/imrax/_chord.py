@@ -37,9 +37,17 @@ def _state_template():
     fields with `dataclasses.replace`."""
     finder = diffrax.VeryChord(rtol=1.0, atol=1.0)
     y = jnp.zeros(1)
-    return eqx.filter_eval_shape(lambda: finder.init(lambda z, _: (z, None), y, None, {},
-                                              jax.ShapeDtypeStruct((1,), y.dtype), None,
-                                              frozenset()))
+    return eqx.filter_eval_shape(
+        lambda: finder.init(
+            lambda z, _: (z, None),
+            y,
+            None,
+            {},
+            jax.ShapeDtypeStruct((1,), y.dtype),
+            None,
+            frozenset(),
+        )
+    )
 
 
 def _available() -> bool:
@@ -75,8 +83,7 @@ class MatrixChord(diffrax.VeryChord):
         if self.sparsity is None or jnp.ndim(y) != 1:
             J = jax.jacfwd(relation)(y)
         else:
-            pattern = tuple(tuple(sorted(set(cols) | {i})) for i, cols in
-                            enumerate(self.sparsity))
+            pattern = tuple(tuple(sorted(set(cols) | {i})) for i, cols in enumerate(self.sparsity))
             J = _sparse_jacobian(relation, y, pattern)
         operator = lx.MatrixLinearOperator(jax.lax.stop_gradient(J))
         factors = jax.lax.stop_gradient(self.linear_solver.init(operator, options={}))
@@ -97,5 +104,6 @@ def root_finder(sparsity):
     from the step controller, as diffrax's default), or None where unavailable."""
     if not AVAILABLE:
         return None
-    return diffrax.with_stepsize_controller_tols(MatrixChord)(linear_solver=lx.LU(),
-                                                             sparsity=sparsity)
+    return diffrax.with_stepsize_controller_tols(MatrixChord)(
+        linear_solver=lx.LU(), sparsity=sparsity
+    )

@@ -51,8 +51,9 @@ def gas_of(gas, n_points: int = 25):
         return Polytropic()
     if gas == "isothermal":
         return Isothermal()
-    raise ValueError(f"`gas` must be one of {', '.join(map(repr, GASES))} or an imrax.gas "
-                     f"model, got {gas!r}.")
+    raise ValueError(
+        f"`gas` must be one of {', '.join(map(repr, GASES))} or an imrax.gas model, got {gas!r}."
+    )
 
 
 def wall_of(wall):
@@ -67,8 +68,9 @@ def wall_of(wall):
         return KellerMiksis(convention="imr")
     if wall == "rp":
         return RayleighPlesset()
-    raise ValueError(f"`wall` must be one of {', '.join(map(repr, WALLS))} or an imrax.wall "
-                     f"model, got {wall!r}.")
+    raise ValueError(
+        f"`wall` must be one of {', '.join(map(repr, WALLS))} or an imrax.wall model, got {wall!r}."
+    )
 
 
 def gel_class(model) -> type:
@@ -76,8 +78,9 @@ def gel_class(model) -> type:
     try:
         name = GELS[model]
     except (KeyError, TypeError):
-        raise ValueError(f"`model` must be one of {', '.join(map(repr, GELS))}, got "
-                         f"{model!r}.") from None
+        raise ValueError(
+            f"`model` must be one of {', '.join(map(repr, GELS))}, got {model!r}."
+        ) from None
     return getattr(importlib.import_module(".gel", __package__), name)
 
 
@@ -85,8 +88,8 @@ def gel_of(model, shear_modulus, stiffening, viscosity):
     """The gel named `model` with these Kelvin-Voigt values; a Zener gel gets its class's
     initial relaxation time (`GELS[model].initial`), a Newtonian one the viscosity only."""
     cls = gel_class(model)
-    values = {"shear_modulus": shear_modulus, "stiffening": stiffening,
-              "viscosity": viscosity}
-    values.update({k: v for k, v in (getattr(cls, "initial", None) or {}).items()
-                   if k not in values})
+    values = {"shear_modulus": shear_modulus, "stiffening": stiffening, "viscosity": viscosity}
+    values.update(
+        {k: v for k, v in (getattr(cls, "initial", None) or {}).items() if k not in values}
+    )
     return cls(**{k: values[k] for k in cls.fitted})

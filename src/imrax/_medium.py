@@ -5,7 +5,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._checks import check_positive, check_nonnegative
+from ._checks import check_nonnegative, check_positive
 
 
 class Medium(eqx.Module):
@@ -44,8 +44,9 @@ RAYLEIGH_CONSTANT = 0.914681
 PAPER_RAYLEIGH_CONSTANT = 0.915
 
 
-def rayleigh_collapse_time(R_max, medium: Medium = Medium(), *, vapor_pressure=0.0,
-                           constant=RAYLEIGH_CONSTANT):
+def rayleigh_collapse_time(
+    R_max, medium: Medium = Medium(), *, vapor_pressure=0.0, constant=RAYLEIGH_CONSTANT
+):
     r"""Rayleigh's collapse time of an empty cavity,
     $t_R = 0.914681\,R_\max\sqrt{\rho/(P_0 - p_v)}$ [s].
 

@@ -51,8 +51,11 @@ def with_parameters(bubble: Bubble, **values) -> Bubble:
     (`vapor_partial_pressure` of [`imrax.gas.WithVapor`][]) when the gas has one: one
     physical vapour pressure, so that it can be fitted as one parameter.
     """
-    if ("vapor_pressure" in values and "vapor_partial_pressure" not in values
-            and hasattr(bubble.gas, "vapor_partial_pressure")):
+    if (
+        "vapor_pressure" in values
+        and "vapor_partial_pressure" not in values
+        and hasattr(bubble.gas, "vapor_partial_pressure")
+    ):
         values = {**values, "vapor_partial_pressure": values["vapor_pressure"]}
     names = parameter_names(bubble)
     unknown = [k for k in values if k not in names]
@@ -63,12 +66,18 @@ def with_parameters(bubble: Bubble, **values) -> Bubble:
     for key, val in values.items():
         comp, field = names[key]
         if comp is None:
-            bubble = Bubble(R0=val, medium=bubble.medium, gel=bubble.gel, gas=bubble.gas,
-                            forcing=bubble.forcing, wall=bubble.wall, initial=bubble.initial)
+            bubble = Bubble(
+                R0=val,
+                medium=bubble.medium,
+                gel=bubble.gel,
+                gas=bubble.gas,
+                forcing=bubble.forcing,
+                wall=bubble.wall,
+                initial=bubble.initial,
+            )
         else:
             obj = getattr(bubble, comp)
-            kwargs = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)
-                      if f.init}
+            kwargs = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}
             kwargs[field] = val
             new = type(obj)(**kwargs)  # re-runs validation
             bubble = eqx.tree_at(lambda b, c=comp: getattr(b, c), bubble, new)

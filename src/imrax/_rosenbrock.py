@@ -22,10 +22,14 @@ _A = np.zeros((8, 8))
 _A[1, 0] = 3.0
 _A[2, :2] = [2.849394379747939, 0.45842242204463923]
 _A[3, :3] = [-6.954028509809101, 2.489845061869568, -10.358996098473584]
-_A[4, :4] = [2.8029986275628964, 0.5072464736228206, -0.3988312541770524,
-             -0.04721187230404641]
-_A[5, :5] = [-7.502846399306121, 2.561846144803919, -11.627539656261098,
-             -0.18268767659942256, 0.030198172008377946]
+_A[4, :4] = [2.8029986275628964, 0.5072464736228206, -0.3988312541770524, -0.04721187230404641]
+_A[5, :5] = [
+    -7.502846399306121,
+    2.561846144803919,
+    -11.627539656261098,
+    -0.18268767659942256,
+    0.030198172008377946,
+]
 _A[6, :6] = list(_A[5, :5]) + [1.0]  # stiffly accurate: U_7 = U_6 + K_6, U_8 = U_7 + K_7
 _A[7, :7] = list(_A[6, :6]) + [1.0]
 _B = np.concatenate([_A[7, :7], [1.0]])  # y_1 = U_8 + K_8; the embedded solution is U_8
@@ -34,25 +38,89 @@ _C[1, 0] = -14.155112264123755
 _C[2, :2] = [-17.97296035885952, -2.859693295451294]
 _C[3, :3] = [147.12150275711716, -1.41221402718213, 71.68940251302358]
 _C[4, :4] = [165.43517024871676, -0.4592823456491126, 42.90938336958603, -5.961986721573306]
-_C[5, :5] = [24.854864614690072, -3.0009227002832186, 47.4931110020768, 5.5814197821558125,
-             -0.6610691825249471]
-_C[6, :6] = [30.91273214028599, -3.1208243349937974, 77.79954646070892, 34.28646028294783,
-             -19.097331116725623, -28.087943162872662]
-_C[7, :7] = [37.80277123390563, -3.2571969029072276, 112.26918849496327, 66.9347231244047,
-             -40.06618937091002, -54.66780262877968, -9.48861652309627]
-_CT = np.array([0.0, 0.6358126895828704, 0.4095798393397535, 0.9769306725060716,
-                0.4288403609558664, 1.0, 1.0, 1.0])
-_D = np.array([0.21193756319429014, -0.42387512638858027, -0.3384627126235924,
-               1.8046452872882734, 2.325825639765069, 0.0, 0.0, 0.0])
+_C[5, :5] = [
+    24.854864614690072,
+    -3.0009227002832186,
+    47.4931110020768,
+    5.5814197821558125,
+    -0.6610691825249471,
+]
+_C[6, :6] = [
+    30.91273214028599,
+    -3.1208243349937974,
+    77.79954646070892,
+    34.28646028294783,
+    -19.097331116725623,
+    -28.087943162872662,
+]
+_C[7, :7] = [
+    37.80277123390563,
+    -3.2571969029072276,
+    112.26918849496327,
+    66.9347231244047,
+    -40.06618937091002,
+    -54.66780262877968,
+    -9.48861652309627,
+]
+_CT = np.array(
+    [
+        0.0,
+        0.6358126895828704,
+        0.4095798393397535,
+        0.9769306725060716,
+        0.4288403609558664,
+        1.0,
+        1.0,
+        1.0,
+    ]
+)
+_D = np.array(
+    [
+        0.21193756319429014,
+        -0.42387512638858027,
+        -0.3384627126235924,
+        1.8046452872882734,
+        2.325825639765069,
+        0.0,
+        0.0,
+        0.0,
+    ]
+)
 # Dense output: y(s) = (1-s) y0 + s (y1 + (1-s)(k1 + s (k2 + s k3))), k_r = sum_j H_rj K_j.
-_H = np.array([
-    [25.948786856663858, -2.5579724845846235, 10.433815404888879, -2.3679251022685204,
-     0.524948541321073, 1.1241088310450404, 0.4272876194431874, -0.17202221070155493],
-    [-9.91568850695171, -0.9689944594115154, 3.0438037242978453, -24.495224566215796,
-     20.176138334709044, 15.98066361424651, -6.789040303419874, -6.710236069923372],
-    [11.419903575922262, 2.8879645146136994, 72.92137995996029, 80.12511834622643,
-     -52.072871366152654, -59.78993625266729, -0.15582684282751913, 4.883087185713722],
-])
+_H = np.array(
+    [
+        [
+            25.948786856663858,
+            -2.5579724845846235,
+            10.433815404888879,
+            -2.3679251022685204,
+            0.524948541321073,
+            1.1241088310450404,
+            0.4272876194431874,
+            -0.17202221070155493,
+        ],
+        [
+            -9.91568850695171,
+            -0.9689944594115154,
+            3.0438037242978453,
+            -24.495224566215796,
+            20.176138334709044,
+            15.98066361424651,
+            -6.789040303419874,
+            -6.710236069923372,
+        ],
+        [
+            11.419903575922262,
+            2.8879645146136994,
+            72.92137995996029,
+            80.12511834622643,
+            -52.072871366152654,
+            -59.78993625266729,
+            -0.15582684282751913,
+            4.883087185713722,
+        ],
+    ]
+)
 
 
 def _dense_weights(s):
@@ -160,8 +228,9 @@ def _bordered_inverse(M, head, body):
     dl = jnp.concatenate([zero, jnp.diagonal(D, -1)])
     du = jnp.concatenate([jnp.diagonal(D, 1), zero])
     X = jax.lax.linalg.tridiagonal_solve(
-        dl, jnp.diagonal(D), du, jnp.concatenate([C, jnp.eye(m, dtype=M.dtype)], axis=1))
-    Z, D_inv = X[:, :len(head)], X[:, len(head):]
+        dl, jnp.diagonal(D), du, jnp.concatenate([C, jnp.eye(m, dtype=M.dtype)], axis=1)
+    )
+    Z, D_inv = X[:, : len(head)], X[:, len(head) :]
     S_inv = jnp.linalg.inv(A - B @ Z)
     SBD = S_inv @ (B @ D_inv)
     inv_p = jnp.block([[S_inv, -SBD], [-Z @ S_inv, D_inv + Z @ SBD]])
@@ -180,8 +249,7 @@ class _RodasInterpolation(diffrax.AbstractLocalInterpolation):
     def evaluate(self, t0, t1=None, left=True):
         del left
         if t1 is not None:
-            return jax.tree_util.tree_map(lambda a, b: a - b, self.evaluate(t1),
-                                          self.evaluate(t0))
+            return jax.tree_util.tree_map(lambda a, b: a - b, self.evaluate(t1), self.evaluate(t0))
         y0, unravel = ravel_pytree(self.y0)
         s = (t0 - self.t0) / (self.t1 - self.t0)
         return unravel(y0 + _dense_weights(s) @ self.ks)
@@ -234,8 +302,10 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
 
     def __check_init__(self):
         if isinstance(self.sparsity, str) and self.sparsity != "dense":
-            raise ValueError(f"`sparsity` must be None, 'dense' or a tuple of column-index "
-                             f"tuples, got {self.sparsity!r}.")
+            raise ValueError(
+                f"`sparsity` must be None, 'dense' or a tuple of column-index "
+                f"tuples, got {self.sparsity!r}."
+            )
 
     def order(self, terms):
         return 5
@@ -255,8 +325,10 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
         if self.sparsity is None or isinstance(self.sparsity, str):
             return jax.jacfwd(fy)(y)
         if len(self.sparsity) != n:
-            raise ValueError(f"Rodas5P: `sparsity` has {len(self.sparsity)} rows but the "
-                             f"state has {n} components.")
+            raise ValueError(
+                f"Rodas5P: `sparsity` has {len(self.sparsity)} rows but the "
+                f"state has {n} components."
+            )
         return _sparse_jacobian(fy, y, self.sparsity)
 
     def _linearise(self, f, t0, y):
@@ -281,8 +353,11 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
         tests/test_rosenbrock. A bordered-tridiagonal pattern (the energy equation) is
         inverted by block elimination (`_bordered_inverse`)."""
         M = jax.lax.stop_gradient(M)
-        split = (None if self.sparsity is None or isinstance(self.sparsity, str)
-                 else _bordered(self.sparsity))
+        split = (
+            None
+            if self.sparsity is None or isinstance(self.sparsity, str)
+            else _bordered(self.sparsity)
+        )
         if split is None:
             return jsl.lu_solve(jsl.lu_factor(M), jnp.eye(M.shape[0], dtype=M.dtype))
         return _bordered_inverse(M, *split)
@@ -305,7 +380,8 @@ class Rodas5P(diffrax.AbstractAdaptiveSolver):
         def solve(rhs):
             # Differentiated through `M @ x` (implicit function theorem), never through LU.
             return jax.lax.custom_linear_solve(
-                lambda x: M @ x, rhs,
+                lambda x: M @ x,
+                rhs,
                 solve=lambda _, r: M_inv @ r,
                 transpose_solve=lambda _, r: M_inv.T @ r,
             )

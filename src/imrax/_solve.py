@@ -25,8 +25,19 @@ if TYPE_CHECKING:  # annotations only: diffrax is imported when a solve is trace
 # every `imrax simulate`. A solver named by string stays a string until the trace.
 
 #: Solver names accepted by `simulate(solver=...)`; the KenCarp (IMEX) names are rejected.
-_SOLVER_NAMES = ("Kvaerno3", "Kvaerno4", "Kvaerno5", "KenCarp3", "KenCarp4", "KenCarp5",
-                 "ImplicitEuler", "Tsit5", "Dopri5", "Dopri8", "Rodas5P")
+_SOLVER_NAMES = (
+    "Kvaerno3",
+    "Kvaerno4",
+    "Kvaerno5",
+    "KenCarp3",
+    "KenCarp4",
+    "KenCarp5",
+    "ImplicitEuler",
+    "Tsit5",
+    "Dopri5",
+    "Dopri8",
+    "Rodas5P",
+)
 
 #: Smallest step, in units of the float64 spacing at `t_end` (see `_simulate`).
 _DTMIN_ULPS = 1.0
@@ -39,11 +50,14 @@ def _solver_spec(solver):
         return "Kvaerno5"
     if isinstance(solver, str):
         if solver not in _SOLVER_NAMES:
-            raise ValueError(f"`solver` must be one of {sorted(_SOLVER_NAMES)} or a diffrax "
-                             f"solver, got {solver!r}.")
+            raise ValueError(
+                f"`solver` must be one of {sorted(_SOLVER_NAMES)} or a diffrax "
+                f"solver, got {solver!r}."
+            )
         if solver.startswith("KenCarp"):
-            raise ValueError("`solver`: IMEX KenCarp solvers need a split term; use a Kvaerno "
-                             "solver.")
+            raise ValueError(
+                "`solver`: IMEX KenCarp solvers need a split term; use a Kvaerno solver."
+            )
         return solver
     return _as_solver(solver)
 
@@ -100,8 +114,7 @@ def _resolve(solver, adjoint, bubble):
         # are not bit-identical to the first pass, so the binomial checkpointing of diffrax's
         # default adjoint can replay a different accept/reject sequence and return a wrong
         # gradient: 0.28 relative error on the 0.3 % energy scene, docs/performance.md.)
-        adjoint = (RodasAdjoint() if _is_rodas(solver)
-                   else diffrax.RecursiveCheckpointAdjoint())
+        adjoint = RodasAdjoint() if _is_rodas(solver) else diffrax.RecursiveCheckpointAdjoint()
     return solver, adjoint
 
 
@@ -175,9 +188,21 @@ def simulate(
     **Returns:** an [`imrax.Trajectory`][]. On failure `result` names the reason and the
     samples after the failure time are NaN; nothing fails silently.
     """
-    args, options = _arguments(bubble, t_end, ts=ts, n_save=n_save, solver=solver, rtol=rtol,
-                              atol=atol, max_steps=max_steps, dt0=dt0, pcoeff=pcoeff,
-                              icoeff=icoeff, adjoint=adjoint, save_steps=save_steps)
+    args, options = _arguments(
+        bubble,
+        t_end,
+        ts=ts,
+        n_save=n_save,
+        solver=solver,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        dt0=dt0,
+        pcoeff=pcoeff,
+        icoeff=icoeff,
+        adjoint=adjoint,
+        save_steps=save_steps,
+    )
     out = _simulate(*args, **options)
     if throw:
         out.raise_if_failed()
@@ -195,8 +220,22 @@ def _f64(x):
         return jnp.asarray(x, dtype=float)
 
 
-def _arguments(bubble, t_end, *, ts, n_save, solver, rtol, atol, max_steps, dt0, pcoeff,
-               icoeff, adjoint, save_steps):
+def _arguments(
+    bubble,
+    t_end,
+    *,
+    ts,
+    n_save,
+    solver,
+    rtol,
+    atol,
+    max_steps,
+    dt0,
+    pcoeff,
+    icoeff,
+    adjoint,
+    save_steps,
+):
     """Validate `simulate`'s arguments; returns the positional arguments and the options of
     the jitted solve `_simulate` (the program cache keys on both, `imrax._cache`)."""
     _check_x64()
@@ -231,8 +270,10 @@ def _arguments(bubble, t_end, *, ts, n_save, solver, rtol, atol, max_steps, dt0,
         from ._adjoint import RodasAdjoint
 
         if isinstance(adjoint, RodasAdjoint) and not _is_rodas(solver):
-            raise ValueError("`adjoint=imrax.RodasAdjoint()` needs `solver=imrax.Rodas5P()`; "
-                             "for other solvers use a diffrax adjoint (the default).")
+            raise ValueError(
+                "`adjoint=imrax.RodasAdjoint()` needs `solver=imrax.Rodas5P()`; "
+                "for other solvers use a diffrax adjoint (the default)."
+            )
     breaks = bubble.forcing.breakpoints()
     args = (
         bubble,
@@ -295,11 +336,17 @@ class _Run(eqx.Module):
             event=diffrax.Event(event_fn),
             throw=False,
         )
-        out = dict(ys=sol.ys[0], y_last=sol.ys[1][-1], t_last=sol.ts[1][-1], result=sol.result,
-                   steps_t=sol.ts[2] if self.save_steps else None,
-                   steps_y=sol.ys[2] if self.save_steps else None,
-                   stats={k: sol.stats[k] for k in ("num_steps", "num_accepted_steps",
-                                                    "num_rejected_steps")})
+        out = dict(
+            ys=sol.ys[0],
+            y_last=sol.ys[1][-1],
+            t_last=sol.ts[1][-1],
+            result=sol.result,
+            steps_t=sol.ts[2] if self.save_steps else None,
+            steps_y=sol.ys[2] if self.save_steps else None,
+            stats={
+                k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")
+            },
+        )
         return sol, out
 
 
@@ -318,8 +365,11 @@ def _step_jitted_class(cls):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         return _jitted_step(cls, self, terms, t0, t1, y0, args, solver_state, made_jump)
 
-    return type(cls.__name__, (cls,), {"step": step, "__module__": cls.__module__,
-                                       "__qualname__": cls.__qualname__})
+    return type(
+        cls.__name__,
+        (cls,),
+        {"step": step, "__module__": cls.__module__, "__qualname__": cls.__qualname__},
+    )
 
 
 @eqx.filter_jit
@@ -359,8 +409,23 @@ def trace_count() -> int:
 
 @cached(name="imrax.simulate")
 @eqx.debug.assert_max_traces(max_traces=None)
-def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, atol, max_steps,
-                     pcoeff, icoeff, adjoint, save_steps):
+def _simulate_arrays(
+    bubble,
+    t_end,
+    ts,
+    dt0,
+    breaks,
+    *,
+    n_save,
+    solver,
+    rtol,
+    atol,
+    max_steps,
+    pcoeff,
+    icoeff,
+    adjoint,
+    save_steps,
+):
     """Arrays of the `Trajectory` in plain containers (a dict, tuples), so that an exported
     program carries its own output structure."""
     import diffrax
@@ -382,8 +447,9 @@ def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, at
     # collapse of an ideal gas without a hard core can ask for that): stop at once with
     # `RESULTS.step_size_collapse` instead of spending `max_steps` on zero-length steps.
     dtmin = jax.lax.stop_gradient(_DTMIN_ULPS * jnp.finfo(jnp.result_type(t1)).eps * t1)
-    controller = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=pcoeff, icoeff=icoeff,
-                                       dtmin=dtmin, force_dtmin=False)
+    controller = diffrax.PIDController(
+        rtol=rtol, atol=atol, pcoeff=pcoeff, icoeff=icoeff, dtmin=dtmin, force_dtmin=False
+    )
     if breaks is not None:
         step_ts = breaks / T
         step_ts = jnp.where((step_ts > 0) & (step_ts < t1), step_ts, t1)
@@ -392,14 +458,22 @@ def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, at
     # Clip to [0, t1]: `ts[-1] == t_end` can land one ulp above `t_end / T` once XLA
     # rewrites one of the two divisions (seen under vmap), which diffrax rejects.
     ts_s = jnp.clip(ts / T, 0.0, t1)
-    run = _Run(solver=solver, controller=controller, t1=t1, dt0=dt0 / T, max_steps=max_steps,
-               adjoint=adjoint, save_steps=save_steps)
+    run = _Run(
+        solver=solver,
+        controller=controller,
+        t1=t1,
+        dt0=dt0 / T,
+        max_steps=max_steps,
+        adjoint=adjoint,
+        save_steps=save_steps,
+    )
     if isinstance(adjoint, RodasAdjoint):
         dyn, static = eqx.partition(bubble, eqx.is_inexact_array)
         # The loop's own settings (end time, first step, step clips) are constants of the
         # derivative, as diffrax's step sizes are.
         run = jax.tree_util.tree_map(
-            lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, run)
+            lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, run
+        )
         out = rodas_adjoint_solve((dyn, ts_s, bubble.initial_state()), static, run)
     else:
         _, out = run(bubble, ts_s, bubble.initial_state(), False)
@@ -408,16 +482,27 @@ def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, at
     t_final = out["t_last"] * T
     g = bubble.guards(y_last)
     dr = diffrax.RESULTS
-    res = RESULTS.where(result == dr.max_steps_reached, RESULTS.max_steps_reached,
-                        RESULTS.other_failure)
     res = RESULTS.where(
-        (result == dr.dt_min_reached) | (result == dr.nonlinear_divergence)
-        | (result == dr.nonlinear_max_steps_reached) | (result == dr.singular),
-        RESULTS.step_size_collapse, res)
+        result == dr.max_steps_reached, RESULTS.max_steps_reached, RESULTS.other_failure
+    )
+    res = RESULTS.where(
+        (result == dr.dt_min_reached)
+        | (result == dr.nonlinear_divergence)
+        | (result == dr.nonlinear_max_steps_reached)
+        | (result == dr.singular),
+        RESULTS.step_size_collapse,
+        res,
+    )
     ev = result == dr.event_occurred
-    res = RESULTS.where(ev & g["nonphysical_state"], RESULTS.nonphysical_state,
-                        RESULTS.where(ev & g["supersonic_wall"], RESULTS.supersonic_wall,
-                                      RESULTS.where(ev, RESULTS.temperature_invalid, res)))
+    res = RESULTS.where(
+        ev & g["nonphysical_state"],
+        RESULTS.nonphysical_state,
+        RESULTS.where(
+            ev & g["supersonic_wall"],
+            RESULTS.supersonic_wall,
+            RESULTS.where(ev, RESULTS.temperature_invalid, res),
+        ),
+    )
     res = RESULTS.where(result == dr.successful, RESULTS.successful, res)
     valid = (ts <= t_final * (1 + 1e-12)) & jnp.all(jnp.isfinite(ys), axis=-1)
     ys = jnp.where(valid[:, None], ys, jnp.nan)
@@ -432,12 +517,25 @@ def _simulate_arrays(bubble, t_end, ts, dt0, breaks, *, n_save, solver, rtol, at
         # The unused tail of the buffer is inf: zero it before scaling, or its (masked)
         # entries would give NaN gradients (inf * 0) with respect to R0 and the scales.
         sy = jnp.where(good[:, None], sy, 0.0)
-        steps = (jnp.where(good, st, jnp.nan),
-                 jnp.where(good, bubble.R0 * jnp.exp(sy[:, 0]), jnp.nan),
-                 jnp.where(good, bubble.scales.velocity * sy[:, 1], jnp.nan))
+        steps = (
+            jnp.where(good, st, jnp.nan),
+            jnp.where(good, bubble.R0 * jnp.exp(sy[:, 0]), jnp.nan),
+            jnp.where(good, bubble.scales.velocity * sy[:, 1], jnp.nan),
+        )
     else:
         steps = None
     gel_state = bubble.unpack_gel(ys) if bubble.gel.n_state else None
     (code,) = jax.tree_util.tree_leaves(res)
-    return dict(t=ts, R=R, Rdot=Rd, p_b=p, T=T_field, y=y_nodes, result=code,
-                t_final=t_final, stats=dict(out["stats"]), steps=steps, gel_state=gel_state)
+    return dict(
+        t=ts,
+        R=R,
+        Rdot=Rd,
+        p_b=p,
+        T=T_field,
+        y=y_nodes,
+        result=code,
+        t_final=t_final,
+        stats=dict(out["stats"]),
+        steps=steps,
+        gel_state=gel_state,
+    )

@@ -57,7 +57,7 @@ class Trajectory(eqx.Module):
         msg = RESULTS[self.result]
         return "successful" if not msg else f"{name}: {msg}"
 
-    def raise_if_failed(self) -> "Trajectory":
+    def raise_if_failed(self) -> Trajectory:
         """Raise `RuntimeError` with the failure message unless the run succeeded."""
         if not bool(np.all(np.asarray(self.ok))):
             raise RuntimeError(
@@ -123,7 +123,6 @@ class Trajectory(eqx.Module):
             "result": self.message,
             "num_steps": int(self.stats["num_steps"]),
         }
-
 
     def _extrema_host(self):
         """`_extrema` of a concrete, unbatched trajectory in NumPy: the same searches and
@@ -270,5 +269,3 @@ def _refine_extremum(t, R, Rd, i, kind=1, xp=jnp):
     )
     R_ref = xp.where(use_left, pl, xp.where(use_right, pr, R[i]))
     return R_ref, t_ref
-
-

@@ -191,9 +191,18 @@ def _fields(t, gel, R, Rdot, R0, state, r, r0, valid):
     def m(x):
         return jnp.where(valid, x, nan)
 
-    return Fields(t=t, r=m(r), r0=m(r0), elastic_stress=m(tau_e), viscous_stress=m(tau_v),
-                  radial_stress=m(tau), hoop_stress=m(-0.5 * tau), radial_strain=m(strain),
-                  radial_strain_rate=m(rate), valid=valid)
+    return Fields(
+        t=t,
+        r=m(r),
+        r0=m(r0),
+        elastic_stress=m(tau_e),
+        viscous_stress=m(tau_v),
+        radial_stress=m(tau),
+        hoop_stress=m(-0.5 * tau),
+        radial_strain=m(strain),
+        radial_strain_rate=m(rate),
+        valid=valid,
+    )
 
 
 def _broadcast(trajectory, x):
@@ -227,8 +236,17 @@ def eulerian(trajectory, r, *, from_wall: bool = False) -> Fields:
     Rd_s = jnp.where(finite, Rdot, 0.0)
     r_s = jnp.where(valid, rr, R_s)  # keeps NaN/inf out of the gradients of masked entries
     r0 = reference_radius(r_s, R_s, bubble.R0)
-    return _fields(trajectory.t, bubble.gel, R_s, Rd_s, bubble.R0,
-                   _gel_state(trajectory, finite), r_s, r0, valid)
+    return _fields(
+        trajectory.t,
+        bubble.gel,
+        R_s,
+        Rd_s,
+        bubble.R0,
+        _gel_state(trajectory, finite),
+        r_s,
+        r0,
+        valid,
+    )
 
 
 def path(trajectory, r0):
@@ -270,22 +288,28 @@ def lagrangian(trajectory, r0) -> Fields:
     Rd_s = jnp.where(finite, Rdot, 0.0)
     x_b = jnp.broadcast_to(x, valid.shape)
     r = current_radius(x_b, R_s, bubble.R0)
-    return _fields(trajectory.t, bubble.gel, R_s, Rd_s, bubble.R0,
-                   _gel_state(trajectory, finite), r, x_b, valid)
+    return _fields(
+        trajectory.t,
+        bubble.gel,
+        R_s,
+        Rd_s,
+        bubble.R0,
+        _gel_state(trajectory, finite),
+        r,
+        x_b,
+        valid,
+    )
 
 
 # ---------------------------------------------------------------------------------------
 # Derived quantities along paths
 # ---------------------------------------------------------------------------------------
-_COMPONENTS = {"total": "radial_stress", "elastic": "elastic_stress",
-               "viscous": "viscous_stress"}
+_COMPONENTS = {"total": "radial_stress", "elastic": "elastic_stress", "viscous": "viscous_stress"}
 
 
 def _component(fields, component):
     if component not in _COMPONENTS:
-        raise ValueError(
-            f"`component` must be one of {sorted(_COMPONENTS)}, got {component!r}."
-        )
+        raise ValueError(f"`component` must be one of {sorted(_COMPONENTS)}, got {component!r}.")
     return getattr(fields, _COMPONENTS[component])
 
 
@@ -355,8 +379,9 @@ def max_compressive_stress_by_origin(trajectory, r0):
     return e, v
 
 
-def transition_distance(trajectory, *, r0_min=None, r0_max=1e-3, n_grid: int = 128,
-                        n_sub: int = 32, n_refine: int = 10):
+def transition_distance(
+    trajectory, *, r0_min=None, r0_max=1e-3, n_grid: int = 128, n_sub: int = 32, n_refine: int = 10
+):
     r"""Elastic-to-viscous transition distance [m].
 
     **Definition.** The smallest starting distance $r_0^*$ in `[r0_min, r0_max]` at which the
@@ -466,18 +491,26 @@ def phase_durations(trajectory, *, onset_factor: float = 2.0) -> PhaseDurations:
     """
     R_max, t_max, _, t_c = trajectory._extrema()
     t_on = growth_onset(trajectory, onset_factor=onset_factor)
-    tr = rayleigh_collapse_time(R_max, trajectory.bubble.medium,
-                                constant=PAPER_RAYLEIGH_CONSTANT)
+    tr = rayleigh_collapse_time(R_max, trajectory.bubble.medium, constant=PAPER_RAYLEIGH_CONSTANT)
     growth = t_max - t_on
     collapse = t_c - t_max
-    return PhaseDurations(R_max=R_max, t_onset=t_on, t_max=t_max, t_collapse=t_c,
-                          growth=growth, collapse=collapse, ratio=collapse / growth,
-                          rayleigh_time=tr, growth_scaled=growth / tr,
-                          collapse_scaled=collapse / tr)
+    return PhaseDurations(
+        R_max=R_max,
+        t_onset=t_on,
+        t_max=t_max,
+        t_collapse=t_c,
+        growth=growth,
+        collapse=collapse,
+        ratio=collapse / growth,
+        rayleigh_time=tr,
+        growth_scaled=growth / tr,
+        collapse_scaled=collapse / tr,
+    )
 
 
-def stress_asymmetry(trajectory, r0=10e-6, *, component: str = "total", n: int = 2001,
-                     onset_factor: float = 2.0):
+def stress_asymmetry(
+    trajectory, r0=10e-6, *, component: str = "total", n: int = 2001, onset_factor: float = 2.0
+):
     r"""Growth/collapse asymmetry of the stress felt by the particle starting at `r0`.
 
     **Definition.** With $t_m$ the time of maximum radius and $S = \min(t_m - t_{onset},

@@ -21,8 +21,9 @@ from ._table1 import TABLE_I as TABLE_I
 from .forcing import HistotripsyPulse
 
 
-def preset(name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "km",
-           **overrides) -> Bubble:
+def preset(
+    name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "km", **overrides
+) -> Bubble:
     """The bubble of a Table I case, e.g. `"agarose-0.3-qlkv"` or `"agarose-1.0-nh"`.
 
     **Arguments:**
@@ -40,13 +41,21 @@ def preset(name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "k
     if isinstance(name, str) and name.startswith("laser"):  # the laser-induced cavitation scenes
         return scenes.preset(name, gas=gas, n_points=n_points, wall=wall, **overrides)
     key = None
-    for (g, m) in TABLE_I:
+    for g, m in TABLE_I:
         if name == f"{g}-{m}":
             key = (g, m)
     if key is None:
-        raise ValueError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)} "
-                         "(laser scenes: see imrax.scenes.LASER_PRESETS).")
+        raise ValueError(
+            f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)} "
+            "(laser scenes: see imrax.scenes.LASER_PRESETS)."
+        )
     G, a, mu, R0 = TABLE_I[key]
-    bubble = Bubble(R0=R0, medium=Medium(), gel=gel_of(key[1], G, a, mu),
-                    gas=gas_of(gas, n_points), forcing=HistotripsyPulse(), wall=wall_of(wall))
+    bubble = Bubble(
+        R0=R0,
+        medium=Medium(),
+        gel=gel_of(key[1], G, a, mu),
+        gas=gas_of(gas, n_points),
+        forcing=HistotripsyPulse(),
+        wall=wall_of(wall),
+    )
     return with_parameters(bubble, **overrides) if overrides else bubble

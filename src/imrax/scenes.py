@@ -39,11 +39,11 @@ import numpy as np
 
 from ._bubble import Bubble
 from ._checks import _concrete, check_nonnegative, check_positive
-from ._initial import FreeOscillation
-from ._medium import Medium
-from ._medium import RAYLEIGH_CONSTANT as RAYLEIGH_CONSTANT
-from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
 from ._components import gas_of, gel_of, wall_of
+from ._initial import FreeOscillation
+from ._medium import RAYLEIGH_CONSTANT as RAYLEIGH_CONSTANT
+from ._medium import Medium
+from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
 from ._parameters import with_parameters
 from .forcing import NoForcing
 from .gas import WithVapor as WithVapor
@@ -58,6 +58,7 @@ __all__ = [
     "rayleigh_collapse_time",
     "saturation_vapor_pressure",
 ]
+
 
 def laser_bubble(
     R_max,
@@ -142,8 +143,15 @@ def laser_bubble(
         initial = FreeOscillation(R_max, vapor_pressure=pv)
     else:
         initial = FreeOscillation(R_max)
-    return Bubble(R0=R_eq, medium=medium, gel=gel, gas=the_gas, forcing=NoForcing(),
-                  wall=wall_of(wall), initial=initial)
+    return Bubble(
+        R0=R_eq,
+        medium=medium,
+        gel=gel,
+        gas=the_gas,
+        forcing=NoForcing(),
+        wall=wall_of(wall),
+        initial=initial,
+    )
 
 
 #: Named laser scenes: gel model and `(G [Pa], alpha, mu [Pa s], R_max [m], R_eq [m])`.
@@ -160,8 +168,15 @@ LASER_PRESETS = {
 }
 
 
-def preset(name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "km",
-           vapor=False, **overrides) -> Bubble:
+def preset(
+    name: str,
+    *,
+    gas: str = "energy",
+    n_points: int = 25,
+    wall: str = "km",
+    vapor=False,
+    **overrides,
+) -> Bubble:
     """A named laser scene, e.g. `"laser-pa"` (also `imrax.preset("laser-pa")`).
 
     **Arguments:**
@@ -174,12 +189,8 @@ def preset(name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "k
     **Returns:** an [`imrax.Bubble`][].
     """
     if name not in LASER_PRESETS:
-        raise ValueError(
-            f"unknown laser scene {name!r}; valid names: {', '.join(LASER_PRESETS)}."
-        )
+        raise ValueError(f"unknown laser scene {name!r}; valid names: {', '.join(LASER_PRESETS)}.")
     model, G, a, mu, R_max, R_eq = LASER_PRESETS[name]
     gel = gel_of(model, G, a, mu)
-    bubble = laser_bubble(R_max, R_eq, gel, vapor=vapor, gas=gas, n_points=n_points,
-                          wall=wall)
+    bubble = laser_bubble(R_max, R_eq, gel, vapor=vapor, gas=gas, n_points=n_points, wall=wall)
     return with_parameters(bubble, **overrides) if overrides else bubble
-

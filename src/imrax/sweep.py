@@ -38,9 +38,9 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from ._bubble import Bubble
+from ._parameters import parameter_names, with_parameters
 from ._results import RESULTS
 from ._solve import simulate
-from ._parameters import parameter_names, with_parameters
 
 __all__ = ["SweepResult", "run", "grid"]
 
@@ -129,8 +129,9 @@ def _progress(done, total, t0, enabled):
     bar = "#" * int(round(frac * width))
     elapsed = time.perf_counter() - t0
     eta = elapsed / frac - elapsed if frac > 0 else float("nan")
-    sys.stderr.write(f"\rimrax.sweep [{bar:<{width}}] {done}/{total}  {elapsed:6.1f}s "
-                     f"(eta {eta:5.1f}s)")
+    sys.stderr.write(
+        f"\rimrax.sweep [{bar:<{width}}] {done}/{total}  {elapsed:6.1f}s (eta {eta:5.1f}s)"
+    )
     if done >= total:
         sys.stderr.write("\n")
     sys.stderr.flush()
@@ -144,10 +145,16 @@ def _member_fn(bubble, t_end, ts, values, *, n_save, save_temperature, kwargs):
     ok = tr.ok
     nan = jnp.nan
     out = dict(
-        R=tr.R, Rdot=tr.Rdot, p_b=tr.p_b, result=jnp.asarray(tr.result._value, jnp.int32),
-        t_final=tr.t_final, num_steps=jnp.asarray(tr.stats["num_steps"], jnp.int32),
-        R_max=jnp.where(ok, R_max, nan), t_Rmax=jnp.where(ok, t_Rmax, nan),
-        R_collapse=jnp.where(ok, R_min, nan), t_collapse=jnp.where(ok, t_c, nan),
+        R=tr.R,
+        Rdot=tr.Rdot,
+        p_b=tr.p_b,
+        result=jnp.asarray(tr.result._value, jnp.int32),
+        t_final=tr.t_final,
+        num_steps=jnp.asarray(tr.stats["num_steps"], jnp.int32),
+        R_max=jnp.where(ok, R_max, nan),
+        t_Rmax=jnp.where(ok, t_Rmax, nan),
+        R_collapse=jnp.where(ok, R_min, nan),
+        t_collapse=jnp.where(ok, t_c, nan),
     )
     if save_temperature and tr.T is not None:
         out["T"] = tr.T
@@ -158,15 +165,21 @@ def _member_fn(bubble, t_end, ts, values, *, n_save, save_temperature, kwargs):
 def _batched(mesh, n_save, save_temperature, kwargs):
     """The jitted (and, over several devices, shard-mapped) batch solve; cached so that a
     second sweep with the same static configuration reuses the compiled program."""
-    member = functools.partial(_member_fn, n_save=n_save, save_temperature=save_temperature,
-                               kwargs=kwargs)
+    member = functools.partial(
+        _member_fn, n_save=n_save, save_temperature=save_temperature, kwargs=kwargs
+    )
     batch = jax.vmap(member, in_axes=(None, None, None, 0))
     if mesh is None:
         return eqx.filter_jit(batch)
 
     def sharded(bubble, t_end, ts, values):
-        fn = jax.shard_map(batch, mesh=mesh, in_specs=(P(), P(), P(), P("batch")),
-                           out_specs=P("batch"), check_vma=False)
+        fn = jax.shard_map(
+            batch,
+            mesh=mesh,
+            in_specs=(P(), P(), P(), P("batch")),
+            out_specs=P("batch"),
+            check_vma=False,
+        )
         return fn(bubble, t_end, ts, values)
 
     return eqx.filter_jit(sharded)
@@ -179,8 +192,10 @@ def _as_hashable(kwargs):
         try:
             hash(v)
         except TypeError as e:
-            raise ValueError(f"`{k}` must be hashable to be passed through imrax.sweep.run "
-                             f"(got {type(v).__name__}).") from e
+            raise ValueError(
+                f"`{k}` must be hashable to be passed through imrax.sweep.run "
+                f"(got {type(v).__name__})."
+            ) from e
         items.append((k, v))
     return tuple(items)
 
@@ -256,8 +271,10 @@ def run(
     if not isinstance(bubble, Bubble):
         raise ValueError(f"`bubble` must be an imrax.Bubble, got {type(bubble).__name__}.")
     if "throw" in simulate_kwargs:
-        raise ValueError("`throw` is not supported by imrax.sweep.run: failed members are "
-                         "reported in `ok` and `result`.")
+        raise ValueError(
+            "`throw` is not supported by imrax.sweep.run: failed members are "
+            "reported in `ok` and `result`."
+        )
     names = parameter_names(bubble)
     values = {}
     for k, v in dict(parameters or {}).items():
@@ -265,8 +282,9 @@ def run(
             raise ValueError(f"unknown parameter {k!r}; valid names: {', '.join(sorted(names))}.")
         arr = np.asarray(v, dtype=float)
         if arr.ndim != 1 or arr.size == 0:
-            raise ValueError(f"`parameters[{k!r}]` must be a non-empty 1-D array, got shape "
-                             f"{arr.shape}.")
+            raise ValueError(
+                f"`parameters[{k!r}]` must be a non-empty 1-D array, got shape {arr.shape}."
+            )
         values[k] = arr
     lengths = {k: v.size for k, v in values.items()}
     if len(set(lengths.values())) > 1:
@@ -275,8 +293,9 @@ def run(
     shape: tuple = (n_sets,) if values else ()
     if nuclei is not None:
         if "R0" in values:
-            raise ValueError("pass the nucleus sizes either as `nuclei` or as "
-                             "`parameters['R0']`, not both.")
+            raise ValueError(
+                "pass the nucleus sizes either as `nuclei` or as `parameters['R0']`, not both."
+            )
         r0 = np.asarray(nuclei, dtype=float)
         if r0.ndim != 1 or r0.size == 0:
             raise ValueError(f"`nuclei` must be a non-empty 1-D array, got shape {r0.shape}.")
@@ -321,8 +340,10 @@ def run(
             args = {k: jnp.asarray(v) for k, v in chunk.items()}
         else:
             sh = NamedSharding(mesh, P("batch"))
-            args = {k: jax.make_array_from_callback(v.shape, sh, lambda i, v=v: v[i])
-                    for k, v in chunk.items()}
+            args = {
+                k: jax.make_array_from_callback(v.shape, sh, lambda i, v=v: v[i])
+                for k, v in chunk.items()
+            }
         out = fn(bubble, t_end_a, ts_a, args)
         out = _to_host(out)
         outs.append({k: v[: hi - lo] for k, v in out.items()})
@@ -340,13 +361,21 @@ def run(
     return SweepResult(
         parameters={k: v.copy() for k, v in values.items()},
         t=t,
-        R=nanify(cat["R"]), Rdot=nanify(cat["Rdot"]), p_b=nanify(cat["p_b"]),
+        R=nanify(cat["R"]),
+        Rdot=nanify(cat["Rdot"]),
+        p_b=nanify(cat["p_b"]),
         T=nanify(cat["T"]) if "T" in cat else None,
-        result=result, ok=ok,
-        t_final=nanify(cat["t_final"]), num_steps=np.where(good, cat["num_steps"], 0),
-        R_max=nanify(cat["R_max"]), t_Rmax=nanify(cat["t_Rmax"]),
-        R_collapse=nanify(cat["R_collapse"]), t_collapse=nanify(cat["t_collapse"]),
-        shape=tuple(int(s) for s in shape), wall_time=float(wall), n_devices=n_dev,
+        result=result,
+        ok=ok,
+        t_final=nanify(cat["t_final"]),
+        num_steps=np.where(good, cat["num_steps"], 0),
+        R_max=nanify(cat["R_max"]),
+        t_Rmax=nanify(cat["t_Rmax"]),
+        R_collapse=nanify(cat["R_collapse"]),
+        t_collapse=nanify(cat["t_collapse"]),
+        shape=tuple(int(s) for s in shape),
+        wall_time=float(wall),
+        n_devices=n_dev,
     )
 
 
@@ -361,6 +390,7 @@ def _to_host(tree):
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
 
-        return jax.tree_util.tree_map(np.asarray,
-                                      multihost_utils.process_allgather(tree, tiled=True))
+        return jax.tree_util.tree_map(
+            np.asarray, multihost_utils.process_allgather(tree, tiled=True)
+        )
     return jax.tree_util.tree_map(np.asarray, tree)

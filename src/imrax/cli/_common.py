@@ -15,8 +15,7 @@ def parse_assignments(items, option: str, example: str) -> dict:
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise UserError(f"{option} expects NAME=VALUE, got {item!r} (e.g. {option} "
-                            f"{example})")
+            raise UserError(f"{option} expects NAME=VALUE, got {item!r} (e.g. {option} {example})")
         k, v = item.split("=", 1)
         try:
             out[k.strip()] = float(v)

@@ -24,84 +24,142 @@ from .._components import GASES, GELS
 
 def add_arguments(parser) -> None:
     """Add the `fit` subcommand's arguments to an `argparse` parser."""
-    parser.add_argument("data", nargs="+", metavar="DATA",
-                        help="CSV record with header t_s,R_m (SI units unless "
-                        "--time-unit / --radius-unit say otherwise); or a series manifest "
-                        "(header file,amplitude_Pa: each record's CSV, relative to the "
-                        "manifest, and its pulse amplitude in Pa; further columns are kept); "
-                        "or several records with --amplitudes")
-    parser.add_argument("--amplitudes", metavar="P1,P2,...",
-                        help="series of several record files: their pulse amplitudes in Pa, "
-                        "comma-separated, in the files' order, e.g. --amplitudes "
-                        "-20e6,-24e6,-30e6")
-    parser.add_argument("--model", default="qlkv", choices=[*GELS, "both"],
-                        help="gel model: qlkv (quadratic-law Kelvin-Voigt), nh (neo-Hookean), "
-                        "zener / nh-zener (standard linear solid: a Maxwell arm of relaxation "
-                        "time lambda beside the spring), newtonian, or both (fits qlkv and nh "
-                        "and compares them by AIC/BIC; one record only; default %(default)s)")
-    parser.add_argument("--method", default=None, choices=["lm", "optax"],
-                        help="Levenberg-Marquardt (forward-mode Jacobians) or optax L-BFGS "
-                        "(reverse-mode gradients) (default lm; a series: lm)")
-    parser.add_argument("--gas", default="energy",
-                        choices=GASES,
-                        help="gas model of the fit (default: energy equation; reduced: "
-                        "Preston's reduced-order heat transfer, 2.5-2.8x faster, R(t) within "
-                        "4e-4 of R_max of the energy equation, docs/performance.md)")
-    parser.add_argument("--points", type=int, default=25,
-                        help="grid points of the energy equation (default 25)")
-    parser.add_argument("--window", default=None,
-                        help="frames fitted: first_collapse (default), max_radius, "
-                        "second_collapse, all, or an end time in s on the record's clock "
-                        "(a series fits every frame of every record)")
-    parser.add_argument("--init", action="append", metavar="NAME=VALUE",
-                        help="initial value in SI units, e.g. --init G=1e3 --init R0=0.3e-6 "
-                        "(names: G, alpha, mu, R0, t_offset; repeatable; in a series R0 and "
-                        "t_offset start every record there instead of at the start scan's "
-                        "values)")
-    parser.add_argument("--multistart", type=int, default=1,
-                        help="number of starts (vmapped; default 1; one record only)")
-    parser.add_argument("--max-iterations", type=int, default=None,
-                        help="iteration budget of the optimiser (default 40; a series: 60); "
-                        "the forward solves' step budget is not changed")
-    parser.add_argument("--pad-to", type=int, default=None, metavar="N",
-                        help="a series: frames each record is padded to (default the "
-                        "longest record rounded up to a multiple of 64)")
-    parser.add_argument("--rtol", type=float, default=1e-5,
-                        help="relative tolerance of the forward solves (default 1e-5)")
+    parser.add_argument(
+        "data",
+        nargs="+",
+        metavar="DATA",
+        help="CSV record with header t_s,R_m (SI units unless "
+        "--time-unit / --radius-unit say otherwise); or a series manifest "
+        "(header file,amplitude_Pa: each record's CSV, relative to the "
+        "manifest, and its pulse amplitude in Pa; further columns are kept); "
+        "or several records with --amplitudes",
+    )
+    parser.add_argument(
+        "--amplitudes",
+        metavar="P1,P2,...",
+        help="series of several record files: their pulse amplitudes in Pa, "
+        "comma-separated, in the files' order, e.g. --amplitudes "
+        "-20e6,-24e6,-30e6",
+    )
+    parser.add_argument(
+        "--model",
+        default="qlkv",
+        choices=[*GELS, "both"],
+        help="gel model: qlkv (quadratic-law Kelvin-Voigt), nh (neo-Hookean), "
+        "zener / nh-zener (standard linear solid: a Maxwell arm of relaxation "
+        "time lambda beside the spring), newtonian, or both (fits qlkv and nh "
+        "and compares them by AIC/BIC; one record only; default %(default)s)",
+    )
+    parser.add_argument(
+        "--method",
+        default=None,
+        choices=["lm", "optax"],
+        help="Levenberg-Marquardt (forward-mode Jacobians) or optax L-BFGS "
+        "(reverse-mode gradients) (default lm; a series: lm)",
+    )
+    parser.add_argument(
+        "--gas",
+        default="energy",
+        choices=GASES,
+        help="gas model of the fit (default: energy equation; reduced: "
+        "Preston's reduced-order heat transfer, 2.5-2.8x faster, R(t) within "
+        "4e-4 of R_max of the energy equation, docs/performance.md)",
+    )
+    parser.add_argument(
+        "--points", type=int, default=25, help="grid points of the energy equation (default 25)"
+    )
+    parser.add_argument(
+        "--window",
+        default=None,
+        help="frames fitted: first_collapse (default), max_radius, "
+        "second_collapse, all, or an end time in s on the record's clock "
+        "(a series fits every frame of every record)",
+    )
+    parser.add_argument(
+        "--init",
+        action="append",
+        metavar="NAME=VALUE",
+        help="initial value in SI units, e.g. --init G=1e3 --init R0=0.3e-6 "
+        "(names: G, alpha, mu, R0, t_offset; repeatable; in a series R0 and "
+        "t_offset start every record there instead of at the start scan's "
+        "values)",
+    )
+    parser.add_argument(
+        "--multistart",
+        type=int,
+        default=1,
+        help="number of starts (vmapped; default 1; one record only)",
+    )
+    parser.add_argument(
+        "--max-iterations",
+        type=int,
+        default=None,
+        help="iteration budget of the optimiser (default 40; a series: 60); "
+        "the forward solves' step budget is not changed",
+    )
+    parser.add_argument(
+        "--pad-to",
+        type=int,
+        default=None,
+        metavar="N",
+        help="a series: frames each record is padded to (default the "
+        "longest record rounded up to a multiple of 64)",
+    )
+    parser.add_argument(
+        "--rtol",
+        type=float,
+        default=1e-5,
+        help="relative tolerance of the forward solves (default 1e-5)",
+    )
     parser.add_argument("--time-column", default="t_s", help="time column (default t_s)")
     parser.add_argument("--radius-column", default="R_m", help="radius column (default R_m)")
     parser.add_argument("--time-unit", default="s", help="unit of the time column: s, ms, us")
-    parser.add_argument("--radius-unit", default="m", help="unit of the radius column: m, mm, "
-                        "um")
-    parser.add_argument("--uncertainty", default="laplace",
-                        choices=["laplace", "profile", "posterior"],
-                        help="how the intervals are computed: laplace (the curvature at the "
-                        "optimum; instant), profile (the others re-fitted along a grid of "
-                        "each parameter and of the best-identified elastic combination: "
-                        "honest along curved valleys and for unidentified parameters; "
-                        "minutes) or posterior (NUTS with physical priors, R-hat and ESS "
-                        "reported; tens of minutes). Default laplace")
-    parser.add_argument("--uncertainty-plot", metavar="PNG",
-                        help="with --uncertainty profile or posterior: image file of the "
-                        "profiles, or the corner plot")
-    parser.add_argument("--chains", type=int, default=4,
-                        help="--uncertainty posterior: chains (default 4)")
-    parser.add_argument("--draws", type=int, default=500,
-                        help="--uncertainty posterior: draws per chain after warm-up "
-                        "(default 500)")
-    parser.add_argument("--warmup", type=int, default=300,
-                        help="--uncertainty posterior: warm-up iterations (default 300)")
+    parser.add_argument("--radius-unit", default="m", help="unit of the radius column: m, mm, um")
+    parser.add_argument(
+        "--uncertainty",
+        default="laplace",
+        choices=["laplace", "profile", "posterior"],
+        help="how the intervals are computed: laplace (the curvature at the "
+        "optimum; instant), profile (the others re-fitted along a grid of "
+        "each parameter and of the best-identified elastic combination: "
+        "honest along curved valleys and for unidentified parameters; "
+        "minutes) or posterior (NUTS with physical priors, R-hat and ESS "
+        "reported; tens of minutes). Default laplace",
+    )
+    parser.add_argument(
+        "--uncertainty-plot",
+        metavar="PNG",
+        help="with --uncertainty profile or posterior: image file of the "
+        "profiles, or the corner plot",
+    )
+    parser.add_argument(
+        "--chains", type=int, default=4, help="--uncertainty posterior: chains (default 4)"
+    )
+    parser.add_argument(
+        "--draws",
+        type=int,
+        default=500,
+        help="--uncertainty posterior: draws per chain after warm-up (default 500)",
+    )
+    parser.add_argument(
+        "--warmup",
+        type=int,
+        default=300,
+        help="--uncertainty posterior: warm-up iterations (default 300)",
+    )
     parser.add_argument("--out", help="JSON file to write the results to")
     parser.add_argument("--plot", help="image file (e.g. fit.png): data, fit and residuals")
     parser.add_argument("--force", action="store_true", help="overwrite --out / --plot")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress lines on stderr (start scan, compilation, "
-                        "iterations)")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress lines on stderr (start scan, compilation, iterations)",
+    )
 
 
 def _parse_init(items):
-    from ._common import parse_assignments
     from ..rheometry.transforms import canonical_name
+    from ._common import parse_assignments
 
     return {canonical_name(k): v for k, v in parse_assignments(items, "--init", "G=1e3").items()}
 
@@ -127,8 +185,10 @@ def _finite(x):
 def run(args) -> int:
     """Run the `fit` subcommand; returns the exit status (0 when the fit converged)."""
     if args.uncertainty_plot and args.uncertainty == "laplace":
-        raise ValueError("--uncertainty-plot draws the profiles or the posterior: add "
-                         "--uncertainty profile or --uncertainty posterior")
+        raise ValueError(
+            "--uncertainty-plot draws the profiles or the posterior: add "
+            "--uncertainty profile or --uncertainty posterior"
+        )
     for opt in ("chains", "draws", "warmup"):
         if getattr(args, opt) < 1:
             raise ValueError(f"--{opt} must be a positive integer, got {getattr(args, opt)}")
@@ -159,8 +219,13 @@ def _run_single(args) -> int:
     from ..rheometry.fit import default_initial, fit
     from ..rheometry.losses import gel_class
 
-    data = load_csv(args.data, time_column=args.time_column, radius_column=args.radius_column,
-                    time_unit=args.time_unit, radius_unit=args.radius_unit)
+    data = load_csv(
+        args.data,
+        time_column=args.time_column,
+        radius_column=args.radius_column,
+        time_unit=args.time_unit,
+        radius_unit=args.radius_unit,
+    )
     init_over = _parse_init(args.init)
     models = ["nh", "qlkv"] if args.model == "both" else [args.model]
     options = {"rtol": args.rtol}
@@ -170,20 +235,37 @@ def _run_single(args) -> int:
     for model in models:
         # with --model both, an --init of a parameter one of the models lacks goes to the other
         own = set(gel_class(model).fitted) | {"R0", "t_offset"}
-        init = {**default_initial(model), **{k: v for k, v in init_over.items()
-                                              if args.model != "both" or k in own}}
-        res = fit(data, model, method=args.method, init=init, window=_parse_window(args.window),
-                  gas=args.gas, n_points=args.points, multistart=args.multistart, **options)
+        init = {
+            **default_initial(model),
+            **{k: v for k, v in init_over.items() if args.model != "both" or k in own},
+        }
+        res = fit(
+            data,
+            model,
+            method=args.method,
+            init=init,
+            window=_parse_window(args.window),
+            gas=args.gas,
+            n_points=args.points,
+            multistart=args.multistart,
+            **options,
+        )
         results[model] = res
         unc = res.uncertainty()
-        print(f"record          {args.data} ({len(data)} frames; {res.n_frames} fitted, "
-              f"window t <= {float(res.misfit.t_window):.6g} s)")
+        print(
+            f"record          {args.data} ({len(data)} frames; {res.n_frames} fitted, "
+            f"window t <= {float(res.misfit.t_window):.6g} s)"
+        )
         print(f"model           {model} (gas={args.gas}), method {res.method}")
-        print(f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
-              f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)")
+        print(
+            f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
+            f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)"
+        )
         print(f"evaluations     {res.evaluations}")
-        print(f"residual        {res.sigma * float(res.misfit.R_scale) * 1e6:.3f} um rms "
-              f"({100 * res.sigma:.2f} % of R_max)")
+        print(
+            f"residual        {res.sigma * float(res.misfit.R_scale) * 1e6:.3f} um rms "
+            f"({100 * res.sigma:.2f} % of R_max)"
+        )
         print(unc.format())
         if args.uncertainty != "laplace":
             profiles[model] = _intervals(res, args)
@@ -214,8 +296,11 @@ def _profiles(res, args):
     from ..rheometry.profile import format_profiles, profile_all
 
     if not args.quiet:
-        print("imrax fit: profiling every parameter (a re-fit per grid point)",
-              file=sys.stderr, flush=True)
+        print(
+            "imrax fit: profiling every parameter (a re-fit per grid point)",
+            file=sys.stderr,
+            flush=True,
+        )
     profs = profile_all(res)
     print(format_profiles(profs))
     return profs
@@ -226,8 +311,12 @@ def _posterior(res, args):
     from ..rheometry.posterior import sample
 
     if not args.quiet:
-        print(f"imrax fit: sampling the posterior ({args.chains} chains x {args.warmup} "
-              f"warm-up + {args.draws} draws)", file=sys.stderr, flush=True)
+        print(
+            f"imrax fit: sampling the posterior ({args.chains} chains x {args.warmup} "
+            f"warm-up + {args.draws} draws)",
+            file=sys.stderr,
+            flush=True,
+        )
     post = sample(res, chains=args.chains, draws=args.draws, warmup=args.warmup)
     print(post.format())
     return post
@@ -243,10 +332,20 @@ def _with_posterior_intervals(rows, post):
         if p is None:
             out.append({**row, "interval": "laplace"})
             continue
-        out.append({**row, "interval": "posterior", "lower": p["lower"], "upper": p["upper"],
-                    "median": p["median"], "rhat": p["rhat"], "ess_bulk": p["ess_bulk"],
-                    "prior": p["prior"], "laplace_lower": row["lower"],
-                    "laplace_upper": row["upper"]})
+        out.append(
+            {
+                **row,
+                "interval": "posterior",
+                "lower": p["lower"],
+                "upper": p["upper"],
+                "median": p["median"],
+                "rhat": p["rhat"],
+                "ess_bulk": p["ess_bulk"],
+                "prior": p["prior"],
+                "laplace_lower": row["lower"],
+                "laplace_upper": row["upper"],
+            }
+        )
     return out
 
 
@@ -266,16 +365,17 @@ def _interval_rows(rows, profs):
         return _with_posterior_intervals(rows, profs), {"posterior": profs.summary()}
     from ..rheometry.profile import with_profile_intervals
 
-    return (with_profile_intervals(rows, profs),
-            {"profiles": {label: p.as_dict() for label, p in profs.items()}})
+    return (
+        with_profile_intervals(rows, profs),
+        {"profiles": {label: p.as_dict() for label, p in profs.items()}},
+    )
 
 
 def _with_intervals(summary, profs):
     """A fit's JSON summary with the interval method named (and the profile or posterior
     intervals in the parameter rows when computed)."""
     rows, extra = _interval_rows(summary["parameters"], profs)
-    method = ("laplace" if profs is None else
-              "profile" if isinstance(profs, dict) else "posterior")
+    method = "laplace" if profs is None else "profile" if isinstance(profs, dict) else "posterior"
     return {**summary, "interval_method": method, "parameters": rows, **extra}
 
 
@@ -302,8 +402,6 @@ def _plot_profiles(profiles, args):
 
 def _series_records(args, files):
     """The series' `SeriesRecord`s and a label of where they came from."""
-    from ._design import _numbers
-    from ._common import UserError
     from ..rheometry.data import load_csv
     from ..rheometry.series import (
         SeriesRecord,
@@ -311,40 +409,62 @@ def _series_records(args, files):
         is_manifest,
         load_manifest,
     )
+    from ._common import UserError
+    from ._design import _numbers
 
-    read = {"time_column": args.time_column, "radius_column": args.radius_column,
-            "time_unit": args.time_unit, "radius_unit": args.radius_unit}
+    read = {
+        "time_column": args.time_column,
+        "radius_column": args.radius_column,
+        "time_unit": args.time_unit,
+        "radius_unit": args.radius_unit,
+    }
     manifests = [f for f in files if is_manifest(f)]
     if manifests:
         if len(files) > 1:
-            raise UserError(f"{manifests[0]} is a series manifest: give one manifest, or "
-                            "record files with --amplitudes, not both")
+            raise UserError(
+                f"{manifests[0]} is a series manifest: give one manifest, or "
+                "record files with --amplitudes, not both"
+            )
         if args.amplitudes is not None:
-            raise UserError(f"--amplitudes: {files[0]} is a manifest, which lists each "
-                            "record's amplitude (column amplitude_Pa); drop --amplitudes")
+            raise UserError(
+                f"--amplitudes: {files[0]} is a manifest, which lists each "
+                "record's amplitude (column amplitude_Pa); drop --amplitudes"
+            )
         return load_manifest(files[0], **read), files[0]
     if args.amplitudes is None:
-        raise UserError(f"{len(files)} record files: give each one's pulse amplitude in Pa "
-                        "with --amplitudes P1,P2,... (or list them in a manifest with the "
-                        "header file,amplitude_Pa)")
+        raise UserError(
+            f"{len(files)} record files: give each one's pulse amplitude in Pa "
+            "with --amplitudes P1,P2,... (or list them in a manifest with the "
+            "header file,amplitude_Pa)"
+        )
     amps = _numbers(args.amplitudes, "--amplitudes")
     if len(amps) != len(files):
-        raise UserError(f"--amplitudes: {len(amps)} value(s) for {len(files)} record file(s): "
-                        "give one amplitude in Pa per file, in the files' order")
+        raise UserError(
+            f"--amplitudes: {len(amps)} value(s) for {len(files)} record file(s): "
+            "give one amplitude in Pa per file, in the files' order"
+        )
     check_amplitudes(amps, [f"--amplitudes value {i + 1} ({f})" for i, f in enumerate(files)])
     seen = {}
     for i, f in enumerate(files):
         key = os.path.normcase(os.path.abspath(f))
         if key in seen:
-            raise UserError(f"record file {f} is given twice (positions {seen[key] + 1} and "
-                            f"{i + 1}): list each record once")
+            raise UserError(
+                f"record file {f} is given twice (positions {seen[key] + 1} and "
+                f"{i + 1}): list each record once"
+            )
         seen[key] = i
     stems = [os.path.splitext(os.path.basename(f))[0] for f in files]
     names = [s if stems.count(s) == 1 else f for s, f in zip(stems, files)]
     recs = []
     for f, a, n in zip(files, amps, names):
-        recs.append(SeriesRecord(data=load_csv(f, name=n, **read), amplitude=float(a), name=n,
-                                 file=os.path.abspath(f)))
+        recs.append(
+            SeriesRecord(
+                data=load_csv(f, name=n, **read),
+                amplitude=float(a),
+                name=n,
+                file=os.path.abspath(f),
+            )
+        )
     return recs, f"{len(files)} record files"
 
 
@@ -354,9 +474,20 @@ def _rows_with_rel(rows, level):
     out = []
     for r in rows:
         rel = None if r["name"] == "t_offset" or not r["value"] else r["se"] / abs(r["value"])
-        out.append({"name": r["name"], "label": r["label"], "unit": r["unit"],
-                    "value": r["value"], "se": r["se"], "rel_se": rel, "lower": r["lower"],
-                    "upper": r["upper"], "level": level, "identified": r["identified"]})
+        out.append(
+            {
+                "name": r["name"],
+                "label": r["label"],
+                "unit": r["unit"],
+                "value": r["value"],
+                "se": r["se"],
+                "rel_se": rel,
+                "lower": r["lower"],
+                "upper": r["upper"],
+                "level": level,
+                "identified": r["identified"],
+            }
+        )
     return out
 
 
@@ -374,39 +505,57 @@ def _series_report(res, recs, level=0.95):
         m = res.misfit.record(k)
         scale = float(m.R_scale)
         local = _rows_with_rel([r for r in rows if r["record"] == name], level)
-        records.append({
-            "name": name, "file": rec.file, "amplitude_Pa": rec.amplitude,
-            "metadata": dict(rec.metadata), "n_frames": len(rec.data),
-            "parameters": local, **{r["name"] + ("_m" if r["name"] == "R0" else "_s"):
-                                    r["value"] for r in local},
-            "residual_rms_m": float(sig[k]) * scale, "residual_rms_rel": float(sig[k]),
-            "R_max_m": scale, "solve_failed": name in bad})
+        records.append(
+            {
+                "name": name,
+                "file": rec.file,
+                "amplitude_Pa": rec.amplitude,
+                "metadata": dict(rec.metadata),
+                "n_frames": len(rec.data),
+                "parameters": local,
+                **{r["name"] + ("_m" if r["name"] == "R0" else "_s"): r["value"] for r in local},
+                "residual_rms_m": float(sig[k]) * scale,
+                "residual_rms_rel": float(sig[k]),
+                "R_max_m": scale,
+                "solve_failed": name in bad,
+            }
+        )
     return shared, records
 
 
 def _format_series(res, shared, records) -> str:
     pct = "95 % Laplace interval"
-    lines = ["shared parameters:",
-             (f"  {'parameter':<14} {'value':>12} {'std err':>11} {'rel':>8}   "
-              f"{pct:<27} identified")]
+    lines = [
+        "shared parameters:",
+        (f"  {'parameter':<14} {'value':>12} {'std err':>11} {'rel':>8}   {pct:<27} identified"),
+    ]
     for r in shared:
         label = f"{r['label']} [{r['unit']}]" if r["unit"] not in ("", "-") else r["label"]
         rel = "" if r["rel_se"] is None else f"{100 * r['rel_se']:7.2f}%"
-        lines.append(f"  {label:<14} {r['value']:12.5g} {r['se']:11.3g} {rel:>8}   "
-                     f"[{r['lower']:11.4g}, {r['upper']:11.4g}]  "
-                     f"{'yes' if r['identified'] else 'NO'}")
+        lines.append(
+            f"  {label:<14} {r['value']:12.5g} {r['se']:11.3g} {rel:>8}   "
+            f"[{r['lower']:11.4g}, {r['upper']:11.4g}]  "
+            f"{'yes' if r['identified'] else 'NO'}"
+        )
     width = max([6] + [len(r["name"]) for r in records])
-    lines += ["", "records:",
-              (f"  {'record':<{width}} {'p_A [MPa]':>9} {'R0 [um]':>9} {'s.e.':>8} "
-               f"{'t_offset [us]':>13} {'s.e. [us]':>9} {'frames':>6} {'rms [um]':>8}")]
+    lines += [
+        "",
+        "records:",
+        (
+            f"  {'record':<{width}} {'p_A [MPa]':>9} {'R0 [um]':>9} {'s.e.':>8} "
+            f"{'t_offset [us]':>13} {'s.e. [us]':>9} {'frames':>6} {'rms [um]':>8}"
+        ),
+    ]
     for r in records:
         p = {row["name"]: row for row in r["parameters"]}
         R0, t0 = p.get("R0"), p.get("t_offset")
         cells = [f"  {r['name']:<{width}} {r['amplitude_Pa'] / 1e6:9.4g}"]
-        cells.append(f"{R0['value'] * 1e6:9.4g} {100 * R0['rel_se']:7.1f}%" if R0 else
-                     f"{'':9} {'':8}")
-        cells.append(f"{t0['value'] * 1e6:13.4f} {t0['se'] * 1e6:9.3g}" if t0 else
-                     f"{'':13} {'':9}")
+        cells.append(
+            f"{R0['value'] * 1e6:9.4g} {100 * R0['rel_se']:7.1f}%" if R0 else f"{'':9} {'':8}"
+        )
+        cells.append(
+            f"{t0['value'] * 1e6:13.4f} {t0['se'] * 1e6:9.3g}" if t0 else f"{'':13} {'':9}"
+        )
         cells.append(f"{r['n_frames']:6d} {r['residual_rms_m'] * 1e6:8.3f}")
         lines.append(" ".join(cells) + ("   SOLVE FAILED" if r["solve_failed"] else ""))
     return "\n".join(lines)
@@ -416,49 +565,82 @@ def _run_series(args, files) -> int:
     from ._common import UserError
 
     if args.model == "both":
-        raise UserError("--model both compares the models on one record; fit a series with "
-                        "--model qlkv or --model nh")
-    for opt, bad in (("--method optax", args.method == "optax"),
-                     ("--window", args.window is not None),
-                     ("--multistart", args.multistart != 1)):
+        raise UserError(
+            "--model both compares the models on one record; fit a series with "
+            "--model qlkv or --model nh"
+        )
+    for opt, bad in (
+        ("--method optax", args.method == "optax"),
+        ("--window", args.window is not None),
+        ("--multistart", args.multistart != 1),
+    ):
         if bad:
-            raise UserError(f"{opt} is for one record; a series is fitted by "
-                            "Levenberg-Marquardt over every frame of every record from its "
-                            "start scan")
+            raise UserError(
+                f"{opt} is for one record; a series is fitted by "
+                "Levenberg-Marquardt over every frame of every record from its "
+                "start scan"
+            )
     if args.max_iterations is not None and args.max_iterations < 1:
         raise UserError(f"--max-iterations must be a positive integer, got {args.max_iterations}")
     recs, where = _series_records(args, files)
     init = _parse_init(args.init)
     from ..rheometry.series import failed_records, fit_series, plot_series
 
-    progress = None if args.quiet else (
-        lambda line: print(f"imrax fit: {line}", file=sys.stderr, flush=True))
+    progress = (
+        None
+        if args.quiet
+        else (lambda line: print(f"imrax fit: {line}", file=sys.stderr, flush=True))
+    )
     n_frames = sum(len(r.data) for r in recs)
     amps = [r.amplitude for r in recs]
-    print(f"series          {where} ({len(recs)} records, {n_frames} frames; amplitudes "
-          f"{min(amps) / 1e6:.4g} to {max(amps) / 1e6:.4g} MPa)")
-    res = fit_series(recs, model=args.model, gas=args.gas, n_points=args.points, init=init,
-                     rtol=args.rtol, max_iterations=60 if args.max_iterations is None else args.max_iterations,
-                     pad_to=args.pad_to, progress=progress)
+    print(
+        f"series          {where} ({len(recs)} records, {n_frames} frames; amplitudes "
+        f"{min(amps) / 1e6:.4g} to {max(amps) / 1e6:.4g} MPa)"
+    )
+    res = fit_series(
+        recs,
+        model=args.model,
+        gas=args.gas,
+        n_points=args.points,
+        init=init,
+        rtol=args.rtol,
+        max_iterations=60 if args.max_iterations is None else args.max_iterations,
+        pad_to=args.pad_to,
+        progress=progress,
+    )
     shared, records = _series_report(res, recs)
     local = ", ".join(res.misfit.local) if hasattr(res.misfit, "local") else "R0, t_offset"
-    print(f"model           {args.model} (gas={args.gas}); shared "
-          f"{', '.join(r['label'] for r in shared)}; per record {local}")
-    print(f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
-          f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)")
+    print(
+        f"model           {args.model} (gas={args.gas}); shared "
+        f"{', '.join(r['label'] for r in shared)}; per record {local}"
+    )
+    print(
+        f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
+        f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)"
+    )
     print(f"residual        {100 * res.sigma:.3f} % of each record's R_max (rms, all records)")
     print(_format_series(res, shared, records))
     profs = None if args.uncertainty == "laplace" else _intervals(res, args)
     shared, extra = _interval_rows(shared, profs)
     summary = res.summary()
     out = {
-        "kind": "series", "model": args.model, "gas": args.gas, "n_points": args.points,
-        "data": [os.path.abspath(f) for f in files], "n_records": len(recs),
-        "n_frames": int(res.n_frames), "parameters": shared, "records": records,
-        "failed_records": failed_records(res), "loss": float(res.loss),
-        "sigma_rel": float(res.sigma), "iterations": int(res.n_steps),
-        "converged": bool(res.converged), "wall_time_s": float(res.wall_time),
-        "compile_time_s": float(res.compile_time), "message": res.message,
+        "kind": "series",
+        "model": args.model,
+        "gas": args.gas,
+        "n_points": args.points,
+        "data": [os.path.abspath(f) for f in files],
+        "n_records": len(recs),
+        "n_frames": int(res.n_frames),
+        "parameters": shared,
+        "records": records,
+        "failed_records": failed_records(res),
+        "loss": float(res.loss),
+        "sigma_rel": float(res.sigma),
+        "iterations": int(res.n_steps),
+        "converged": bool(res.converged),
+        "wall_time_s": float(res.wall_time),
+        "compile_time_s": float(res.compile_time),
+        "message": res.message,
         "correlation": summary.get("correlation"),
         "best_elastic_combination": summary.get("best_elastic_combination"),
         "interval_method": args.uncertainty,
@@ -469,17 +651,23 @@ def _run_series(args, files) -> int:
             json.dump(_finite(out), f, indent=2)
         print(f"wrote           {args.out}")
     if args.plot:
-        plot_series(res, args.plot, amplitudes=amps,
-                    title=f"{os.path.basename(files[0]) if len(files) == 1 else where}: "
-                    f"{args.model} fit, " + ", ".join(f"{r['label']} = {r['value']:.4g}"
-                                                      for r in shared))
+        plot_series(
+            res,
+            args.plot,
+            amplitudes=amps,
+            title=f"{os.path.basename(files[0]) if len(files) == 1 else where}: "
+            f"{args.model} fit, " + ", ".join(f"{r['label']} = {r['value']:.4g}" for r in shared),
+        )
         print(f"wrote           {args.plot}")
     if args.uncertainty_plot:
         args.data = where
         _plot_profiles({args.model: profs}, args)
     bad = out["failed_records"]
     if bad:
-        print(f"imrax fit: error: the solve of record(s) {', '.join(bad)} failed at the "
-              "optimum (their frames carry the penalty residual): check their amplitudes, "
-              "or drop them from the series", file=sys.stderr)
+        print(
+            f"imrax fit: error: the solve of record(s) {', '.join(bad)} failed at the "
+            "optimum (their frames carry the penalty residual): check their amplitudes, "
+            "or drop them from the series",
+            file=sys.stderr,
+        )
     return 0 if res.converged and not bad else 1

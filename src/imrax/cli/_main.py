@@ -17,33 +17,41 @@ def build_parser():
         "inertial microcavitation rheometry, in JAX.",
         epilog="Run 'imrax COMMAND --help' for the options of a command.",
     )
-    p.add_argument("--no-cache", action="store_true",
-                   help="do not read or write the program cache (also: IMRAX_NO_CACHE=1; "
-                   "location: IMRAX_CACHE_DIR, default the user cache directory)")
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="do not read or write the program cache (also: IMRAX_NO_CACHE=1; "
+        "location: IMRAX_CACHE_DIR, default the user cache directory)",
+    )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     _simulate.add_parser(sub)
     _reproduce.add_parser(sub)
-    f = sub.add_parser("fit", help="fit gel properties to a measured R(t) record or a "
-                       "pressure series",
-                       description="Fit G, alpha, mu and R0 to a radius-vs-time CSV "
-                       "(header t_s,R_m); or fit a histotripsy pressure series jointly (a "
-                       "manifest CSV with the header file,amplitude_Pa, or several records "
-                       "with --amplitudes): the gel's parameters shared, each record's R0 "
-                       "and time offset its own.",
-                       epilog="examples: imrax fit data/agarose-0.3-qlkv.csv --out fit.json; "
-                       "imrax fit data/series/agarose-1.0-qlkv/manifest.csv --model qlkv "
-                       "--out fit.json --plot fit.png; imrax fit a.csv b.csv --amplitudes "
-                       "-20e6,-30e6")
+    f = sub.add_parser(
+        "fit",
+        help="fit gel properties to a measured R(t) record or a pressure series",
+        description="Fit G, alpha, mu and R0 to a radius-vs-time CSV "
+        "(header t_s,R_m); or fit a histotripsy pressure series jointly (a "
+        "manifest CSV with the header file,amplitude_Pa, or several records "
+        "with --amplitudes): the gel's parameters shared, each record's R0 "
+        "and time offset its own.",
+        epilog="examples: imrax fit data/agarose-0.3-qlkv.csv --out fit.json; "
+        "imrax fit data/series/agarose-1.0-qlkv/manifest.csv --model qlkv "
+        "--out fit.json --plot fit.png; imrax fit a.csv b.csv --amplitudes "
+        "-20e6,-30e6",
+    )
     _fit.add_arguments(f)
     f.set_defaults(func=_fit.run)
 
-    d = sub.add_parser("design", help="what a planned series of records can identify",
-                       description="Cramer-Rao standard errors of the gel's properties for a "
-                       "planned histotripsy series (pulse amplitudes, records per amplitude, "
-                       "frame rate, noise), before any data exist.",
-                       epilog="example: imrax design --preset agarose-1.0-qlkv "
-                       "--amplitudes=-20e6,-24e6,-30e6 --frame-rate 4e6 --noise 0.015")
+    d = sub.add_parser(
+        "design",
+        help="what a planned series of records can identify",
+        description="Cramer-Rao standard errors of the gel's properties for a "
+        "planned histotripsy series (pulse amplitudes, records per amplitude, "
+        "frame rate, noise), before any data exist.",
+        epilog="example: imrax design --preset agarose-1.0-qlkv "
+        "--amplitudes=-20e6,-24e6,-30e6 --frame-rate 4e6 --noise 0.015",
+    )
     _design.add_arguments(d)
     d.set_defaults(func=_design.run)
     return p
@@ -72,8 +80,9 @@ def _single_threaded_xla() -> None:
     XLA's intra-op thread pool (docs/performance.md). Set XLA_FLAGS to override."""
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_multi_thread_eigen" not in flags and "intra_op_parallelism" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false "
-                                   "intra_op_parallelism_threads=1").strip()
+        os.environ["XLA_FLAGS"] = (
+            flags + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        ).strip()
 
 
 #: jaxlib releases whose XLA is known to accept `--xla_cpu_use_fusion_emitters` (XLA aborts
@@ -136,8 +145,14 @@ def main(argv=None):
     _setup(getattr(args, "no_cache", False))
     try:
         return args.func(args)
-    except (UserError, ValueError, FileNotFoundError, RuntimeError, KeyError,
-            ImportError) as e:  # ImportError: an optional extra (matplotlib) is missing
+    except (
+        UserError,
+        ValueError,
+        FileNotFoundError,
+        RuntimeError,
+        KeyError,
+        ImportError,
+    ) as e:  # ImportError: an optional extra (matplotlib) is missing
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"imrax {args.command}: error: {msg}", file=sys.stderr)
         return 2

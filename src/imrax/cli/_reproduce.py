@@ -6,14 +6,21 @@ import sys
 
 
 def add_parser(sub):
-    r = sub.add_parser("reproduce", help="regenerate the paper's figures",
-                       description="Regenerate every figure of Mancia et al. (2021) and "
-                       "the transition-distance table from the package alone.")
-    r.add_argument("--out", required=True, metavar="DIR",
-                   help="folder for the PNG figures, transition_distances.csv and "
-                   "summary.json")
-    r.add_argument("--quick", action="store_true",
-                   help="coarser figures (same simulations), for previews")
+    r = sub.add_parser(
+        "reproduce",
+        help="regenerate the paper's figures",
+        description="Regenerate every figure of Mancia et al. (2021) and "
+        "the transition-distance table from the package alone.",
+    )
+    r.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="folder for the PNG figures, transition_distances.csv and summary.json",
+    )
+    r.add_argument(
+        "--quick", action="store_true", help="coarser figures (same simulations), for previews"
+    )
     r.add_argument("--force", action="store_true", help="overwrite existing outputs")
     r.set_defaults(func=run)
 

@@ -16,25 +16,38 @@ def add_parser(sub):
         epilog="example: imrax simulate --preset agarose-0.3-qlkv --t-end 40e-6 --out run.csv "
         "--set shear_modulus=500 --set amplitude=-30e6",
     )
-    s.add_argument("--preset", default="agarose-0.3-qlkv", choices=PRESETS,
-                   help="gel and model of Table I (default: %(default)s)")
+    s.add_argument(
+        "--preset",
+        default="agarose-0.3-qlkv",
+        choices=PRESETS,
+        help="gel and model of Table I (default: %(default)s)",
+    )
     s.add_argument("--t-end", type=float, default=40e-6, help="end time in s (default 40e-6)")
-    s.add_argument("--gas", default="energy",
-                   choices=GASES,
-                   help="gas model (default: energy equation)")
-    s.add_argument("--points", type=int, default=25,
-                   help="grid points of the energy equation (default 25)")
-    s.add_argument("--wall", default="km", choices=WALLS,
-                   help="wall equation: Keller-Miksis (advanced time), Keller-Miksis (IMR "
-                   "convention) or Rayleigh-Plesset (default km)")
+    s.add_argument(
+        "--gas", default="energy", choices=GASES, help="gas model (default: energy equation)"
+    )
+    s.add_argument(
+        "--points", type=int, default=25, help="grid points of the energy equation (default 25)"
+    )
+    s.add_argument(
+        "--wall",
+        default="km",
+        choices=WALLS,
+        help="wall equation: Keller-Miksis (advanced time), Keller-Miksis (IMR "
+        "convention) or Rayleigh-Plesset (default km)",
+    )
     s.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
     s.add_argument("--atol", type=float, default=1e-8, help="absolute tolerance (default 1e-8)")
     s.add_argument("--solver", default="Kvaerno5", help="diffrax solver name (default Kvaerno5)")
     s.add_argument("--max-steps", type=int, default=100_000, help="step budget")
     s.add_argument("--n-save", type=int, default=2001, help="number of output times")
-    s.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a parameter in SI units, e.g. --set shear_modulus=100e3 "
-                   "(repeatable; an unknown name lists the valid ones)")
+    s.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a parameter in SI units, e.g. --set shear_modulus=100e3 "
+        "(repeatable; an unknown name lists the valid ones)",
+    )
     s.add_argument("--out", help="CSV to write (t_s,R_m,Rdot_m_s,p_b_Pa)")
     s.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     s.set_defaults(func=run)
@@ -48,21 +61,36 @@ def run(args):
 
     check_out(args.out, args.force)
     overrides = parse_set(args.set)
-    bubble = preset(args.preset, gas=args.gas, n_points=args.points, wall=args.wall,
-                          **overrides)
-    tr = simulate(bubble, args.t_end, n_save=args.n_save, rtol=args.rtol, atol=args.atol,
-                        max_steps=args.max_steps, solver=args.solver)
+    bubble = preset(args.preset, gas=args.gas, n_points=args.points, wall=args.wall, **overrides)
+    tr = simulate(
+        bubble,
+        args.t_end,
+        n_save=args.n_save,
+        rtol=args.rtol,
+        atol=args.atol,
+        max_steps=args.max_steps,
+        solver=args.solver,
+    )
     s = tr.summary()
     if args.out:
-        data = np.column_stack([np.asarray(tr.t), np.asarray(tr.R), np.asarray(tr.Rdot),
-                                np.asarray(tr.p_b)])
-        np.savetxt(args.out, data, delimiter=",", header="t_s,R_m,Rdot_m_s,p_b_Pa",
-                   comments="", fmt="%.10e")
+        data = np.column_stack(
+            [np.asarray(tr.t), np.asarray(tr.R), np.asarray(tr.Rdot), np.asarray(tr.p_b)]
+        )
+        np.savetxt(
+            args.out,
+            data,
+            delimiter=",",
+            header="t_s,R_m,Rdot_m_s,p_b_Pa",
+            comments="",
+            fmt="%.10e",
+        )
     print(f"preset          {args.preset} (gas={args.gas}, wall={args.wall})")
     print(f"result          {s['result']}")
     print(f"R_max           {s['R_max_m'] * 1e6:.4f} um")
     print(f"t(R_max)        {s['t_Rmax_s'] * 1e6:.4f} us")
-    print(f"first collapse  {s['t_collapse_s'] * 1e6:.4f} us (R = {s['R_collapse_m'] * 1e9:.2f} nm)")
+    print(
+        f"first collapse  {s['t_collapse_s'] * 1e6:.4f} us (R = {s['R_collapse_m'] * 1e9:.2f} nm)"
+    )
     print(f"steps           {s['num_steps']}")
     if args.out:
         print(f"wrote           {args.out}")

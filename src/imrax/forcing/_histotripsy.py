@@ -6,7 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._checks import check_finite, check_positive, _concrete
+from .._checks import _concrete, check_finite, check_positive
 from ._base import AbstractForcing
 
 

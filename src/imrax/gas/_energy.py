@@ -118,10 +118,14 @@ class EnergyEquation(AbstractGas):
         tau_yy = (right - 2 * tau + left) / h**2
         y_safe = jnp.where(y == 0, 1.0, y)
         lap = jnp.where(y == 0, 3.0 * tau_yy, tau_yy + 2.0 * tau_y / y_safe)
-        wall_grad = (-4.0 * full[N - 1] + full[N - 2]) / (2 * h)  # (3 tau_N - 4 tau_{N-1} + tau_{N-2})/2h
+        wall_grad = (-4.0 * full[N - 1] + full[N - 2]) / (
+            2 * h
+        )  # (3 tau_N - 4 tau_{N-1} + tau_{N-2})/2h
         pdot = 3.0 / R * ((kappa - 1) * wall_grad / R - kappa * p_b * Rdot)
         T = self._temperature_from_tau(tau, medium)
         K = A * T + B
         v = ((kappa - 1) * tau_y / R - y * R * pdot / 3.0) / (kappa * p_b)
-        taudot = (kappa - 1) / kappa * T * K / p_b * (pdot + lap / R**2) + (y * Rdot - v) / R * tau_y
+        taudot = (kappa - 1) / kappa * T * K / p_b * (pdot + lap / R**2) + (
+            y * Rdot - v
+        ) / R * tau_y
         return pdot, taudot / tau_ref

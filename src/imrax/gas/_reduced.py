@@ -96,6 +96,7 @@ class ReducedHeatTransfer(AbstractGas):
         A, B, Ti = self.conductivity_slope, self.conductivity_offset, medium.temperature
         T_mean = Ti * jnp.exp(extra[0])
         tau = 0.5 * A * (T_mean**2 - Ti**2) + B * (T_mean - Ti)
-        pdot = 3.0 / R * (-kappa * p_b * Rdot - (kappa - 1) * self.heat_transfer_coefficient
-                          * tau / R)
+        pdot = (
+            3.0 / R * (-kappa * p_b * Rdot - (kappa - 1) * self.heat_transfer_coefficient * tau / R)
+        )
         return pdot, jnp.reshape(pdot / p_b + 3.0 * Rdot / R, (1,))

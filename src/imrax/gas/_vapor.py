@@ -18,7 +18,6 @@ VAPOR_A = 1.17e11
 VAPOR_B = 5200.0
 
 
-
 def saturation_vapor_pressure(T):
     r"""Saturation vapour pressure of water, $p_v(T) = 1.17\times10^{11}\,e^{-5200/T}$ [Pa].
 

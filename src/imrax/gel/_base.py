@@ -81,8 +81,9 @@ class AbstractGel(eqx.Module):
             return self.stress_integral(R, Rdot, R0, state)
 
         value, rate = jax.jvp(J, (R, Rdot, state), (Rdot, jnp.zeros_like(Rdot), state_rate))
-        _, per_acc = jax.jvp(J, (R, Rdot, state),
-                             (jnp.zeros_like(R), jnp.ones_like(Rdot), jnp.zeros_like(state)))
+        _, per_acc = jax.jvp(
+            J, (R, Rdot, state), (jnp.zeros_like(R), jnp.ones_like(Rdot), jnp.zeros_like(state))
+        )
         return StressIntegral(value, rate, per_acc)
 
     def wall_pressure(self, p, p_rate, R, Rdot, R0, state, state_rate):
@@ -141,8 +142,7 @@ class AbstractKelvinVoigt(AbstractGel):
 
         mu = self.viscosity
         value = p + self.elastic_integral(R, R0) - 4 * mu * Rdot / R
-        rate = (p_rate + self.elastic_integral_derivative(R, R0) * Rdot
-                + 4 * mu * Rdot**2 / R**2)
+        rate = p_rate + self.elastic_integral_derivative(R, R0) * Rdot + 4 * mu * Rdot**2 / R**2
         return WallPressure(value, rate, 4 * mu)
 
     def radial_stresses(self, R, Rdot, R0, state, r, stretch):

@@ -18,9 +18,7 @@ def _qlkv_integral(G, a, x):
 
 
 def _qlkv_integral_dx(G, a, x):
-    return 0.5 * G * (3 * a - 1) * (-4 - 4 * x**3) + 2 * G * a * (
-        x**7 + x**4 + 2 * x + 2 / x**2
-    )
+    return 0.5 * G * (3 * a - 1) * (-4 - 4 * x**3) + 2 * G * a * (x**7 + x**4 + 2 * x + 2 / x**2)
 
 
 def _qlkv_stress(G, a, lam):

@@ -70,10 +70,18 @@ class QuadraticZener(_AbstractZener):
     stiffening: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
-    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "stiffening", "viscosity",
-                                         "relaxation_time")
-    initial: ClassVar[dict] = {"shear_modulus": 2e3, "stiffening": 0.02, "viscosity": 0.1,
-                               "relaxation_time": 1e-6}
+    fitted: ClassVar[tuple[str, ...]] = (
+        "shear_modulus",
+        "stiffening",
+        "viscosity",
+        "relaxation_time",
+    )
+    initial: ClassVar[dict] = {
+        "shear_modulus": 2e3,
+        "stiffening": 0.02,
+        "viscosity": 0.1,
+        "relaxation_time": 1e-6,
+    }
 
     def __check_init__(self):
         check_nonnegative(self.shear_modulus, "shear_modulus", " Pa")
@@ -99,8 +107,7 @@ class NeoHookeanZener(_AbstractZener):
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
     fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "viscosity", "relaxation_time")
-    initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1,
-                               "relaxation_time": 1e-6}
+    initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1, "relaxation_time": 1e-6}
 
     def __check_init__(self):
         check_nonnegative(self.shear_modulus, "shear_modulus", " Pa")

@@ -71,8 +71,9 @@ TABLES = ("transition_distances.csv", "summary.json")
 # ---------------------------------------------------------------------------------------
 # Simulations
 # ---------------------------------------------------------------------------------------
-def paper_times(t_end, t_collapse, *, n: int = N_SAVE, onset=(0.0, 3e-6),
-                collapse_half_width=0.3e-6):
+def paper_times(
+    t_end, t_collapse, *, n: int = N_SAVE, onset=(0.0, 3e-6), collapse_half_width=0.3e-6
+):
     r"""Save times [s] for field post-processing: `n` sorted times on `[0, t_end]`.
 
     Half of them are evenly spaced; a quarter resolve growth onset (the `onset` window, where
@@ -84,8 +85,7 @@ def paper_times(t_end, t_collapse, *, n: int = N_SAVE, onset=(0.0, 3e-6),
     n_c = n // 4
     n_o = n // 4
     n_u = n - n_c - n_o
-    parts = [np.linspace(0.0, t_end, n_u),
-             np.linspace(onset[0], min(onset[1], t_end), n_o + 1)[1:]]
+    parts = [np.linspace(0.0, t_end, n_u), np.linspace(onset[0], min(onset[1], t_end), n_o + 1)[1:]]
     if np.isfinite(t_collapse):
         a = max(0.0, t_collapse - collapse_half_width)
         b = min(t_end, t_collapse + collapse_half_width)
@@ -96,8 +96,15 @@ def paper_times(t_end, t_collapse, *, n: int = N_SAVE, onset=(0.0, 3e-6),
 
 
 @functools.lru_cache(maxsize=16)
-def simulate_case(gel: str, model: str, *, t_end: float = T_END, n: int = N_SAVE,
-                  gas: str = "energy", n_points: int = 25):
+def simulate_case(
+    gel: str,
+    model: str,
+    *,
+    t_end: float = T_END,
+    n: int = N_SAVE,
+    gas: str = "energy",
+    n_points: int = 25,
+):
     """Simulate one Table I case (`gel` in `"agarose-0.3"`, `"agarose-1.0"`; `model` in
     `"qlkv"`, `"nh"`) and return its [`imrax.Trajectory`][] on `paper_times`.
 
@@ -177,8 +184,14 @@ def _figure(w, h):
 
 
 _RC = {
-    "font.size": 9, "axes.titlesize": 9.5, "axes.labelsize": 9, "legend.fontsize": 7.5,
-    "xtick.labelsize": 8, "ytick.labelsize": 8, "axes.grid": False, "lines.linewidth": 1.2,
+    "font.size": 9,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9,
+    "legend.fontsize": 7.5,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "axes.grid": False,
+    "lines.linewidth": 1.2,
 }
 
 
@@ -259,9 +272,16 @@ def _path_panel(ax, tr, quantity, *, scale, ylabel, title, symlog=None, legend=F
 def _path_legend(fig, ax):
     """One legend for the path colours, below the panels."""
     handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), frameon=False,
-               title="Lagrangian particles starting at $r_0$ (dotted: time of $R_{max}$; "
-               "dashed: first collapse)", title_fontsize=7.5)
+    fig.legend(
+        handles,
+        labels,
+        loc="outside lower center",
+        ncol=len(labels),
+        frameon=False,
+        title="Lagrangian particles starting at $r_0$ (dotted: time of $R_{max}$; "
+        "dashed: first collapse)",
+        title_fontsize=7.5,
+    )
 
 
 def _fig1(trs, path, dpi):
@@ -313,8 +333,15 @@ def _label_paths(ax, x, ys, labels, span):
             groups.append([i])
     for g in groups:
         txt = ", ".join(labels[i] for i in sorted(g))
-        ax.text(x, max(ys[i] for i in g) + 0.005 * span, txt, fontsize=6.5, ha="right",
-                va="bottom", color="k")
+        ax.text(
+            x,
+            max(ys[i] for i in g) + 0.005 * span,
+            txt,
+            fontsize=6.5,
+            ha="right",
+            va="bottom",
+            color="k",
+        )
 
 
 def _stress_map(ax, tr, n_r, title):
@@ -333,14 +360,16 @@ def _stress_map(ax, tr, n_r, title):
     tau = np.ma.masked_invalid(np.asarray(fe.radial_stress)[keep] / 1e6)
     norm = SymLogNorm(linthresh=1e-3, linscale=0.5, vmin=-10.0, vmax=10.0, base=10)
     ax.set_facecolor("0.8")
-    m = ax.pcolormesh(t[keep] * 1e6, r * 1e6, tau.T, norm=norm, cmap="RdBu_r",
-                      shading="nearest", rasterized=True)
+    m = ax.pcolormesh(
+        t[keep] * 1e6, r * 1e6, tau.T, norm=norm, cmap="RdBu_r", shading="nearest", rasterized=True
+    )
     ax.plot(t[keep] * 1e6, np.asarray(tr.R)[keep] * 1e6, color="k", lw=1.0)
     paths = np.asarray(_path(tr, np.asarray(F.PAPER_DISTANCES)))[keep]
     for k in range(len(F.PAPER_DISTANCES)):
         ax.plot(t[keep] * 1e6, paths[:, k] * 1e6, color="k", lw=0.7, ls="--")
-    _label_paths(ax, t1 * 1e6 * 0.995, paths[-1] * 1e6,
-                 [f"{d * 1e6:.0f}" for d in F.PAPER_DISTANCES], 200.0)
+    _label_paths(
+        ax, t1 * 1e6 * 0.995, paths[-1] * 1e6, [f"{d * 1e6:.0f}" for d in F.PAPER_DISTANCES], 200.0
+    )
     ax.set_xlim(t0 * 1e6, t1 * 1e6)
     ax.set_ylim(0, 200)
     ax.set_xlabel("time $t$ (µs)")
@@ -356,11 +385,18 @@ def _fig_total(trs, model, path, dpi, n_r):
     for j, gel in enumerate(("agarose-0.3", "agarose-1.0")):
         tr = trs[(gel, model)]
         lab = f"{GEL_LABEL[gel]}, {MODEL_LABEL[model]}"
-        mappable = _stress_map(axs[0, j], tr, n_r,
-                               f"({'ab'[j]}) total stress $\\tau_{{rr}}(r, t)$: {lab}")
-        _path_panel(axs[1, j], tr, "radial_stress", scale=1e-6,
-                    ylabel=r"$\tau_{rr}$ along the paths (MPa)",
-                    title=f"({'cd'[j]}) total stress along the paths: {lab}", symlog=1e-3)
+        mappable = _stress_map(
+            axs[0, j], tr, n_r, f"({'ab'[j]}) total stress $\\tau_{{rr}}(r, t)$: {lab}"
+        )
+        _path_panel(
+            axs[1, j],
+            tr,
+            "radial_stress",
+            scale=1e-6,
+            ylabel=r"$\tau_{rr}$ along the paths (MPa)",
+            title=f"({'cd'[j]}) total stress along the paths: {lab}",
+            symlog=1e-3,
+        )
     cb = fig.colorbar(mappable, ax=axs[0, :], shrink=0.95, pad=0.01)
     from matplotlib.ticker import FuncFormatter
 
@@ -368,10 +404,17 @@ def _fig_total(trs, model, path, dpi, n_r):
     cb.set_ticks(sorted([-d for d in dec] + [0.0] + dec))
     cb.ax.yaxis.set_major_formatter(FuncFormatter(_signed_decade))
     cb.set_label(r"$\tau_{rr}$ (MPa); > 0 tension, < 0 compression")
-    axs[0, 0].text(0.01, 0.98, "dashed: particle paths, labelled by $r_0$ (µm)\n"
-                   "solid: bubble wall $R(t)$; grey: inside the bubble",
-                   transform=axs[0, 0].transAxes, fontsize=6.5, va="top", ha="left",
-                   bbox=dict(fc="white", ec="none", alpha=0.75, pad=1.5))
+    axs[0, 0].text(
+        0.01,
+        0.98,
+        "dashed: particle paths, labelled by $r_0$ (µm)\n"
+        "solid: bubble wall $R(t)$; grey: inside the bubble",
+        transform=axs[0, 0].transAxes,
+        fontsize=6.5,
+        va="top",
+        ha="left",
+        bbox=dict(fc="white", ec="none", alpha=0.75, pad=1.5),
+    )
     _path_legend(fig, axs[1, 0])
     _save(fig, path, dpi)
 
@@ -381,8 +424,15 @@ def _fig_paths(trs, quantity, path, dpi, *, scale, ylabel, name, symlog):
     axs = fig.subplots(1, 2)
     for j, gel in enumerate(("agarose-0.3", "agarose-1.0")):
         tr = trs[(gel, "qlkv")]
-        _path_panel(axs[j], tr, quantity, scale=scale, ylabel=ylabel,
-                    title=f"({'ab'[j]}) {name}: {GEL_LABEL[gel]}, QLKV", symlog=symlog)
+        _path_panel(
+            axs[j],
+            tr,
+            quantity,
+            scale=scale,
+            ylabel=ylabel,
+            title=f"({'ab'[j]}) {name}: {GEL_LABEL[gel]}, QLKV",
+            symlog=symlog,
+        )
     _path_legend(fig, axs[0])
     _save(fig, path, dpi)
 
@@ -411,17 +461,18 @@ def _fig8(trs, distances, path, dpi, n_r0):
             sd = float(_max_compressive(tr, np.asarray([d]))[0]) / 1e6
             mk = "o" if model == "qlkv" else "s"
             for a in (ax, ins):
-                a.plot(d * 1e6, sd, mk, mfc="white", mec=GEL_COLOR[gel], ms=5, mew=1.2,
-                       zorder=5)
+                a.plot(d * 1e6, sd, mk, mfc="white", mec=GEL_COLOR[gel], ms=5, mew=1.2, zorder=5)
     ax.set_xlabel(r"starting distance from the bubble centre $r_0$ (µm)")
     ax.set_ylabel("maximum compressive stress over the run (MPa)")
-    ax.set_title("Maximum compressive stress vs starting distance\n"
-                 "(markers: elastic-to-viscous transition distances)")
+    ax.set_title(
+        "Maximum compressive stress vs starting distance\n"
+        "(markers: elastic-to-viscous transition distances)"
+    )
     ax.legend(frameon=False, loc="upper right")
     rows = ["transition distance $r_0^*$:"] + [
-        f"{GEL_LABEL[g]}, {MODEL_LABEL[m]}: {distances[(g, m)] * 1e6:.1f} µm" for g, m in CASES]
-    ax.text(0.97, 0.74, "\n".join(rows), transform=ax.transAxes, ha="right", va="top",
-            fontsize=7.5)
+        f"{GEL_LABEL[g]}, {MODEL_LABEL[m]}: {distances[(g, m)] * 1e6:.1f} µm" for g, m in CASES
+    ]
+    ax.text(0.97, 0.74, "\n".join(rows), transform=ax.transAxes, ha="right", va="top", fontsize=7.5)
     ax.grid(True, which="major", lw=0.4, color="0.88")
     ins.set_xlim(lo * 1e6, hi * 1e6)
     from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
@@ -432,8 +483,9 @@ def _fig8(trs, distances, path, dpi, n_r0):
     ins.yaxis.set_major_formatter(FuncFormatter(lambda v, _p: f"{v:g}"))
     ins.set_xlabel("$r_0$ (µm)", fontsize=6.5, labelpad=1)
     ins.set_ylabel("MPa", fontsize=6.5, labelpad=1)
-    ins.set_ylim(min(v.min() for v in zoom.values()) * 0.8,
-                 max(v.max() for v in zoom.values()) * 1.25)
+    ins.set_ylim(
+        min(v.min() for v in zoom.values()) * 0.8, max(v.max() for v in zoom.values()) * 1.25
+    )
     ins.set_title("transition region", fontsize=7)
     ins.tick_params(labelsize=6.5, which="both")
     ins.grid(True, which="both", lw=0.3, color="0.9")
@@ -507,21 +559,48 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
     with matplotlib.rc_context(_RC):  # no change to the caller's matplotlib settings
         _fig1(trs, d(out_dir, FIGURES[0]), dpi)
         _fig_total(trs, "qlkv", d(out_dir, FIGURES[1]), dpi, n_r)
-        _fig_paths(trs, "elastic_stress", d(out_dir, FIGURES[2]), dpi, scale=1e-6,
-                   ylabel=r"elastic stress $\tau^E_{rr}$ (MPa)", name="elastic stress",
-                   symlog=1e-3)
-        _fig_paths(trs, "viscous_stress", d(out_dir, FIGURES[3]), dpi, scale=1e-6,
-                   ylabel=r"viscous stress $\tau^V_{rr}$ (MPa)", name="viscous stress",
-                   symlog=1e-3)
-        _fig_paths(trs, "radial_strain", d(out_dir, FIGURES[4]), dpi, scale=1.0,
-                   ylabel=r"Hencky radial strain $E_{rr}$ (–)", name="radial strain",
-                   symlog=None)
-        _fig_paths(trs, "radial_strain_rate", d(out_dir, FIGURES[5]), dpi, scale=1.0,
-                   ylabel=r"radial strain rate $\dot E_{rr}$ (1/s)", name="radial strain rate",
-                   symlog=1e3)
+        _fig_paths(
+            trs,
+            "elastic_stress",
+            d(out_dir, FIGURES[2]),
+            dpi,
+            scale=1e-6,
+            ylabel=r"elastic stress $\tau^E_{rr}$ (MPa)",
+            name="elastic stress",
+            symlog=1e-3,
+        )
+        _fig_paths(
+            trs,
+            "viscous_stress",
+            d(out_dir, FIGURES[3]),
+            dpi,
+            scale=1e-6,
+            ylabel=r"viscous stress $\tau^V_{rr}$ (MPa)",
+            name="viscous stress",
+            symlog=1e-3,
+        )
+        _fig_paths(
+            trs,
+            "radial_strain",
+            d(out_dir, FIGURES[4]),
+            dpi,
+            scale=1.0,
+            ylabel=r"Hencky radial strain $E_{rr}$ (–)",
+            name="radial strain",
+            symlog=None,
+        )
+        _fig_paths(
+            trs,
+            "radial_strain_rate",
+            d(out_dir, FIGURES[5]),
+            dpi,
+            scale=1.0,
+            ylabel=r"radial strain rate $\dot E_{rr}$ (1/s)",
+            name="radial strain rate",
+            symlog=1e3,
+        )
         _fig_total(trs, "nh", d(out_dir, FIGURES[6]), dpi, n_r)
         _fig8(trs, distances, d(out_dir, FIGURES[7]), dpi, n_r0)
-
 
     log("")
     log("transition distances (elastic -> viscous):")
@@ -529,12 +608,14 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
         log(f"  {gel:12s} {model:5s} {distances[(gel, model)] * 1e6:8.3f} um")
     log("")
     for name, s in summary.items():
-        log(f"{name}: R_max {s['R_max_m'] * 1e6:.2f} um at {s['t_Rmax_s'] * 1e6:.3f} us, "
+        log(
+            f"{name}: R_max {s['R_max_m'] * 1e6:.2f} um at {s['t_Rmax_s'] * 1e6:.3f} us, "
             f"collapse {s['t_collapse_s'] * 1e6:.3f} us, growth {s['growth_duration_s'] * 1e6:.3f}"
             f" us, collapse {s['collapse_duration_s'] * 1e6:.3f} us (ratio "
             f"{s['collapse_to_growth_ratio']:.4f}; scaled {s['growth_duration_scaled']:.4f} / "
             f"{s['collapse_duration_scaled']:.4f}); at 10 um: compressive "
             f"{s['max_compressive_stress_Pa'] / 1e6:.4f} MPa, tensile "
-            f"{s['max_tensile_stress_Pa'] / 1e6:.4f} MPa")
+            f"{s['max_tensile_stress_Pa'] / 1e6:.4f} MPa"
+        )
     log(f"\nwrote {len(paths)} files to {out_dir} in {time.perf_counter() - start:.1f} s")
     return summary

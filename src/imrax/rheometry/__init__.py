@@ -1,73 +1,58 @@
 """The rheometry-inversion API: measured data, losses, fits and uncertainty."""
 
-from .events import (
-    collapse_times as collapse_times,
-    free_oscillation_record as free_oscillation_record,
-    guess_equilibrium_radius as guess_equilibrium_radius,
-    pad_record as pad_record,
-)
-from .data import (
-    crop_free_oscillation as crop_free_oscillation,
-    find_collapses as find_collapses,
-    from_arrays as from_arrays,
-    load_bdt_yang_trial as load_bdt_yang_trial,
-    load_collapse_table as load_collapse_table,
-    load_csv as load_csv,
-    load_meta as load_meta,
-    load_nondimensional as load_nondimensional,
-    RadiusData as RadiusData,
-    real_data_dir as real_data_dir,
-)
-from .transforms import (
-    AbstractTransform as AbstractTransform,
-    AffineTransform as AffineTransform,
-    LogTransform as LogTransform,
-    ParameterSpace as ParameterSpace,
-    SoftplusTransform as SoftplusTransform,
-)
-from .losses import (
-    counts as counts,
-    loss as loss,
-    make_misfit as make_misfit,
-    Misfit as Misfit,
-    reset_counts as reset_counts,
-    residuals as residuals,
-    residuals_fwd as residuals_fwd,
-    simulate_record as simulate_record,
-    value_and_jacobian as value_and_jacobian,
-)
-from .fit import (
-    default_initial as default_initial,
-    evaluate as evaluate,
-    fit as fit,
-    fit_lm as fit_lm,
-    fit_multistart as fit_multistart,
-    fit_optax as fit_optax,
-    fit_schedule as fit_schedule,
-    FitResult as FitResult,
-    guess_offset as guess_offset,
-    lbfgs as lbfgs,
-    LevenbergMarquardt as LevenbergMarquardt,
-)
-from .uncertainty import (
-    laplace as laplace,
-    student_t_quantile as student_t_quantile,
-    Uncertainty as Uncertainty,
-)
-from .compare import (
-    compare_models as compare_models,
-    format_comparison as format_comparison,
-    information_criteria as information_criteria,
-    model_curve as model_curve,
-    plot_fit as plot_fit,
-)
-from .series import (
-    check_amplitudes as check_amplitudes,
-    failed_records as failed_records,
-    fit_series as fit_series,
-    is_manifest as is_manifest,
-    load_manifest as load_manifest,
-    series_start as series_start,
-    SeriesRecord as SeriesRecord,
-)
-from . import posterior as posterior, profile as profile
+from . import posterior as posterior
+from . import profile as profile
+from .compare import compare_models as compare_models
+from .compare import format_comparison as format_comparison
+from .compare import information_criteria as information_criteria
+from .compare import model_curve as model_curve
+from .compare import plot_fit as plot_fit
+from .data import RadiusData as RadiusData
+from .data import crop_free_oscillation as crop_free_oscillation
+from .data import find_collapses as find_collapses
+from .data import from_arrays as from_arrays
+from .data import load_bdt_yang_trial as load_bdt_yang_trial
+from .data import load_collapse_table as load_collapse_table
+from .data import load_csv as load_csv
+from .data import load_meta as load_meta
+from .data import load_nondimensional as load_nondimensional
+from .data import real_data_dir as real_data_dir
+from .events import collapse_times as collapse_times
+from .events import free_oscillation_record as free_oscillation_record
+from .events import guess_equilibrium_radius as guess_equilibrium_radius
+from .events import pad_record as pad_record
+from .fit import FitResult as FitResult
+from .fit import LevenbergMarquardt as LevenbergMarquardt
+from .fit import default_initial as default_initial
+from .fit import evaluate as evaluate
+from .fit import fit as fit
+from .fit import fit_lm as fit_lm
+from .fit import fit_multistart as fit_multistart
+from .fit import fit_optax as fit_optax
+from .fit import fit_schedule as fit_schedule
+from .fit import guess_offset as guess_offset
+from .fit import lbfgs as lbfgs
+from .losses import Misfit as Misfit
+from .losses import counts as counts
+from .losses import loss as loss
+from .losses import make_misfit as make_misfit
+from .losses import reset_counts as reset_counts
+from .losses import residuals as residuals
+from .losses import residuals_fwd as residuals_fwd
+from .losses import simulate_record as simulate_record
+from .losses import value_and_jacobian as value_and_jacobian
+from .series import SeriesRecord as SeriesRecord
+from .series import check_amplitudes as check_amplitudes
+from .series import failed_records as failed_records
+from .series import fit_series as fit_series
+from .series import is_manifest as is_manifest
+from .series import load_manifest as load_manifest
+from .series import series_start as series_start
+from .transforms import AbstractTransform as AbstractTransform
+from .transforms import AffineTransform as AffineTransform
+from .transforms import LogTransform as LogTransform
+from .transforms import ParameterSpace as ParameterSpace
+from .transforms import SoftplusTransform as SoftplusTransform
+from .uncertainty import Uncertainty as Uncertainty
+from .uncertainty import laplace as laplace
+from .uncertainty import student_t_quantile as student_t_quantile

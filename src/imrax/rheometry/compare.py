@@ -67,11 +67,13 @@ def compare_models(fits: dict) -> dict:
         key = (np.asarray(f.misfit.t), np.asarray(f.misfit.R), np.asarray(f.misfit.weights))
         if ref is None:
             ref = key
-        elif not (key[0].shape == ref[0].shape and all(np.array_equal(a, b)
-                                                        for a, b in zip(key, ref))):
+        elif not (
+            key[0].shape == ref[0].shape and all(np.array_equal(a, b) for a, b in zip(key, ref))
+        ):
             raise ValueError(
                 f"fit {label!r} was made on other frames (record or window) than the first: "
-                "refit both models on the same record with the same window.")
+                "refit both models on the same record with the same window."
+            )
     crit = {label: information_criteria(f) for label, f in fits.items()}
     aic_min = min(c["aic"] for c in crit.values())
     bic_min = min(c["bic"] for c in crit.values())
@@ -86,13 +88,16 @@ def compare_models(fits: dict) -> dict:
 
 def format_comparison(cmp: dict) -> str:
     """A plain-text table of [`imrax.rheometry.compare_models`][]'s result."""
-    lines = [f"{'model':<8} {'n':>4} {'k':>3} {'rms [um]':>9} {'lag-1':>7} {'AIC':>10} "
-             f"{'dAIC':>8} {'BIC':>10} {'dBIC':>8}"]
+    lines = [
+        f"{'model':<8} {'n':>4} {'k':>3} {'rms [um]':>9} {'lag-1':>7} {'AIC':>10} "
+        f"{'dAIC':>8} {'BIC':>10} {'dBIC':>8}"
+    ]
     for label, c in cmp["models"].items():
         lines.append(
             f"{label:<8} {c['n']:4d} {c['k']:3d} {c['rms_m'] * 1e6:9.3f} "
             f"{c['lag1_autocorrelation']:7.3f} {c['aic']:10.2f} {cmp['delta_aic'][label]:8.2f} "
-            f"{c['bic']:10.2f} {cmp['delta_bic'][label]:8.2f}")
+            f"{c['bic']:10.2f} {cmp['delta_bic'][label]:8.2f}"
+        )
     lines.append(f"preferred: {cmp['preferred_aic']} (AIC), {cmp['preferred_bic']} (BIC)")
     return "\n".join(lines)
 
@@ -112,8 +117,15 @@ def model_curve(fit, *, n: int = 1500, margin: float = 0.05):
     t_hi += margin * (t_hi - t_lo)
     t_rec = np.linspace(t_lo, t_hi, n)
     ts = np.clip(t_rec + t0, 0.0, None)
-    tr = simulate(bubble, max(float(ts[-1]), 1e-9), ts=ts, rtol=m.rtol, atol=m.atol,
-                  max_steps=m.max_steps, solver=m.solver)
+    tr = simulate(
+        bubble,
+        max(float(ts[-1]), 1e-9),
+        ts=ts,
+        rtol=m.rtol,
+        atol=m.atol,
+        max_steps=m.max_steps,
+        solver=m.solver,
+    )
     return t_rec, np.asarray(tr.R)
 
 
@@ -143,20 +155,33 @@ def plot_fit(fit, path=None, *, others: dict | None = None, title: str | None = 
     w_in = np.asarray(m.weights) > 0
     w_all = np.asarray(m.base_weights) > 0
     scale = float(m.R_scale)
-    fig, (ax, axr) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
-                                  gridspec_kw={"height_ratios": [3, 1.3]})
+    fig, (ax, axr) = plt.subplots(
+        2, 1, figsize=(7, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1.3]}
+    )
     ax.plot(t[w_in] * 1e6, R[w_in] * 1e6, "o", ms=3, color="k", label="data (fitted)")
     out = w_all & ~w_in
     if out.any():
-        ax.plot(t[out] * 1e6, R[out] * 1e6, "o", ms=3, mfc="none", color="0.5",
-                label="data (outside window)")
+        ax.plot(
+            t[out] * 1e6,
+            R[out] * 1e6,
+            "o",
+            ms=3,
+            mfc="none",
+            color="0.5",
+            label="data (outside window)",
+        )
     for label, f in fits.items():
         tc, Rc = model_curve(f)
-        line, = ax.plot(tc * 1e6, Rc * 1e6, "-", lw=1.3, label=f"{label} fit")
+        (line,) = ax.plot(tc * 1e6, Rc * 1e6, "-", lw=1.3, label=f"{label} fit")
         fw = np.asarray(f.misfit.weights) > 0
-        axr.plot(np.asarray(f.misfit.t)[fw] * 1e6,
-                 np.asarray(f.residuals)[fw] * float(f.misfit.R_scale) * 1e6, ".-", lw=0.6,
-                 color=line.get_color(), label=label)
+        axr.plot(
+            np.asarray(f.misfit.t)[fw] * 1e6,
+            np.asarray(f.residuals)[fw] * float(f.misfit.R_scale) * 1e6,
+            ".-",
+            lw=0.6,
+            color=line.get_color(),
+            label=label,
+        )
     sig = fit.sigma * scale * 1e6
     axr.axhspan(-2 * sig, 2 * sig, color="0.9", zorder=0)
     axr.axhline(0, color="k", lw=0.6)

@@ -9,15 +9,28 @@ names):
   `crop_free_oscillation`, `collapse_times`, `pad_record`, ...).
 """
 
-from .datasets import (load_bdt_yang_trial as load_bdt_yang_trial,
-                       load_collapse_table as load_collapse_table, load_meta as load_meta,
-                       real_data_dir as real_data_dir)
-from .events import (collapse_times as collapse_times,
-                     crop_free_oscillation as crop_free_oscillation,
-                     find_collapses as find_collapses)
-from .readers import load_csv as load_csv, load_nondimensional as load_nondimensional
-from .records import RadiusData as RadiusData, from_arrays as from_arrays
+from .datasets import load_bdt_yang_trial as load_bdt_yang_trial
+from .datasets import load_collapse_table as load_collapse_table
+from .datasets import load_meta as load_meta
+from .datasets import real_data_dir as real_data_dir
+from .events import collapse_times as collapse_times
+from .events import crop_free_oscillation as crop_free_oscillation
+from .events import find_collapses as find_collapses
+from .readers import load_csv as load_csv
+from .readers import load_nondimensional as load_nondimensional
+from .records import RadiusData as RadiusData
+from .records import from_arrays as from_arrays
 
-__all__ = ["RadiusData", "collapse_times", "crop_free_oscillation", "find_collapses",
-           "from_arrays", "load_bdt_yang_trial", "load_collapse_table", "load_csv",
-           "load_meta", "load_nondimensional", "real_data_dir"]
+__all__ = [
+    "RadiusData",
+    "collapse_times",
+    "crop_free_oscillation",
+    "find_collapses",
+    "from_arrays",
+    "load_bdt_yang_trial",
+    "load_collapse_table",
+    "load_csv",
+    "load_meta",
+    "load_nondimensional",
+    "real_data_dir",
+]

@@ -36,10 +36,10 @@ import numpy as np
 from .._bubble import Bubble
 from .._cache import cached
 from .._checks import _concrete
-from .._solve import simulate
 from .._parameters import parameter_names, with_parameters
-from .records import from_arrays
+from .._solve import simulate
 from .losses import default_parameters, make_misfit, value_and_jacobian
+from .records import from_arrays
 from .transforms import LABELS, LogTransform, canonical_name
 
 #: Parameters each record has for itself unless told otherwise.
@@ -121,19 +121,32 @@ class DesignReport:
         return {
             "method": "cramer-rao",
             "settings": self.settings,
-            "parameters": [{"name": n, "value": num(v), "se": num(sp),
-                            "rel_se": num(self.rel_se(n)), "se_fitted_coordinate": num(s),
-                            "coordinate": "log" if lg else "linear"}
-                           for n, v, s, lg, sp in zip(self.shared, self.values, self.se,
-                                                      self.log, self.se_physical)],
+            "parameters": [
+                {
+                    "name": n,
+                    "value": num(v),
+                    "se": num(sp),
+                    "rel_se": num(self.rel_se(n)),
+                    "se_fitted_coordinate": num(s),
+                    "coordinate": "log" if lg else "linear",
+                }
+                for n, v, s, lg, sp in zip(
+                    self.shared, self.values, self.se, self.log, self.se_physical
+                )
+            ],
             "correlation": [[num(c) for c in row] for row in self.correlation],
-            "combinations": [{"exponents": {n: num(e) for n, e in zip(self.shared, ex)
-                                            if e != 0.0}, "rel_se": num(s)}
-                             for ex, s in self.combinations],
+            "combinations": [
+                {
+                    "exponents": {n: num(e) for n, e in zip(self.shared, ex) if e != 0.0},
+                    "rel_se": num(s),
+                }
+                for ex, s in self.combinations
+            ],
             "unidentified": self.unidentified(),
-            "records": [{**dataclasses.asdict(r),
-                         "local_se": {k: num(v) for k, v in r.local_se.items()}}
-                        for r in self.records],
+            "records": [
+                {**dataclasses.asdict(r), "local_se": {k: num(v) for k, v in r.local_se.items()}}
+                for r in self.records
+            ],
         }
 
     def table(self) -> str:
@@ -142,12 +155,14 @@ class DesignReport:
         amps = ", ".join(f"{r.amplitude / 1e6:g}" for r in self.records)
         n_rec = sum(r.copies for r in self.records)
         per = ", ".join(str(r.copies) for r in self.records)
-        lines = [f"design: {n_rec} record(s) at {amps} MPa ({per} per amplitude), "
-                 f"{s['frame_rate'] / 1e6:g} Mfps, noise {s['noise'] * 100:g} % of R_max, "
-                 f"window {s['window']}, gas {s['gas']}",
-                 f"each record's own parameters: {', '.join(_label(k) for k in s['local'])}",
-                 "",
-                 f"{'parameter':<10}{'truth':>12}{'s.e.':>12}{'rel. s.e.':>11}  identified"]
+        lines = [
+            f"design: {n_rec} record(s) at {amps} MPa ({per} per amplitude), "
+            f"{s['frame_rate'] / 1e6:g} Mfps, noise {s['noise'] * 100:g} % of R_max, "
+            f"window {s['window']}, gas {s['gas']}",
+            f"each record's own parameters: {', '.join(_label(k) for k in s['local'])}",
+            "",
+            f"{'parameter':<10}{'truth':>12}{'s.e.':>12}{'rel. s.e.':>11}  identified",
+        ]
         for n, v, sp in zip(self.shared, self.values, self.se_physical):
             rel = self.rel_se(n)
             ok = "yes" if rel <= 0.1 else ("weakly" if rel <= UNIDENTIFIED_REL_SE else "NO")
@@ -156,13 +171,17 @@ class DesignReport:
             lines += ["", "combinations, best identified first (relative s.e.):"]
             for ex, se in self.combinations:
                 lines.append(f"  {_product(self.shared, ex):<36}{_pct(se):>10}")
-        lines += ["", f"{'amplitude [MPa]':<17}{'copies':>7}{'frames':>8}{'R_max [um]':>12}"
-                  f"{'window ends':>22}" + "".join(f"{'s.e. ' + _label(k):>15}"
-                                                   for k in s["local"])]
+        lines += [
+            "",
+            f"{'amplitude [MPa]':<17}{'copies':>7}{'frames':>8}{'R_max [um]':>12}"
+            f"{'window ends':>22}" + "".join(f"{'s.e. ' + _label(k):>15}" for k in s["local"]),
+        ]
         for r in self.records:
             end = f"{r.t_window * 1e6:.2f} us ({r.window_rule})"
-            row = (f"{r.amplitude / 1e6:<17g}{r.copies:>7d}{r.n_frames:>8d}"
-                   f"{r.R_max * 1e6:>12.2f}{end:>22}")
+            row = (
+                f"{r.amplitude / 1e6:<17g}{r.copies:>7d}{r.n_frames:>8d}"
+                f"{r.R_max * 1e6:>12.2f}{end:>22}"
+            )
             for k in s["local"]:
                 v = r.local_se[k]
                 row += f"{(f'{v * 1e9:.3g} ns' if k == 't_offset' else _pct(v)):>15}"
@@ -192,11 +211,14 @@ def _product(names, exponents) -> str:
 def _amplitudes(amplitudes) -> list[float]:
     a = np.atleast_1d(np.asarray(amplitudes, dtype=np.float64))
     if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)):
-        raise ValueError("`amplitudes` must be a non-empty list of finite pressures [Pa], "
-                         f"got {amplitudes!r}.")
+        raise ValueError(
+            f"`amplitudes` must be a non-empty list of finite pressures [Pa], got {amplitudes!r}."
+        )
     if len(set(a.tolist())) != a.size:
-        raise ValueError("`amplitudes` repeats a value: give each amplitude once and the "
-                         "number of records per amplitude in `copies`.")
+        raise ValueError(
+            "`amplitudes` repeats a value: give each amplitude once and the "
+            "number of records per amplitude in `copies`."
+        )
     return a.tolist()
 
 
@@ -212,8 +234,7 @@ def _window_end(tr, window, R0) -> tuple[float, str]:
     if isinstance(window, (int, float)) and not isinstance(window, bool) and window > 0:
         return float(window), "time"
     if window != "first_collapse":
-        raise ValueError(f"`window` must be 'first_collapse' or an end time [s], got "
-                         f"{window!r}.")
+        raise ValueError(f"`window` must be 'first_collapse' or an end time [s], got {window!r}.")
     t, R = np.asarray(tr.t), np.asarray(tr.R)
     t_c = float(tr.first_collapse()[1])
     if math.isfinite(t_c) and t_c < t[np.isfinite(R)][-1] * (1 - 1e-9):
@@ -221,15 +242,29 @@ def _window_end(tr, window, R0) -> tuple[float, str]:
     i = int(np.nanargmax(R))
     back = np.flatnonzero(R[i:] <= R0 + RELAXED_FRACTION * (R[i] - R0))
     if back.size == 0:
-        raise ValueError("`window`: the radius neither collapses nor relaxes back to R0 "
-                         "within `t_max`; give a longer `t_max` or a window end time [s].")
+        raise ValueError(
+            "`window`: the radius neither collapses nor relaxes back to R0 "
+            "within `t_max`; give a longer `t_max` or a window end time [s]."
+        )
     return float(t[i + back[0]]), "relaxed"
 
 
-def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
-               noise: float = 0.015, window="first_collapse", shared=None, local=LOCAL,
-               t_max: float = 80e-6, rtol: float = 1e-7, atol: float = 1e-9,
-               max_steps: int = 50_000, solver=None) -> DesignReport:
+def cramer_rao(
+    model: Bubble,
+    amplitudes,
+    *,
+    copies=1,
+    frame_rate: float = 4e6,
+    noise: float = 0.015,
+    window="first_collapse",
+    shared=None,
+    local=LOCAL,
+    t_max: float = 80e-6,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+    max_steps: int = 50_000,
+    solver=None,
+) -> DesignReport:
     r"""The Cramer-Rao standard errors of a histotripsy series before it is filmed.
 
     **Arguments:**
@@ -258,14 +293,17 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
     amps = _amplitudes(amplitudes)
     cp = np.broadcast_to(np.asarray(copies), (len(amps),))
     if not (np.issubdtype(cp.dtype, np.integer) and np.all(cp >= 1)):
-        raise ValueError(f"`copies` must be a positive integer (or one per amplitude), "
-                         f"got {copies!r}.")
+        raise ValueError(
+            f"`copies` must be a positive integer (or one per amplitude), got {copies!r}."
+        )
     for name, v in (("frame_rate", frame_rate), ("noise", noise)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"`{name}` must be a positive number, got {v!r}.")
     if "amplitude" not in parameter_names(model):
-        raise ValueError("`model` has no pulse amplitude: the design tool plans histotripsy "
-                         "series (a bubble driven by `imrax.HistotripsyPulse`).")
+        raise ValueError(
+            "`model` has no pulse amplitude: the design tool plans histotripsy "
+            "series (a bubble driven by `imrax.HistotripsyPulse`)."
+        )
     gel_names = tuple(n for n in default_parameters(model) if n not in ("R0", "t_offset"))
     shared = gel_names if shared is None else tuple(canonical_name(n) for n in shared)
     local = tuple(canonical_name(n) for n in local)
@@ -273,16 +311,23 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
     valid = set(parameter_names(model)) | {"t_offset"}
     bad = [n for n in names if n not in valid]
     if bad:
-        raise ValueError(f"cannot plan for {bad}: valid names for this model are "
-                         f"{sorted(valid)}.")
+        raise ValueError(f"cannot plan for {bad}: valid names for this model are {sorted(valid)}.")
     truth = {n: _value(model, n) for n in names if n != "t_offset"}
     truth["t_offset"] = 0.0
 
     runs, J = [], []
     for a in amps:
         b = with_parameters(model, amplitude=a)
-        dense = simulate(b, t_max, n_save=4001, rtol=rtol, atol=atol, max_steps=max_steps,
-                         solver=solver, save_steps=True)
+        dense = simulate(
+            b,
+            t_max,
+            n_save=4001,
+            rtol=rtol,
+            atol=atol,
+            max_steps=max_steps,
+            solver=solver,
+            save_steps=True,
+        )
         t_end, rule = _window_end(dense, window, _value(b, "R0"))
         R_max = float(dense.max_radius()[0])
         # Frames up to the window's end (a frame just after a collapse, in the rebound,
@@ -292,9 +337,17 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
         # dense solve's, interpolated, keep the record valid and the residuals near zero.
         R = np.interp(t, np.asarray(dense.t), np.asarray(dense.R))
         sigma = noise * R_max
-        m = make_misfit(from_arrays(t, R), b, fit=names, window="all", rtol=rtol, atol=atol,
-                        max_steps=max_steps, solver=solver,
-                        pad_to=_BUCKET * math.ceil(t.size / _BUCKET))
+        m = make_misfit(
+            from_arrays(t, R),
+            b,
+            fit=names,
+            window="all",
+            rtol=rtol,
+            atol=atol,
+            max_steps=max_steps,
+            solver=solver,
+            pad_to=_BUCKET * math.ceil(t.size / _BUCKET),
+        )
         # Residuals in units of the noise: sqrt(w) (R - R_data) / R_scale with
         # w = (R_scale / sigma)^2 on the frames (0 on the padding).
         m = m.replace(weights=jnp.where(m.weights > 0, (m.R_scale / sigma) ** 2, 0.0))
@@ -317,30 +370,58 @@ def cramer_rao(model: Bubble, amplitudes, *, copies=1, frame_rate: float = 4e6,
     log = tuple(isinstance(trs[nm], LogTransform) for nm in shared)
     # dx/dz at the truth: standard errors in SI units (first order)
     dxdz = {nm: abs(float(trs[nm].derivative(z[i]))) for i, nm in enumerate(names)}
-    corr = cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) else \
-        np.full_like(cov, np.nan)
+    corr = (
+        cov / np.outer(se, se)
+        if np.all(se > 0) and np.all(np.isfinite(se))
+        else np.full_like(cov, np.nan)
+    )
     records = []
     for k, (_A, B, _D, Dinv) in enumerate(schur):
         # A record's local block: D^-1 + D^-1 B' C B D^-1 (its own information plus what
         # the shared uncertainty leaves it).
         cl = Dinv + Dinv @ B.T @ cov @ B @ Dinv
         n_frames, sigma, R_max, t_end, rule = runs[k]
-        records.append(Record(
-            amplitude=amps[k], copies=int(cp[k]), n_frames=int(n_frames), R_max=R_max,
-            t_window=t_end, window_rule=rule, noise=sigma,
-            local_se={nm: float(np.sqrt(max(cl[i, i], 0.0)))
-                      * (1.0 if isinstance(trs[nm], LogTransform) else dxdz[nm])
-                      for i, nm in enumerate(local)}))
-    settings = dict(frame_rate=float(frame_rate), noise=float(noise), window=str(window),
-                    gas=type(model.gas).__name__, local=list(local), shared=list(shared),
-                    rtol=rtol, atol=atol, solver=str(solver or "Kvaerno5"),
-                    amplitudes=amps, copies=[int(c) for c in cp])
-    return DesignReport(shared=shared, values=tuple(truth[nm] for nm in shared),
-                        se=tuple(float(x) for x in se), log=log,
-                        se_physical=tuple(float(x) * dxdz[nm] for x, nm in zip(se, shared)),
-                        covariance=cov,
-                        correlation=corr, combinations=_combinations(cov, log),
-                        records=tuple(records), settings=settings)
+        records.append(
+            Record(
+                amplitude=amps[k],
+                copies=int(cp[k]),
+                n_frames=int(n_frames),
+                R_max=R_max,
+                t_window=t_end,
+                window_rule=rule,
+                noise=sigma,
+                local_se={
+                    nm: float(np.sqrt(max(cl[i, i], 0.0)))
+                    * (1.0 if isinstance(trs[nm], LogTransform) else dxdz[nm])
+                    for i, nm in enumerate(local)
+                },
+            )
+        )
+    settings = dict(
+        frame_rate=float(frame_rate),
+        noise=float(noise),
+        window=str(window),
+        gas=type(model.gas).__name__,
+        local=list(local),
+        shared=list(shared),
+        rtol=rtol,
+        atol=atol,
+        solver=str(solver or "Kvaerno5"),
+        amplitudes=amps,
+        copies=[int(c) for c in cp],
+    )
+    return DesignReport(
+        shared=shared,
+        values=tuple(truth[nm] for nm in shared),
+        se=tuple(float(x) for x in se),
+        log=log,
+        se_physical=tuple(float(x) * dxdz[nm] for x, nm in zip(se, shared)),
+        covariance=cov,
+        correlation=corr,
+        combinations=_combinations(cov, log),
+        records=tuple(records),
+        settings=settings,
+    )
 
 
 def _value(bubble: Bubble, name: str) -> float:

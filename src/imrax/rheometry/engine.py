@@ -35,12 +35,26 @@ import optax
 import optimistix as optx
 
 from .. import _cache
+from .losses import (
+    Misfit,
+    _count,
+    _raw_residuals,
+    counts,
+    errors_as_nan,
+    residuals,
+    value_and_jacobian,
+)
 from .problem import JointMisfit
-from .losses import (Misfit, _count, _raw_residuals, counts, errors_as_nan, residuals,
-                     value_and_jacobian)
 
-__all__ = ["LevenbergMarquardt", "Solution", "Subspace", "as_problem", "problem_residuals",
-           "problem_loss", "solve"]
+__all__ = [
+    "LevenbergMarquardt",
+    "Solution",
+    "Subspace",
+    "as_problem",
+    "problem_residuals",
+    "problem_loss",
+    "solve",
+]
 
 
 # --------------------------------------------------------------------------------------
@@ -50,8 +64,9 @@ __all__ = ["LevenbergMarquardt", "Solution", "Subspace", "as_problem", "problem_
 def as_problem(misfit: Misfit):
     """The single-record misfit as a problem with $K = 1$ (every parameter shared)."""
     stacked = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], misfit)
-    return JointMisfit(stacked=stacked, shared=tuple(misfit.space.names), local=(),
-                       names=("",), n_records=1)
+    return JointMisfit(
+        stacked=stacked, shared=tuple(misfit.space.names), local=(), names=("",), n_records=1
+    )
 
 
 def _unstack(problem):
@@ -176,8 +191,7 @@ def gn_decrement(r, J, n_frames, identified_se=1.0) -> float:
     J = np.asarray(J, dtype=np.float64)
     if not np.all(np.isfinite(J)):
         return float("inf")
-    return float(identified_decrement(jnp.asarray(r), jnp.asarray(J), n_frames,
-                                      identified_se))
+    return float(identified_decrement(jnp.asarray(r), jnp.asarray(J), n_frames, identified_se))
 
 
 def _quiet(**_):
@@ -237,8 +251,15 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
     decrement_tol: float
     identified_se: float
 
-    def __init__(self, rtol=1e-8, atol=1e-8, decrement_tol=0.1, identified_se=1.0,
-                 good_ratio=0.99, marquardt=False):
+    def __init__(
+        self,
+        rtol=1e-8,
+        atol=1e-8,
+        decrement_tol=0.1,
+        identified_se=1.0,
+        good_ratio=0.99,
+        marquardt=False,
+    ):
         self.rtol = rtol
         self.atol = atol
         self.norm = optx.max_norm
@@ -270,8 +291,10 @@ def _emit(loss):
         fn, counter = _PROGRESS[-1]
         counter[0] += 1
         loss = np.asarray(loss)
-        fn(f"iteration {counter[0]}: loss {float(np.min(loss)):.6g}"
-           + (f" (best of {loss.size} starts)" if loss.size > 1 else ""))
+        fn(
+            f"iteration {counter[0]}: loss {float(np.min(loss)):.6g}"
+            + (f" (best of {loss.size} starts)" if loss.size > 1 else "")
+        )
 
 
 class _Reporting(eqx.Module):
@@ -345,16 +368,23 @@ def _core(z0, problem, solver, max_iterations, scaled):
         scale = jnp.ones_like(z0)
     args = (problem, scale)
     if isinstance(solver, optx.AbstractLeastSquaresSolver):
-        sol = optx.least_squares(_scaled_residuals, solver, z0 * scale, args=args,
-                                 max_steps=max_iterations, throw=False)
+        sol = optx.least_squares(
+            _scaled_residuals, solver, z0 * scale, args=args, max_steps=max_iterations, throw=False
+        )
         z = sol.value / scale
         f_info = getattr(sol.state, "f_info", None)
         if f_info is not None and hasattr(f_info, "jac"):
-            return (z, f_info.residual, f_info.jac.as_matrix() * scale,
-                    sol.stats["num_steps"], sol.result._value)
+            return (
+                z,
+                f_info.residual,
+                f_info.jac.as_matrix() * scale,
+                sol.stats["num_steps"],
+                sol.result._value,
+            )
     else:
-        sol = optx.minimise(_scaled_loss, solver, z0 * scale, args=args,
-                            max_steps=max_iterations, throw=False)
+        sol = optx.minimise(
+            _scaled_loss, solver, z0 * scale, args=args, max_steps=max_iterations, throw=False
+        )
         z = sol.value / scale
     r, J = _jacobian(z, problem)
     return z, r, J, sol.stats["num_steps"], sol.result._value
@@ -396,8 +426,13 @@ def _compile_seconds(fn, *args):
         hash(tuple(s_leaves))
     except TypeError:
         s_leaves = [repr(x) for x in s_leaves]
-    key = (id(fn), s_def, tuple(s_leaves), jax.tree_util.tree_structure(dynamic),
-           tuple((a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(dynamic)))
+    key = (
+        id(fn),
+        s_def,
+        tuple(s_leaves),
+        jax.tree_util.tree_structure(dynamic),
+        tuple((a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(dynamic)),
+    )
     if key in _COMPILED:
         return 0.0
     t = time.perf_counter()
@@ -443,17 +478,21 @@ def _prepare_solver(solver, progress):
     elif isinstance(solver, optax.GradientTransformation):
         solver = optx.OptaxMinimiser(solver, rtol=1e-9, atol=1e-12)
     if not isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
-        raise ValueError("`solver` must be an optimistix least-squares solver or minimiser, "
-                         f"or an optax optimiser; got {solver!r}.")
+        raise ValueError(
+            "`solver` must be an optimistix least-squares solver or minimiser, "
+            f"or an optax optimiser; got {solver!r}."
+        )
     if progress is not None:
-        wrap = (_ReportingLS if isinstance(solver, optx.AbstractLeastSquaresSolver)
-                else _ReportingMin)
+        wrap = (
+            _ReportingLS if isinstance(solver, optx.AbstractLeastSquaresSolver) else _ReportingMin
+        )
         solver = wrap(solver)
     return solver
 
 
-def solve(problem, z0, *, solver=None, max_iterations: int = 40, scaled: bool = False,
-          progress=None) -> Solution:
+def solve(
+    problem, z0, *, solver=None, max_iterations: int = 40, scaled: bool = False, progress=None
+) -> Solution:
     r"""Minimise $\tfrac12\lVert r(z)\rVert^2$ of `problem` from `z0`.
 
     **Arguments:**
@@ -487,9 +526,11 @@ def solve(problem, z0, *, solver=None, max_iterations: int = 40, scaled: bool = 
     fn = _solve_batch if batched else _solve_one
     if isinstance(problem, Subspace) and jnp.ndim(problem.origin) == 2:
         if not batched or z0.shape[0] != problem.origin.shape[0]:
-            raise ValueError("a Subspace with a batch of origins takes one start per origin: "
-                             f"`z0` of shape ({problem.origin.shape[0]}, "
-                             f"{problem.n_params}), got {tuple(z0.shape)}.")
+            raise ValueError(
+                "a Subspace with a batch of origins takes one start per origin: "
+                f"`z0` of shape ({problem.origin.shape[0]}, "
+                f"{problem.n_params}), got {tuple(z0.shape)}."
+            )
         fn = _solve_subspaces
     if progress is not None:
         # iteration reports are host callbacks, which an exported program cannot hold:
@@ -498,9 +539,10 @@ def solve(problem, z0, *, solver=None, max_iterations: int = 40, scaled: bool = 
     args = (z0, problem, solver, int(max_iterations), bool(scaled))
     served = _cache.stats["served"]
     if progress is not None:
-        progress(f"building the fit program ({problem.n_records} record(s), "
-                 f"{problem.n_params} parameters"
-                 + (f", {z0.shape[0]} starts" if batched else "") + ")")
+        progress(
+            f"building the fit program ({problem.n_records} record(s), "
+            f"{problem.n_params} parameters" + (f", {z0.shape[0]} starts" if batched else "") + ")"
+        )
         _PROGRESS.append((progress, [0]))
     try:
         with errors_as_nan():
@@ -517,11 +559,20 @@ def solve(problem, z0, *, solver=None, max_iterations: int = 40, scaled: bool = 
         # least-squares solver is one forward-mode Jacobian of every record, which carries
         # its forward solve
         steps = int(np.sum(np.asarray(n)))
-        ev = {**ev, "solves": ev["solves"] + steps * problem.n_records,
-              "jacobians": steps * problem.n_records}
+        ev = {
+            **ev,
+            "solves": ev["solves"] + steps * problem.n_records,
+            "jacobians": steps * problem.n_records,
+        }
     code = np.asarray(code)
-    return Solution(z=np.asarray(z), residuals=np.asarray(r), jacobian=np.asarray(J),
-                    n_steps=np.asarray(n), ok=code == 0,
-                    message=tuple(_message(c) for c in np.atleast_1d(code)),
-                    wall_time=time.perf_counter() - t0, compile_time=float(compile_time),
-                    evaluations=ev)
+    return Solution(
+        z=np.asarray(z),
+        residuals=np.asarray(r),
+        jacobian=np.asarray(J),
+        n_steps=np.asarray(n),
+        ok=code == 0,
+        message=tuple(_message(c) for c in np.atleast_1d(code)),
+        wall_time=time.perf_counter() - t0,
+        compile_time=float(compile_time),
+        evaluations=ev,
+    )

@@ -6,15 +6,20 @@ accordingly (the windows a misfit fits, the free-oscillation window of laser rec
 zero-weight padding for records stacked in one program).
 """
 
-
 import jax.numpy as jnp
 import numpy as np
 
 from .records import RadiusData, _positive_scalar
 
-__all__ = ["collapse_times", "crop_free_oscillation", "find_collapses",
-           "free_oscillation_record", "guess_equilibrium_radius", "pad_record",
-           "window_label"]
+__all__ = [
+    "collapse_times",
+    "crop_free_oscillation",
+    "find_collapses",
+    "free_oscillation_record",
+    "guess_equilibrium_radius",
+    "pad_record",
+    "window_label",
+]
 
 
 def find_collapses(data: RadiusData, *, depth=0.5, prominence=0.02) -> np.ndarray:
@@ -178,7 +183,7 @@ def collapse_times(data: RadiusData, *, depth: float = 0.5) -> np.ndarray:
     R = np.asarray(data.R, dtype=np.float64)[valid]
     i_max = int(np.argmax(R))
     if i_max < R.size - 1:
-        j = i_max + 1 + int(np.argmin(R[i_max + 1:]))
+        j = i_max + 1 + int(np.argmin(R[i_max + 1 :]))
         if R[j] < depth * R[i_max]:
             return t[valid[j]][None]
     return np.zeros(0)
@@ -245,8 +250,9 @@ def _window_weights(data: RadiusData, window):
 # The free-oscillation window of laser records, and padding
 
 
-def free_oscillation_record(data: RadiusData, n_collapses: int = 3, *, depth=0.5,
-                            prominence=0.02) -> RadiusData:
+def free_oscillation_record(
+    data: RadiusData, n_collapses: int = 3, *, depth=0.5, prominence=0.02
+) -> RadiusData:
     r"""Crop a LIC record to its free oscillation and put $t = 0$ at the frame of $R_\max$.
 
     The rule: keep the frames from the frame of $R_\max$ (inclusive) through the
@@ -263,8 +269,11 @@ def free_oscillation_record(data: RadiusData, n_collapses: int = 3, *, depth=0.5
 
     **Returns:** the cropped, shifted [`imrax.rheometry.RadiusData`][].
     """
-    if isinstance(n_collapses, bool) or not isinstance(n_collapses, (int, np.integer)) \
-            or n_collapses < 1:
+    if (
+        isinstance(n_collapses, bool)
+        or not isinstance(n_collapses, (int, np.integer))
+        or n_collapses < 1
+    ):
         raise ValueError(f"`n_collapses` must be a positive integer, got {n_collapses!r}.")
     found = find_collapses(data, depth=depth, prominence=prominence).size
     k = min(int(n_collapses), found) if found else None
@@ -282,7 +291,7 @@ def guess_equilibrium_radius(data: RadiusData, fraction: float = 0.2) -> float:
     idx = np.flatnonzero(w & (np.arange(t.size) > i_max))
     if idx.size < 3:
         return float(R[i_max]) / 8.0
-    tail = idx[-max(3, int(round(fraction * idx.size))):]
+    tail = idx[-max(3, int(round(fraction * idx.size))) :]
     return float(np.median(R[tail]))
 
 
@@ -298,7 +307,10 @@ def pad_record(data: RadiusData, n: int) -> RadiusData:
     t = np.asarray(data.t, dtype=np.float64)
     dt = float(np.median(np.diff(t)))
     t_pad = t[-1] + dt * np.arange(1, n - m + 1)
-    return RadiusData(np.concatenate([t, t_pad]),
-                      np.concatenate([np.asarray(data.R), np.full(n - m, float(data.R[-1]))]),
-                      np.concatenate([np.asarray(data.weights), np.zeros(n - m)]),
-                      name=data.name, source=data.source)
+    return RadiusData(
+        np.concatenate([t, t_pad]),
+        np.concatenate([np.asarray(data.R), np.full(n - m, float(data.R[-1]))]),
+        np.concatenate([np.asarray(data.weights), np.zeros(n - m)]),
+        name=data.name,
+        source=data.source,
+    )

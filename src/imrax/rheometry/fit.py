@@ -32,13 +32,12 @@ import optimistix as optx
 
 from .. import _cache
 from . import engine
-from .engine import LevenbergMarquardt, _compile_seconds, gn_decrement as _gn_decrement
-from .losses import (Misfit, errors_as_nan, gel_class, make_misfit, reset_counts,
-                     unreached_frames)
+from .engine import LevenbergMarquardt, _compile_seconds
+from .engine import gn_decrement as _gn_decrement
+from .losses import Misfit, errors_as_nan, gel_class, make_misfit, reset_counts, unreached_frames
 from .records import RadiusData
 from .result import FitResult
 from .transforms import AffineTransform, ParameterSpace, canonical_name
-
 
 # --------------------------------------------------------------------------------------
 # Initial guesses
@@ -59,7 +58,7 @@ def _data_peak_time(t, R, w):
         lo -= 1
     while hi < sel.size - 1 and sel[hi + 1] == sel[hi] + 1:
         hi += 1
-    sel = sel[lo:hi + 1]
+    sel = sel[lo : hi + 1]
     if sel.size >= 5:
         tc = t[sel] - t[i]
         a, b, _ = np.polyfit(tc, R[sel], 2)
@@ -84,8 +83,14 @@ def evaluate(misfit: Misfit, z) -> dict:
     time of the maximum radius `t_Rmax` and whether the solve succeeded (`ok`)."""
     with errors_as_nan():
         r, ts, R, Rd, t_max, ok = _evaluate(jnp.asarray(z, dtype=float), misfit)
-    return {"residuals": np.asarray(r), "ts": np.asarray(ts), "R": np.asarray(R),
-            "Rdot": np.asarray(Rd), "t_Rmax": float(t_max), "ok": bool(ok)}
+    return {
+        "residuals": np.asarray(r),
+        "ts": np.asarray(ts),
+        "R": np.asarray(R),
+        "Rdot": np.asarray(Rd),
+        "t_Rmax": float(t_max),
+        "ok": bool(ok),
+    }
 
 
 def _hermite(ts, R, Rd, tq):
@@ -116,7 +121,7 @@ def guess_offset(misfit: Misfit, params: dict) -> float:
     base = {canonical_name(k): v for k, v in params.items() if canonical_name(k) != "t_offset"}
     t = np.asarray(misfit.t, dtype=np.float64)
     Rd = np.asarray(misfit.R, dtype=np.float64)
-    valid = (np.asarray(misfit.weights) > 0)
+    valid = np.asarray(misfit.weights) > 0
     tv, Rv = t[valid], Rd[valid]
     t_first = float(tv[0])
     t0_eval = -t_first
@@ -126,8 +131,9 @@ def guess_offset(misfit: Misfit, params: dict) -> float:
     else:
         ev_ok = np.ones(ev["R"].shape, dtype=bool)
     i_peak = int(np.argmax(Rv))
-    grow = np.flatnonzero((np.arange(Rv.size) < i_peak) & (Rv > 0.05 * Rv[i_peak])
-                          & (Rv < 0.6 * Rv[i_peak]))
+    grow = np.flatnonzero(
+        (np.arange(Rv.size) < i_peak) & (Rv > 0.05 * Rv[i_peak]) & (Rv < 0.6 * Rv[i_peak])
+    )
     if grow.size >= 3 and ev_ok.sum() > 4 and np.isfinite(ev["t_Rmax"]):
         ts, R, Rdot = ev["ts"][ev_ok], ev["R"][ev_ok], ev["Rdot"][ev_ok]
         tg, Rg = tv[grow], Rv[grow]
@@ -141,7 +147,7 @@ def guess_offset(misfit: Misfit, params: dict) -> float:
             sse = np.where(np.isfinite(sse), sse, np.inf)
             j = int(np.argmin(sse))
             if np.isfinite(sse[j]):
-                if 0 < j < cand.size - 1 and np.all(np.isfinite(sse[j - 1:j + 2])):
+                if 0 < j < cand.size - 1 and np.all(np.isfinite(sse[j - 1 : j + 2])):
                     a2 = sse[j - 1] - 2 * sse[j] + sse[j + 1]
                     if a2 > 0:
                         return float(cand[j] + 0.5 * step * (sse[j - 1] - sse[j + 1]) / a2)
@@ -197,8 +203,7 @@ def _prepare(misfit: Misfit, init):
         missing = fitted - keys
         if missing:
             raise ValueError(
-                f"initial guess lacks {sorted(missing)}; fitted parameters: "
-                f"{misfit.space.names}."
+                f"initial guess lacks {sorted(missing)}; fitted parameters: {misfit.space.names}."
             )
         if "t_offset" in misfit.space.names and "t_offset" not in keys:
             t0s.append(None)
@@ -210,9 +215,12 @@ def _prepare(misfit: Misfit, init):
             for i in known:
                 t0s[i] = guess_offset(misfit, {k: v for k, v in batch[i].items()})
         misfit = _recentre_offset(misfit, t0s[0])
-    z0 = jnp.stack([_z_of(misfit, {**{canonical_name(k): v for k, v in b.items()},
-                                   "t_offset": t0})
-                    for b, t0 in zip(batch, t0s)])
+    z0 = jnp.stack(
+        [
+            _z_of(misfit, {**{canonical_name(k): v for k, v in b.items()}, "t_offset": t0})
+            for b, t0 in zip(batch, t0s)
+        ]
+    )
     return misfit, z0
 
 
@@ -224,16 +232,25 @@ def _precompile_evaluate(misfit, init):
     """Compile the single forward solve used by `guess_offset` (when it will be needed)."""
     inits = [init] if isinstance(init, (dict, type(None))) else list(init)
     needs = "t_offset" in misfit.space.names and any(
-        b is None or not ({"t_offset", "t0"} & set(b)) for b in inits)
+        b is None or not ({"t_offset", "t0"} & set(b)) for b in inits
+    )
     if not needs:
         return 0.0
     with errors_as_nan():
         return _compile_seconds(_evaluate, jnp.zeros(misfit.space.size), misfit)
 
 
-def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
-           max_iterations: int = 40, decrement_tol: float = 0.1,
-           identified_se: float = 1.0, progress=None) -> FitResult:
+def fit_lm(
+    misfit: Misfit,
+    init=None,
+    *,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+    max_iterations: int = 40,
+    decrement_tol: float = 0.1,
+    identified_se: float = 1.0,
+    progress=None,
+) -> FitResult:
     r"""Levenberg-Marquardt fit of one record: the inversion engine
     ([`imrax.rheometry.engine.solve`][]) with $K = 1$ and
     [`imrax.rheometry.LevenbergMarquardt`][] (forward-mode Jacobians).
@@ -255,21 +272,33 @@ def fit_lm(misfit: Misfit, init=None, *, rtol: float = 1e-8, atol: float = 1e-8,
     **Returns:** a [`imrax.rheometry.FitResult`][].
     """
     if not isinstance(init, (dict, type(None))):
-        raise ValueError("`fit_lm` takes one initial guess (a dict); use fit_multistart for "
-                         "several.")
-    return _fit_impl(misfit, init, LevenbergMarquardt(rtol, atol, decrement_tol,
-                                                      identified_se),
-                     max_iterations, "lm", decrement_tol, False, progress)[0]
+        raise ValueError(
+            "`fit_lm` takes one initial guess (a dict); use fit_multistart for several."
+        )
+    return _fit_impl(
+        misfit,
+        init,
+        LevenbergMarquardt(rtol, atol, decrement_tol, identified_se),
+        max_iterations,
+        "lm",
+        decrement_tol,
+        False,
+        progress,
+    )[0]
 
 
-def _fit_impl(misfit, init, solver, max_iterations, method, decrement_tol, batched,
-              progress=None):
+def _fit_impl(misfit, init, solver, max_iterations, method, decrement_tol, batched, progress=None):
     t_start = time.perf_counter()
     reset_counts()
     compile_time = _precompile_evaluate(misfit, init)
     misfit, z0 = _prepare(misfit, init)
-    sol = engine.solve(misfit, z0 if batched else z0[0], solver=solver,
-                       max_iterations=max_iterations, progress=progress)
+    sol = engine.solve(
+        misfit,
+        z0 if batched else z0[0],
+        solver=solver,
+        max_iterations=max_iterations,
+        progress=progress,
+    )
     wall = time.perf_counter() - t_start
     least_squares = isinstance(solver, optx.AbstractLeastSquaresSolver)
     z, r = np.atleast_2d(sol.z), np.atleast_2d(sol.residuals)
@@ -282,14 +311,28 @@ def _fit_impl(misfit, init, solver, max_iterations, method, decrement_tol, batch
         else:  # a minimiser: converged when the Gauss-Newton step left is small
             opt_ok = _gn_decrement(r[k], J[k], misfit.n_frames) < decrement_tol
             message = f"{sol.message[k]} after {int(n[k])} iterations"
-        results.append(_make_result(misfit, z[k], r[k], J[k], int(n[k]), opt_ok, method, wall,
-                                    compile_time + sol.compile_time, sol.evaluations, None,
-                                    message))
+        results.append(
+            _make_result(
+                misfit,
+                z[k],
+                r[k],
+                J[k],
+                int(n[k]),
+                opt_ok,
+                method,
+                wall,
+                compile_time + sol.compile_time,
+                sol.evaluations,
+                None,
+                message,
+            )
+        )
     return results
 
 
-def _make_result(misfit, z, r, J, n_steps, opt_ok, method, wall, compile_time, ev, history,
-                 message):
+def _make_result(
+    misfit, z, r, J, n_steps, opt_ok, method, wall, compile_time, ev, history, message
+):
     z = np.asarray(z, dtype=np.float64)
     r = np.asarray(r, dtype=np.float64)
     J = np.asarray(J, dtype=np.float64)
@@ -300,11 +343,23 @@ def _make_result(misfit, z, r, J, n_steps, opt_ok, method, wall, compile_time, e
     converged = bool(opt_ok and not failed_frames and np.isfinite(loss_val))
     if failed_frames:
         message = f"{message}; the solve at the optimum failed before the window's end"
-    return FitResult(misfit=misfit, z=z, params=params, residuals=r, jacobian=J,
-                     loss=loss_val, n_steps=int(n_steps), converged=converged,
-                     gn_decrement=dec, method=method, wall_time=float(wall),
-                     compile_time=float(compile_time), evaluations=dict(ev), history=history,
-                     message=message)
+    return FitResult(
+        misfit=misfit,
+        z=z,
+        params=params,
+        residuals=r,
+        jacobian=J,
+        loss=loss_val,
+        n_steps=int(n_steps),
+        converged=converged,
+        gn_decrement=dec,
+        method=method,
+        wall_time=float(wall),
+        compile_time=float(compile_time),
+        evaluations=dict(ev),
+        history=history,
+        message=message,
+    )
 
 
 def lbfgs(memory_size: int = 10):
@@ -313,9 +368,17 @@ def lbfgs(memory_size: int = 10):
     return optax.lbfgs(memory_size=memory_size)
 
 
-def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_iterations: int = 100,
-              rtol: float = 1e-9, atol: float = 1e-12,
-              decrement_tol: float = 0.1, progress=None) -> FitResult:
+def fit_optax(
+    misfit: Misfit,
+    init=None,
+    *,
+    optimizer=None,
+    max_iterations: int = 100,
+    rtol: float = 1e-9,
+    atol: float = 1e-12,
+    decrement_tol: float = 0.1,
+    progress=None,
+) -> FitResult:
     r"""Gradient-based fit of one record with an optax optimiser and reverse-mode
     gradients: the inversion engine with `optimistix.OptaxMinimiser`.
 
@@ -336,10 +399,19 @@ def fit_optax(misfit: Misfit, init=None, *, optimizer=None, max_iterations: int 
     **Returns:** a [`imrax.rheometry.FitResult`][].
     """
     if not isinstance(init, (dict, type(None))):
-        raise ValueError("`fit_optax` takes one initial guess (a dict); use fit_multistart "
-                         "for several.")
-    return _fit_impl(misfit, init, _optax_solver(optimizer, rtol, atol), max_iterations,
-                     _optax_name(optimizer), decrement_tol, False, progress)[0]
+        raise ValueError(
+            "`fit_optax` takes one initial guess (a dict); use fit_multistart for several."
+        )
+    return _fit_impl(
+        misfit,
+        init,
+        _optax_solver(optimizer, rtol, atol),
+        max_iterations,
+        _optax_name(optimizer),
+        decrement_tol,
+        False,
+        progress,
+    )[0]
 
 
 _DEFAULT_OPTAX = {}
@@ -377,8 +449,12 @@ def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
     inits = list(inits)
     if method == "lm":
         dec = kwargs.pop("decrement_tol", 0.1)
-        solver = LevenbergMarquardt(kwargs.pop("rtol", 1e-8), kwargs.pop("atol", 1e-8), dec,
-                                    kwargs.pop("identified_se", 1.0))
+        solver = LevenbergMarquardt(
+            kwargs.pop("rtol", 1e-8),
+            kwargs.pop("atol", 1e-8),
+            dec,
+            kwargs.pop("identified_se", 1.0),
+        )
         steps = kwargs.pop("max_iterations", 40)
     elif method == "optax":
         dec = kwargs.pop("decrement_tol", 0.1)
@@ -397,10 +473,16 @@ def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
     return best, results
 
 
-def fit_schedule(misfit: Misfit, init=None, *,
-                 windows=("max_radius", "first_collapse", "second_collapse", "all"),
-                 method: str = "lm", tolerance: float = 1.5, floor: float = 1e-3,
-                 **kwargs):
+def fit_schedule(
+    misfit: Misfit,
+    init=None,
+    *,
+    windows=("max_radius", "first_collapse", "second_collapse", "all"),
+    method: str = "lm",
+    tolerance: float = 1.5,
+    floor: float = 1e-3,
+    **kwargs,
+):
     r"""Fit a short window first, then lengthen it while the model keeps fitting.
 
     Each stage starts from the previous optimum. A stage that adds no frame (e.g. a
@@ -448,8 +530,9 @@ def fit_schedule(misfit: Misfit, init=None, *,
             total_ev[k] += v
         total_compile += res.compile_time
         steps += res.n_steps
-        accepted = current is None or (res.converged and res.sigma <= max(
-            tolerance * current.sigma, floor))
+        accepted = current is None or (
+            res.converged and res.sigma <= max(tolerance * current.sigma, floor)
+        )
         stages.append((w, m.n_frames, res.sigma, accepted, res.message))
         if not accepted:
             break
@@ -457,17 +540,28 @@ def fit_schedule(misfit: Misfit, init=None, *,
         guess = dict(res.params)
     if current is None:
         raise RuntimeError(f"fit_schedule: no stage could be fitted: {stages}")
-    current = eqx.tree_at(lambda r: (r.wall_time, r.compile_time, r.evaluations, r.n_steps,
-                                     r.method),
-                          current, (time.perf_counter() - t_start, total_compile, total_ev,
-                                    steps, f"schedule-{method}"))
+    current = eqx.tree_at(
+        lambda r: (r.wall_time, r.compile_time, r.evaluations, r.n_steps, r.method),
+        current,
+        (time.perf_counter() - t_start, total_compile, total_ev, steps, f"schedule-{method}"),
+    )
     return current, stages
 
 
-def fit(data: RadiusData, model="qlkv", *, method: str = "lm", init=None,
-        window="first_collapse", gas: str = "energy", n_points: int = 25,
-        prefit_gas: str | None = None, multistart: int = 1, seed: int = 0,
-        **options) -> FitResult:
+def fit(
+    data: RadiusData,
+    model="qlkv",
+    *,
+    method: str = "lm",
+    init=None,
+    window="first_collapse",
+    gas: str = "energy",
+    n_points: int = 25,
+    prefit_gas: str | None = None,
+    multistart: int = 1,
+    seed: int = 0,
+    **options,
+) -> FitResult:
     r"""Fit a model to a record in one call.
 
     **Arguments:**
@@ -488,8 +582,19 @@ def fit(data: RadiusData, model="qlkv", *, method: str = "lm", init=None,
 
     **Returns:** a [`imrax.rheometry.FitResult`][] (call `.uncertainty()` for intervals).
     """
-    misfit_keys = {"fit", "transforms", "offset", "offset_scale", "rtol", "atol",
-                   "max_steps", "solver", "penalty", "wall", "pad_to"}
+    misfit_keys = {
+        "fit",
+        "transforms",
+        "offset",
+        "offset_scale",
+        "rtol",
+        "atol",
+        "max_steps",
+        "solver",
+        "penalty",
+        "wall",
+        "pad_to",
+    }
     mk = {k: options.pop(k) for k in list(options) if k in misfit_keys}
     t_start = time.perf_counter()
     stages = []
@@ -502,10 +607,16 @@ def fit(data: RadiusData, model="qlkv", *, method: str = "lm", init=None,
     res = _fit_once(m, init, method, multistart if prefit_gas is None else 1, seed, options)
     if stages:
         ev = {k: res.evaluations[k] + stages[0].evaluations[k] for k in res.evaluations}
-        res = eqx.tree_at(lambda r: (r.wall_time, r.compile_time, r.evaluations, r.method),
-                          res, (time.perf_counter() - t_start,
-                                res.compile_time + stages[0].compile_time, ev,
-                                f"{res.method} (prefit {prefit_gas})"))
+        res = eqx.tree_at(
+            lambda r: (r.wall_time, r.compile_time, r.evaluations, r.method),
+            res,
+            (
+                time.perf_counter() - t_start,
+                res.compile_time + stages[0].compile_time,
+                ev,
+                f"{res.method} (prefit {prefit_gas})",
+            ),
+        )
     return res
 
 

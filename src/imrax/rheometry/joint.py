@@ -40,10 +40,11 @@ import numpy as np
 
 from .._bubble import Bubble
 from . import engine
-from .engine import LevenbergMarquardt, gn_decrement as _gn_decrement
+from .engine import LevenbergMarquardt
+from .engine import gn_decrement as _gn_decrement
 from .events import free_oscillation_record, guess_equilibrium_radius, pad_record
+from .losses import gel_parameters, make_misfit, reset_counts, unreached_frames
 from .problem import JointMisfit as JointMisfit
-from .losses import Misfit, gel_parameters, make_misfit, reset_counts, unreached_frames
 from .records import RadiusData
 from .result import FitResult
 from .transforms import canonical_name
@@ -66,15 +67,25 @@ __all__ = [
 LOCAL_DEFAULT = ("R0", "start_radius", "t_offset")
 
 
-
 # --------------------------------------------------------------------------------------
 # The joint misfit
 
 
-def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "viscosity"),
-                      local=LOCAL_DEFAULT, noise=None, transforms=None, rtol: float = 1e-6,
-                      atol: float = 1e-8, max_steps: int = 20_000, solver=None,
-                      penalty: float = 1.0, pad_to: int | None = None) -> JointMisfit:
+def make_joint_misfit(
+    records,
+    model: Bubble,
+    *,
+    shared=("shear_modulus", "viscosity"),
+    local=LOCAL_DEFAULT,
+    noise=None,
+    transforms=None,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_steps: int = 20_000,
+    solver=None,
+    penalty: float = 1.0,
+    pad_to: int | None = None,
+) -> JointMisfit:
     r"""Set up a joint fit of `records` (already windowed, e.g. by
     [`imrax.rheometry.joint.free_oscillation_record`][]) with the model template `model`.
 
@@ -108,12 +119,16 @@ def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "visco
             raise ValueError(f"`records[{i}]` must be a RadiusData, got {type(d).__name__}.")
     models = list(model) if isinstance(model, (list, tuple)) else [model] * len(records)
     if len(models) != len(records):
-        raise ValueError(f"`model` holds {len(models)} templates for {len(records)} records: "
-                         "give one template, or one per record.")
+        raise ValueError(
+            f"`model` holds {len(models)} templates for {len(records)} records: "
+            "give one template, or one per record."
+        )
     for i, m in enumerate(models):
         if not isinstance(m, Bubble):
-            raise ValueError(f"`model` must be an imrax.Bubble template (or one per record), "
-                             f"got {m!r}" + (f" at {i}." if len(models) > 1 else "."))
+            raise ValueError(
+                f"`model` must be an imrax.Bubble template (or one per record), "
+                f"got {m!r}" + (f" at {i}." if len(models) > 1 else ".")
+            )
     shared = tuple(canonical_name(n) for n in shared)
     local = tuple(canonical_name(n) for n in local)
     overlap = set(shared) & set(local)
@@ -136,14 +151,26 @@ def make_joint_misfit(records, model: Bubble, *, shared=("shear_modulus", "visco
         if noise is not None:
             scale = (float(d.R_max) / noise[i]) ** 2
             p = RadiusData(p.t, p.R, p.weights * scale, name=p.name, source=p.source)
-        misfits.append(make_misfit(
-            p, models[i], fit=shared + local, transforms=transforms, window=(None, t_last),
-            offset_scale=float(np.median(dts)), rtol=rtol, atol=atol, max_steps=max_steps,
-            solver=solver, penalty=penalty))
+        misfits.append(
+            make_misfit(
+                p,
+                models[i],
+                fit=shared + local,
+                transforms=transforms,
+                window=(None, t_last),
+                offset_scale=float(np.median(dts)),
+                rtol=rtol,
+                atol=atol,
+                max_steps=max_steps,
+                solver=solver,
+                penalty=penalty,
+            )
+        )
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *misfits)
     names = tuple(d.name or f"record {i}" for i, d in enumerate(records))
-    return JointMisfit(stacked=stacked, shared=shared, local=local, names=names,
-                       n_records=len(records))
+    return JointMisfit(
+        stacked=stacked, shared=shared, local=local, names=names, n_records=len(records)
+    )
 
 
 @eqx.filter_jit
@@ -160,9 +187,19 @@ JointFitResult = FitResult
 # The fit
 
 
-def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_iterations: int = 100,
-              solver=None, decrement_tol: float = 0.05, identified_se: float = 1e4,
-              rtol: float = 1e-8, atol: float = 1e-8, progress=None) -> FitResult:
+def fit_joint(
+    jm: JointMisfit,
+    init_shared: dict,
+    init_local,
+    *,
+    max_iterations: int = 100,
+    solver=None,
+    decrement_tol: float = 0.05,
+    identified_se: float = 1e4,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+    progress=None,
+) -> FitResult:
     r"""Fit a [`imrax.rheometry.joint.JointMisfit`][]: the inversion engine
     ([`imrax.rheometry.engine.solve`][]) on all records at once.
 
@@ -191,8 +228,9 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_iterations:
     init_shared = {canonical_name(k): v for k, v in init_shared.items()}
     init_local = list(init_local)
     if len(init_local) != jm.n_records:
-        raise ValueError(f"`init_local` must hold {jm.n_records} dicts (one per record), got "
-                         f"{len(init_local)}.")
+        raise ValueError(
+            f"`init_local` must hold {jm.n_records} dicts (one per record), got {len(init_local)}."
+        )
     z0 = []
     for n in jm.shared:
         if n not in init_shared:
@@ -206,21 +244,27 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_iterations:
             if n == "t_offset" and n not in d:
                 d[n] = 0.0
             if n not in d:
-                raise ValueError(f"`init_local[{k}]` lacks {n!r}; local parameters: "
-                                 f"{jm.local}.")
+                raise ValueError(f"`init_local[{k}]` lacks {n!r}; local parameters: {jm.local}.")
             tr = jm.transform(n, k)
             tr.check(d[n], n)
             z0.append(float(tr.inverse(jnp.asarray(d[n], dtype=float))))
     if solver is None:
-        solver = LevenbergMarquardt(rtol, atol, decrement_tol, identified_se, good_ratio=0.5,
-                                    marquardt=True)
+        solver = LevenbergMarquardt(
+            rtol, atol, decrement_tol, identified_se, good_ratio=0.5, marquardt=True
+        )
     # the records' names are static fields, so they would key the compilation cache: the
     # engine sees an anonymous copy, and fits of records of one shape (e.g. padded to one
     # length with `pad_to`) share one compiled program
     jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
     reset_counts()
-    sol = engine.solve(jm_c, np.asarray(z0), solver=solver, max_iterations=max_iterations,
-                       scaled=True, progress=progress)
+    sol = engine.solve(
+        jm_c,
+        np.asarray(z0),
+        solver=solver,
+        max_iterations=max_iterations,
+        scaled=True,
+        progress=progress,
+    )
     K = jm.n_records
     r = sol.residuals.reshape(K, -1)
     J = sol.jacobian
@@ -230,26 +274,39 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_iterations:
     message = f"{sol.message[0]}; Gauss-Newton step left {dec:.3g} s.e."
     bad = np.any(unreached_frames(r, jm.stacked.weights, jm.stacked.penalty), axis=1)
     if np.any(bad):
-        message += ("; the solve failed before its window's end at the optimum for "
-                    + ", ".join(jm.names[k] for k in np.flatnonzero(bad)))
+        message += "; the solve failed before its window's end at the optimum for " + ", ".join(
+            jm.names[k] for k in np.flatnonzero(bad)
+        )
     # a fit to solver precision (noise-free synthetic data) has no meaningful decrement
     exact = np.sqrt(2 * loss / dof) < 1e-6
     # converged: the Gauss-Newton step left is small (optimistix's Cauchy test alone also
     # passes when a heavily damped step stalls short of the optimum)
-    converged = bool((dec < max(decrement_tol, 0.5) or exact) and not np.any(bad)
-                     and np.isfinite(loss))
+    converged = bool(
+        (dec < max(decrement_tol, 0.5) or exact) and not np.any(bad) and np.isfinite(loss)
+    )
     zk = np.asarray(jm.per_record(jnp.asarray(sol.z)))
     params = {}
     for k in range(K):
         x = jm.record(k).space.to_physical(jnp.asarray(zk[k]))
         params.update({n: float(x[n]) for n in jm.shared})
         params.update({f"{n}[{jm.names[k]}]": float(x[n]) for n in jm.local})
-    return FitResult(misfit=jm, z=sol.z, params=params, residuals=r, jacobian=J, loss=loss,
-                     n_steps=int(sol.n_steps), converged=converged, gn_decrement=dec,
-                     method="lm" if isinstance(solver, LevenbergMarquardt) else "engine",
-                     wall_time=time.perf_counter() - t_start,
-                     compile_time=sol.compile_time, evaluations=sol.evaluations,
-                     history=None, message=message)
+    return FitResult(
+        misfit=jm,
+        z=sol.z,
+        params=params,
+        residuals=r,
+        jacobian=J,
+        loss=loss,
+        n_steps=int(sol.n_steps),
+        converged=converged,
+        gn_decrement=dec,
+        method="lm" if isinstance(solver, LevenbergMarquardt) else "engine",
+        wall_time=time.perf_counter() - t_start,
+        compile_time=sol.compile_time,
+        evaluations=sol.evaluations,
+        history=None,
+        message=message,
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -258,9 +315,11 @@ def fit_joint(jm: JointMisfit, init_shared: dict, init_local, *, max_iterations:
 
 #: The default coarse grid of the gel parameters (SI units) and of R_eq (factors of the
 #: tail-median guess).
-GRID = {"shear_modulus": (300.0, 1e3, 3e3, 10e3, 30e3),
-        "stiffening": (0.01, 0.1, 1.0),
-        "viscosity": (0.01, 0.03, 0.1, 0.3)}
+GRID = {
+    "shear_modulus": (300.0, 1e3, 3e3, 10e3, 30e3),
+    "stiffening": (0.01, 0.1, 1.0),
+    "viscosity": (0.01, 0.03, 0.1, 0.3),
+}
 R_EQ_FACTORS = (0.7, 0.85, 1.0, 1.2, 1.45, 1.75)
 _GRID_SAMPLES = 1601
 
@@ -270,16 +329,23 @@ def _grid_radii(bubbles, t_end, ts, rtol, atol):
     from .._solve import simulate
 
     def one(b):
-        tr = simulate(b, t_end, ts=ts, rtol=rtol, atol=atol, max_steps=20_000,
-                      save_steps=False)
+        tr = simulate(b, t_end, ts=ts, rtol=rtol, atol=atol, max_steps=20_000, save_steps=False)
         return tr.R
 
     return jax.vmap(one)(bubbles)
 
 
-def grid_losses(records, template: Bubble, points: list[dict], *, R_eq_guess,
-                R_eq_factors=R_EQ_FACTORS, offsets=None, rtol: float = 1e-6,
-                atol: float = 1e-8):
+def grid_losses(
+    records,
+    template: Bubble,
+    points: list[dict],
+    *,
+    R_eq_guess,
+    R_eq_factors=R_EQ_FACTORS,
+    offsets=None,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+):
     r"""The misfit of each grid point, each record, each $R_{eq}$ factor, best offset.
 
     For every gel point `points[i]` and every $R_{eq}$ = `R_eq_guess[k]` $\times$
@@ -299,8 +365,11 @@ def grid_losses(records, template: Bubble, points: list[dict], *, R_eq_guess,
     for p in points:
         for k, d in enumerate(records):
             for f in R_eq_factors:
-                bubbles.append(with_parameters(template, **p, R0=float(R_eq_guess[k] * f),
-                                               start_radius=float(d.R_max)))
+                bubbles.append(
+                    with_parameters(
+                        template, **p, R0=float(R_eq_guess[k] * f), start_radius=float(d.R_max)
+                    )
+                )
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bubbles)
     dts = [float(np.median(np.diff(np.asarray(d.t)))) for d in records]
     dt = min(dts)
@@ -331,8 +400,17 @@ def grid_losses(records, template: Bubble, points: list[dict], *, R_eq_guess,
     return loss, best
 
 
-def grid_start(records, template: Bubble, shared, *, R_eq_guess, grid=None,
-               R_eq_factors=R_EQ_FACTORS, rank: int = 0, **kwargs):
+def grid_start(
+    records,
+    template: Bubble,
+    shared,
+    *,
+    R_eq_guess,
+    grid=None,
+    R_eq_factors=R_EQ_FACTORS,
+    rank: int = 0,
+    **kwargs,
+):
     r"""The best starting point on a coarse grid, for a single or a joint fit.
 
     The shared gel parameters are chosen to minimise the sum over records of each
@@ -360,8 +438,9 @@ def grid_start(records, template: Bubble, shared, *, R_eq_guess, grid=None,
     shared = tuple(canonical_name(n) for n in shared)
     axes = [tuple(grid[n]) for n in shared]
     points = [dict(zip(shared, vals)) for vals in itertools.product(*axes)]
-    loss, off = grid_losses(records, template, points, R_eq_guess=R_eq_guess,
-                            R_eq_factors=R_eq_factors, **kwargs)
+    loss, off = grid_losses(
+        records, template, points, R_eq_guess=R_eq_guess, R_eq_factors=R_eq_factors, **kwargs
+    )
     per_rec = loss.min(axis=2)  # (n_points, K)
     order = np.argsort(per_rec.sum(axis=1))
     R_eq_guess = np.broadcast_to(np.asarray(R_eq_guess, dtype=float), (len(records),))
@@ -370,8 +449,13 @@ def grid_start(records, template: Bubble, shared, *, R_eq_guess, grid=None,
         local = []
         for k, d in enumerate(records):
             j = int(np.argmin(loss[i, k]))
-            local.append({"R0": float(R_eq_guess[k] * R_eq_factors[j]),
-                          "start_radius": float(d.R_max), "t_offset": float(off[i, k, j])})
+            local.append(
+                {
+                    "R0": float(R_eq_guess[k] * R_eq_factors[j]),
+                    "start_radius": float(d.R_max),
+                    "t_offset": float(off[i, k, j]),
+                }
+            )
         return dict(points[i]), local
 
     if np.ndim(rank) == 0:
@@ -386,8 +470,9 @@ def grid_start(records, template: Bubble, shared, *, R_eq_guess, grid=None,
 GEL_INIT = {"shear_modulus": 2e3, "stiffening": 0.1, "viscosity": 0.1}
 
 
-def laser_template(model: str = "nh", *, gas="energy", n_points: int = 12, vapor=False,
-                   medium=None, wall="km") -> Bubble:
+def laser_template(
+    model: str = "nh", *, gas="energy", n_points: int = 12, vapor=False, medium=None, wall="km"
+) -> Bubble:
     r"""The laser-scene template of a fit: `model` is a gel name of `imrax._components.GELS`
     (`"nh"`, `"qlkv"`, `"zener"`, `"nh-zener"`, `"newtonian"`; the values in it are
     placeholders; see [`imrax.scenes.laser_bubble`][])."""
@@ -396,17 +481,43 @@ def laser_template(model: str = "nh", *, gas="energy", n_points: int = 12, vapor
     from ..scenes import laser_bubble
 
     gel = _components.gel_of(model, 2e3, 0.1, 0.1)
-    return laser_bubble(300e-6, 30e-6, gel, vapor=vapor,
-                        medium=Medium() if medium is None else medium, gas=gas,
-                        n_points=n_points, wall=wall)
+    return laser_bubble(
+        300e-6,
+        30e-6,
+        gel,
+        vapor=vapor,
+        medium=Medium() if medium is None else medium,
+        gas=gas,
+        n_points=n_points,
+        wall=wall,
+    )
 
 
-def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
-              n_points: int = 12, vapor=False, medium=None, wall="km", init=None,
-              R_eq_init=None, noise=None, transforms=None, rtol: float = 1e-6,
-              atol: float = 1e-8, max_steps: int = 20_000, windowed=False,
-              grid=None, R_eq_factors=R_EQ_FACTORS, n_starts: int = 3, local_init=None,
-              pad_to=None, **lm_options) -> FitResult:
+def fit_laser(
+    records,
+    model: str = "nh",
+    *,
+    n_collapses: int = 3,
+    gas="energy",
+    n_points: int = 12,
+    vapor=False,
+    medium=None,
+    wall="km",
+    init=None,
+    R_eq_init=None,
+    noise=None,
+    transforms=None,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_steps: int = 20_000,
+    windowed=False,
+    grid=None,
+    R_eq_factors=R_EQ_FACTORS,
+    n_starts: int = 3,
+    local_init=None,
+    pad_to=None,
+    **lm_options,
+) -> FitResult:
     r"""Fit the laser scene to one or several LIC records of one material.
 
     The records are cropped by the window rule of
@@ -449,27 +560,44 @@ def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
     if isinstance(records, RadiusData):
         records = [records]
     records = list(records)
-    tmpl = laser_template(model, gas=gas, n_points=n_points, vapor=vapor, medium=medium,
-                          wall=wall)
+    tmpl = laser_template(model, gas=gas, n_points=n_points, vapor=vapor, medium=medium, wall=wall)
     wins = records if windowed else [free_oscillation_record(d, n_collapses) for d in records]
     shared = gel_parameters(tmpl)
-    jm = make_joint_misfit(wins, tmpl, shared=shared, noise=noise, transforms=transforms,
-                           rtol=rtol, atol=atol, max_steps=max_steps, pad_to=pad_to)
+    jm = make_joint_misfit(
+        wins,
+        tmpl,
+        shared=shared,
+        noise=noise,
+        transforms=transforms,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        pad_to=pad_to,
+    )
     if R_eq_init is None:
         R_eq_init = [guess_equilibrium_radius(d) for d in records]
     R_eq_init = list(np.broadcast_to(np.asarray(R_eq_init, dtype=float), (len(records),)))
     t_start = time.perf_counter()
     if init is None and grid is not False:
-        starts, _ = grid_start(wins, tmpl, shared, R_eq_guess=R_eq_init,
-                               grid=grid if isinstance(grid, dict) else None,
-                               R_eq_factors=R_eq_factors, rank=list(range(n_starts)),
-                               rtol=rtol, atol=atol)
+        starts, _ = grid_start(
+            wins,
+            tmpl,
+            shared,
+            R_eq_guess=R_eq_init,
+            grid=grid if isinstance(grid, dict) else None,
+            R_eq_factors=R_eq_factors,
+            rank=list(range(n_starts)),
+            rtol=rtol,
+            atol=atol,
+        )
     else:
         g0 = dict(GEL_INIT)
         g0.update({canonical_name(k): v for k, v in (init or {}).items()})
         shared0 = {n: g0[n] for n in shared}
-        local0 = [{"R0": float(r), "start_radius": float(w.R_max), "t_offset": 0.0}
-                  for r, w in zip(R_eq_init, wins)]
+        local0 = [
+            {"R0": float(r), "start_radius": float(w.R_max), "t_offset": 0.0}
+            for r, w in zip(R_eq_init, wins)
+        ]
         if local_init is not None:
             local0 = [{**a, **b} for a, b in zip(local0, local_init)]
         starts = [(shared0, local0)]
@@ -485,5 +613,8 @@ def fit_laser(records, model: str = "nh", *, n_collapses: int = 3, gas="energy",
     if len(starts) > 1:
         note += f"; best of {len(starts)} starts" if note else f" (best of {len(starts)} starts"
     note += ")" if note else ""
-    return eqx.tree_at(lambda r: (r.wall_time, r.compile_time, r.message), best,
-                       (total + t_grid, compile_total, best.message + note))
+    return eqx.tree_at(
+        lambda r: (r.wall_time, r.compile_time, r.message),
+        best,
+        (total + t_grid, compile_total, best.message + note),
+    )

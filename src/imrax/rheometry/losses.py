@@ -38,8 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _cache
-from .. import _components
+from .. import _cache, _components
 from .._bubble import Bubble
 from .._parameters import parameter_names, with_parameters
 from .._solve import simulate
@@ -151,7 +150,8 @@ def gel_parameters(bubble: Bubble) -> tuple[str, ...]:
         raise ValueError(
             f"the gel {type(bubble.gel).__name__} does not declare its fitted parameters: "
             "give its class `fitted = (field names, ...)` and `initial = {name: value}`, or "
-            "pass `fit=` naming them.")
+            "pass `fit=` naming them."
+        )
     return tuple(names)
 
 
@@ -228,11 +228,11 @@ class Misfit(eqx.Module):
         """The record as a [`imrax.rheometry.RadiusData`][] (with the window's weights)."""
         return RadiusData(self.t, self.R, self.weights)
 
-    def replace(self, **changes) -> "Misfit":
+    def replace(self, **changes) -> Misfit:
         """A copy with some fields replaced."""
         return Misfit(**{**_fields(self), **changes})
 
-    def with_window(self, window) -> "Misfit":
+    def with_window(self, window) -> Misfit:
         """The same problem with another window (see [`imrax.rheometry.make_misfit`][]);
         the window is applied to the frame weights, so the compiled code is reused."""
         w, t_win = _window_weights(RadiusData(self.t, self.R, self.base_weights), window)[:2]
@@ -250,8 +250,16 @@ class Misfit(eqx.Module):
         bubble, t0 = self.bubble_and_offset(z)
         t_end = jnp.maximum(self.t_window + t0, 1e-9)
         ts = jnp.clip(self.t + t0, 0.0, t_end)
-        return simulate(bubble, t_end, ts=ts, solver=self.solver, rtol=self.rtol,
-                        atol=self.atol, max_steps=self.max_steps, adjoint=adjoint)
+        return simulate(
+            bubble,
+            t_end,
+            ts=ts,
+            solver=self.solver,
+            rtol=self.rtol,
+            atol=self.atol,
+            max_steps=self.max_steps,
+            adjoint=adjoint,
+        )
 
     def residuals_of_radius(self, R):
         """Residuals of simulated radii `R` at the frames (penalty where not finite)."""
@@ -260,8 +268,22 @@ class Misfit(eqx.Module):
         return jnp.where(jnp.isfinite(r), r, sw * self.penalty)
 
 
-_FIELDS = ("bubble", "t", "R", "space", "weights", "base_weights", "t_window", "R_scale",
-           "offset", "rtol", "atol", "max_steps", "solver", "penalty")
+_FIELDS = (
+    "bubble",
+    "t",
+    "R",
+    "space",
+    "weights",
+    "base_weights",
+    "t_window",
+    "R_scale",
+    "offset",
+    "rtol",
+    "atol",
+    "max_steps",
+    "solver",
+    "penalty",
+)
 
 
 def _fields(m: Misfit) -> dict:
@@ -326,18 +348,21 @@ def make_misfit(
     elif isinstance(model, str) and model in _components.GELS:  # a gel of no Table I case
         bubble = preset("agarose-0.3-qlkv", gas=gas, n_points=n_points, wall=wall)
         g = bubble.gel
-        bubble = eqx.tree_at(lambda b: b.gel, bubble, _components.gel_of(
-            model, g.shear_modulus, g.stiffening, g.viscosity))
+        bubble = eqx.tree_at(
+            lambda b: b.gel,
+            bubble,
+            _components.gel_of(model, g.shear_modulus, g.stiffening, g.viscosity),
+        )
     else:
-        raise ValueError(f"`model` must be one of {', '.join(map(repr, _components.GELS))} "
-                         f"or an imrax.Bubble, got {model!r}.")
+        raise ValueError(
+            f"`model` must be one of {', '.join(map(repr, _components.GELS))} "
+            f"or an imrax.Bubble, got {model!r}."
+        )
     names = default_parameters(bubble) if fit is None else tuple(canonical_name(n) for n in fit)
     valid = set(parameter_names(bubble)) | {"t_offset"}
     bad = [n for n in names if n not in valid]
     if bad:
-        raise ValueError(
-            f"cannot fit {bad}: valid names for this model are {sorted(valid)}."
-        )
+        raise ValueError(f"cannot fit {bad}: valid names for this model are {sorted(valid)}.")
     t = np.asarray(data.t, dtype=np.float64)
     dt = float(np.median(np.diff(t))) if offset_scale is None else float(offset_scale)
     if not (np.isfinite(dt) and dt > 0):
@@ -455,14 +480,23 @@ def _residuals_fwd_jvp(primals, tangents):
     return r, t_out
 
 
-def simulate_record(bubble: Bubble, t, *, offset=0.0, rtol: float = 1e-6, atol: float = 1e-8,
-                    max_steps: int = 20_000, solver=None):
+def simulate_record(
+    bubble: Bubble,
+    t,
+    *,
+    offset=0.0,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_steps: int = 20_000,
+    solver=None,
+):
     """Noise-free radii [m] of `bubble` at record times `t` [s] (record clock), with the
     simulation time of the record's $t = 0$ equal to `offset` [s]: the same sampling as the
     misfit, for synthetic records. Times before the pulse give $R_0$."""
     t = np.asarray(t, dtype=np.float64)
     ts = np.clip(t + float(offset), 0.0, None)
     t_end = max(float(ts[-1]), 1e-9)
-    tr = simulate(bubble, t_end, ts=ts, rtol=rtol, atol=atol, max_steps=max_steps,
-                  solver=solver, throw=True)
+    tr = simulate(
+        bubble, t_end, ts=ts, rtol=rtol, atol=atol, max_steps=max_steps, solver=solver, throw=True
+    )
     return np.asarray(tr.R)

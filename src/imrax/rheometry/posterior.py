@@ -231,8 +231,7 @@ class LogUniform(AbstractPrior):
         x = jnp.asarray(x, dtype=float)
         inside = (x >= self.lo) & (x <= self.hi)
         xs = jnp.where(inside, x, self.lo)
-        return jnp.where(inside, -jnp.log(xs) - math.log(math.log(self.hi / self.lo)),
-                         -jnp.inf)
+        return jnp.where(inside, -jnp.log(xs) - math.log(math.log(self.hi / self.lo)), -jnp.inf)
 
     def support(self):
         return (self.lo, self.hi)
@@ -396,7 +395,8 @@ def default_priors(names) -> dict:
             raise ValueError(
                 f"no default prior for {n!r}; give one, e.g. "
                 f"`priors={{{n!r}: imrax.rheometry.posterior.Uniform(lo, hi)}}` (or Flat() "
-                f"if the data identify it). Defaults exist for {sorted(DEFAULT_PRIORS)}.")
+                f"if the data identify it). Defaults exist for {sorted(DEFAULT_PRIORS)}."
+            )
     return out
 
 
@@ -421,7 +421,8 @@ def resolve_priors(names, priors: dict | None = None) -> dict:
         if not isinstance(v, AbstractPrior):
             raise ValueError(
                 f"`priors[{k!r}]` must be a prior (Uniform, LogUniform, Normal, LogNormal, "
-                f"Flat), got {v!r}.")
+                f"Flat), got {v!r}."
+            )
     exact = {}
     by_base = {}
     for k, v in priors.items():
@@ -443,8 +444,7 @@ def resolve_priors(names, priors: dict | None = None) -> dict:
     need = [n for n in names if n not in exact and _base_name(n) not in by_base]
     defaults = default_priors(need) if need else {}
     if need and any(_base_name(n) == "start_radius" for n in names):
-        defaults = {n: (LASER_R0_PRIOR if _base_name(n) == "R0" else defaults[n])
-                    for n in need}
+        defaults = {n: (LASER_R0_PRIOR if _base_name(n) == "R0" else defaults[n]) for n in need}
     return {n: exact.get(n, by_base.get(_base_name(n), defaults.get(n))) for n in names}
 
 
@@ -495,8 +495,7 @@ class LogPosterior(eqx.Module):
         r"""$\sum_k \ln \pi_k(x_k) + \ln|dx_k/dz_k|$ at `z`."""
         x = self.space.to_physical(z)
         jac = jnp.log(jnp.abs(self.space.derivative(z)))
-        lp = sum(p.log_prob(x[n]) for p, n in zip(self.priors, self.space.names,
-                                                        strict=True))
+        lp = sum(p.log_prob(x[n]) for p, n in zip(self.priors, self.space.names, strict=True))
         return lp + jnp.sum(jac, axis=-1)
 
     def __call__(self, z):
@@ -559,16 +558,14 @@ class _BoundMap(eqx.Module):
         r"""$\sum_k \ln|dz_k/du_k|$."""
         fl, fh, lo, hi, w = self._parts()
         ls, lms = jax.nn.log_sigmoid(u), jax.nn.log_sigmoid(-u)
-        lj = jnp.where(fl & fh, jnp.log(w) + ls + lms,
-                       jnp.where(fl, ls, jnp.where(fh, lms, 0.0)))
+        lj = jnp.where(fl & fh, jnp.log(w) + ls + lms, jnp.where(fl, ls, jnp.where(fh, lms, 0.0)))
         return jnp.sum(lj, axis=-1)
 
     def derivative(self, u):
         """$dz_k/du_k$."""
         fl, fh, lo, hi, w = self._parts()
         sg = jax.nn.sigmoid(u)
-        return jnp.where(fl & fh, w * sg * (1 - sg),
-                         jnp.where(fl, sg, jnp.where(fh, 1 - sg, 1.0)))
+        return jnp.where(fl & fh, w * sg * (1 - sg), jnp.where(fl, sg, jnp.where(fh, 1 - sg, 1.0)))
 
     def to_u(self, z):
         fl, fh, lo, hi, w = self._parts()
@@ -576,8 +573,11 @@ class _BoundMap(eqx.Module):
 
         def softplus_inv(d):
             d = jnp.maximum(d, 1e-300)
-            return jnp.where(d > 30, d + jnp.log1p(-jnp.exp(-jnp.minimum(d, 700.0))),
-                             jnp.log(jnp.expm1(jnp.minimum(d, 30.0))))
+            return jnp.where(
+                d > 30,
+                d + jnp.log1p(-jnp.exp(-jnp.minimum(d, 700.0))),
+                jnp.log(jnp.expm1(jnp.minimum(d, 30.0))),
+            )
 
         s = jnp.clip((z - lo) / w, 1e-15, 1 - 1e-15)
         both = jnp.log(s) - jnp.log1p(-s)
@@ -605,8 +605,20 @@ def _where_chain(ok, a, b):
     return jnp.where(ok, a, b)
 
 
-def _run(logdensity, z_init, z_fallback, inv_mass, step0, key, n_warm1, n_warm2, n_draws,
-         max_depth, target, vectorized):
+def _run(
+    logdensity,
+    z_init,
+    z_fallback,
+    inv_mass,
+    step0,
+    key,
+    n_warm1,
+    n_warm2,
+    n_draws,
+    max_depth,
+    target,
+    vectorized,
+):
     """The whole sampling program: one `lax.scan` over warm-up and draws, the chains
     advanced inside each iteration (`vmap` or `lax.map`), so that the NUTS kernel is
     traced once and the warm-up can pool the chains to estimate the metric."""
@@ -621,7 +633,8 @@ def _run(logdensity, z_init, z_fallback, inv_mass, step0, key, n_warm1, n_warm2,
     # program besides the kernel's: compiling it is most of the compile time)
     n_chains, p = z_init.shape
     both = jax.vmap(lambda z: blackjax.nuts.init(z, ld))(
-        jnp.concatenate([z_init, z_fallback[None]], axis=0))
+        jnp.concatenate([z_init, z_fallback[None]], axis=0)
+    )
     states = jax.tree_util.tree_map(lambda a: a[:n_chains], both)
     fb = jax.tree_util.tree_map(lambda a: a[n_chains], both)
     ok = jnp.isfinite(states.logdensity)
@@ -639,6 +652,7 @@ def _run(logdensity, z_init, z_fallback, inv_mass, step0, key, n_warm1, n_warm2,
         states, da, metric, eps_fixed, s1, s2, cnt = carry
         warm = i < n_warm
         eps = jnp.where(warm, jnp.exp(da.log_step_size), eps_fixed)
+
         def step(args):
             kk, st, e = args
             return kernel(kk, st, ld, e, metric, max_num_doublings=max_depth)
@@ -646,8 +660,7 @@ def _run(logdensity, z_init, z_fallback, inv_mass, step0, key, n_warm1, n_warm2,
         chain_args = (jax.random.split(k, n_chains), states, eps)
         # vectorized: one batched trajectory (each leapfrog step is one batched gradient,
         # as long as the longest chain's); sequential: each chain its own
-        states, info = (jax.vmap(step)(chain_args) if vectorized
-                        else jax.lax.map(step, chain_args))
+        states, info = jax.vmap(step)(chain_args) if vectorized else jax.lax.map(step, chain_args)
         acc = jnp.where(jnp.isfinite(info.acceptance_rate), info.acceptance_rate, 0.0)
         da = select(warm, da_update(da, acc), da)
         # pool the chains' positions of stage 1's second half
@@ -668,14 +681,27 @@ def _run(logdensity, z_init, z_fallback, inv_mass, step0, key, n_warm1, n_warm2,
             metric = jnp.where(switch & good, S, metric)
             da = select(switch, da_init(da_final(da)), da)
         eps_fixed = jnp.where(i == n_warm - 1, da_final(da), eps_fixed)
-        out = {"position": x, "lp": states.logdensity, "acceptance_rate": info.acceptance_rate,
-               "diverging": info.is_divergent, "n_steps": info.num_integration_steps,
-               "tree_depth": info.num_trajectory_expansions, "energy": info.energy}
+        out = {
+            "position": x,
+            "lp": states.logdensity,
+            "acceptance_rate": info.acceptance_rate,
+            "diverging": info.is_divergent,
+            "n_steps": info.num_integration_steps,
+            "tree_depth": info.num_trajectory_expansions,
+            "energy": info.energy,
+        }
         return (states, da, metric, eps_fixed, s1, s2, cnt), out
 
     total = n_warm + n_draws
-    carry = (states, da_init(step0), inv_mass, step0, jnp.zeros(p), jnp.zeros((p, p)),
-             jnp.asarray(0))
+    carry = (
+        states,
+        da_init(step0),
+        inv_mass,
+        step0,
+        jnp.zeros(p),
+        jnp.zeros((p, p)),
+        jnp.asarray(0),
+    )
     inputs = (jnp.arange(total), jax.random.split(key, total))
     (_, _, metric, eps, *_), trace = jax.lax.scan(body, carry, inputs)
     # (iterations, chains, ...) -> (chains, iterations, ...)
@@ -714,8 +740,7 @@ class Chains(eqx.Module):
     def gradients(self) -> int:
         """Log-density gradients evaluated, all chains, warm-up included (one per leapfrog
         step, plus one per chain at the start)."""
-        return int(np.sum(self.stats["n_steps"]) + np.sum(self.warmup_steps)
-                   + self.z.shape[0] + 1)
+        return int(np.sum(self.stats["n_steps"]) + np.sum(self.warmup_steps) + self.z.shape[0] + 1)
 
     @property
     def gradient_rounds(self) -> int:
@@ -723,14 +748,28 @@ class Chains(eqx.Module):
         least the longest chain's steps per iteration (a lower bound: the batched tree
         doublings each run as long as the longest chain's). For `"sequential"` chains the
         cost is `gradients` instead."""
-        return int(np.sum(np.max(self.stats["n_steps"], axis=0))
-                   + np.sum(np.max(self.warmup_steps, axis=0, initial=0)) + 2)
+        return int(
+            np.sum(np.max(self.stats["n_steps"], axis=0))
+            + np.sum(np.max(self.warmup_steps, axis=0, initial=0))
+            + 2
+        )
 
 
-def nuts(logdensity, z_init, *, inverse_mass_matrix, seed: int = 0, warmup: int = 300,
-         draws: int = 500, max_tree_depth: int = 5, target_accept: float = 0.8,
-         adapt_metric: bool = True, step_size: float = 0.5, z_fallback=None,
-         chain_method: str | None = None) -> Chains:
+def nuts(
+    logdensity,
+    z_init,
+    *,
+    inverse_mass_matrix,
+    seed: int = 0,
+    warmup: int = 300,
+    draws: int = 500,
+    max_tree_depth: int = 5,
+    target_accept: float = 0.8,
+    adapt_metric: bool = True,
+    step_size: float = 0.5,
+    z_fallback=None,
+    chain_method: str | None = None,
+) -> Chains:
     r"""NUTS on any log density, every chain and the warm-up in one compiled program.
 
     The warm-up adapts each chain's step size by dual averaging (target acceptance
@@ -763,8 +802,11 @@ def nuts(logdensity, z_init, *, inverse_mass_matrix, seed: int = 0, warmup: int 
     M = jnp.asarray(inverse_mass_matrix, dtype=float)
     if M.shape != (p, p):
         raise ValueError(f"`inverse_mass_matrix` must have shape ({p}, {p}), got {M.shape}.")
-    for name, v, lo in (("warmup", warmup, 0), ("draws", draws, 1),
-                        ("max_tree_depth", max_tree_depth, 1)):
+    for name, v, lo in (
+        ("warmup", warmup, 0),
+        ("draws", draws, 1),
+        ("max_tree_depth", max_tree_depth, 1),
+    ):
         if not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"`{name}` must be an integer >= {lo}, got {v!r}.")
     if not 0 < target_accept < 1:
@@ -774,15 +816,27 @@ def nuts(logdensity, z_init, *, inverse_mass_matrix, seed: int = 0, warmup: int 
     if chain_method is None:
         chain_method = "sequential" if jax.default_backend() == "cpu" else "vectorized"
     if chain_method not in ("vectorized", "sequential"):
-        raise ValueError("`chain_method` must be 'vectorized' or 'sequential', got "
-                         f"{chain_method!r}.")
+        raise ValueError(
+            f"`chain_method` must be 'vectorized' or 'sequential', got {chain_method!r}."
+        )
     vectorized = chain_method == "vectorized"
     n1 = int(round(0.4 * warmup)) if (adapt_metric and warmup >= 20) else 0
     n2 = int(warmup) - n1
     zf = z_init[0] if z_fallback is None else jnp.asarray(z_fallback, dtype=float)
-    args = (logdensity, z_init, zf, M, jnp.full((chains,), float(step_size)),
-            jax.random.key(int(seed)), n1, n2, int(draws), int(max_tree_depth),
-            float(target_accept), vectorized)
+    args = (
+        logdensity,
+        z_init,
+        zf,
+        M,
+        jnp.full((chains,), float(step_size)),
+        jax.random.key(int(seed)),
+        n1,
+        n2,
+        int(draws),
+        int(max_tree_depth),
+        float(target_accept),
+        vectorized,
+    )
     t0 = time.perf_counter()
     program = eqx.filter_jit(_run)
     with errors_as_nan():
@@ -790,18 +844,27 @@ def nuts(logdensity, z_init, *, inverse_mass_matrix, seed: int = 0, warmup: int 
         t_compile = time.perf_counter() - t0
         trace, eps, metric, ok, fb_ok = jax.block_until_ready(compiled(*args))
     if not bool(fb_ok) and not bool(np.all(ok)):
-        raise ValueError("the log density is not finite at `z_fallback` nor at some start "
-                         "(a failed solve, or a start outside a prior's support).")
+        raise ValueError(
+            "the log density is not finite at `z_fallback` nor at some start "
+            "(a failed solve, or a start outside a prior's support)."
+        )
     trace = jax.tree_util.tree_map(np.asarray, trace)
     n_warm = n1 + n2
     warm = {k: v[:, :n_warm] for k, v in trace.items()}
     trace = {k: v[:, n_warm:] for k, v in trace.items()}
     z = trace.pop("position")
-    return Chains(z=z, stats=trace, step_size=np.asarray(eps), metric=np.asarray(metric),
-                  warmup_steps=warm["n_steps"], warmup_divergences=warm["diverging"],
-                  started_at_fallback=~np.asarray(ok),
-                  wall_time=time.perf_counter() - t0, compile_time=t_compile,
-                  chain_method=chain_method)
+    return Chains(
+        z=z,
+        stats=trace,
+        step_size=np.asarray(eps),
+        metric=np.asarray(metric),
+        warmup_steps=warm["n_steps"],
+        warmup_divergences=warm["diverging"],
+        started_at_fallback=~np.asarray(ok),
+        wall_time=time.perf_counter() - t0,
+        compile_time=t_compile,
+        chain_method=chain_method,
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -919,18 +982,26 @@ class Posterior(eqx.Module):
             rh, eb, et = self.diagnostics[n]
             lap = self.laplace.get(n)
             base = _base_name(n)
-            rows.append({
-                "name": n, "label": _LABELS.get(base, base) + n[len(n.split("[")[0]):],
-                "unit": _UNITS.get(base, ""),
-                "mean": float(np.mean(x)), "sd": float(np.std(x, ddof=1)),
-                "median": float(np.median(x)), "lower": lo, "upper": hi,
-                "level": self.level, "rhat": _finite_or_none(rh),
-                "ess_bulk": _finite_or_none(eb), "ess_tail": _finite_or_none(et),
-                "prior": self.priors[n].to_dict(),
-                "laplace_value": None if lap is None else _finite_or_none(lap[0]),
-                "laplace_lower": None if lap is None else _finite_or_none(lap[1]),
-                "laplace_upper": None if lap is None else _finite_or_none(lap[2]),
-            })
+            rows.append(
+                {
+                    "name": n,
+                    "label": _LABELS.get(base, base) + n[len(n.split("[")[0]) :],
+                    "unit": _UNITS.get(base, ""),
+                    "mean": float(np.mean(x)),
+                    "sd": float(np.std(x, ddof=1)),
+                    "median": float(np.median(x)),
+                    "lower": lo,
+                    "upper": hi,
+                    "level": self.level,
+                    "rhat": _finite_or_none(rh),
+                    "ess_bulk": _finite_or_none(eb),
+                    "ess_tail": _finite_or_none(et),
+                    "prior": self.priors[n].to_dict(),
+                    "laplace_value": None if lap is None else _finite_or_none(lap[0]),
+                    "laplace_lower": None if lap is None else _finite_or_none(lap[1]),
+                    "laplace_upper": None if lap is None else _finite_or_none(lap[2]),
+                }
+            )
         return rows
 
     def summary(self) -> dict:
@@ -942,7 +1013,8 @@ class Posterior(eqx.Module):
         return {
             "kind": "posterior",
             "sampler": "NUTS (blackjax)",
-            "chains": self.n_chains, "draws": self.n_draws,
+            "chains": self.n_chains,
+            "draws": self.n_draws,
             "level": self.level,
             "parameters": self.table(),
             "settings": dict(self.settings),
@@ -950,12 +1022,16 @@ class Posterior(eqx.Module):
             "warmup_divergences": int(self.warmup_divergences),
             "acceptance_rate_mean": float(np.mean(st["acceptance_rate"])),
             "tree_depth_mean": float(np.mean(st["tree_depth"])),
-            "hit_max_tree_depth": float(np.mean(
-                st["tree_depth"] >= self.settings["max_tree_depth"])),
+            "hit_max_tree_depth": float(
+                np.mean(st["tree_depth"] >= self.settings["max_tree_depth"])
+            ),
             "leapfrog_steps_mean": float(np.mean(st["n_steps"])),
-            "gradients": int(self.gradients), "gradient_rounds": int(self.gradient_rounds),
-            "wall_time_s": float(self.wall_time), "compile_time_s": float(self.compile_time),
-            "max_rhat": max(rh) if rh else None, "min_ess_bulk": min(ess) if ess else None,
+            "gradients": int(self.gradients),
+            "gradient_rounds": int(self.gradient_rounds),
+            "wall_time_s": float(self.wall_time),
+            "compile_time_s": float(self.compile_time),
+            "max_rhat": max(rh) if rh else None,
+            "min_ess_bulk": min(ess) if ess else None,
         }
 
     def to_json(self, path=None, indent: int = 2) -> str:
@@ -970,25 +1046,36 @@ class Posterior(eqx.Module):
         """A plain-text table: median, interval, Laplace interval, R-hat and ESS per
         parameter, then divergences and cost."""
         pct = f"{100 * self.level:g} %"
-        lines = [f"{'parameter':<12} {'median':>11}   {pct + ' posterior':<25} "
-                 f"{pct + ' Laplace':<25} {'R-hat':>6} {'ESS':>6}  prior"]
+        lines = [
+            f"{'parameter':<12} {'median':>11}   {pct + ' posterior':<25} "
+            f"{pct + ' Laplace':<25} {'R-hat':>6} {'ESS':>6}  prior"
+        ]
         for r in self.table():
-            lap = ("" if r["laplace_lower"] is None or r["laplace_upper"] is None else
-                   f"[{r['laplace_lower']:10.4g}, {r['laplace_upper']:10.4g}]")
+            lap = (
+                ""
+                if r["laplace_lower"] is None or r["laplace_upper"] is None
+                else f"[{r['laplace_lower']:10.4g}, {r['laplace_upper']:10.4g}]"
+            )
             rh = "  n/a" if r["rhat"] is None else f"{r['rhat']:6.3f}"
             es = "   n/a" if r["ess_bulk"] is None else f"{r['ess_bulk']:6.0f}"
-            lines.append(f"{r['label']:<12} {r['median']:11.5g}   "
-                         f"[{r['lower']:10.4g}, {r['upper']:10.4g}] {lap:<25} {rh:>6} {es:>6}"
-                         f"  {self.priors[r['name']]}")
+            lines.append(
+                f"{r['label']:<12} {r['median']:11.5g}   "
+                f"[{r['lower']:10.4g}, {r['upper']:10.4g}] {lap:<25} {rh:>6} {es:>6}"
+                f"  {self.priors[r['name']]}"
+            )
         s = self.summary()
-        lines.append(f"{self.n_chains} chains x {self.n_draws} draws "
-                     f"(warm-up {self.settings['warmup']}); divergences {s['divergences']} "
-                     f"(warm-up {s['warmup_divergences']}); acceptance "
-                     f"{s['acceptance_rate_mean']:.2f}; tree depth {s['tree_depth_mean']:.2f} "
-                     f"(max {self.settings['max_tree_depth']} reached in "
-                     f"{100 * s['hit_max_tree_depth']:.0f} %)")
-        lines.append(f"{self.gradients} gradients ({self.gradient_rounds} batched rounds); "
-                     f"{self.wall_time:.1f} s ({self.compile_time:.1f} s compiling)")
+        lines.append(
+            f"{self.n_chains} chains x {self.n_draws} draws "
+            f"(warm-up {self.settings['warmup']}); divergences {s['divergences']} "
+            f"(warm-up {s['warmup_divergences']}); acceptance "
+            f"{s['acceptance_rate_mean']:.2f}; tree depth {s['tree_depth_mean']:.2f} "
+            f"(max {self.settings['max_tree_depth']} reached in "
+            f"{100 * s['hit_max_tree_depth']:.0f} %)"
+        )
+        lines.append(
+            f"{self.gradients} gradients ({self.gradient_rounds} batched rounds); "
+            f"{self.wall_time:.1f} s ({self.compile_time:.1f} s compiling)"
+        )
         return "\n".join(lines)
 
     def to_inference_data(self):
@@ -1007,10 +1094,11 @@ class Posterior(eqx.Module):
         }
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            idata = az.from_dict(posterior={n: np.asarray(self.draws[n]) for n in self.names},
-                                 sample_stats={k: np.asarray(v)
-                                               for k, v in self.sample_stats.items()},
-                                 attrs=attrs)
+            idata = az.from_dict(
+                posterior={n: np.asarray(self.draws[n]) for n in self.names},
+                sample_stats={k: np.asarray(v) for k, v in self.sample_stats.items()},
+                attrs=attrs,
+            )
         idata.posterior.attrs.update(attrs)
         return idata
 
@@ -1044,14 +1132,28 @@ def _z_precision(prior: AbstractPrior, transform) -> float:
     return 1.0 / w**2 if math.isfinite(w) and w > 0 else 0.0
 
 
-def sample_least_squares(residual_fn, z, space: ParameterSpace, *, n_frames: int | None = None,
-                         residuals=None, jacobian=None, priors: dict | None = None,
-                         sigma: float | None = None,
-                         chains: int = 4, draws: int = 500, warmup: int = 300, seed: int = 0,
-                         max_tree_depth: int = 5, target_accept: float = 0.8,
-                         level: float = 0.95, adapt_metric: bool = True,
-                         init_scale: float = 1.0, laplace: dict | None = None,
-                         chain_method: str | None = None) -> Posterior:
+def sample_least_squares(
+    residual_fn,
+    z,
+    space: ParameterSpace,
+    *,
+    n_frames: int | None = None,
+    residuals=None,
+    jacobian=None,
+    priors: dict | None = None,
+    sigma: float | None = None,
+    chains: int = 4,
+    draws: int = 500,
+    warmup: int = 300,
+    seed: int = 0,
+    max_tree_depth: int = 5,
+    target_accept: float = 0.8,
+    level: float = 0.95,
+    adapt_metric: bool = True,
+    init_scale: float = 1.0,
+    laplace: dict | None = None,
+    chain_method: str | None = None,
+) -> Posterior:
     r"""Sample the posterior of a least-squares problem $r(z)$ around its optimum `z`.
 
     The engine of [`imrax.rheometry.posterior.sample`][], for any residual function.
@@ -1099,8 +1201,7 @@ def sample_least_squares(residual_fn, z, space: ParameterSpace, *, n_frames: int
         if residuals is None:
             residuals = eqx.filter_jit(lambda f, zz: f(zz))(residual_fn, jnp.asarray(z))
         if jacobian is None:
-            jacobian = eqx.filter_jit(lambda f, zz: jax.jacfwd(f)(zz))(residual_fn,
-                                                                         jnp.asarray(z))
+            jacobian = eqx.filter_jit(lambda f, zz: jax.jacfwd(f)(zz))(residual_fn, jnp.asarray(z))
     r0 = np.asarray(residuals, dtype=np.float64).ravel()
     if not np.all(np.isfinite(r0)):
         raise ValueError("the residuals at the optimum `z` are not finite.")
@@ -1116,11 +1217,13 @@ def sample_least_squares(residual_fn, z, space: ParameterSpace, *, n_frames: int
         if not np.isfinite(float(pri[n].log_prob(x_hat[n]))):
             raise ValueError(
                 f"the optimum {n} = {x_hat[n]:.6g} lies outside its prior {pri[n]}; "
-                f"widen it: `priors={{{n!r}: ...}}`.")
+                f"widen it: `priors={{{n!r}: ...}}`."
+            )
     S = float(r0 @ r0)
     s2 = S / N if sigma is None else float(sigma) ** 2
-    prec = np.array([_z_precision(pri[n], tr)
-                     for n, tr in zip(names, space.transforms, strict=True)])
+    prec = np.array(
+        [_z_precision(pri[n], tr) for n, tr in zip(names, space.transforms, strict=True)]
+    )
     H = J.T @ J / s2 + np.diag(prec)
     H = H + np.eye(p) * 1e-10 * max(float(np.max(np.diag(H))), 1e-300)
     cov = np.linalg.inv(H)
@@ -1129,22 +1232,34 @@ def sample_least_squares(residual_fn, z, space: ParameterSpace, *, n_frames: int
     # starts: Laplace draws, coordinates outside a prior's support put back at the optimum
     rng = np.random.default_rng(int(seed))
     z0 = z + init_scale * rng.standard_normal((chains, p)) @ L.T
-    zlh = np.array([_z_support(pri[n], tr)
-                    for n, tr in zip(names, space.transforms, strict=True)])
+    zlh = np.array([_z_support(pri[n], tr) for n, tr in zip(names, space.transforms, strict=True)])
     out = (z0 <= zlh[:, 0]) | (z0 >= zlh[:, 1])
     z0 = np.where(out, z, z0)
-    logpost = LogPosterior(residual_fn=residual_fn, space=space,
-                           priors=tuple(pri[n] for n in names), n_frames=N,
-                           sigma=None if sigma is None else float(sigma))
+    logpost = LogPosterior(
+        residual_fn=residual_fn,
+        space=space,
+        priors=tuple(pri[n] for n in names),
+        n_frames=N,
+        sigma=None if sigma is None else float(sigma),
+    )
     # the sampler's coordinates: the priors' bounds removed, the metric mapped to them
     bounds = _BoundMap(lo=jnp.asarray(zlh[:, 0]), hi=jnp.asarray(zlh[:, 1]))
     u_hat = np.asarray(bounds.to_u(jnp.asarray(z)))
     D = np.asarray(bounds.derivative(jnp.asarray(u_hat)))
     cov_u = cov / np.outer(D, D)
-    ch = nuts(_InSamplerCoordinates(logpost, bounds), np.asarray(bounds.to_u(jnp.asarray(z0))),
-              inverse_mass_matrix=cov_u, seed=seed, warmup=warmup, draws=draws,
-              max_tree_depth=max_tree_depth, target_accept=target_accept,
-              adapt_metric=adapt_metric, z_fallback=u_hat, chain_method=chain_method)
+    ch = nuts(
+        _InSamplerCoordinates(logpost, bounds),
+        np.asarray(bounds.to_u(jnp.asarray(z0))),
+        inverse_mass_matrix=cov_u,
+        seed=seed,
+        warmup=warmup,
+        draws=draws,
+        max_tree_depth=max_tree_depth,
+        target_accept=target_accept,
+        adapt_metric=adapt_metric,
+        z_fallback=u_hat,
+        chain_method=chain_method,
+    )
     zs = np.asarray(bounds.to_z(jnp.asarray(ch.z)))
     stats = dict(ch.stats)
     # the log posterior in z (the sampler's lp less the bound map's log Jacobian)
@@ -1153,19 +1268,41 @@ def sample_least_squares(residual_fn, z, space: ParameterSpace, *, n_frames: int
     draws_x = {n: np.asarray(phys[n], dtype=np.float64) for n in names}
     if laplace is None:
         laplace = _laplace_from_jacobian(z, r0, J, N, space, level, sigma)
-    settings = {"chains": int(chains), "draws": int(draws), "warmup": int(warmup),
-                "seed": int(seed), "max_tree_depth": int(max_tree_depth),
-                "target_accept": float(target_accept), "adapt_metric": bool(adapt_metric),
-                "init_scale": float(init_scale), "chain_method": ch.chain_method,
-                "noise": ("unknown (Jeffreys prior, marginalised)" if sigma is None
-                          else f"known sigma = {float(sigma):g}"),
-                "n_frames": N, "step_size": [float(e) for e in ch.step_size],
-                "started_at_optimum": int(np.sum(ch.started_at_fallback))}
-    return Posterior(names=names, draws=draws_x, z=zs, sample_stats=stats, priors=pri,
-                     diagnostics=_diagnostics(draws_x), laplace=laplace, level=float(level),
-                     settings=settings, wall_time=ch.wall_time, compile_time=ch.compile_time,
-                     gradients=ch.gradients, gradient_rounds=ch.gradient_rounds,
-                     warmup_divergences=int(np.sum(ch.warmup_divergences)))
+    settings = {
+        "chains": int(chains),
+        "draws": int(draws),
+        "warmup": int(warmup),
+        "seed": int(seed),
+        "max_tree_depth": int(max_tree_depth),
+        "target_accept": float(target_accept),
+        "adapt_metric": bool(adapt_metric),
+        "init_scale": float(init_scale),
+        "chain_method": ch.chain_method,
+        "noise": (
+            "unknown (Jeffreys prior, marginalised)"
+            if sigma is None
+            else f"known sigma = {float(sigma):g}"
+        ),
+        "n_frames": N,
+        "step_size": [float(e) for e in ch.step_size],
+        "started_at_optimum": int(np.sum(ch.started_at_fallback)),
+    }
+    return Posterior(
+        names=names,
+        draws=draws_x,
+        z=zs,
+        sample_stats=stats,
+        priors=pri,
+        diagnostics=_diagnostics(draws_x),
+        laplace=laplace,
+        level=float(level),
+        settings=settings,
+        wall_time=ch.wall_time,
+        compile_time=ch.compile_time,
+        gradients=ch.gradients,
+        gradient_rounds=ch.gradient_rounds,
+        warmup_divergences=int(np.sum(ch.warmup_divergences)),
+    )
 
 
 def _laplace_from_jacobian(z, r, J, N, space, level, sigma):
@@ -1184,11 +1321,22 @@ def _laplace_from_jacobian(z, r, J, N, space, level, sigma):
     return {n: (float(mid[n]), float(lo[n]), float(hi[n])) for n in space.names}
 
 
-def sample(fit, *, priors: dict | None = None, chains: int = 4, draws: int = 500,
-           warmup: int = 300, seed: int = 0, max_tree_depth: int = 5,
-           target_accept: float = 0.8, sigma: float | None = None, level: float = 0.95,
-           adapt_metric: bool = True, init_scale: float = 1.0,
-           chain_method: str | None = None) -> Posterior:
+def sample(
+    fit,
+    *,
+    priors: dict | None = None,
+    chains: int = 4,
+    draws: int = 500,
+    warmup: int = 300,
+    seed: int = 0,
+    max_tree_depth: int = 5,
+    target_accept: float = 0.8,
+    sigma: float | None = None,
+    level: float = 0.95,
+    adapt_metric: bool = True,
+    init_scale: float = 1.0,
+    chain_method: str | None = None,
+) -> Posterior:
     r"""Sample the posterior of a fit's parameters with NUTS.
 
     The likelihood is the fit's own residual function
@@ -1229,16 +1377,33 @@ def sample(fit, *, priors: dict | None = None, chains: int = 4, draws: int = 500
     J = np.asarray(fit.jacobian, dtype=np.float64)
     unc = fit.uncertainty(level) if sigma is None else None
     if unc is not None:
-        lap = {n: (float(unc.estimate[k]), float(unc.lower[k]), float(unc.upper[k]))
-               for k, n in enumerate(unc.names)}
+        lap = {
+            n: (float(unc.estimate[k]), float(unc.lower[k]), float(unc.upper[k]))
+            for k, n in enumerate(unc.names)
+        }
     else:
         lap = None
     post = sample_least_squares(
-        _ProblemResiduals(problem), np.asarray(fit.z), space, n_frames=fit.n_frames,
-        residuals=r, jacobian=J.reshape(r.size, -1), priors=priors, sigma=sigma, chains=chains,
-        draws=draws, warmup=warmup, seed=seed, max_tree_depth=max_tree_depth,
-        target_accept=target_accept, level=level, adapt_metric=adapt_metric,
-        init_scale=init_scale, laplace=lap, chain_method=chain_method)
+        _ProblemResiduals(problem),
+        np.asarray(fit.z),
+        space,
+        n_frames=fit.n_frames,
+        residuals=r,
+        jacobian=J.reshape(r.size, -1),
+        priors=priors,
+        sigma=sigma,
+        chains=chains,
+        draws=draws,
+        warmup=warmup,
+        seed=seed,
+        max_tree_depth=max_tree_depth,
+        target_accept=target_accept,
+        level=level,
+        adapt_metric=adapt_metric,
+        init_scale=init_scale,
+        laplace=lap,
+        chain_method=chain_method,
+    )
     return post
 
 
@@ -1250,8 +1415,15 @@ def sample(fit, *, priors: dict | None = None, chains: int = 4, draws: int = 500
 _DISPLAY = {"m": (1e6, "um"), "s": (1e6, "us")}
 
 
-def plot_corner(posterior: Posterior, path=None, *, names=None, truth: dict | None = None,
-                bins: int = 30, max_points: int = 4000):
+def plot_corner(
+    posterior: Posterior,
+    path=None,
+    *,
+    names=None,
+    truth: dict | None = None,
+    bins: int = 30,
+    max_points: int = 4000,
+):
     """A corner plot of the draws: histograms on the diagonal (median and equal-tailed
     interval dashed, the Laplace interval dotted, where it falls inside the draws' range),
     the draws of every pair below it; log axes for positive parameters spanning more than
@@ -1280,8 +1452,7 @@ def plot_corner(posterior: Posterior, path=None, *, names=None, truth: dict | No
     scale = {n: _DISPLAY.get(unit[n], (1.0, unit[n]))[0] for n in names}
     shown = {n: _DISPLAY.get(unit[n], (1.0, unit[n]))[1] for n in names}
     flat = {n: scale[n] * np.ravel(posterior.draws[n]) for n in names}
-    logax = {n: bool(np.all(flat[n] > 0) and np.max(flat[n]) > 3 * np.min(flat[n]))
-             for n in names}
+    logax = {n: bool(np.all(flat[n] > 0) and np.max(flat[n]) > 3 * np.min(flat[n])) for n in names}
 
     def limits(n):
         lo, hi = float(np.min(flat[n])), float(np.max(flat[n]))
@@ -1299,8 +1470,11 @@ def plot_corner(posterior: Posterior, path=None, *, names=None, truth: dict | No
 
     def label(n):
         base = _base_name(n)
-        return _LABELS.get(base, base) + n[len(n.split("[")[0]):] + (
-            f" [{shown[n]}]" if shown[n] not in ("", "-") else "")
+        return (
+            _LABELS.get(base, base)
+            + n[len(n.split("[")[0]) :]
+            + (f" [{shown[n]}]" if shown[n] not in ("", "-") else "")
+        )
 
     for i, ni in enumerate(names):
         for j, nj in enumerate(names):
@@ -1311,8 +1485,11 @@ def plot_corner(posterior: Posterior, path=None, *, names=None, truth: dict | No
             if i == j:
                 x = flat[ni]
                 lo_, hi_ = lim[ni]
-                edges = (np.geomspace(x.min(), x.max(), bins + 1) if logax[ni]
-                         else np.linspace(x.min(), x.max(), bins + 1))
+                edges = (
+                    np.geomspace(x.min(), x.max(), bins + 1)
+                    if logax[ni]
+                    else np.linspace(x.min(), x.max(), bins + 1)
+                )
                 if x.max() > x.min():
                     ax.hist(x, bins=edges, color="0.35", histtype="stepfilled", alpha=0.6)
                 lo, hi = posterior.interval(ni)
@@ -1327,11 +1504,11 @@ def plot_corner(posterior: Posterior, path=None, *, names=None, truth: dict | No
                     ax.axvline(scale[ni] * truth[ni], color="C2", lw=1.2)
                 ax.set_yticks([])
             else:
-                ax.scatter(flat[nj][::step], flat[ni][::step], s=2, color="0.2", alpha=0.3,
-                           rasterized=True)
+                ax.scatter(
+                    flat[nj][::step], flat[ni][::step], s=2, color="0.2", alpha=0.3, rasterized=True
+                )
                 if nj in truth and ni in truth:
-                    ax.plot(scale[nj] * truth[nj], scale[ni] * truth[ni], "s", color="C2",
-                            ms=4)
+                    ax.plot(scale[nj] * truth[nj], scale[ni] * truth[ni], "s", color="C2", ms=4)
                 if logax[ni]:
                     ax.set_yscale("log")
                 ax.set_ylim(*lim[ni])
@@ -1351,8 +1528,10 @@ def plot_corner(posterior: Posterior, path=None, *, names=None, truth: dict | No
                 ax.set_ylabel(label(ni))
             elif i != j:
                 ax.set_yticklabels([])
-    fig.suptitle(f"posterior: {posterior.n_chains} chains x {posterior.n_draws} draws; "
-                 f"dashed: median and {100 * posterior.level:g} % interval, dotted: Laplace")
+    fig.suptitle(
+        f"posterior: {posterior.n_chains} chains x {posterior.n_draws} draws; "
+        f"dashed: median and {100 * posterior.level:g} % interval, dotted: Laplace"
+    )
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

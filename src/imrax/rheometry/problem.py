@@ -56,8 +56,7 @@ class JointMisfit(eqx.Module):
     def per_record(self, z):
         """The per-record unconstrained vectors, shape `(K, s + l)`."""
         zs, zl = self.split(z)
-        return jnp.concatenate([jnp.broadcast_to(zs, (self.n_records, zs.shape[0])), zl],
-                               axis=1)
+        return jnp.concatenate([jnp.broadcast_to(zs, (self.n_records, zs.shape[0])), zl], axis=1)
 
     def full_names(self) -> list[tuple[str, int | None]]:
         """`(name, record index or None)` for each entry of the full vector `z`."""

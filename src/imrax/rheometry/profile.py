@@ -102,13 +102,22 @@ class Profile(eqx.Module):
 
     def as_dict(self) -> dict:
         """JSON-ready: the interval, whether each side is bounded, the Laplace interval."""
-        return {"label": self.label, "exponents": dict(self.exponents),
-                "method": "profile", "level": self.level, "estimate": self.estimate,
-                "lower": self.lower, "upper": self.upper,
-                "lower_bounded": self.lower_bounded, "upper_bounded": self.upper_bounded,
-                "laplace_lower": self.laplace[0], "laplace_upper": self.laplace[1],
-                "grid_points": int(self.psi.size), "failed_points": int(np.sum(~self.ok)),
-                "wall_time_s": self.wall_time}
+        return {
+            "label": self.label,
+            "exponents": dict(self.exponents),
+            "method": "profile",
+            "level": self.level,
+            "estimate": self.estimate,
+            "lower": self.lower,
+            "upper": self.upper,
+            "lower_bounded": self.lower_bounded,
+            "upper_bounded": self.upper_bounded,
+            "laplace_lower": self.laplace[0],
+            "laplace_upper": self.laplace[1],
+            "grid_points": int(self.psi.size),
+            "failed_points": int(np.sum(~self.ok)),
+            "wall_time_s": self.wall_time,
+        }
 
     def contains(self, value: float) -> bool:
         return bool(self.lower <= value <= self.upper)
@@ -130,8 +139,13 @@ class Profile(eqx.Module):
         ax.plot(x[ok], self.deviance[ok], "o-", color="C0", ms=3, label="profile $D$")
         if np.any(~ok):
             ax.plot(x[~ok], self.deviance[~ok], "x", color="C3", label="re-fit not converged")
-        ax.axhline(self.threshold, color="0.4", lw=0.8, ls="--",
-                   label=f"threshold ({100 * self.level:g} %)")
+        ax.axhline(
+            self.threshold,
+            color="0.4",
+            lw=0.8,
+            ls="--",
+            label=f"threshold ({100 * self.level:g} %)",
+        )
         ax.axvspan(self.lower, self.upper, color="C0", alpha=0.12, label="profile interval")
         for v in self.laplace:
             ax.axvline(v, color="C1", lw=1, ls=":")
@@ -148,13 +162,22 @@ class Profile(eqx.Module):
             pad = 0.04 * (hi - lo)
             ax.set_xlim(lo - pad, hi + pad)
         if self.laplace[0] < lo or self.laplace[1] > hi:
-            ax.text(0.02, 0.97, f"Laplace: [{self.laplace[0]:.3g}, {self.laplace[1]:.3g}]",
-                    transform=ax.transAxes, fontsize=7, va="top", color="C1")
+            ax.text(
+                0.02,
+                0.97,
+                f"Laplace: [{self.laplace[0]:.3g}, {self.laplace[1]:.3g}]",
+                transform=ax.transAxes,
+                fontsize=7,
+                va="top",
+                color="C1",
+            )
         unit = UNITS.get(self.label, "")
         ax.set_xlabel(LABELS.get(self.label, self.label) + (f" [{unit}]" if unit else ""))
         ax.set_ylabel(r"$D = \Delta\|r\|^2/\hat\sigma^2$")
-        top = max(3 * self.threshold, float(np.nanmin(
-            [np.nanmax(np.where(ok, self.deviance, np.nan)), 4 * self.threshold])))
+        top = max(
+            3 * self.threshold,
+            float(np.nanmin([np.nanmax(np.where(ok, self.deviance, np.nan)), 4 * self.threshold])),
+        )
         ax.set_ylim(0, top)
         ax.legend(fontsize=7, loc="upper right")
         if fig is not None and path is not None:
@@ -172,13 +195,19 @@ def _direction(fit, what, unc):
     space = fit.space
     log = {n for n, tr in zip(names, space.transforms) if isinstance(tr, LogTransform)}
     if isinstance(what, str) and what in ("elastic", "viscous"):
-        comb = (unc.best_elastic_combination() if what == "elastic"
-                else unc.best_viscous_combination())
+        comb = (
+            unc.best_elastic_combination() if what == "elastic" else unc.best_viscous_combination()
+        )
         if comb is None:
-            raise ValueError(f"`what`={what!r}: this fit has no "
-                             f"{'shear modulus' if what == 'elastic' else 'viscosity'}.")
+            raise ValueError(
+                f"`what`={what!r}: this fit has no "
+                f"{'shear modulus' if what == 'elastic' else 'viscosity'}."
+            )
         return _direction(fit, comb["exponents"], unc)[:1] + (
-            comb["label"], comb["exponents"], True)
+            comb["label"],
+            comb["exponents"],
+            True,
+        )
     if isinstance(what, str):
         name = canonical_name(what)
         if name not in names:
@@ -194,17 +223,22 @@ def _direction(fit, what, unc):
             if name not in names:
                 raise ValueError(f"`what`: {n!r} was not fitted; fitted: {names}.")
             if name not in log:
-                raise ValueError(f"`what`: {n!r} is not log-transformed; a combination is "
-                                 "log-linear (a product of powers of positive parameters).")
+                raise ValueError(
+                    f"`what`: {n!r} is not log-transformed; a combination is "
+                    "log-linear (a product of powers of positive parameters)."
+                )
             c[names.index(name)] = float(e)
             exps[name] = float(e)
         if len(exps) == 1 and abs(next(iter(exps.values())) - 1.0) < 1e-15:
             return _direction(fit, next(iter(exps)), unc)
-        label = " ".join(LABELS.get(n, n) + ("" if abs(e - 1) < 1e-12 else f"^{e:.3f}")
-                         for n, e in exps.items())
+        label = " ".join(
+            LABELS.get(n, n) + ("" if abs(e - 1) < 1e-12 else f"^{e:.3f}") for n, e in exps.items()
+        )
         return c, label, exps, True
-    raise ValueError("`what` must be a fitted parameter's name, 'elastic', 'viscous' or a "
-                     f"dict {{name: exponent}}; got {what!r}.")
+    raise ValueError(
+        "`what` must be a fitted parameter's name, 'elastic', 'viscous' or a "
+        f"dict {{name: exponent}}; got {what!r}."
+    )
 
 
 def _to_physical(fit, c, psi, log):
@@ -238,8 +272,17 @@ def _crossing(s, root, inside, outside, q):
     return s[inside] + f * (s[outside] - s[inside])
 
 
-def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None = None,
-            extend: int = 2, max_z: float = 6.9, max_iterations: int = 30) -> Profile:
+def profile(
+    fit,
+    what,
+    *,
+    level: float = 0.95,
+    n: int = 13,
+    span: float | None = None,
+    extend: int = 2,
+    max_z: float = 6.9,
+    max_iterations: int = 30,
+) -> Profile:
     r"""The profile likelihood of one parameter or combination of a fit, and its interval.
 
     **Arguments:**
@@ -321,10 +364,12 @@ def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None =
         origins = origin(offsets)
         rss, ws, ok = [], [], []
         for i in range(0, offsets.size, batch):
-            sub = Subspace(problem=problem, origin=jnp.asarray(origins[i:i + batch]),
-                           basis=jnp.asarray(B))
-            sol = engine.solve(sub, jnp.asarray(w0[i:i + batch]), solver=solver,
-                               max_iterations=max_iterations)
+            sub = Subspace(
+                problem=problem, origin=jnp.asarray(origins[i : i + batch]), basis=jnp.asarray(B)
+            )
+            sol = engine.solve(
+                sub, jnp.asarray(w0[i : i + batch]), solver=solver, max_iterations=max_iterations
+            )
             r = np.asarray(sol.residuals, dtype=np.float64).reshape(batch, -1)
             rss.append(np.sum(r**2, axis=1))
             ws.append(np.asarray(sol.z))
@@ -343,10 +388,16 @@ def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None =
             starts = []
             for j in range(offsets.size):
                 side = np.sign(offsets[j])
-                inner = np.flatnonzero((np.sign(offsets) == side) & np.isfinite(rss)
-                                       & (np.abs(offsets) < abs(offsets[j])))
-                starts.append(ws[inner[np.argmax(np.abs(offsets[inner]))]] if inner.size
-                              else np.zeros(B.shape[1]))
+                inner = np.flatnonzero(
+                    (np.sign(offsets) == side)
+                    & np.isfinite(rss)
+                    & (np.abs(offsets) < abs(offsets[j]))
+                )
+                starts.append(
+                    ws[inner[np.argmax(np.abs(offsets[inner]))]]
+                    if inner.size
+                    else np.zeros(B.shape[1])
+                )
             idx = np.flatnonzero(offsets != 0)
             r2, w2, ok2 = run(offsets[idx], np.asarray(starts)[idx])
             better = r2 < rss[idx] - 0.01 * s2  # lowers D by more than 0.01
@@ -415,24 +466,41 @@ def profile(fit, what, *, level: float = 0.95, n: int = 13, span: float | None =
     ends = {}
     for side in (-1, 1):
         inside, outside = _bracket(offsets, dev, thr, side)
-        ends[side] = (offsets[inside] if outside is None
-                      else _crossing(offsets, root, inside, outside, q), outside is not None)
+        ends[side] = (
+            offsets[inside] if outside is None else _crossing(offsets, root, inside, outside, q),
+            outside is not None,
+        )
     (lo_s, lower_bounded), (hi_s, upper_bounded) = ends[-1], ends[1]
     psi = psi_hat + offsets
     vals = _to_physical(fit, c, psi, log)
     lo, hi = _to_physical(fit, c, np.array([psi_hat + lo_s, psi_hat + hi_s]), log)
     lap = _to_physical(fit, c, np.array([psi_hat - q * se, psi_hat + q * se]), log)
     est = float(_to_physical(fit, c, np.array([psi_hat]), log)[0])
-    return Profile(label=label, exponents=exps, log=bool(log), psi=psi, values=vals,
-                   deviance=dev, ok=ok, threshold=thr, level=float(level), estimate=est,
-                   lower=float(min(lo, hi)), upper=float(max(lo, hi)),
-                   lower_bounded=bool(lower_bounded), upper_bounded=bool(upper_bounded),
-                   laplace=(float(min(lap)), float(max(lap))), z=zs,
-                   better_optimum=bool(better), wall_time=time.perf_counter() - t0)
+    return Profile(
+        label=label,
+        exponents=exps,
+        log=bool(log),
+        psi=psi,
+        values=vals,
+        deviance=dev,
+        ok=ok,
+        threshold=thr,
+        level=float(level),
+        estimate=est,
+        lower=float(min(lo, hi)),
+        upper=float(max(lo, hi)),
+        lower_bounded=bool(lower_bounded),
+        upper_bounded=bool(upper_bounded),
+        laplace=(float(min(lap)), float(max(lap))),
+        z=zs,
+        better_optimum=bool(better),
+        wall_time=time.perf_counter() - t0,
+    )
 
 
-def profile_all(fit, *, names=None, level: float = 0.95, combinations=("elastic",),
-                **kwargs) -> dict:
+def profile_all(
+    fit, *, names=None, level: float = 0.95, combinations=("elastic",), **kwargs
+) -> dict:
     """Profiles of the fitted parameters `names` (default: every one of a single record,
     the shared ones of several) and of the named combinations that apply to the fit:
     `{label: Profile}`. Keyword arguments go to [`imrax.rheometry.profile.profile`][]."""
@@ -464,15 +532,20 @@ def plot_profiles(profiles: dict, path=None, title: str | None = None):
     k = len(profiles)
     cols = min(k, 3)
     rows = -(-k // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.4 * rows),
-                             constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.6 * cols, 3.4 * rows), constrained_layout=True, squeeze=False
+    )
     for ax, prof in zip(axes.ravel(), profiles.values()):
         prof.plot(ax=ax)
         if not (prof.lower_bounded and prof.upper_bounded):
-            ax.set_title("not bounded by the data on the "
-                         + ("low" if not prof.lower_bounded else "")
-                         + (" and " if not (prof.lower_bounded or prof.upper_bounded) else "")
-                         + ("high" if not prof.upper_bounded else "") + " side", fontsize=8)
+            ax.set_title(
+                "not bounded by the data on the "
+                + ("low" if not prof.lower_bounded else "")
+                + (" and " if not (prof.lower_bounded or prof.upper_bounded) else "")
+                + ("high" if not prof.upper_bounded else "")
+                + " side",
+                fontsize=8,
+            )
     for ax in axes.ravel()[k:]:
         ax.set_visible(False)
     for ax in axes.ravel()[1:k]:
@@ -496,9 +569,18 @@ def with_profile_intervals(rows: list, profiles: dict) -> list:
         if prof is None or row.get("record") is not None:
             out.append({**row, "interval": "laplace"})
             continue
-        out.append({**row, "interval": "profile", "lower": prof.lower, "upper": prof.upper,
-                    "lower_bounded": prof.lower_bounded, "upper_bounded": prof.upper_bounded,
-                    "laplace_lower": row["lower"], "laplace_upper": row["upper"]})
+        out.append(
+            {
+                **row,
+                "interval": "profile",
+                "lower": prof.lower,
+                "upper": prof.upper,
+                "lower_bounded": prof.lower_bounded,
+                "upper_bounded": prof.upper_bounded,
+                "laplace_lower": row["lower"],
+                "laplace_upper": row["upper"],
+            }
+        )
     return out
 
 
@@ -507,15 +589,17 @@ def format_profiles(profiles: dict) -> str:
     (">" / "<" where the data do not bound a side within the explored range) and the
     Laplace interval."""
     level = next(iter(profiles.values())).level if profiles else 0.95
-    lines = [f"profile-likelihood {100 * level:g} % intervals (the others re-fitted at each "
-             "point)",
-             f"  {'quantity':<28} {'value':>11}   {'profile interval':<27} "
-             f"{'Laplace interval':<27}"]
+    lines = [
+        f"profile-likelihood {100 * level:g} % intervals (the others re-fitted at each point)",
+        f"  {'quantity':<28} {'value':>11}   {'profile interval':<27} {'Laplace interval':<27}",
+    ]
     for label, p in profiles.items():
         lo = f"{'<' if not p.lower_bounded else ''}{p.lower:.4g}"
         hi = f"{'>' if not p.upper_bounded else ''}{p.upper:.4g}"
         name = LABELS.get(label, label)
-        lines.append(f"  {name:<28} {p.estimate:11.5g}   [{lo:>11}, {hi:>11}]  "
-                     f"[{p.laplace[0]:11.4g}, {p.laplace[1]:11.4g}]"
-                     + ("" if p.ok.all() else f"  ({int(np.sum(~p.ok))} re-fits not converged)"))
+        lines.append(
+            f"  {name:<28} {p.estimate:11.5g}   [{lo:>11}, {hi:>11}]  "
+            f"[{p.laplace[0]:11.4g}, {p.laplace[1]:11.4g}]"
+            + ("" if p.ok.all() else f"  ({int(np.sum(~p.ok))} re-fits not converged)")
+        )
     return "\n".join(lines)

@@ -10,9 +10,18 @@ import pathlib
 
 import numpy as np
 
-from .records import (_PIXEL_UNIT, _RADIUS_UNITS, _TIME_UNITS, CombinePolicy, NanPolicy,
-                      NonpositivePolicy, RadiusData, _check_choice, _positive_scalar,
-                      _validate)
+from .records import (
+    _PIXEL_UNIT,
+    _RADIUS_UNITS,
+    _TIME_UNITS,
+    CombinePolicy,
+    NanPolicy,
+    NonpositivePolicy,
+    RadiusData,
+    _check_choice,
+    _positive_scalar,
+    _validate,
+)
 
 __all__ = ["load_csv", "load_nondimensional"]
 
@@ -128,9 +137,7 @@ def _combine(a: np.ndarray, b: np.ndarray, combine: str) -> np.ndarray:
         return np.where(count > 0, total / np.maximum(count, 1.0), np.nan)
 
 
-def _read_radius(
-    header, rows, radius_column, combine, path
-) -> tuple[np.ndarray, str]:
+def _read_radius(header, rows, radius_column, combine, path) -> tuple[np.ndarray, str]:
     """Read one radius column, or two combined; returns `(R, label)`."""
     _check_choice(combine, "combine", ("mean", "first", "second"))
     if isinstance(radius_column, str):
@@ -141,8 +148,7 @@ def _read_radius(
     cols = tuple(radius_column)
     if len(cols) != 2 or not all(isinstance(c, str) for c in cols):
         raise ValueError(
-            f"`radius_column` must be a column name or a tuple of two names, got "
-            f"{radius_column!r}."
+            f"`radius_column` must be a column name or a tuple of two names, got {radius_column!r}."
         )
     a = _column(header, rows, cols[0], "radius_column", path)
     b = _column(header, rows, cols[1], "radius_column", path)
@@ -230,9 +236,7 @@ def load_csv(
         where=f" in file '{path}'",
         row=_file_row,
     )
-    return RadiusData(
-        t, R, w, name=path.stem if name is None else name, source=str(path)
-    )
+    return RadiusData(t, R, w, name=path.stem if name is None else name, source=str(path))
 
 
 def load_nondimensional(

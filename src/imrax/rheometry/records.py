@@ -32,7 +32,6 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-
 __all__ = ["RadiusData", "from_arrays"]
 
 
@@ -87,9 +86,7 @@ class RadiusData(eqx.Module):
     def __init__(self, t, R, weights=None, *, name: str = "", source: str = ""):
         self.t = _as_float_array(t)
         self.R = _as_float_array(R)
-        self.weights = (
-            jnp.ones_like(self.R) if weights is None else _as_float_array(weights)
-        )
+        self.weights = jnp.ones_like(self.R) if weights is None else _as_float_array(weights)
         self.name = str(name)
         self.source = str(source)
 
@@ -139,9 +136,7 @@ class RadiusData(eqx.Module):
         A new `RadiusData` with times `t + dt`. For example `data.shift(-data.t_Rmax)` puts
         the maximum radius at $t = 0$.
         """
-        return RadiusData(
-            self.t + dt, self.R, self.weights, name=self.name, source=self.source
-        )
+        return RadiusData(self.t + dt, self.R, self.weights, name=self.name, source=self.source)
 
     def window(self, t_min=None, t_max=None) -> "RadiusData":
         """Keep only the frames with `t_min <= t <= t_max` (host-side cropping).
@@ -164,9 +159,7 @@ class RadiusData(eqx.Module):
         lo = _optional_finite(t_min, "t_min")
         hi = _optional_finite(t_max, "t_max")
         if lo is not None and hi is not None and lo > hi:
-            raise ValueError(
-                f"`t_min` ({lo:g} s) must not exceed `t_max` ({hi:g} s): swap them."
-            )
+            raise ValueError(f"`t_min` ({lo:g} s) must not exceed `t_max` ({hi:g} s): swap them.")
         t = np.asarray(self.t, dtype=np.float64)
         keep = np.ones(t.shape, dtype=bool)
         if lo is not None:
@@ -222,8 +215,7 @@ def _positive_scalar(value, argname: str, unit: str) -> float:
         ) from None
     if not (math.isfinite(x) and x > 0):
         raise ValueError(
-            f"`{argname}` must be a finite positive number [{unit}], got {x}: pass a "
-            "value > 0."
+            f"`{argname}` must be a finite positive number [{unit}], got {x}: pass a value > 0."
         )
     return x
 
@@ -231,8 +223,7 @@ def _positive_scalar(value, argname: str, unit: str) -> float:
 def _check_choice(value, argname: str, choices: Sequence[str]) -> None:
     if value not in choices:
         raise ValueError(
-            f"`{argname}` must be one of {', '.join(repr(c) for c in choices)}; got "
-            f"{value!r}."
+            f"`{argname}` must be one of {', '.join(repr(c) for c in choices)}; got {value!r}."
         )
 
 
@@ -256,9 +247,7 @@ def _validate(
     _check_choice(nan, "nan", ("drop", "error"))
     _check_choice(nonpositive, "nonpositive", ("error", "drop"))
     if t.ndim != 1:
-        raise ValueError(
-            f"{t_label}{where} must be 1-D (one time per frame), got shape {t.shape}."
-        )
+        raise ValueError(f"{t_label}{where} must be 1-D (one time per frame), got shape {t.shape}.")
     if R.shape != t.shape:
         raise ValueError(
             f"{R_label}{where} must have the same shape as {t_label}, got {R.shape} and "

@@ -126,8 +126,7 @@ class FitResult(eqx.Module):
                 gel = set(gel_parameters(self.misfit.bubble))
             except ValueError:
                 gel = set()
-            return (tuple(n for n in names if n in gel),
-                    tuple(n for n in names if n not in gel))
+            return (tuple(n for n in names if n in gel), tuple(n for n in names if n not in gel))
         return self.misfit.shared, self.misfit.local
 
     # ----------------------------------------------------------------------------------
@@ -145,8 +144,7 @@ class FitResult(eqx.Module):
         _, local = self._split()
         if isinstance(self.misfit, Misfit):
             return [{n: self.params[n] for n in local}]
-        return [{n: self.params[f"{n}[{rec}]"] for n in local}
-                for rec in self.misfit.names]
+        return [{n: self.params[f"{n}[{rec}]"] for n in local} for rec in self.misfit.names]
 
     def sections(self) -> dict:
         """`{"shared": self.shared, "records": self.records}`."""
@@ -201,18 +199,27 @@ class FitResult(eqx.Module):
         if isinstance(self.misfit, Misfit):
             keys = [(n, None if n in shared else self.record_names[0]) for n in self.names]
         else:
-            keys = [(n, None if k is None else self.misfit.names[k])
-                    for n, k in self.misfit.full_names()]
+            keys = [
+                (n, None if k is None else self.misfit.names[k])
+                for n, k in self.misfit.full_names()
+            ]
         for i, (name, rec) in enumerate(keys):
             label = _LABELS.get(name, name)
-            if name == "R0" and not isinstance(self.misfit, Misfit) and \
-                    "start_radius" in local:
+            if name == "R0" and not isinstance(self.misfit, Misfit) and "start_radius" in local:
                 label = "R_eq"
-            rows.append({"name": name, "label": label, "record": rec,
-                         "value": float(unc.estimate[i]), "se": float(unc.se[i]),
-                         "lower": float(unc.lower[i]), "upper": float(unc.upper[i]),
-                         "unit": _UNITS.get(name, ""),
-                         "identified": unc.identified(unc.names[i])})
+            rows.append(
+                {
+                    "name": name,
+                    "label": label,
+                    "record": rec,
+                    "value": float(unc.estimate[i]),
+                    "se": float(unc.se[i]),
+                    "lower": float(unc.lower[i]),
+                    "upper": float(unc.upper[i]),
+                    "unit": _UNITS.get(name, ""),
+                    "identified": unc.identified(unc.names[i]),
+                }
+            )
         return rows
 
     # ----------------------------------------------------------------------------------
@@ -250,8 +257,10 @@ class FitResult(eqx.Module):
                 "sigma_rel": self.sigma,
                 "sigma_m": self.sigma * float(self.misfit.R_scale),
                 **common,
-                "correlation": {"names": [LABELS.get(n, n) for n in self.names],
-                                "matrix": np.round(unc.corr, 6).tolist()},
+                "correlation": {
+                    "names": [LABELS.get(n, n) for n in self.names],
+                    "matrix": np.round(unc.corr, 6).tolist(),
+                },
                 "elastic_pressure_at_max": unc.elastic_pressure_at_max(),
                 "best_viscous_combination": unc.best_viscous_combination(),
             }
@@ -278,15 +287,20 @@ class FitResult(eqx.Module):
         # traced, so that a fitted value outside a constructor's range (e.g. a G < 0 fitted
         # on a linear scale) is evaluated as the fit did instead of rejected
         bubble, t0 = eqx.filter_jit(lambda mm, zz: mm.bubble_and_offset(zz))(
-            m, jnp.asarray(self.record_z(k)))
+            m, jnp.asarray(self.record_z(k))
+        )
         t0 = float(t0)
         if t is None:
             t = np.linspace(max(float(m.t[0]), -t0), float(m.t_window), n)
         t = np.asarray(t, dtype=np.float64)
         ts = np.clip(t + t0, 0.0, None)
-        R = eqx.filter_jit(lambda bb, tt: simulate(bb, tt[-1], ts=tt, rtol=m.rtol, atol=m.atol,
-                                                   max_steps=max(m.max_steps, 50_000)).R)(
-            bubble, jnp.asarray(ts))
+        R = eqx.filter_jit(
+            lambda bb, tt: (
+                simulate(
+                    bb, tt[-1], ts=tt, rtol=m.rtol, atol=m.atol, max_steps=max(m.max_steps, 50_000)
+                ).R
+            )
+        )(bubble, jnp.asarray(ts))
         return t, np.asarray(R)
 
 

@@ -30,10 +30,10 @@ import time
 import equinox as eqx
 import numpy as np
 
-from .._plotting import require_matplotlib
 from .. import sweep
 from .._bubble import Bubble
 from .._parameters import with_parameters
+from .._plotting import require_matplotlib
 from ..presets import preset
 from .data import RadiusData, load_csv
 from .losses import unreached_frames
@@ -71,6 +71,7 @@ def _base(model, **kwargs):
     if isinstance(model, Bubble):
         return model
     return preset(f"agarose-0.3-{model}", **kwargs)
+
 
 _AMPLITUDE = "amplitude_Pa"
 _AMPLITUDE_LIKE = re.compile(r"^amplitude", re.IGNORECASE)
@@ -148,31 +149,44 @@ def check_amplitudes(amplitudes, labels=None) -> np.ndarray:
     **Raises:** `ValueError` naming the offending value.
     """
     a = np.asarray(amplitudes, dtype=np.float64).reshape(-1)
-    labels = list(labels) if labels is not None else [f"`amplitudes[{i}]`"
-                                                      for i in range(a.size)]
+    labels = list(labels) if labels is not None else [f"`amplitudes[{i}]`" for i in range(a.size)]
     for i, v in enumerate(a):
         if not math.isfinite(v):
-            raise ValueError(f"{labels[i]}: the amplitude {v} is not finite: give the pulse "
-                             "amplitude in Pa, e.g. -24e6.")
+            raise ValueError(
+                f"{labels[i]}: the amplitude {v} is not finite: give the pulse "
+                "amplitude in Pa, e.g. -24e6."
+            )
         if v == 0:
-            raise ValueError(f"{labels[i]}: the amplitude is 0: give the pulse amplitude in "
-                             "Pa (negative: tension), e.g. -24e6.")
+            raise ValueError(
+                f"{labels[i]}: the amplitude is 0: give the pulse amplitude in "
+                "Pa (negative: tension), e.g. -24e6."
+            )
     if a.size:
         big = float(np.max(np.abs(a)))
         if big < 1e3:
-            raise ValueError(f"{labels[int(np.argmax(np.abs(a)))]}: amplitudes of at most "
-                             f"{big:g} Pa look like MPa: give them in Pa (e.g. -24e6 for "
-                             "-24 MPa).")
+            raise ValueError(
+                f"{labels[int(np.argmax(np.abs(a)))]}: amplitudes of at most "
+                f"{big:g} Pa look like MPa: give them in Pa (e.g. -24e6 for "
+                "-24 MPa)."
+            )
         for i, v in enumerate(a):
             if abs(v) * 1e4 <= big:
-                raise ValueError(f"{labels[i]}: the amplitude {v:g} Pa is {big / abs(v):.0e} "
-                                 f"times smaller than the series' largest ({big:g} Pa): "
-                                 "mixed units? give every amplitude in Pa.")
+                raise ValueError(
+                    f"{labels[i]}: the amplitude {v:g} Pa is {big / abs(v):.0e} "
+                    f"times smaller than the series' largest ({big:g} Pa): "
+                    "mixed units? give every amplitude in Pa."
+                )
     return a
 
 
-def load_manifest(path, *, time_column: str = "t_s", radius_column="R_m",
-                  time_unit: str = "s", radius_unit: str = "m") -> list[SeriesRecord]:
+def load_manifest(
+    path,
+    *,
+    time_column: str = "t_s",
+    radius_column="R_m",
+    time_unit: str = "s",
+    radius_unit: str = "m",
+) -> list[SeriesRecord]:
     """Read a series manifest and its records.
 
     The manifest is a CSV file with the header `file,amplitude_Pa` and one row per record:
@@ -199,30 +213,40 @@ def load_manifest(path, *, time_column: str = "t_s", radius_column="R_m",
         raise ValueError(f"no manifest at '{path}': check the path.")
     where = f"manifest '{path}'"
     with open(path, newline="", encoding="utf-8-sig") as f:
-        lines = [(n, [s.strip() for s in fields])
-                 for n, fields in enumerate(csv.reader(f), start=1)
-                 if fields and any(s.strip() for s in fields)]
+        lines = [
+            (n, [s.strip() for s in fields])
+            for n, fields in enumerate(csv.reader(f), start=1)
+            if fields and any(s.strip() for s in fields)
+        ]
     if not lines:
-        raise ValueError(f"{where} is empty: write the header file,amplitude_Pa and one row "
-                         "per record.")
+        raise ValueError(
+            f"{where} is empty: write the header file,amplitude_Pa and one row per record."
+        )
     (_, header), rows = lines[0], lines[1:]
     if "file" not in header:
-        raise ValueError(f"{where}: no 'file' column (header: {','.join(header)}): the header "
-                         "must start file,amplitude_Pa.")
+        raise ValueError(
+            f"{where}: no 'file' column (header: {','.join(header)}): the header "
+            "must start file,amplitude_Pa."
+        )
     amp_like = [h for h in header if h != "file" and _AMPLITUDE_LIKE.match(h)]
     if _AMPLITUDE not in header:
         if amp_like:
-            raise ValueError(f"{where}: column '{amp_like[0]}': the amplitude must be in Pa, "
-                             f"in a column named {_AMPLITUDE} (e.g. -12e6 for -12 MPa).")
-        raise ValueError(f"{where}: no {_AMPLITUDE} column (header: {','.join(header)}): add "
-                         "each record's pulse amplitude in Pa.")
+            raise ValueError(
+                f"{where}: column '{amp_like[0]}': the amplitude must be in Pa, "
+                f"in a column named {_AMPLITUDE} (e.g. -12e6 for -12 MPa)."
+            )
+        raise ValueError(
+            f"{where}: no {_AMPLITUDE} column (header: {','.join(header)}): add "
+            "each record's pulse amplitude in Pa."
+        )
     others = [h for h in amp_like if h != _AMPLITUDE]
     if others:
-        raise ValueError(f"{where}: amplitude columns {_AMPLITUDE} and {others[0]}: mixed "
-                         f"units; give the amplitude once, in Pa, in {_AMPLITUDE}.")
+        raise ValueError(
+            f"{where}: amplitude columns {_AMPLITUDE} and {others[0]}: mixed "
+            f"units; give the amplitude once, in Pa, in {_AMPLITUDE}."
+        )
     if not rows:
-        raise ValueError(f"{where} has no rows: add one row per record ("
-                         f"file,{_AMPLITUDE}).")
+        raise ValueError(f"{where} has no rows: add one row per record (file,{_AMPLITUDE}).")
     j_file, j_amp = header.index("file"), header.index(_AMPLITUDE)
     meta_cols = [(j, h) for j, h in enumerate(header) if j not in (j_file, j_amp)]
     folder = path.parent
@@ -231,48 +255,65 @@ def load_manifest(path, *, time_column: str = "t_s", radius_column="R_m",
     for i, (lineno, fields) in enumerate(rows, start=1):
         at = f"{where}, row {i} (line {lineno})"
         if len(fields) != len(header):
-            raise ValueError(f"{at}: {len(fields)} fields for the header's {len(header)} "
-                             f"({','.join(header)}): fix the row.")
+            raise ValueError(
+                f"{at}: {len(fields)} fields for the header's {len(header)} "
+                f"({','.join(header)}): fix the row."
+            )
         file, text = fields[j_file], fields[j_amp]
         if not file:
             raise ValueError(f"{at}: the file is empty: name the record's CSV.")
         if not text:
-            raise ValueError(f"{at} ({file}): the amplitude is empty: give the pulse "
-                             "amplitude in Pa, e.g. -24e6.")
+            raise ValueError(
+                f"{at} ({file}): the amplitude is empty: give the pulse "
+                "amplitude in Pa, e.g. -24e6."
+            )
         m = _WITH_UNIT.match(text)
         if m and m.group(3).lower() not in ("e", "nan", "inf", "infinity"):
-            raise ValueError(f"{at} ({file}): amplitude {text!r} carries a unit: column "
-                             f"{_AMPLITUDE} takes plain numbers in Pa (mixed units?), e.g. "
-                             "-12e6.")
+            raise ValueError(
+                f"{at} ({file}): amplitude {text!r} carries a unit: column "
+                f"{_AMPLITUDE} takes plain numbers in Pa (mixed units?), e.g. "
+                "-12e6."
+            )
         try:
             amp = float(text)
         except ValueError:
-            raise ValueError(f"{at} ({file}): cannot read the amplitude {text!r} as a number: "
-                             "give it in Pa, e.g. -24e6.") from None
+            raise ValueError(
+                f"{at} ({file}): cannot read the amplitude {text!r} as a number: "
+                "give it in Pa, e.g. -24e6."
+            ) from None
         full = (folder / file).resolve()
         key = os.path.normcase(str(full))
         if key in seen:
-            raise ValueError(f"{at}: file '{file}' repeats row {seen[key]}: list each record "
-                             "once.")
+            raise ValueError(f"{at}: file '{file}' repeats row {seen[key]}: list each record once.")
         seen[key] = i
         if not full.is_file():
-            raise ValueError(f"{at}: file '{file}' not found (looked for '{full}'): fix the "
-                             "path, relative to the manifest's folder.")
-        entries.append((i, lineno, file, full, amp,
-                        {h: _metadata_value(fields[j]) for j, h in meta_cols}))
-    check_amplitudes([e[4] for e in entries],
-                     [f"{where}, row {i} (line {n}) ({file})" for i, n, file, *_ in entries])
+            raise ValueError(
+                f"{at}: file '{file}' not found (looked for '{full}'): fix the "
+                "path, relative to the manifest's folder."
+            )
+        entries.append(
+            (i, lineno, file, full, amp, {h: _metadata_value(fields[j]) for j, h in meta_cols})
+        )
+    check_amplitudes(
+        [e[4] for e in entries],
+        [f"{where}, row {i} (line {n}) ({file})" for i, n, file, *_ in entries],
+    )
     out = []
     for i, lineno, file, full, amp, meta in entries:
         name = file[:-4] if file.lower().endswith(".csv") else file
         try:
-            data = load_csv(full, time_column=time_column, radius_column=radius_column,
-                            time_unit=time_unit, radius_unit=radius_unit, name=name)
+            data = load_csv(
+                full,
+                time_column=time_column,
+                radius_column=radius_column,
+                time_unit=time_unit,
+                radius_unit=radius_unit,
+                name=name,
+            )
         except (ValueError, FileNotFoundError) as e:
             msg = str(e).strip().splitlines()[0]
             raise ValueError(f"{where}, row {i} (line {lineno}) ({file}): {msg}") from None
-        out.append(SeriesRecord(data=data, amplitude=amp, name=name, file=str(full),
-                                metadata=meta))
+        out.append(SeriesRecord(data=data, amplitude=amp, name=name, file=str(full), metadata=meta))
     return out
 
 
@@ -290,8 +331,7 @@ def _templates(model: str, amplitudes, gas: str, n_points: int, pulses=None):
 
     base = _base(model, gas=gas, n_points=n_points)
     pulses = pulses or [{}] * len(amplitudes)
-    return [with_parameters(base, amplitude=float(a), **p)
-            for a, p in zip(amplitudes, pulses)]
+    return [with_parameters(base, amplitude=float(a), **p) for a, p in zip(amplitudes, pulses)]
 
 
 def _pulses(records) -> list[dict]:
@@ -305,15 +345,24 @@ def _pulses(records) -> list[dict]:
             if v is None:
                 continue
             if not (isinstance(v, float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"record {r.name!r}: `{column}` must be a positive number, "
-                                 f"got {v!r}.")
+                raise ValueError(
+                    f"record {r.name!r}: `{column}` must be a positive number, got {v!r}."
+                )
             p[name] = v
         out.append(p)
     return out
 
 
-def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=R0_SCAN,
-                 rtol: float = 1e-5, atol: float = 1e-7) -> list[dict]:
+def series_start(
+    records,
+    amplitudes,
+    model: str = "qlkv",
+    *,
+    gel=None,
+    R0_grid=R0_SCAN,
+    rtol: float = 1e-5,
+    atol: float = 1e-7,
+) -> list[dict]:
     r"""Each record's starting nucleus size $R_0$ and time offset $t_0$, without the truth.
 
     At the gel values `gel`, the model is solved for every nucleus size of `R0_grid` at
@@ -346,16 +395,34 @@ def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=
     records = list(records)
     amps = np.asarray(amplitudes, dtype=np.float64).reshape(-1)
     values = {k: v for k, v in default_initial(model).items() if k != "R0"}
-    values.update({canonical_name(k): float(v) for k, v in (gel or {}).items()
-                   if canonical_name(k) in _gel_names(model)})
-    base = (with_parameters(model, **values) if isinstance(model, Bubble)
-            else _base(model, gas="polytropic", **values))
+    values.update(
+        {
+            canonical_name(k): float(v)
+            for k, v in (gel or {}).items()
+            if canonical_name(k) in _gel_names(model)
+        }
+    )
+    base = (
+        with_parameters(model, **values)
+        if isinstance(model, Bubble)
+        else _base(model, gas="polytropic", **values)
+    )
     uniq = np.unique(amps)
     grid = np.asarray(R0_grid, dtype=np.float64)
     t_end = 1.2 * max(float(d.t[-1]) for d in records) + 10e-6
     ts = np.linspace(0.0, t_end, 1601)
-    out = sweep.run(base, t_end, parameters={"amplitude": uniq}, nuclei=grid, ts=ts,
-                    rtol=rtol, atol=atol, max_steps=20_000, save_steps=False, progress=False)
+    out = sweep.run(
+        base,
+        t_end,
+        parameters={"amplitude": uniq},
+        nuclei=grid,
+        ts=ts,
+        rtol=rtol,
+        atol=atol,
+        max_steps=20_000,
+        save_steps=False,
+        progress=False,
+    )
     R_max = out.reshaped("R_max")
     t_Rmax = out.reshaped("t_Rmax")
     ok = out.reshaped("ok") & np.isfinite(R_max) & np.isfinite(t_Rmax)
@@ -364,8 +431,10 @@ def series_start(records, amplitudes, model: str = "qlkv", *, gel=None, R0_grid=
         i = int(np.searchsorted(uniq, amps[k]))
         good = ok[i]
         if good.sum() == 0:
-            raise ValueError(f"record {d.name or k!r} (amplitude {amps[k]:g} Pa): every "
-                             "start solve failed; check its amplitude.")
+            raise ValueError(
+                f"record {d.name or k!r} (amplitude {amps[k]:g} Pa): every "
+                "start solve failed; check its amplitude."
+            )
         lr0, lrm, tm = np.log(grid[good]), np.log(R_max[i, good]), t_Rmax[i, good]
         target = math.log(float(d.R_max))
         f = lrm - target
@@ -390,16 +459,27 @@ def failed_records(result) -> list[str]:
     names = []
     for k, name in enumerate(result.misfit.names):
         m = result.misfit.record(k)
-        if np.any(unreached_frames(r[k], m.weights, m.penalty)) or \
-                not np.all(np.isfinite(r[k])):
+        if np.any(unreached_frames(r[k], m.weights, m.penalty)) or not np.all(np.isfinite(r[k])):
             names.append(name)
     return names
 
 
-def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "energy",
-               n_points: int = 25, init=None, local_init=None, rtol: float = 1e-5,
-               atol: float = 1e-7, max_iterations: int = 60, max_steps: int = 20_000,
-               pad_to: int | None = None, progress=None):
+def fit_series(
+    records,
+    amplitudes=None,
+    model: str = "qlkv",
+    *,
+    gas: str = "energy",
+    n_points: int = 25,
+    init=None,
+    local_init=None,
+    rtol: float = 1e-5,
+    atol: float = 1e-7,
+    max_iterations: int = 60,
+    max_steps: int = 20_000,
+    pad_to: int | None = None,
+    progress=None,
+):
     r"""Fit a histotripsy pressure series jointly, starting without the truth.
 
     Each record $k$ gets the template `imrax.preset("agarose-0.3-<model>", gas=gas,
@@ -451,65 +531,82 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
         raise ValueError("`records` is empty: give at least one record.")
     if amplitudes is None:
         if not all(isinstance(r, SeriesRecord) for r in records):
-            raise ValueError("`amplitudes` is missing: give one pulse amplitude [Pa] per "
-                             "record (or pass SeriesRecords from load_manifest).")
+            raise ValueError(
+                "`amplitudes` is missing: give one pulse amplitude [Pa] per "
+                "record (or pass SeriesRecords from load_manifest)."
+            )
         amplitudes = [r.amplitude for r in records]
     data = [r.data if isinstance(r, SeriesRecord) else r for r in records]
     for i, d in enumerate(data):
         if not isinstance(d, RadiusData):
-            raise ValueError(f"`records[{i}]` must be a RadiusData or SeriesRecord, got "
-                             f"{type(d).__name__}.")
+            raise ValueError(
+                f"`records[{i}]` must be a RadiusData or SeriesRecord, got {type(d).__name__}."
+            )
     if np.ndim(amplitudes) == 0:
         amplitudes = [amplitudes]
     amplitudes = list(amplitudes)
     if len(amplitudes) != len(data):
-        raise ValueError(f"`amplitudes` holds {len(amplitudes)} values for {len(data)} "
-                         "records: give one pulse amplitude per record.")
+        raise ValueError(
+            f"`amplitudes` holds {len(amplitudes)} values for {len(data)} "
+            "records: give one pulse amplitude per record."
+        )
     try:
         amps = check_amplitudes(amplitudes)
     except (TypeError, ValueError) as e:
-        raise ValueError(str(e) if "amplitudes" in str(e) else
-                         f"`amplitudes`: {e}") from None
+        raise ValueError(str(e) if "amplitudes" in str(e) else f"`amplitudes`: {e}") from None
     if not isinstance(model, Bubble) and model not in _MODELS:
-        raise ValueError(f"`model` must be one of {list(_MODELS)} or an imrax.Bubble "
-                         f"template, got {model!r}.")
+        raise ValueError(
+            f"`model` must be one of {list(_MODELS)} or an imrax.Bubble template, got {model!r}."
+        )
     names = [d.name or f"record {i}" for i, d in enumerate(data)]
     for i, n in enumerate(names):
         if names.index(n) != i:
-            raise ValueError(f"`records[{i}]` and `records[{names.index(n)}]` share the name "
-                             f"{n!r}: give each record its own name (RadiusData name=).")
-    data = [d if d.name else RadiusData(d.t, d.R, d.weights, name=n, source=d.source)
-            for d, n in zip(data, names)]
+            raise ValueError(
+                f"`records[{i}]` and `records[{names.index(n)}]` share the name "
+                f"{n!r}: give each record its own name (RadiusData name=)."
+            )
+    data = [
+        d if d.name else RadiusData(d.t, d.R, d.weights, name=n, source=d.source)
+        for d, n in zip(data, names)
+    ]
     if local_init is not None:
         local_init = list(local_init)
         if len(local_init) != len(data):
-            raise ValueError(f"`local_init` holds {len(local_init)} dicts for {len(data)} "
-                             "records: give one per record.")
+            raise ValueError(
+                f"`local_init` holds {len(local_init)} dicts for {len(data)} "
+                "records: give one per record."
+            )
     longest = max(len(d) for d in data)
     if pad_to is None:
         pad_to = 64 * math.ceil(longest / 64)
     elif int(pad_to) < longest:
-        raise ValueError(f"`pad_to`={pad_to} is shorter than the longest record ({longest} "
-                         "frames).")
+        raise ValueError(
+            f"`pad_to`={pad_to} is shorter than the longest record ({longest} frames)."
+        )
     say = progress if progress is not None else (lambda line: None)
 
     shared = _gel_names(model)
     init = {canonical_name(k): float(v) for k, v in (init or {}).items()}
     unknown = sorted(set(init) - set(shared) - {"R0", "t_offset"})
     if unknown:
-        raise ValueError(f"`init` names {unknown}; the fitted parameters are "
-                         f"{list(shared) + ['R0', 't_offset']}.")
+        raise ValueError(
+            f"`init` names {unknown}; the fitted parameters are "
+            f"{list(shared) + ['R0', 't_offset']}."
+        )
     gel0 = {k: v for k, v in default_initial(model).items() if k in shared}
     gel0.update({k: v for k, v in init.items() if k in shared})
 
     t0 = time.perf_counter()
     need_scan = not ("R0" in init and "t_offset" in init) and not (
-        local_init is not None and all({"R0", "t_offset"} <= {canonical_name(k) for k in d}
-                                       for d in local_init))
+        local_init is not None
+        and all({"R0", "t_offset"} <= {canonical_name(k) for k in d} for d in local_init)
+    )
     if need_scan:
         n_amp = np.unique(amps).size
-        say(f"start: scanning {len(R0_SCAN)} nucleus sizes at {n_amp} amplitude(s) "
-            f"({len(R0_SCAN) * n_amp} polytropic solves)")
+        say(
+            f"start: scanning {len(R0_SCAN)} nucleus sizes at {n_amp} amplitude(s) "
+            f"({len(R0_SCAN) * n_amp} polytropic solves)"
+        )
         local0 = series_start(data, amps, model, gel=gel0, rtol=rtol, atol=atol)
     else:
         local0 = [{} for _ in data]
@@ -519,24 +616,34 @@ def fit_series(records, amplitudes=None, model: str = "qlkv", *, gas: str = "ene
             local0[k].update({canonical_name(a): float(b) for a, b in local_init[k].items()})
     t_start = time.perf_counter() - t0
     if need_scan:
-        say(f"start: done in {t_start:.1f} s; R0 from {min(d['R0'] for d in local0):.3g} to "
-            f"{max(d['R0'] for d in local0):.3g} m")
+        say(
+            f"start: done in {t_start:.1f} s; R0 from {min(d['R0'] for d in local0):.3g} to "
+            f"{max(d['R0'] for d in local0):.3g} m"
+        )
 
     templates = _templates(model, amps, gas, n_points, _pulses(records))
-    jm = joint.make_joint_misfit(data, templates, shared=shared, local=("R0", "t_offset"),
-                                 rtol=rtol, atol=atol, max_steps=max_steps,
-                                 pad_to=int(pad_to))
+    jm = joint.make_joint_misfit(
+        data,
+        templates,
+        shared=shared,
+        local=("R0", "t_offset"),
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        pad_to=int(pad_to),
+    )
     res = joint.fit_joint(jm, gel0, local0, max_iterations=max_iterations, progress=progress)
     message = res.message
     if t_start > 0.5:
         message += f" (start scan {t_start:.1f} s)"
     bad = failed_records(res)
     if bad:
-        message += (f"; the solve of {len(bad)} record(s) failed before the record's end at "
-                    f"the optimum: {', '.join(bad)} (their frames carry the penalty "
-                    "residual; check their amplitudes, or drop them)")
-    return eqx.tree_at(lambda r: (r.wall_time, r.message), res,
-                       (res.wall_time + t_start, message))
+        message += (
+            f"; the solve of {len(bad)} record(s) failed before the record's end at "
+            f"the optimum: {', '.join(bad)} (their frames carry the penalty "
+            "residual; check their amplitudes, or drop them)"
+        )
+    return eqx.tree_at(lambda r: (r.wall_time, r.message), res, (res.wall_time + t_start, message))
 
 
 # --------------------------------------------------------------------------------------
@@ -571,11 +678,18 @@ def series_curves(result, n: int = 2001):
     ts = np.linspace(0.0, max(t_end, 1e-9), int(n))
     values = {name: np.full(K, v) for name, v in p["shared"].items()}
     values["R0"] = np.array([p["records"][k]["R0"] for k in range(K)])
-    values["amplitude"] = np.array([float(np.asarray(m.bubble.forcing.amplitude))
-                                    for m in ms])
-    out = sweep.run(ms[0].bubble, t_end, parameters=values, ts=ts, rtol=ms[0].rtol,
-                    atol=ms[0].atol, max_steps=max(ms[0].max_steps, 50_000),
-                    save_steps=False, progress=False)
+    values["amplitude"] = np.array([float(np.asarray(m.bubble.forcing.amplitude)) for m in ms])
+    out = sweep.run(
+        ms[0].bubble,
+        t_end,
+        parameters=values,
+        ts=ts,
+        rtol=ms[0].rtol,
+        atol=ms[0].atol,
+        max_steps=max(ms[0].max_steps, 50_000),
+        save_steps=False,
+        progress=False,
+    )
     curves = []
     for k in range(K):
         tr = ts - t0[k]
@@ -584,8 +698,9 @@ def series_curves(result, n: int = 2001):
     return curves
 
 
-def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
-                ncols: int | None = None):
+def plot_series(
+    result, path=None, *, amplitudes=None, title: str | None = None, ncols: int | None = None
+):
     """Draw every record of a series fit: data, fitted curve and residuals, one panel each.
 
     **Arguments:**
@@ -622,8 +737,9 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
     outer = GridSpec(nrows, ncols, figure=fig, hspace=0.32, wspace=0.28)
     for k in range(K):
         row, col = divmod(k, ncols)
-        cell = GridSpecFromSubplotSpec(2, 1, subplot_spec=outer[row, col],
-                                       height_ratios=[3, 1.1], hspace=0.06)
+        cell = GridSpecFromSubplotSpec(
+            2, 1, subplot_spec=outer[row, col], height_ratios=[3, 1.1], hspace=0.06
+        )
         ax = fig.add_subplot(cell[0])
         axr = fig.add_subplot(cell[1], sharex=ax)
         m = ms[k]
@@ -641,11 +757,20 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
         lim = max(4 * sig, float(np.max(np.abs(res_um))) * 1.1 if res_um.size else 1.0)
         axr.set_ylim(-lim, lim)
         label = f"{names[k]}, {amplitudes[k] / 1e6:.3g} MPa"
-        ax.set_title(label + ("  SOLVE FAILED" if names[k] in bad else ""), fontsize=8.5,
-                     color="red" if names[k] in bad else "k")
-        ax.text(0.97, 0.95, f"R0 {p['records'][k]['R0'] * 1e6:.3g} um\n"
-                f"rms {sig:.2g} um", transform=ax.transAxes, ha="right", va="top",
-                fontsize=7.5)
+        ax.set_title(
+            label + ("  SOLVE FAILED" if names[k] in bad else ""),
+            fontsize=8.5,
+            color="red" if names[k] in bad else "k",
+        )
+        ax.text(
+            0.97,
+            0.95,
+            f"R0 {p['records'][k]['R0'] * 1e6:.3g} um\nrms {sig:.2g} um",
+            transform=ax.transAxes,
+            ha="right",
+            va="top",
+            fontsize=7.5,
+        )
         ax.tick_params(labelbottom=False, labelsize=7.5)
         axr.tick_params(labelsize=7.5)
         if col == 0:
@@ -659,11 +784,16 @@ def plot_series(result, path=None, *, amplitudes=None, title: str | None = None,
 
         gel = ", ".join(f"{LABELS.get(n, n)} = {v:.4g}" for n, v in p["shared"].items())
         model = {"QuadraticKelvinVoigt": "QLKV", "NeoHookean": "neo-Hookean"}.get(
-            type(ms[0].bubble.gel).__name__, type(ms[0].bubble.gel).__name__)
+            type(ms[0].bubble.gel).__name__, type(ms[0].bubble.gel).__name__
+        )
         title = f"{model} series fit of {K} record(s): {gel}"
     fig.suptitle(title, fontsize=10)
-    fig.subplots_adjust(left=0.07 if ncols > 2 else 0.12, right=0.98,
-                        bottom=0.1 if nrows == 1 else 0.07, top=0.88 if nrows == 1 else 0.92)
+    fig.subplots_adjust(
+        left=0.07 if ncols > 2 else 0.12,
+        right=0.98,
+        bottom=0.1 if nrows == 1 else 0.07,
+        top=0.88 if nrows == 1 else 0.92,
+    )
     if path is not None:
         fig.savefig(path, dpi=120)
         plt.close(fig)

@@ -121,11 +121,22 @@ LABELS = {
 }
 
 #: Aliases accepted wherever a parameter is named.
-ALIASES = {"G": "shear_modulus", "alpha": "stiffening", "mu": "viscosity", "t0": "t_offset",
-           "lambda": "relaxation_time"}
+ALIASES = {
+    "G": "shear_modulus",
+    "alpha": "stiffening",
+    "mu": "viscosity",
+    "t0": "t_offset",
+    "lambda": "relaxation_time",
+}
 
-UNITS = {"shear_modulus": "Pa", "stiffening": "-", "viscosity": "Pa s", "R0": "m",
-         "t_offset": "s", "relaxation_time": "s"}
+UNITS = {
+    "shear_modulus": "Pa",
+    "stiffening": "-",
+    "viscosity": "Pa s",
+    "R0": "m",
+    "t_offset": "s",
+    "relaxation_time": "s",
+}
 
 
 def canonical_name(name: str) -> str:
@@ -166,8 +177,9 @@ class ParameterSpace(eqx.Module):
 
     def to_physical(self, z) -> dict:
         """`{name: x}` for an unconstrained vector `z` of shape `(..., p)`."""
-        return {n: tr.forward(z[..., i]) for i, (n, tr) in enumerate(zip(self.names,
-                                                                           self.transforms))}
+        return {
+            n: tr.forward(z[..., i]) for i, (n, tr) in enumerate(zip(self.names, self.transforms))
+        }
 
     def to_unconstrained(self, values: dict):
         """The vector `z` for a dict of physical values (aliases accepted; every fitted
@@ -185,12 +197,15 @@ class ParameterSpace(eqx.Module):
             )
         for n, tr in zip(self.names, self.transforms):
             tr.check(values[n], n)
-        cols = [jnp.asarray(tr.inverse(jnp.asarray(values[n], dtype=float)))
-                for n, tr in zip(self.names, self.transforms)]
+        cols = [
+            jnp.asarray(tr.inverse(jnp.asarray(values[n], dtype=float)))
+            for n, tr in zip(self.names, self.transforms)
+        ]
         cols = jnp.broadcast_arrays(*cols)
         return jnp.stack(cols, axis=-1)
 
     def derivative(self, z):
         """$dx_i/dz_i$ for each parameter, shape like `z`."""
-        return jnp.stack([tr.derivative(z[..., i]) for i, tr in enumerate(self.transforms)],
-                         axis=-1)
+        return jnp.stack(
+            [tr.derivative(z[..., i]) for i, tr in enumerate(self.transforms)], axis=-1
+        )

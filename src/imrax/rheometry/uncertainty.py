@@ -117,18 +117,20 @@ class Uncertainty(eqx.Module):
         rows = []
         for k, n in enumerate(self.names):
             is_log = n in self.log_params
-            rows.append({
-                "name": n,
-                "label": LABELS.get(n, n),
-                "unit": UNITS.get(n, ""),
-                "value": float(self.estimate[k]),
-                "se": float(self.se[k]),
-                "rel_se": float(self.se_z[k]) if is_log else None,
-                "lower": float(self.lower[k]),
-                "upper": float(self.upper[k]),
-                "level": float(self.level),
-                "identified": self.identified(n),
-            })
+            rows.append(
+                {
+                    "name": n,
+                    "label": LABELS.get(n, n),
+                    "unit": UNITS.get(n, ""),
+                    "value": float(self.estimate[k]),
+                    "se": float(self.se[k]),
+                    "rel_se": float(self.se_z[k]) if is_log else None,
+                    "lower": float(self.lower[k]),
+                    "upper": float(self.upper[k]),
+                    "level": float(self.level),
+                    "identified": self.identified(n),
+                }
+            )
         return rows
 
     def combination(self, exponents: dict) -> dict:
@@ -142,10 +144,13 @@ class Uncertainty(eqx.Module):
             a[k] = float(e)
         lz = float(a @ self.z)
         s = float(np.sqrt(max(a @ self.cov_z @ a, 0.0)))
-        return {"exponents": {self.names[k]: float(a[k]) for k in np.flatnonzero(a)},
-                "value": math.exp(lz), "rel_se": s,
-                "lower": math.exp(lz - self.quantile * s),
-                "upper": math.exp(lz + self.quantile * s)}
+        return {
+            "exponents": {self.names[k]: float(a[k]) for k in np.flatnonzero(a)},
+            "value": math.exp(lz),
+            "rel_se": s,
+            "lower": math.exp(lz - self.quantile * s),
+            "upper": math.exp(lz + self.quantile * s),
+        }
 
     def derived(self, fn, label: str = "derived") -> dict:
         r"""Delta-method estimate of a derived quantity $q = f(x)$.
@@ -167,9 +172,14 @@ class Uncertainty(eqx.Module):
         val = float(f(z))
         g = np.asarray(jax.grad(f)(z))
         se = float(np.sqrt(max(g @ self.cov_z @ g, 0.0))) if np.all(np.isfinite(g)) else math.inf
-        return {"label": label, "value": val, "se": se,
-                "rel_se": se / abs(val) if val else math.inf,
-                "lower": val - self.quantile * se, "upper": val + self.quantile * se}
+        return {
+            "label": label,
+            "value": val,
+            "se": se,
+            "rel_se": se / abs(val) if val else math.inf,
+            "lower": val - self.quantile * se,
+            "upper": val + self.quantile * se,
+        }
 
     def elastic_pressure_at_max(self, R_max=None) -> dict | None:
         r"""The elastic pressure at the maximum radius, $p_E = -J_E(R_\max)$ [Pa]: the
@@ -206,8 +216,11 @@ class Uncertainty(eqx.Module):
         variance of $\ln x_\text{target}$ given the others.
         """
         t = self.index(target)
-        others = [self.index(b) for b in among if canonical_name(b) in self.names
-                  and canonical_name(b) != self.names[t]]
+        others = [
+            self.index(b)
+            for b in among
+            if canonical_name(b) in self.names and canonical_name(b) != self.names[t]
+        ]
         others = [k for k in others if self.names[k] in self.log_params]
         exps = {self.names[t]: 1.0}
         if others:
@@ -218,7 +231,8 @@ class Uncertainty(eqx.Module):
         out = self.combination(exps)
         out["label"] = " ".join(
             LABELS.get(n, n) + ("" if abs(v - 1) < 1e-12 else f"^{v:.3f}")
-            for n, v in out["exponents"].items())
+            for n, v in out["exponents"].items()
+        )
         return out
 
     def best_elastic_combination(self) -> dict | None:
@@ -239,14 +253,17 @@ class Uncertainty(eqx.Module):
     def format(self) -> str:
         """A plain-text table of the parameters and the correlation matrix."""
         pct = f"{100 * self.level:g} %"
-        lines = [f"{'parameter':<10} {'value':>12} {'std err':>11} {'rel':>8}   "
-                 f"{pct + ' Laplace interval':<27} identified"]
+        lines = [
+            f"{'parameter':<10} {'value':>12} {'std err':>11} {'rel':>8}   "
+            f"{pct + ' Laplace interval':<27} identified"
+        ]
         for row in self.table():
             rel = "" if row["rel_se"] is None else f"{100 * row['rel_se']:7.2f}%"
             lines.append(
                 f"{row['label']:<10} {row['value']:12.5g} {row['se']:11.3g} {rel:>8}   "
                 f"[{row['lower']:11.4g}, {row['upper']:11.4g}]  "
-                f"{'yes' if row['identified'] else 'NO'}")
+                f"{'yes' if row['identified'] else 'NO'}"
+            )
         labels = [LABELS.get(n, n)[:8] for n in self.names]
         lines.append("correlation:")
         lines.append(" " * 10 + "".join(f"{lb:>9}" for lb in labels))
@@ -254,12 +271,16 @@ class Uncertainty(eqx.Module):
             lines.append(f"{lb:<10}" + "".join(f"{v:9.3f}" for v in row))
         pe = self.elastic_pressure_at_max()
         if pe is not None:
-            lines.append(f"elastic pressure at R_max, {pe['label']}: {pe['value']:.5g} "
-                         f"(rel. std err {100 * pe['rel_se']:.2f} %)")
+            lines.append(
+                f"elastic pressure at R_max, {pe['label']}: {pe['value']:.5g} "
+                f"(rel. std err {100 * pe['rel_se']:.2f} %)"
+            )
         for c in (self.best_elastic_combination(), self.best_viscous_combination()):
             if c is not None:
-                lines.append(f"best-identified (locally) {c['label']}: {c['value']:.5g} "
-                             f"(rel. std err {100 * c['rel_se']:.2f} %)")
+                lines.append(
+                    f"best-identified (locally) {c['label']}: {c['value']:.5g} "
+                    f"(rel. std err {100 * c['rel_se']:.2f} %)"
+                )
         return "\n".join(lines)
 
 
@@ -316,13 +337,27 @@ def laplace(fit, *, level: float = 0.95, sigma: float | None = None) -> Uncertai
     with np.errstate(invalid="ignore", over="ignore"):
         lower = np.array([float(v) for v in space.to_physical(lo_z).values()])
         upper = np.array([float(v) for v in space.to_physical(hi_z).values()])
-    log_params = tuple(nm for nm, tr in zip(names, space.transforms)
-                       if isinstance(tr, LogTransform))
-    return Uncertainty(names=names, estimate=est, z=z, cov_z=cov, se_z=se_z,
-                       se=dxdz * se_z, lower=lower, upper=upper, corr=corr,
-                       sigma=math.sqrt(s2), dof=int(dof), quantile=float(q),
-                       level=float(level), singular_values=sv, log_params=log_params,
-                       misfit=misfit)
+    log_params = tuple(
+        nm for nm, tr in zip(names, space.transforms) if isinstance(tr, LogTransform)
+    )
+    return Uncertainty(
+        names=names,
+        estimate=est,
+        z=z,
+        cov_z=cov,
+        se_z=se_z,
+        se=dxdz * se_z,
+        lower=lower,
+        upper=upper,
+        corr=corr,
+        sigma=math.sqrt(s2),
+        dof=int(dof),
+        quantile=float(q),
+        level=float(level),
+        singular_values=sv,
+        log_params=log_params,
+        misfit=misfit,
+    )
 
 
 class _SpaceView(eqx.Module):

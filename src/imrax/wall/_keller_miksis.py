@@ -30,9 +30,7 @@ class KellerMiksis(AbstractWall):
 
     def __check_init__(self):
         if self.convention not in ("advanced", "imr"):
-            raise ValueError(
-                f"`convention` must be 'advanced' or 'imr', got {self.convention!r}."
-            )
+            raise ValueError(f"`convention` must be 'advanced' or 'imr', got {self.convention!r}.")
 
     def denominator(self, R, Rdot, medium, p_w):
         c, rho = medium.sound_speed, medium.density
