@@ -217,3 +217,19 @@ def test_float32_is_refused_with_a_clear_message():
     assert out.returncode == 0, out.stderr
     assert "REFUSED:" in out.stdout, out.stdout
     assert "float64" in out.stdout and "jax_enable_x64" in out.stdout
+
+
+def test_result_names_are_the_enumeration_in_its_order():
+    """`imrax._results.NAMES` lists every `RESULTS` item once, in code order: each item's code
+    (`code_of`, by public comparisons) is its position, an item's flattened value is its code
+    (what `simulate` returns through its program), and `describe` gives its message."""
+    import jax
+
+    from imrax._results import NAMES, RESULTS, code_of, describe
+
+    assert len(NAMES) == len(RESULTS) == len(set(NAMES))
+    for i, name in enumerate(NAMES):
+        item = getattr(RESULTS, name)
+        assert int(code_of(item)) == i
+        assert int(jax.tree_util.tree_leaves(item)[0]) == i
+        assert describe(i) == ("successful" if i == 0 else f"{name}: {RESULTS[item]}")

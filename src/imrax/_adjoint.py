@@ -16,6 +16,8 @@ differentiating through diffrax's loop, the step-size controller or the saving.
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -139,7 +141,7 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
         t_st = t0 + jnp.asarray(CT) * h
         F = jax.vmap(lambda t, u: solver._jacobian(lambda z: f(t, z, pert), u))(t_st, us)
         M_inv = solver._inverse(jnp.eye(n, dtype=dtype) / (h * _GAMMA) - F[0])  # u_0 = y0
-        rbar = [None] * 8
+        rbar: list[Any] = [None] * 8  # every entry is set in the loop below
         for i in range(7, -1, -1):
             rbar[i] = M_inv.T @ kbar[i]
             ubar = F[i].T @ rbar[i]
@@ -153,7 +155,8 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, static, run):
         if exact:
             # J and f_t enter every stage: (y0, parameters) -> sum_i rbar_i . (J K_i)
             # + ftbar . f_t, one forward-over-reverse product.
-            ftbar = sum((D[i] * h) * rbar[i] for i in range(8) if D[i] != 0)
+            # (some D[i] are nonzero, so the sum is an array, never the int start 0)
+            ftbar = cast(jax.Array, sum((D[i] * h) * rbar[i] for i in range(8) if D[i] != 0))
 
             def pullback(t, y, c):  # (y, parameters) cotangents of c . f(t, y)
                 return jax.vjp(lambda z, d: f(t, z, d), y, pert)[1](c)

@@ -57,6 +57,7 @@ from pathlib import Path
 
 import equinox as eqx
 import jax
+import jax.core  # explicit, for type checkers (jax imports it anyway)
 
 ENV_DISABLE = "IMRAX_NO_CACHE"
 ENV_DIR = "IMRAX_CACHE_DIR"
@@ -199,7 +200,7 @@ def _environment(x64: bool, backend: str) -> bytes:
 def fingerprint() -> str:
     """The part of every key that is not the call: versions, platform, source, flags."""
     return hashlib.sha256(
-        _environment(bool(jax.config.jax_enable_x64), jax.default_backend())
+        _environment(bool(jax.config.jax_enable_x64), jax.default_backend())  # pyright: ignore[reportAttributeAccessIssue] - a config flag, not in jax's stubs
     ).hexdigest()
 
 
@@ -241,7 +242,7 @@ def _entry_path(key: str) -> Path:
     return _state["dir"] / "programs" / f"{key}.bin"
 
 
-def _write(path: Path, key: str, blob: bytes) -> None:
+def _write(path: Path, key: str, blob: bytes | bytearray) -> None:
     payload = pickle.dumps({"key": key, "format": FORMAT, "exported": bytes(blob)}, protocol=4)
     digest = hashlib.sha256(payload).digest()
     tmp = path.with_suffix(f".tmp{os.getpid()}")
@@ -351,6 +352,7 @@ def cached(fn=None, *, name: str | None = None):
         if entry is None:
             return jitted(*args, **kwargs)
         stats["served"] += 1
+        assert dyn is not None  # lookup returns the arguments with every entry
         return entry(*dyn)
 
     def prepare(*args, **kwargs):
@@ -361,9 +363,10 @@ def cached(fn=None, *, name: str | None = None):
         """The entry's key for these arguments (`None`: would not be cached)."""
         return describe(args, kwargs)[0]
 
-    wrapper.jitted = jitted
-    wrapper.prepare = prepare
-    wrapper.key = key
+    # (attributes on the wrapper function, which pyright does not model)
+    wrapper.jitted = jitted  # pyright: ignore[reportAttributeAccessIssue]
+    wrapper.prepare = prepare  # pyright: ignore[reportAttributeAccessIssue]
+    wrapper.key = key  # pyright: ignore[reportAttributeAccessIssue]
     return wrapper
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import jax
+import jax.core  # explicit, for type checkers (jax imports it anyway)
 import numpy as np
 
 

@@ -87,7 +87,7 @@ class MatrixChord(diffrax.VeryChord):
             J = _sparse_jacobian(relation, y, pattern)
         operator = lx.MatrixLinearOperator(jax.lax.stop_gradient(J))
         factors = jax.lax.stop_gradient(self.linear_solver.init(operator, options={}))
-        dtype = lx.internal.complex_to_real_dtype(y.dtype)
+        dtype = jnp.real(jnp.zeros((), y.dtype)).dtype  # the norms' dtype (real)
         return dataclasses.replace(
             _state_template(),
             linear_state=(operator, factors),
@@ -97,6 +97,15 @@ class MatrixChord(diffrax.VeryChord):
             result=optx.RESULTS.successful,
             step=jnp.array(0),
         )
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        y, aux, stats = super().postprocess(fn, y, aux, args, options, state, tags, result)
+        # A diverged iteration can leave a non-finite root. diffrax rejects that step, but
+        # the root find's implicit-function derivative is still evaluated there, and lineax
+        # raises on a non-finite solution (under `EQX_ON_ERROR=raise`, a library caller's
+        # default): hand it a finite root, which the rejected step never uses.
+        y = jnp.where(jnp.isfinite(y), y, jnp.zeros_like(y))
+        return y, aux, stats
 
 
 def root_finder(sparsity):

@@ -14,7 +14,7 @@ class AbstractInitialState(eqx.Module):
     """Radius, wall speed and gas pressure at $t = 0$."""
 
     @abc.abstractmethod
-    def state(self, R0, medium):
+    def state(self, R0, medium) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
         """Return `(R, Rdot, p_b)` at $t = 0$ in SI units."""
 
 

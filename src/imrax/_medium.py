@@ -23,11 +23,11 @@ class Medium(eqx.Module):
     - `temperature`: $T_\infty$ [K], medium and initial gas temperature.
     """
 
-    density: float = eqx.field(default=998.2, converter=jnp.asarray)
-    sound_speed: float = eqx.field(default=1484.0, converter=jnp.asarray)
-    surface_tension: float = eqx.field(default=0.056, converter=jnp.asarray)
-    ambient_pressure: float = eqx.field(default=101325.0, converter=jnp.asarray)
-    temperature: float = eqx.field(default=298.15, converter=jnp.asarray)
+    density: jnp.ndarray = eqx.field(default=998.2, converter=jnp.asarray)
+    sound_speed: jnp.ndarray = eqx.field(default=1484.0, converter=jnp.asarray)
+    surface_tension: jnp.ndarray = eqx.field(default=0.056, converter=jnp.asarray)
+    ambient_pressure: jnp.ndarray = eqx.field(default=101325.0, converter=jnp.asarray)
+    temperature: jnp.ndarray = eqx.field(default=298.15, converter=jnp.asarray)
 
     def __check_init__(self):
         check_positive(self.density, "density", " kg/m^3")

@@ -24,7 +24,7 @@ _COMPONENTS = ("medium", "gel", "gas", "forcing", "wall", "initial")
 def parameter_names(bubble: Bubble) -> dict:
     """Map each flat parameter name of `bubble` to `(component, field)`; `R0` maps to
     `(None, "R0")`. Only array-valued (differentiable) fields are listed."""
-    names = {"R0": (None, "R0")}
+    names: dict[str, tuple[str | None, str]] = {"R0": (None, "R0")}
     for comp in _COMPONENTS:
         obj = getattr(bubble, comp)
         for f in dataclasses.fields(obj):

@@ -5,6 +5,7 @@ one of these codes in `Trajectory.result`, and the samples after the failure are
 """
 
 import equinox as eqx
+import jax.numpy as jnp
 
 
 class RESULTS(eqx.Enumeration):
@@ -43,3 +44,33 @@ class RESULTS(eqx.Enumeration):
         "tighten `rtol`/`atol`."
     )
     other_failure = "The differential-equation solver failed for another reason."
+
+
+#: The outcome names in code order (code 0 is success); `tests/test_bad_input.py` checks
+#: that they are `RESULTS`'s items, in its order.
+NAMES = (
+    "successful",
+    "max_steps_reached",
+    "step_size_collapse",
+    "supersonic_wall",
+    "temperature_invalid",
+    "nonphysical_state",
+    "other_failure",
+)
+
+
+def code_of(result, names: tuple[str, ...] = NAMES, enumeration: type[eqx.Enumeration] = RESULTS):
+    """The integer code of an outcome item (traceable; element-wise under `vmap`): its index
+    in `names`, found by comparing it with each named item (equinox's public `==` of
+    enumeration items); `len(names)` for an item not named there."""
+    code = jnp.full(jnp.shape(result == getattr(enumeration, names[0])), len(names), jnp.int32)
+    for i, name in enumerate(names):
+        code = jnp.where(result == getattr(enumeration, name), jnp.int32(i), code)
+    return code
+
+
+def describe(code: int) -> str:
+    """`"successful"`, or `"<name>: <message>"` of the outcome with this code."""
+    name = NAMES[int(code)]
+    message = RESULTS[getattr(RESULTS, name)]
+    return "successful" if not message else f"{name}: {message}"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
 import jax
@@ -19,6 +19,8 @@ from ._trajectory import Trajectory
 
 if TYPE_CHECKING:  # annotations only: diffrax is imported when a solve is traced (below)
     import diffrax
+
+    from ._adjoint import RodasAdjoint
 
 # diffrax (and imrax's Rodas5P, built on it) are imported where a solve is traced, not here:
 # a program loaded from the cache (`imrax.cache`) runs without them, which saves ~0.45 s of
@@ -94,6 +96,7 @@ def _resolve(solver, adjoint, bubble):
     import diffrax
 
     from ._adjoint import RodasAdjoint
+    from ._rosenbrock import Rodas5P
 
     by_name = isinstance(solver, str)
     solver = _as_solver(solver)
@@ -105,7 +108,7 @@ def _resolve(solver, adjoint, bubble):
         finder = _chord.root_finder(bubble.jacobian_sparsity())
         if finder is not None:
             solver = dataclasses.replace(solver, root_finder=finder)
-    if _is_rodas(solver) and solver.sparsity is None:
+    if isinstance(solver, Rodas5P) and solver.sparsity is None:  # `_is_rodas` of an object
         sparsity = bubble.jacobian_sparsity()
         if sparsity is not None:
             solver = dataclasses.replace(solver, sparsity=sparsity)
@@ -119,7 +122,7 @@ def _resolve(solver, adjoint, bubble):
 
 
 def _check_x64():
-    if not jax.config.jax_enable_x64:
+    if not jax.config.jax_enable_x64:  # pyright: ignore[reportAttributeAccessIssue] - a config flag, not in jax's stubs
         raise ValueError(
             "imrax needs float64 (R spans five decades and p_b twelve; float32 gives wrong "
             "answers). Call `jax.config.update('jax_enable_x64', True)` before creating arrays."
@@ -305,10 +308,10 @@ class _Run(eqx.Module):
     t1: jax.Array
     dt0: jax.Array
     max_steps: int = eqx.field(static=True)
-    adjoint: object = eqx.field(static=True)
+    adjoint: diffrax.AbstractAdjoint | RodasAdjoint = eqx.field(static=True)
     save_steps: bool = eqx.field(static=True)
 
-    def __call__(self, bubble, ts, y0, dense):
+    def __call__(self, bubble, ts, y0, dense) -> tuple[diffrax.Solution, dict[str, Any]]:
         import diffrax
 
         from ._adjoint import RodasAdjoint
@@ -336,6 +339,7 @@ class _Run(eqx.Module):
             event=diffrax.Event(event_fn),
             throw=False,
         )
+        assert sol.ys is not None and sol.ts is not None  # `saveat` saves both
         out = dict(
             ys=sol.ys[0],
             y_last=sol.ys[1][-1],
@@ -425,7 +429,7 @@ def _simulate_arrays(
     icoeff,
     adjoint,
     save_steps,
-):
+) -> dict[str, Any]:
     """Arrays of the `Trajectory` in plain containers (a dict, tuples), so that an exported
     program carries its own output structure."""
     import diffrax

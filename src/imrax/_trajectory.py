@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._results import RESULTS
+from ._results import RESULTS, code_of, describe
 
 
 class Trajectory(eqx.Module):
@@ -52,10 +52,7 @@ class Trajectory(eqx.Module):
     @property
     def message(self) -> str:
         """Human-readable outcome (host side, concrete trajectories only)."""
-        code = int(np.asarray(self.result._value))
-        name = list(RESULTS._name_to_item)[code]
-        msg = RESULTS[self.result]
-        return "successful" if not msg else f"{name}: {msg}"
+        return describe(int(np.asarray(code_of(self.result))))
 
     def raise_if_failed(self) -> Trajectory:
         """Raise `RuntimeError` with the failure message unless the run succeeded."""

@@ -39,7 +39,7 @@ from jax.sharding import PartitionSpec as P
 
 from ._bubble import Bubble
 from ._parameters import parameter_names, with_parameters
-from ._results import RESULTS
+from ._results import NAMES, code_of, describe
 from ._solve import simulate
 
 __all__ = ["SweepResult", "run", "grid"]
@@ -97,9 +97,7 @@ class SweepResult(eqx.Module):
         code = int(self.result[i])
         if code < 0:
             return "invalid input: a parameter value was not finite or out of range"
-        name = list(RESULTS._name_to_item)[code]
-        msg = RESULTS[RESULTS._name_to_item[name]]
-        return "successful" if not msg else f"{name}: {msg}"
+        return describe(code)
 
     def reshaped(self, name: str) -> np.ndarray:
         """Field `name` with the member axis unfolded into `shape`."""
@@ -148,7 +146,7 @@ def _member_fn(bubble, t_end, ts, values, *, n_save, save_temperature, kwargs):
         R=tr.R,
         Rdot=tr.Rdot,
         p_b=tr.p_b,
-        result=jnp.asarray(tr.result._value, jnp.int32),
+        result=code_of(tr.result),
         t_final=tr.t_final,
         num_steps=jnp.asarray(tr.stats["num_steps"], jnp.int32),
         R_max=jnp.where(ok, R_max, nan),
@@ -352,7 +350,7 @@ def run(
 
     cat = {k: np.concatenate([o[k] for o in outs], axis=0) for k in outs[0]}
     result = np.where(good, cat["result"], -1).astype(np.int32)
-    ok = result == int(RESULTS.successful._value)
+    ok = result == NAMES.index("successful")
     nanify = lambda a: np.where(good.reshape((-1,) + (1,) * (a.ndim - 1)), a, np.nan)
     if ts is None:
         t = np.linspace(0.0, float(t_end), int(n_save))

@@ -217,7 +217,7 @@ def _run_single(args) -> int:
     from ..rheometry import compare as _compare
     from ..rheometry.data import load_csv
     from ..rheometry.fit import default_initial, fit
-    from ..rheometry.losses import gel_class
+    from ..rheometry.losses import Misfit, gel_class
 
     data = load_csv(
         args.data,
@@ -234,7 +234,9 @@ def _run_single(args) -> int:
     results, profiles = {}, {}
     for model in models:
         # with --model both, an --init of a parameter one of the models lacks goes to the other
-        own = set(gel_class(model).fitted) | {"R0", "t_offset"}
+        fitted = gel_class(model).fitted
+        assert fitted is not None  # every gel of `GELS` declares its fitted parameters
+        own = set(fitted) | {"R0", "t_offset"}
         init = {
             **default_initial(model),
             **{k: v for k, v in init_over.items() if args.model != "both" or k in own},
@@ -251,6 +253,7 @@ def _run_single(args) -> int:
             **options,
         )
         results[model] = res
+        assert isinstance(res.misfit, Misfit)  # a fit of one record
         unc = res.uncertainty()
         print(
             f"record          {args.data} ({len(data)} frames; {res.n_frames} fitted, "

@@ -24,10 +24,12 @@ class HistotripsyPulse(AbstractForcing):
       $[0, 1/f]$).
     """
 
-    amplitude: float = eqx.field(default=-24e6, converter=jnp.asarray)
-    frequency: float = eqx.field(default=1e6, converter=jnp.asarray)
-    exponent: float = eqx.field(default=3.7, converter=jnp.asarray)
-    delay: float = eqx.field(default=None, converter=lambda x: x if x is None else jnp.asarray(x))
+    amplitude: jnp.ndarray = eqx.field(default=-24e6, converter=jnp.asarray)
+    frequency: jnp.ndarray = eqx.field(default=1e6, converter=jnp.asarray)
+    exponent: jnp.ndarray = eqx.field(default=3.7, converter=jnp.asarray)
+    delay: jnp.ndarray | None = eqx.field(
+        default=None, converter=lambda x: x if x is None else jnp.asarray(x)
+    )
 
     def __post_init__(self):
         if self.delay is None:
@@ -58,6 +60,7 @@ class HistotripsyPulse(AbstractForcing):
         if f is None or d is None or f.ndim or d.ndim:
             # Traced or batched: step on a grid relative to the (traced) delay.
             half = jnp.pi / (2 * jnp.pi * self.frequency)
+            assert self.delay is not None  # set in __post_init__
             return self.delay + half * jnp.linspace(-1.0, 1.0, 17)
         half = 0.5 / float(f)
         return tuple(float(d) + half * k / 8 for k in range(-8, 9))

@@ -6,6 +6,7 @@ import abc
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 
 class AbstractGas(eqx.Module):
@@ -21,14 +22,14 @@ class AbstractGas(eqx.Module):
         """Number of extra state components (static)."""
 
     @abc.abstractmethod
-    def initial_extra(self, medium):
+    def initial_extra(self, medium) -> jnp.ndarray:
         """Extra state at $t = 0$ (gas at the medium temperature)."""
 
     @abc.abstractmethod
-    def rates(self, R, Rdot, p_b, extra, medium):
+    def rates(self, R, Rdot, p_b, extra, medium) -> tuple[jnp.ndarray, jnp.ndarray]:
         r"""Return `(dp_b/dt [Pa/s], d(extra)/dt [1/s])` at the given SI state."""
 
-    def rate_dependencies(self):
+    def rate_dependencies(self) -> tuple[np.ndarray, np.ndarray] | None:
         r"""Which extra components the rates depend on, for a sparse Jacobian (static).
 
         `None` (the default) means "any": the Jacobian is treated as dense. Otherwise a pair

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import abc
-from typing import ClassVar, NamedTuple
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
@@ -114,7 +114,11 @@ class AbstractKelvinVoigt(AbstractGel):
     With $x = R_0/R$ and hoop stretch $\lambda$.
     """
 
-    viscosity: eqx.AbstractVar[jnp.ndarray]
+    if TYPE_CHECKING:
+        # For the type checker only: equinox refuses a stringified `AbstractVar` (this module
+        # has `from __future__ import annotations`), and a plain annotation would make it the
+        # first field of every subclass. Each subclass declares `viscosity` in its own order.
+        viscosity: eqx.AbstractVar[jnp.ndarray]
 
     @abc.abstractmethod
     def elastic_integral(self, R, R0):

@@ -17,7 +17,7 @@ The state is $S$ [Pa], zero at $t = 0$ (the arm relaxed).
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -31,6 +31,14 @@ class _AbstractZener(AbstractGel):
     """The Maxwell arm (state, rates, stress integral, fields) over an elastic spring; a
     subclass has the fields `shear_modulus`, `viscosity`, `relaxation_time` (declared
     there, so that its positional arguments are in its own order)."""
+
+    if TYPE_CHECKING:
+        # For the type checker only: at runtime a stringified `eqx.AbstractVar` (this module
+        # has `from __future__ import annotations`) is a plain field, which would put these
+        # first in the subclasses' argument order.
+        shear_modulus: eqx.AbstractVar[jnp.ndarray]
+        viscosity: eqx.AbstractVar[jnp.ndarray]
+        relaxation_time: eqx.AbstractVar[jnp.ndarray]
 
     n_state: ClassVar[int] = 1
 

@@ -397,6 +397,7 @@ def _fig_total(trs, model, path, dpi, n_r):
             title=f"({'cd'[j]}) total stress along the paths: {lab}",
             symlog=1e-3,
         )
+    assert mappable is not None  # set by the loop's two panels
     cb = fig.colorbar(mappable, ax=axs[0, :], shrink=0.95, pad=0.01)
     from matplotlib.ticker import FuncFormatter
 
@@ -449,7 +450,7 @@ def _fig8(trs, distances, path, dpi, n_r0):
     ymax = max(v[0] for v in curves.values())
     ax.set_xlim(r0[0] * 1e6, r0[-1] * 1e6)
     ax.set_ylim(ymin / 30, ymax * 3)
-    ins = ax.inset_axes([0.08, 0.1, 0.42, 0.42])
+    ins = ax.inset_axes((0.08, 0.1, 0.42, 0.42))
     for gel, model in CASES:
         tr = trs[(gel, model)]
         ls = "-" if model == "qlkv" else "--"
@@ -556,7 +557,8 @@ def main(out_dir, *, quick: bool = False, force: bool = False, verbose: bool = T
     n_r = 120 if quick else 400
     n_r0 = 40 if quick else 160
     d = os.path.join
-    with matplotlib.rc_context(_RC):  # no change to the caller's matplotlib settings
+    # (no change to the caller's matplotlib settings)
+    with matplotlib.rc_context(_RC):  # pyright: ignore[reportArgumentType] - matplotlib's stubs want Literal rc keys
         _fig1(trs, d(out_dir, FIGURES[0]), dpi)
         _fig_total(trs, "qlkv", d(out_dir, FIGURES[1]), dpi, n_r)
         _fig_paths(

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import jax.numpy as jnp
 import numpy as np
@@ -253,10 +254,10 @@ def cramer_rao(
     model: Bubble,
     amplitudes,
     *,
-    copies=1,
+    copies: int | Sequence[int] = 1,
     frame_rate: float = 4e6,
     noise: float = 0.015,
-    window="first_collapse",
+    window: str | float = "first_collapse",
     shared=None,
     local=LOCAL,
     t_max: float = 80e-6,
@@ -427,7 +428,9 @@ def cramer_rao(
 def _value(bubble: Bubble, name: str) -> float:
     """The value of flat parameter `name` of `bubble`."""
     comp, field = parameter_names(bubble)[name]
-    return float(_concrete(getattr(bubble if comp is None else getattr(bubble, comp), field)))
+    value = _concrete(getattr(bubble if comp is None else getattr(bubble, comp), field))
+    assert value is not None  # a concrete model (None only for a tracer)
+    return float(value)
 
 
 def _inverse(info):

@@ -35,12 +35,12 @@ import optax
 import optimistix as optx
 
 from .. import _cache
+from .._results import code_of
 from .losses import (
     Misfit,
     _count,
     _raw_residuals,
     counts,
-    errors_as_nan,
     residuals,
     value_and_jacobian,
 )
@@ -127,7 +127,7 @@ class Subspace(eqx.Module):
     **Fields:** `problem` (a [`imrax.rheometry.joint.JointMisfit`][]), `origin` `(P,)`
     or `(B, P)`, `basis` `(P, Q)`."""
 
-    problem: object
+    problem: JointMisfit
     origin: jax.Array
     basis: jax.Array
 
@@ -301,7 +301,7 @@ class _Reporting(eqx.Module):
     """Wraps a solver: after each iteration the host hears the loss (dropped from
     programs traced for the program cache, which cannot hold callbacks)."""
 
-    solver: object
+    solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser
 
     @property
     def rtol(self):
@@ -379,7 +379,7 @@ def _core(z0, problem, solver, max_iterations, scaled):
                 f_info.residual,
                 f_info.jac.as_matrix() * scale,
                 sol.stats["num_steps"],
-                sol.result._value,
+                code_of(sol.result, _OPTX_NAMES, optx.RESULTS),
             )
     else:
         sol = optx.minimise(
@@ -387,7 +387,7 @@ def _core(z0, problem, solver, max_iterations, scaled):
         )
         z = sol.value / scale
     r, J = _jacobian(z, problem)
-    return z, r, J, sol.stats["num_steps"], sol.result._value
+    return z, r, J, sol.stats["num_steps"], code_of(sol.result, _OPTX_NAMES, optx.RESULTS)
 
 
 @_cache.cached(name="imrax.rheometry.engine.solve")
@@ -444,9 +444,27 @@ def _compile_seconds(fn, *args):
 _COMPILED: set = set()
 
 
+#: optimistix's outcomes by name (public attributes of `optx.RESULTS`), in code order.
+_OPTX_NAMES = tuple(
+    n
+    for n in (
+        "successful",
+        "max_steps_reached",
+        "nonlinear_max_steps_reached",
+        "nonlinear_divergence",
+        "singular",
+        "breakdown",
+        "stagnation",
+        "nonfinite_input",
+        "nonfinite",
+    )
+    if hasattr(optx.RESULTS, n)
+)
+
+
 def _message(code):
-    names = list(optx.RESULTS._name_to_item)
-    return names[int(code)] if 0 <= int(code) < len(names) else f"code {int(code)}"
+    code = int(code)
+    return _OPTX_NAMES[code] if 0 <= code < len(_OPTX_NAMES) else "another optimistix outcome"
 
 
 class Solution(eqx.Module):
@@ -486,7 +504,7 @@ def _prepare_solver(solver, progress):
         wrap = (
             _ReportingLS if isinstance(solver, optx.AbstractLeastSquaresSolver) else _ReportingMin
         )
-        solver = wrap(solver)
+        solver = wrap(solver)  # pyright: ignore[reportCallIssue] - equinox AbstractVars given as properties are no __init__ arguments
     return solver
 
 
@@ -545,11 +563,10 @@ def solve(
         )
         _PROGRESS.append((progress, [0]))
     try:
-        with errors_as_nan():
-            compile_time = _compile_seconds(fn, *args)
-            if progress is not None:
-                progress(f"program ready ({compile_time:.1f} s); iterating")
-            z, r, J, n, code = jax.block_until_ready(fn(*args))
+        compile_time = _compile_seconds(fn, *args)
+        if progress is not None:
+            progress(f"program ready ({compile_time:.1f} s); iterating")
+        z, r, J, n, code = jax.block_until_ready(fn(*args))
     finally:
         if progress is not None:
             _PROGRESS.pop()

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -34,10 +35,13 @@ from .. import _cache
 from . import engine
 from .engine import LevenbergMarquardt, _compile_seconds
 from .engine import gn_decrement as _gn_decrement
-from .losses import Misfit, errors_as_nan, gel_class, make_misfit, reset_counts, unreached_frames
+from .losses import Misfit, gel_class, make_misfit, reset_counts, unreached_frames
 from .records import RadiusData
 from .result import FitResult
 from .transforms import AffineTransform, ParameterSpace, canonical_name
+
+if TYPE_CHECKING:
+    from .._bubble import Bubble
 
 # --------------------------------------------------------------------------------------
 # Initial guesses
@@ -81,8 +85,7 @@ def evaluate(misfit: Misfit, z) -> dict:
     """Host-side evaluation at `z` (one forward solve): `residuals`, the sample times `ts`
     (simulation clock), the simulated radius `R` and wall speed `Rdot` there, the simulated
     time of the maximum radius `t_Rmax` and whether the solve succeeded (`ok`)."""
-    with errors_as_nan():
-        r, ts, R, Rd, t_max, ok = _evaluate(jnp.asarray(z, dtype=float), misfit)
+    r, ts, R, Rd, t_max, ok = _evaluate(jnp.asarray(z, dtype=float), misfit)
     return {
         "residuals": np.asarray(r),
         "ts": np.asarray(ts),
@@ -236,8 +239,7 @@ def _precompile_evaluate(misfit, init):
     )
     if not needs:
         return 0.0
-    with errors_as_nan():
-        return _compile_seconds(_evaluate, jnp.zeros(misfit.space.size), misfit)
+    return _compile_seconds(_evaluate, jnp.zeros(misfit.space.size), misfit)
 
 
 def fit_lm(
@@ -550,11 +552,11 @@ def fit_schedule(
 
 def fit(
     data: RadiusData,
-    model="qlkv",
+    model: str | Bubble = "qlkv",
     *,
     method: str = "lm",
     init=None,
-    window="first_collapse",
+    window: str | float | tuple[float | None, float | None] | None = "first_collapse",
     gas: str = "energy",
     n_points: int = 25,
     prefit_gas: str | None = None,

@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Iterable, Sequence
+from typing import Any, overload
 
 import equinox as eqx
 import jax
@@ -72,8 +74,8 @@ LOCAL_DEFAULT = ("R0", "start_radius", "t_offset")
 
 
 def make_joint_misfit(
-    records,
-    model: Bubble,
+    records: Iterable[RadiusData],
+    model: Bubble | list[Bubble] | tuple[Bubble, ...],
     *,
     shared=("shear_modulus", "viscosity"),
     local=LOCAL_DEFAULT,
@@ -336,7 +338,7 @@ def _grid_radii(bubbles, t_end, ts, rtol, atol):
 
 
 def grid_losses(
-    records,
+    records: Sequence[RadiusData],
     template: Bubble,
     points: list[dict],
     *,
@@ -400,6 +402,34 @@ def grid_losses(
     return loss, best
 
 
+@overload
+def grid_start(
+    records,
+    template: Bubble,
+    shared,
+    *,
+    R_eq_guess,
+    grid=...,
+    R_eq_factors=...,
+    rank: int = ...,
+    **kwargs,
+) -> tuple[dict, list[dict], tuple[list[dict], np.ndarray]]: ...
+
+
+@overload
+def grid_start(
+    records,
+    template: Bubble,
+    shared,
+    *,
+    R_eq_guess,
+    grid=...,
+    R_eq_factors=...,
+    rank: Sequence[int],
+    **kwargs,
+) -> tuple[list[tuple[dict, list[dict]]], tuple[list[dict], np.ndarray]]: ...
+
+
 def grid_start(
     records,
     template: Bubble,
@@ -408,7 +438,7 @@ def grid_start(
     R_eq_guess,
     grid=None,
     R_eq_factors=R_EQ_FACTORS,
-    rank: int = 0,
+    rank: Any = 0,
     **kwargs,
 ):
     r"""The best starting point on a coarse grid, for a single or a joint fit.
@@ -613,6 +643,7 @@ def fit_laser(
     if len(starts) > 1:
         note += f"; best of {len(starts)} starts" if note else f" (best of {len(starts)} starts"
     note += ")" if note else ""
+    assert best is not None  # at least one start
     return eqx.tree_at(
         lambda r: (r.wall_time, r.compile_time, r.message),
         best,

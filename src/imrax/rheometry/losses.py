@@ -30,7 +30,6 @@ forward solves, forward-mode Jacobians and reverse-mode gradients have run.
 from __future__ import annotations
 
 import collections
-import contextlib
 
 import diffrax
 import equinox as eqx
@@ -42,6 +41,7 @@ from .. import _cache, _components
 from .._bubble import Bubble
 from .._parameters import parameter_names, with_parameters
 from .._solve import simulate
+from ..gel import QuadraticKelvinVoigt
 from ..presets import preset
 from .events import _window_weights
 from .records import RadiusData
@@ -102,33 +102,6 @@ def _count_gradient_bwd(_, ct):
 
 
 _count_gradient.defvjp(_count_gradient_fwd, _count_gradient_bwd)
-
-
-@contextlib.contextmanager
-def errors_as_nan():
-    """While tracing, make equinox's runtime checks return NaN instead of raising.
-
-    At a poor trial point an implicit step's Newton iteration can fail; diffrax rejects
-    the step, but the derivative rule of the root find (implicit function theorem) still
-    solves a singular system, and lineax raises. Under this context the fit sees NaN there
-    instead (a penalty residual, a zeroed Jacobian row, or a NaN gradient that the line
-    search rejects). Same as running with `EQX_ON_ERROR=nan`, limited to the fit's own
-    compiled functions; a user's `EQX_ON_ERROR=breakpoint` is left alone.
-    """
-    try:
-        import equinox._errors as _eqx_errors
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    old = getattr(_eqx_errors, "EQX_ON_ERROR", None)
-    if old != "raise":
-        yield
-        return
-    _eqx_errors.EQX_ON_ERROR = "nan"
-    try:
-        yield
-    finally:
-        _eqx_errors.EQX_ON_ERROR = old
 
 
 # --------------------------------------------------------------------------------------
@@ -292,14 +265,14 @@ def _fields(m: Misfit) -> dict:
 
 def make_misfit(
     data: RadiusData,
-    model="qlkv",
+    model: str | Bubble = "qlkv",
     *,
     gas: str = "energy",
     n_points: int = 25,
     wall: str = "km",
     fit=None,
     transforms: dict | None = None,
-    window="first_collapse",
+    window: str | float | tuple[float | None, float | None] | None = "first_collapse",
     offset=None,
     offset_scale=None,
     rtol: float = 1e-5,
@@ -348,6 +321,7 @@ def make_misfit(
     elif isinstance(model, str) and model in _components.GELS:  # a gel of no Table I case
         bubble = preset("agarose-0.3-qlkv", gas=gas, n_points=n_points, wall=wall)
         g = bubble.gel
+        assert isinstance(g, QuadraticKelvinVoigt)  # the preset's gel
         bubble = eqx.tree_at(
             lambda b: b.gel,
             bubble,

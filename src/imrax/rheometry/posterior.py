@@ -61,6 +61,7 @@ import math
 import re
 import time
 import warnings
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -69,7 +70,7 @@ import numpy as np
 
 from .._plotting import require_matplotlib
 from .engine import as_problem, problem_residuals
-from .losses import Misfit, errors_as_nan
+from .losses import Misfit
 from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
 
 __all__ = [
@@ -478,7 +479,7 @@ class LogPosterior(eqx.Module):
     - `sigma`: the known noise level in the residuals' units, or `None`.
     """
 
-    residual_fn: object
+    residual_fn: Callable[[jax.Array], jax.Array]
     space: ParameterSpace
     priors: tuple
     n_frames: int = eqx.field(static=True)
@@ -589,7 +590,7 @@ class _BoundMap(eqx.Module):
 class _InSamplerCoordinates(eqx.Module):
     r"""$\ln p(u) = \ln p(z(u)) + \ln|dz/du|$."""
 
-    logdensity: eqx.Module
+    logdensity: LogPosterior
     bounds: _BoundMap
 
     def __call__(self, u):
@@ -839,10 +840,9 @@ def nuts(
     )
     t0 = time.perf_counter()
     program = eqx.filter_jit(_run)
-    with errors_as_nan():
-        compiled = program.lower(*args).compile()
-        t_compile = time.perf_counter() - t0
-        trace, eps, metric, ok, fb_ok = jax.block_until_ready(compiled(*args))
+    compiled = program.lower(*args).compile()
+    t_compile = time.perf_counter() - t0
+    trace, eps, metric, ok, fb_ok = jax.block_until_ready(compiled(*args))
     if not bool(fb_ok) and not bool(np.all(ok)):
         raise ValueError(
             "the log density is not finite at `z_fallback` nor at some start "
@@ -1099,7 +1099,7 @@ class Posterior(eqx.Module):
                 sample_stats={k: np.asarray(v) for k, v in self.sample_stats.items()},
                 attrs=attrs,
             )
-        idata.posterior.attrs.update(attrs)
+        idata.posterior.attrs.update(attrs)  # pyright: ignore[reportAttributeAccessIssue] - arviz adds the groups at runtime
         return idata
 
     def plot_corner(self, path=None, **kwargs):
@@ -1197,11 +1197,10 @@ def sample_least_squares(
     if z.shape != (p,):
         raise ValueError(f"`z` must have shape ({p},) for parameters {names}, got {z.shape}.")
     pri = resolve_priors(names, priors)
-    with errors_as_nan():
-        if residuals is None:
-            residuals = eqx.filter_jit(lambda f, zz: f(zz))(residual_fn, jnp.asarray(z))
-        if jacobian is None:
-            jacobian = eqx.filter_jit(lambda f, zz: jax.jacfwd(f)(zz))(residual_fn, jnp.asarray(z))
+    if residuals is None:
+        residuals = eqx.filter_jit(lambda f, zz: f(zz))(residual_fn, jnp.asarray(z))
+    if jacobian is None:
+        jacobian = eqx.filter_jit(lambda f, zz: jax.jacfwd(f)(zz))(residual_fn, jnp.asarray(z))
     r0 = np.asarray(residuals, dtype=np.float64).ravel()
     if not np.all(np.isfinite(r0)):
         raise ValueError("the residuals at the optimum `z` are not finite.")

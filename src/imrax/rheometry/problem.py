@@ -60,7 +60,7 @@ class JointMisfit(eqx.Module):
 
     def full_names(self) -> list[tuple[str, int | None]]:
         """`(name, record index or None)` for each entry of the full vector `z`."""
-        out = [(n, None) for n in self.shared]
+        out: list[tuple[str, int | None]] = [(n, None) for n in self.shared]
         for k in range(self.n_records):
             out += [(n, k) for n in self.local]
         return out

@@ -189,7 +189,7 @@ def _problem(fit):
     return engine.as_problem(fit.misfit) if isinstance(fit.misfit, Misfit) else fit.misfit
 
 
-def _direction(fit, what, unc):
+def _direction(fit, what, unc) -> tuple[np.ndarray, str, dict[str, float], bool]:
     """`(c, label, exponents, log)`: the profiled quantity as a vector in z."""
     names = fit.names
     space = fit.space
@@ -217,7 +217,7 @@ def _direction(fit, what, unc):
         return c, name, {name: 1.0}, name in log
     if isinstance(what, dict) and what:
         c = np.zeros(len(names))
-        exps = {}
+        exps: dict[str, float] = {}
         for n, e in what.items():
             name = canonical_name(n)
             if name not in names:

@@ -14,6 +14,8 @@ records of one material) return the same type, with the same sections:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -21,6 +23,9 @@ import numpy as np
 from .events import window_label
 from .losses import Misfit, gel_parameters
 from .transforms import LABELS, UNITS, ParameterSpace
+
+if TYPE_CHECKING:
+    from .problem import JointMisfit
 
 __all__ = ["FitResult"]
 
@@ -57,7 +62,7 @@ class FitResult(eqx.Module):
     - `message`: outcome in words (names a record whose solve failed).
     """
 
-    misfit: object
+    misfit: Misfit | JointMisfit
     z: np.ndarray
     params: dict
     residuals: np.ndarray

@@ -26,6 +26,7 @@ import os
 import pathlib
 import re
 import time
+from typing import cast
 
 import equinox as eqx
 import numpy as np
@@ -63,7 +64,9 @@ def _gel_names(model) -> tuple[str, ...]:
 
     if isinstance(model, Bubble):
         return gel_parameters(model)
-    return gel_class(model).fitted
+    names = gel_class(model).fitted
+    assert names is not None  # every gel of `GELS` declares its fitted parameters
+    return names
 
 
 def _base(model, **kwargs):
@@ -535,7 +538,7 @@ def fit_series(
                 "`amplitudes` is missing: give one pulse amplitude [Pa] per "
                 "record (or pass SeriesRecords from load_manifest)."
             )
-        amplitudes = [r.amplitude for r in records]
+        amplitudes = [r.amplitude for r in cast("list[SeriesRecord]", records)]  # all are
     data = [r.data if isinstance(r, SeriesRecord) else r for r in records]
     for i, d in enumerate(data):
         if not isinstance(d, RadiusData):

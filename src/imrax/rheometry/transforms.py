@@ -27,11 +27,11 @@ class AbstractTransform(eqx.Module):
     set of one parameter."""
 
     @abc.abstractmethod
-    def forward(self, z):
+    def forward(self, z) -> jax.Array:
         """Physical value $x = f(z)$ of the unconstrained coordinate `z`."""
 
     @abc.abstractmethod
-    def inverse(self, x):
+    def inverse(self, x) -> jax.Array:
         """Unconstrained coordinate $z = f^{-1}(x)$ of the physical value `x`."""
 
     def derivative(self, z):

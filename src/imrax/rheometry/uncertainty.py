@@ -22,6 +22,7 @@ $x_a \prod_b x_b^{e_b}$ with the smallest variance, e.g. $G\alpha/R_0$.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, cast
 
 import equinox as eqx
 import jax
@@ -31,6 +32,9 @@ import numpy as np
 
 from .._parameters import with_parameters
 from .transforms import LABELS, UNITS, LogTransform, ParameterSpace, canonical_name
+
+if TYPE_CHECKING:
+    from .losses import Misfit
 
 
 def student_t_quantile(p: float, dof: float) -> float:
@@ -77,7 +81,7 @@ class Uncertainty(eqx.Module):
     - `misfit`: the [`imrax.rheometry.Misfit`][] (for derived quantities).
     """
 
-    names: tuple
+    names: tuple[str, ...]
     estimate: np.ndarray
     z: np.ndarray
     cov_z: np.ndarray
@@ -91,8 +95,8 @@ class Uncertainty(eqx.Module):
     quantile: float
     level: float
     singular_values: np.ndarray
-    log_params: tuple
-    misfit: eqx.Module
+    log_params: tuple[str, ...]
+    misfit: Misfit | _SpaceView
 
     def index(self, name: str) -> int:
         name = canonical_name(name)
@@ -199,6 +203,7 @@ class Uncertainty(eqx.Module):
         m = self.misfit
         if "shear_modulus" not in self.names or not hasattr(m, "bubble"):
             return None
+        m = cast("Misfit", m)  # the misfit with a bubble template
         R = float(m.R_scale) if R_max is None else float(R_max)
 
         def fn(x):
@@ -229,9 +234,10 @@ class Uncertainty(eqx.Module):
             e = -np.linalg.lstsq(Cbb, Cbt, rcond=None)[0]
             exps.update({self.names[k]: float(v) for k, v in zip(others, e)})
         out = self.combination(exps)
+        exponents: dict[str, float] = out["exponents"]
         out["label"] = " ".join(
             LABELS.get(n, n) + ("" if abs(v - 1) < 1e-12 else f"^{v:.3f}")
-            for n, v in out["exponents"].items()
+            for n, v in exponents.items()
         )
         return out
 

@@ -26,7 +26,7 @@ class AbstractWall(eqx.Module):
     """Equation of motion of the bubble wall: returns $\\ddot R$."""
 
     @abc.abstractmethod
-    def acceleration(self, t, R, Rdot, p_w: WallPressure, medium, forcing):
+    def acceleration(self, t, R, Rdot, p_w: WallPressure, medium, forcing) -> jnp.ndarray:
         """$\\ddot R$ [m/s^2] given the SI wall state, the wall pressure and its rates, the
         medium and the far-field forcing."""
 
@@ -34,7 +34,7 @@ class AbstractWall(eqx.Module):
         """Coefficient of $\\ddot R$; the model is singular where it vanishes."""
         return R
 
-    def speed_limit(self, medium):
+    def speed_limit(self, medium) -> jnp.ndarray | None:
         """Largest wall speed $|\\dot R|$ [m/s] at which the equation still means something,
         or `None` for no limit beyond the `denominator` guard. A state past it stops the solve
         with `RESULTS.supersonic_wall`."""
