@@ -17,16 +17,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import imrax
+from imrax._results import NAMES
 
 N_SAVE = 201
-FAILURES = (
-    "max_steps_reached",
-    "step_size_collapse",
-    "supersonic_wall",
-    "temperature_invalid",
-    "nonphysical_state",
-    "other_failure",
-)
+FAILURES = NAMES[1:]  # every typed failure (NAMES[0] is success)
 C = 1484.0  # medium sound speed [m/s]
 
 
