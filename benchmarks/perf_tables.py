@@ -40,8 +40,8 @@ def model_errors(rep):
                 r["gel"],
                 r["model"],
                 _g(r["err_R"]),
-                _g(r.get("err_R_max")),
-                _g(r.get("err_t_collapse")),
+                _g(r.get("err_Rmax")),
+                _g(r.get("err_tc")),
                 _g(r.get("err_R_collapse")),
                 f"{T:.4g} ({r['T_peak_kind']})" if T else "-",
                 _g(r.get("err_T_peak")),
@@ -219,9 +219,10 @@ def targets(rep):
     rows = []
     for k, v in rep["targets"].items():
         m = v.get("measured")
-        rows.append(
-            [k, _g(m, 3) if isinstance(m, float) else m, v.get("limit", "-"), v.get("verdict", "")]
-        )
+        verdict = v.get("verdict", "")
+        if v.get("note"):
+            verdict += f"; {v['note']}"
+        rows.append([k, _g(m, 3) if isinstance(m, float) else m, v.get("limit", "-"), verdict])
     return _table(["target", "measured", "limit", "verdict"], rows)
 
 
