@@ -48,41 +48,42 @@ def model_errors(rep):
             ]
         )
     return _table(
-        [
-            "gel",
-            "model",
-            "err R(t)",
-            "err R_max",
-            "err t_collapse",
-            "err R_collapse",
-            "T_peak [K]",
-            "err T_peak",
-        ],
+        "gel|model|err R(t)|err R_max|err t_collapse|err R_collapse|T_peak [K]|err T_peak".split(
+            "|"
+        ),
         rows,
     )
 
 
+def _fastest(rows, key):
+    """Per `key(row)`: the fastest successful row whose solver error meets the target (None
+    when none does), and the successful row of smallest error."""
+    best, closest = {}, {}
+    for r in rows:
+        k = key(r)
+        best.setdefault(k, None)
+        closest.setdefault(k, None)
+        if not r["ok"]:
+            continue
+        err = r["solver_error"]["err_R"]
+        if err <= TARGET and (best[k] is None or r["warm_cpu"] < best[k]["warm_cpu"]):
+            best[k] = r
+        if closest[k] is None or err < closest[k]["solver_error"]["err_R"]:
+            closest[k] = r
+    return best, closest
+
+
 def best_configurations(rep):
     """Per gel x gas x solver: the fastest warm run whose solver error meets the target."""
-    best = {}
-    for r in rep["imrax"]:
-        k = (r["gel"], r["gas"], r["solver"])
-        cand = best.setdefault(k, {"ok": None, "closest": None})
-        err = r["solver_error"]["err_R"]
-        if r["ok"] and err <= TARGET:
-            if cand["ok"] is None or r["warm_cpu"] < cand["ok"]["warm_cpu"]:
-                cand["ok"] = r
-        if r["ok"] and (cand["closest"] is None or err < cand["closest"]["solver_error"]["err_R"]):
-            cand["closest"] = r
+    best, closest = _fastest(rep["imrax"], lambda r: (r["gel"], r["gas"], r["solver"]))
     first = {}
     for r in rep["imrax"]:
         if r["first_call_wall"] is not None:
             first[(r["gas"], r["solver"])] = r["first_call_wall"]
     rows = []
-    for (gel, gas, solver), c in sorted(best.items()):
-        r = c["ok"]
+    for (gel, gas, solver), r in sorted(best.items()):
         if r is None:
-            cl = c["closest"]
+            cl = closest[(gel, gas, solver)]
             note = (
                 f"(none <= {TARGET:g}; best {_g(cl['solver_error']['err_R'])} at rtol "
                 f"{cl['rtol']:g}, {cl['warm_cpu'] * 1e3:.1f} ms)"
@@ -107,31 +108,15 @@ def best_configurations(rep):
             ]
         )
     return _table(
-        [
-            "gel",
-            "gas",
-            "solver",
-            "rtol",
-            "atol",
-            "warm CPU [ms]",
-            "warm wall [ms]",
-            "steps",
-            "solver err R(t)",
-            "total err R(t)",
-            "first call [s]",
-        ],
+        "gel|gas|solver|rtol|atol|warm CPU [ms]|warm wall [ms]|steps|solver err R(t)|total err R(t)|first call [s]".split(
+            "|"
+        ),
         rows,
     )
 
 
 def scipy_best(rep):
-    best = {}
-    for r in rep["scipy"]:
-        k = (r["gel"], r["gas"], r["method"])
-        best.setdefault(k, None)
-        err = r["solver_error"]["err_R"]
-        if r["ok"] and err <= TARGET and (best[k] is None or r["warm_cpu"] < best[k]["warm_cpu"]):
-            best[k] = r
+    best, _ = _fastest(rep["scipy"], lambda r: (r["gel"], r["gas"], r["method"]))
     rows = []
     for (gel, gas, method), r in sorted(best.items()):
         if r is None:
@@ -171,15 +156,9 @@ def gradients(rep):
             ]
         )
     return _table(
-        [
-            "solver",
-            "reverse-mode adjoint",
-            "solve [ms]",
-            "gradient [ms] (/ solve)",
-            "forward Jacobian [ms] (/ solve)",
-            "gradient error",
-            "forward-Jacobian gradient error",
-        ],
+        "solver|reverse-mode adjoint|solve [ms]|gradient [ms] (/ solve)|forward Jacobian [ms] (/ solve)|gradient error|forward-Jacobian gradient error".split(
+            "|"
+        ),
         rows,
     )
 

@@ -119,3 +119,17 @@ def test_without_matplotlib_a_plot_fails_first_and_says_how_to_install(
     rc = main(["reproduce", "--out", str(tmp_path / "figs")])
     err = capsys.readouterr().err
     assert rc == 2 and "imrax[plot]" in err and not (tmp_path / "figs").exists()
+
+
+def test_without_blackjax_the_posterior_fails_first_and_names_its_extra(
+    tmp_path, capsys, monkeypatch
+):
+    """blackjax and ArviZ are the optional `posterior` extra: without blackjax, `imrax fit
+    --uncertainty posterior` stops before the fit with one line naming the extra."""
+    monkeypatch.setitem(sys.modules, "blackjax", None)
+    record = tmp_path / "r.csv"
+    record.write_text("t_s,R_m\n0,1e-6\n1e-7,2e-6\n2e-7,3e-6\n")
+    rc = main(["fit", str(record), "--uncertainty", "posterior", "--out", str(tmp_path / "f.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "pip install 'imrax[posterior]'" in err and "blackjax" in err
+    assert not (tmp_path / "f.json").exists()

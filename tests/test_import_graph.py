@@ -17,7 +17,7 @@ SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "imrax"
 LAYERS = [
     (
         "base",
-        ["imrax._checks", "imrax._results", "imrax._table1", "imrax._plotting", "imrax._cache"],
+        ["imrax._checks", "imrax._results", "imrax._table1", "imrax._extras", "imrax._cache"],
     ),
     (
         "physics components",

@@ -163,7 +163,11 @@ def noisy_nh():
 @pytest.mark.slow  # ~50 s: both optimisers to convergence
 def test_lm_and_optax_reach_the_same_optimum(noisy_nh):
     name, d, m, init, lm = noisy_nh
-    opt = rh.fit_optax(m, init, max_iterations=150)
+    # optax's L-BFGS adds an int32 memory index to an int64 arange inside its update: not
+    # valid under the suite's strict dtype promotion (conftest.py), so this fit is traced
+    # with the standard rules (imrax's own code is checked strictly everywhere else)
+    with jax.numpy_dtype_promotion("standard"):
+        opt = rh.fit_optax(m, init, max_iterations=150)
     assert lm.converged and opt.converged
     assert opt.evaluations["gradients"] >= opt.n_steps
     assert lm.evaluations["jacobians"] == lm.n_steps

@@ -196,9 +196,13 @@ def run(args) -> int:
         if path and os.path.exists(path) and not args.force:
             raise ValueError(f"{path} exists; pass --force to overwrite it")
     if args.plot or args.uncertainty_plot:  # before the fit, not after it
-        from .._plotting import require_matplotlib
+        from .._extras import require_matplotlib
 
         require_matplotlib("--plot" if args.plot else "--uncertainty-plot")
+    if args.uncertainty == "posterior":
+        from .._extras import require_sampler
+
+        require_sampler("--uncertainty posterior")
     from ..rheometry.series import is_manifest
 
     files = list(args.data)

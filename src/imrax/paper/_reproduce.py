@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import fields as F
-from .._plotting import require_matplotlib
+from .._extras import require_matplotlib
 from .._solve import simulate
 from ..presets import preset
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .._plotting import require_matplotlib
+from .._extras import require_matplotlib
 
 
 def information_criteria(fit) -> dict:

@@ -68,7 +68,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._plotting import require_matplotlib
+from .._extras import require_matplotlib, require_sampler
 from .engine import as_problem, problem_residuals
 from .losses import Misfit
 from .transforms import LABELS, UNITS, ParameterSpace, canonical_name
@@ -1183,6 +1183,7 @@ def sample_least_squares(
 
     **Returns:** a [`imrax.rheometry.posterior.Posterior`][].
     """
+    require_sampler("posterior sampling")
     if not 0 < level < 1:
         raise ValueError(f"`level` must lie in (0, 1), got {level!r}.")
     if not isinstance(chains, (int, np.integer)) or chains < 1:
@@ -1367,6 +1368,7 @@ def sample(
 
     **Returns:** a [`imrax.rheometry.posterior.Posterior`][].
     """
+    require_sampler("posterior sampling")
     for attr in ("misfit", "z", "jacobian", "residuals"):
         if not hasattr(fit, attr):
             raise ValueError(f"`fit` must be an imrax.rheometry.FitResult, got {fit!r}.")

@@ -49,7 +49,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._plotting import require_matplotlib
+from .._extras import require_matplotlib
 from . import engine
 from .engine import LevenbergMarquardt, Subspace
 from .losses import Misfit

@@ -33,8 +33,8 @@ import numpy as np
 
 from .. import sweep
 from .._bubble import Bubble
+from .._extras import require_matplotlib
 from .._parameters import with_parameters
-from .._plotting import require_matplotlib
 from ..presets import preset
 from .data import RadiusData, load_csv
 from .losses import unreached_frames
