@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import importlib
+import warnings
 
 
 def require(what: str, extra: str, *modules: str) -> None:
@@ -17,7 +18,9 @@ def require(what: str, extra: str, *modules: str) -> None:
     missing = []
     for name in modules:
         try:
-            importlib.import_module(name)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # ArviZ 0.x announces its 1.0 refactor
+                importlib.import_module(name)
         except ImportError:
             missing.append(name)
     if missing:
