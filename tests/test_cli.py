@@ -133,3 +133,26 @@ def test_without_blackjax_the_posterior_fails_first_and_names_its_extra(
     err = capsys.readouterr().err
     assert rc == 2 and "pip install 'imrax[posterior]'" in err and "blackjax" in err
     assert not (tmp_path / "f.json").exists()
+
+
+def test_simulate_a_laser_scene_from_its_own_words(tmp_path, capsys):
+    """`imrax simulate --scene laser --set R_max=... --set R_eq=...`: the bubble starts at rest
+    at R_max (the first CSV row, and the printed maximum at t = 0) and settles towards R_eq;
+    a histotripsy preset or --vapor without the laser scene is refused in one line."""
+    out = tmp_path / "laser.csv"
+    argv = ["simulate", "--scene", "laser", "--gas", "polytropic", "--t-end", "60e-6"]
+    argv += ["--set", "R_max=300e-6", "--set", "R_eq=40e-6", "--out", str(out)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "laser-pa" in text and "vapor=none" in text
+    assert float(text.split("R_max")[1].split()[0]) == pytest.approx(300.0, rel=1e-9)
+    assert float(text.split("t(R_max)")[1].split()[0]) == 0.0
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data[0, 1] == pytest.approx(300e-6, rel=1e-12) and data[0, 2] == 0.0
+    assert data[:, 1].min() < 40e-6 < data[:, 1].max()  # it collapses past R_eq
+    for bad, needle in (
+        (["--scene", "laser", "--preset", "agarose-0.3-qlkv"], "is a histotripsy scene"),
+        (["--vapor", "saturated"], "--vapor is for --scene laser"),
+    ):
+        assert main(["simulate", *bad]) == 2
+        assert needle in capsys.readouterr().err

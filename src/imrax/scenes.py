@@ -45,6 +45,7 @@ from ._medium import RAYLEIGH_CONSTANT as RAYLEIGH_CONSTANT
 from ._medium import Medium
 from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
 from ._parameters import with_parameters
+from ._table1 import LASER_PRESETS as LASER_PRESETS
 from .forcing import NoForcing
 from .gas import WithVapor as WithVapor
 from .gas import saturation_vapor_pressure as saturation_vapor_pressure
@@ -152,20 +153,6 @@ def laser_bubble(
         wall=wall_of(wall),
         initial=initial,
     )
-
-
-#: Named laser scenes: gel model and `(G [Pa], alpha, mu [Pa s], R_max [m], R_eq [m])`.
-#: The values are the NH fit of `inference/real_estrada_stiffpa.py` to the stiff-PA record
-#: `PAstiff_xy002` of Estrada et al. (2018) (energy-equation gas with 10 points, no
-#: vapour), rounded: a representative polyacrylamide LIC experiment, not a material
-#: standard (G is poorly determined by that record: 1.8 +- 1.8 kPa). The QLKV scene uses
-#: the same values with a small alpha = 0.01 (the record does not determine alpha; its
-#: QLKV fit prefers alpha slightly below 0).
-LASER_PRESETS = {
-    "laser-pa": ("nh", 1.8e3, 0.0, 0.12, 390e-6, 68e-6),
-    "laser-pa-nh": ("nh", 1.8e3, 0.0, 0.12, 390e-6, 68e-6),
-    "laser-pa-qlkv": ("qlkv", 1.8e3, 0.01, 0.12, 390e-6, 68e-6),
-}
 
 
 def preset(

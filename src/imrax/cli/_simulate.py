@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from .._components import GASES, WALLS
-from .._table1 import PRESETS
-from ._common import check_out, parse_set
+from .._table1 import LASER_PRESETS, PRESETS
+from ._common import UserError, check_out, parse_set
 
 
 def add_parser(sub):
@@ -12,17 +12,39 @@ def add_parser(sub):
         "simulate",
         help="simulate a bubble and write R(t) to CSV",
         description="Simulate a histotripsy bubble in one of the paper's gels (Mancia et al. "
-        "2021, Table I) and print R_max, its time and the first-collapse time.",
-        epilog="example: imrax simulate --preset agarose-0.3-qlkv --t-end 40e-6 --out run.csv "
-        "--set shear_modulus=500 --set amplitude=-30e6",
+        "2021, Table I), or a laser-nucleated bubble released at rest at R_max (--scene "
+        "laser), and print R_max, its time and the first-collapse time.",
+        epilog="examples: imrax simulate --preset agarose-0.3-qlkv --t-end 40e-6 --out run.csv "
+        "--set shear_modulus=500 --set amplitude=-30e6; imrax simulate --scene laser "
+        "--set R_max=385e-6 --set R_eq=47e-6 --set shear_modulus=8e3",
+    )
+    s.add_argument(
+        "--scene",
+        default="histotripsy",
+        choices=("histotripsy", "laser"),
+        help="histotripsy (a nucleus at rest driven by the pulse; default) or laser (a "
+        "bubble at rest at R_max in a gel whose stress-free radius is R_eq, no pulse)",
     )
     s.add_argument(
         "--preset",
-        default="agarose-0.3-qlkv",
-        choices=PRESETS,
-        help="gel and model of Table I (default: %(default)s)",
+        default=None,
+        choices=(*PRESETS, *LASER_PRESETS),
+        help="the scene's gel and values: a Table I case (default agarose-0.3-qlkv) or, with "
+        "--scene laser, a laser scene (default laser-pa)",
     )
-    s.add_argument("--t-end", type=float, default=40e-6, help="end time in s (default 40e-6)")
+    s.add_argument(
+        "--vapor",
+        default="none",
+        choices=("none", "saturated", "frozen"),
+        help="--scene laser: water vapour in the bubble: none (default), saturated (held at "
+        "its saturation pressure: instant condensation) or frozen (compressed with the gas)",
+    )
+    s.add_argument(
+        "--t-end",
+        type=float,
+        default=None,
+        help="end time in s (default 40e-6; --scene laser: 300e-6)",
+    )
     s.add_argument(
         "--gas", default="energy", choices=GASES, help="gas model (default: energy equation)"
     )
@@ -46,7 +68,8 @@ def add_parser(sub):
         action="append",
         metavar="NAME=VALUE",
         help="override a parameter in SI units, e.g. --set shear_modulus=100e3 "
-        "(repeatable; an unknown name lists the valid ones)",
+        "(repeatable; an unknown name lists the valid ones; --scene laser also takes R_max "
+        "and R_eq)",
     )
     s.add_argument("--out", help="CSV to write (t_s,R_m,Rdot_m_s,p_b_Pa)")
     s.add_argument("--force", action="store_true", help="overwrite --out if it exists")
@@ -61,10 +84,39 @@ def run(args):
 
     check_out(args.out, args.force)
     overrides = parse_set(args.set)
-    bubble = preset(args.preset, gas=args.gas, n_points=args.points, wall=args.wall, **overrides)
+    laser = args.scene == "laser"
+    if args.preset is None:
+        args.preset = "laser-pa" if laser else "agarose-0.3-qlkv"
+    if laser != (args.preset in LASER_PRESETS):
+        other = "histotripsy" if laser else "laser"
+        raise UserError(
+            f"--preset {args.preset} is a {other} scene; with --scene {args.scene} use one of "
+            f"{', '.join(LASER_PRESETS if laser else PRESETS)}"
+        )
+    if args.vapor != "none" and not laser:
+        raise UserError("--vapor is for --scene laser (the histotripsy scene has no vapour)")
+    t_end = args.t_end if args.t_end is not None else (300e-6 if laser else 40e-6)
+    if laser:
+        from ..scenes import preset as laser_preset
+
+        names = {"R_max": "start_radius", "R_eq": "R0"}  # the laser scene's own words
+        overrides = {str(names.get(k, k)): v for k, v in overrides.items()}
+        vapor = {"none": False, "saturated": True, "frozen": "frozen"}[args.vapor]
+        bubble = laser_preset(
+            args.preset,
+            gas=args.gas,
+            n_points=args.points,
+            wall=args.wall,
+            vapor=vapor,
+            **overrides,
+        )
+    else:
+        bubble = preset(
+            args.preset, gas=args.gas, n_points=args.points, wall=args.wall, **overrides
+        )
     tr = simulate(
         bubble,
-        args.t_end,
+        t_end,
         n_save=args.n_save,
         rtol=args.rtol,
         atol=args.atol,
@@ -84,7 +136,8 @@ def run(args):
             comments="",
             fmt="%.10e",
         )
-    print(f"preset          {args.preset} (gas={args.gas}, wall={args.wall})")
+    extra = f", vapor={args.vapor}" if laser else ""
+    print(f"preset          {args.preset} (gas={args.gas}, wall={args.wall}{extra})")
     print(f"result          {s['result']}")
     print(f"R_max           {s['R_max_m'] * 1e6:.4f} um")
     print(f"t(R_max)        {s['t_Rmax_s'] * 1e6:.4f} us")
