@@ -141,9 +141,9 @@ def run(args):
     print(f"result          {s['result']}")
     print(f"R_max           {s['R_max_m'] * 1e6:.4f} um")
     print(f"t(R_max)        {s['t_Rmax_s'] * 1e6:.4f} us")
-    print(
-        f"first collapse  {s['t_collapse_s'] * 1e6:.4f} us (R = {s['R_collapse_m'] * 1e9:.2f} nm)"
-    )
+    Rc = s["R_collapse_m"]
+    Rc_text = f"{Rc * 1e6:.3f} um" if Rc >= 1e-6 else f"{Rc * 1e9:.2f} nm"
+    print(f"first collapse  {s['t_collapse_s'] * 1e6:.4f} us (R = {Rc_text})")
     print(f"steps           {s['num_steps']}")
     if args.out:
         print(f"wrote           {args.out}")
