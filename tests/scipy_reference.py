@@ -63,12 +63,21 @@ DEFAULTS = dict(
     f=1e6,  # pulse frequency [Hz]
     n=3.7,  # pulse shape exponent
     delay=None,  # pulse centre [s]; None -> pi/omega
+    # vapour diffusion gas (gas="vapor-diffusion"; docs/mass_transfer.md):
+    Av=3.30e-5,  # vapour conductivity K_v = Av T + Bv [W/(m K^2)]
+    Bv=1.742e-2,  # [W/(m K)]
+    D=24.2e-6,  # binary diffusion coefficient [m^2/s]
+    Rv=8.3144598 / 18.01528e-3,  # gas constants [J/(kg K)] of vapour and air
+    Ra=8.3144598 / 28.966e-3,
+    pv=0.0,  # saturated vapour pressure at the (cold) wall [Pa]; added to the initial p_b
+    beta=0.0,  # grid stretching, y_j = tanh(beta j/N)/tanh(beta) (0: uniform)
     lam=0.0,  # relaxation time of a Zener (standard linear solid) gel's Maxwell arm [s];
     #           0 -> Kelvin-Voigt. With lam > 0, mu is the arm's viscosity, (G, alpha) the
     #           spring's, and the arm's stress integral S obeys lam dS/dt = -S - 4 mu Rdot/R.
 )
 
-_GASES = ("energy", "polytropic", "isothermal")
+_GASES = ("energy", "polytropic", "isothermal", "vapor-diffusion")
+_PRESSURE_RATES = ("air-mass", "wall-flux")
 _WALLS = ("km", "rp")
 _CONVENTIONS = ("advanced", "imr")
 _FORCINGS = ("histotripsy", "none")
@@ -155,8 +164,9 @@ class _Model:
     Jacobian). Not part of the public API: build it through [`solve_reference`][].
     """
 
-    def __init__(self, gas, n_points, wall, convention, forcing, p):
+    def __init__(self, gas, n_points, wall, convention, forcing, p, pressure_rate="air-mass"):
         self.gas = gas
+        self.pressure_rate = pressure_rate
         self.N = int(n_points)
         self.wall = wall
         self.convention = convention
@@ -172,6 +182,8 @@ class _Model:
         self.K_inf = self.A * self.T_inf + self.B
         self.h = 1.0 / self.N
         self.y = np.arange(self.N) * self.h
+        if gas == "vapor-diffusion":
+            self._vapor_grid()
 
     # -- forcing ------------------------------------------------------------------------
     def far_field(self, t, R):
@@ -228,6 +240,138 @@ class _Model:
         dtau = (kap - 1.0) / kap * (T * K / p) * (pdot + lap / (R * R)) + (y * Rd - v) / R * tau_y
         return pdot, dtau
 
+    # -- vapour diffusion gas (docs/mass_transfer.md) ----------------------------------------
+    def _vapor_grid(self):
+        """Nodes y(xi_j), xi_j = j/N (j = 0..N), of the stretched map and y', y''; the
+        quadrature weights of int_0^1 f dy (Simpson in xi for even N, else trapezoid)."""
+        N, b = self.N, self.beta
+        xi = np.arange(N + 1) / N
+        if b == 0.0:
+            self.yv, self.dy, self.d2y = xi, np.ones(N + 1), np.zeros(N + 1)
+        else:
+            th = np.tanh(b)
+            sech2 = 1.0 / np.cosh(b * xi) ** 2
+            self.yv = np.tanh(b * xi) / th
+            self.dy = b * sech2 / th
+            self.d2y = -2.0 * b * b * np.tanh(b * xi) * sech2 / th
+        if N % 2 == 0:
+            w = np.array([1.0] + [4.0, 2.0] * (N // 2 - 1) + [4.0, 1.0]) / (3.0 * N)
+        else:
+            w = np.concatenate([[0.5], np.ones(N - 1), [0.5]]) / N
+        self.wq = w * self.dy
+
+    def _grads(self, f_ext):
+        """(f_y, laplacian, f_y at the wall) of nodal values f_ext (N+1, ...) on the map."""
+        N, h = self.N, self.h
+        shape = (N,) + (1,) * (np.ndim(f_ext) - 1)
+        dy, d2y, y = (a[:N].reshape(shape) for a in (self.dy, self.d2y, self.yv))
+        ghost = np.concatenate([f_ext[1:2], f_ext[: N - 1]], axis=0)  # f_{j-1}, f_{-1} = f_1
+        f_xi = (f_ext[1:] - ghost) / (2.0 * h)
+        f_xi[0] = 0.0
+        f_xixi = (f_ext[1:] - 2.0 * f_ext[:N] + ghost) / (h * h)
+        f_y = f_xi / dy
+        f_yy = (f_xixi - d2y * f_y) / dy**2
+        lap = np.empty_like(f_y)
+        lap[0] = 3.0 * f_yy[0]
+        lap[1:] = f_yy[1:] + 2.0 * f_y[1:] / y[1:]
+        wall = (3.0 * f_ext[N] - 4.0 * f_ext[N - 1] + f_ext[N - 2]) / (2.0 * h) / self.dy[N]
+        return f_y, lap, wall
+
+    def wall_fraction(self, p):
+        """Saturated vapour mass fraction at the wall, 1/(1 + (Rv/Ra)(p/pv - 1))."""
+        if self.pv == 0.0:
+            return 0.0 * p
+        return 1.0 / (1.0 + self.Rv / self.Ra * (p / self.pv - 1.0))
+
+    def _air_integrand(self, T, k, p):
+        """(1 - k) y^2 / (R_m T) at the N+1 nodes (wall: T_inf, k_w(p))."""
+        shape = (self.N + 1,) + (1,) * (np.ndim(T) - 1)
+        T_all = np.concatenate([T, np.ones_like(T[:1]) * self.T_inf], axis=0)
+        k_all = np.concatenate([k, (np.ones_like(T[:1]) * self.wall_fraction(p))], axis=0)
+        R_m = k_all * self.Rv + (1.0 - k_all) * self.Ra
+        return (1.0 - k_all) * self.yv.reshape(shape) ** 2 / (R_m * T_all)
+
+    def _vapor_field_rates(self, R, Rd, p, tau, k, pdot):
+        """(dtau/dt, dk/dt) at fixed y for a given pressure rate (the physical equations of
+        docs/mass_transfer.md written in T and divided by rho c_p and rho)."""
+        N, kap, D = self.N, self.kappa, self.D
+        shape = (N,) + (1,) * (np.ndim(tau) - 1)
+        y = self.yv[:N].reshape(shape)
+        dR = self.Rv - self.Ra
+        k_w = self.wall_fraction(p)
+        T = temperature_from_kirchhoff(tau, self.A, self.B, self.T_inf)
+        K_a = self.A * T + self.B
+        K_v = self.Av * T + self.Bv
+        phi = (k * K_v + (1.0 - k) * K_a) / K_a
+        K_a_inf = self.A * self.T_inf + self.B
+        K_v_inf = self.Av * self.T_inf + self.Bv
+        phi_w = (k_w * K_v_inf + (1.0 - k_w) * K_a_inf) / K_a_inf
+        zero = np.zeros_like(tau[:1])
+        tau_y, lap_tau, _ = self._grads(np.concatenate([tau, zero], axis=0))
+        k_y, lap_k, _ = self._grads(np.concatenate([k, zero + k_w], axis=0))
+        phi_y, _, _ = self._grads(np.concatenate([phi, zero + phi_w], axis=0))
+        R_m = k * self.Rv + (1.0 - k) * self.Ra
+        T_r, k_r = tau_y / (K_a * R), k_y / R
+        # mass-average velocity and the conduction term, in r
+        u = ((kap - 1.0) * phi * K_a * T_r - y * R * pdot / 3.0) / (kap * p) + D * dR / R_m * k_r
+        conduction = (phi * lap_tau + phi_y * tau_y) / R**2
+        Tdot = (
+            (kap - 1.0) / kap * T / p * (pdot + conduction)
+            + D * dR / R_m * k_r * T_r
+            + (y * Rd - u) * T_r
+        )
+        kdot = D * (lap_k / R**2 - k_r * (T_r / T + dR / R_m * k_r)) + (y * Rd - u) * k_r
+        return K_a * Tdot, kdot, T
+
+    def vapor_rhs(self, R, Rd, p, extra):
+        """Pressure rate and the rates of [tau | k] for the vapour diffusion gas.
+
+        `pressure_rate="wall-flux"`: pdot from the heat and vapour fluxes at the wall;
+        `"air-mass"`: the pdot that keeps the discrete air mass 4 pi R^3 p sum_j w_j g_j
+        constant, found from two evaluations of the (affine in pdot) field rates and a
+        complex-step derivative of the air integral along them.
+        """
+        N, kap = self.N, self.kappa
+        tau, k = extra[:N], extra[N:]
+        if self.pressure_rate == "wall-flux":
+            k_w = self.wall_fraction(p)
+            tau_ext = np.concatenate([tau, np.zeros_like(tau[:1])], axis=0)
+            k_ext = np.concatenate([k, np.zeros_like(k[:1]) + k_w], axis=0)
+            tau_wall = self._grads(tau_ext)[2]
+            k_wall = self._grads(k_ext)[2]
+            K_a_inf = self.A * self.T_inf + self.B
+            K_v_inf = self.Av * self.T_inf + self.Bv
+            phi_w = (k_w * K_v_inf + (1.0 - k_w) * K_a_inf) / K_a_inf
+            R_m_w = k_w * self.Rv + (1.0 - k_w) * self.Ra
+            pdot = (
+                3.0
+                / R
+                * (
+                    (kap - 1.0) * phi_w * tau_wall / R
+                    - kap * p * Rd
+                    + kap * p * self.Rv * self.D * k_wall / (R * R_m_w * (1.0 - k_w))
+                )
+            )
+        else:
+            h = 1e-20
+
+            def air_rate(pdot):
+                # d/dt of ln(R^3 p I), I = sum_j w_j g_j, for a trial pdot (complex step)
+                taudot, kdot, T = self._vapor_field_rates(R, Rd, p, tau, k, pdot)
+                K_a = self.A * T + self.B
+                g = self._air_integrand(
+                    T + 1j * h * taudot / K_a, k + 1j * h * kdot, p + 1j * h * pdot
+                )
+                wq = self.wq.reshape((N + 1,) + (1,) * (np.ndim(tau) - 1))
+                air = np.sum(wq * g, axis=0)
+                return 3.0 * Rd / R + pdot / p + air.imag / h / air.real
+
+            r0 = air_rate(0.0 * p)
+            r1 = air_rate(0.0 * p + p)  # trial pdot = p (a scale-free unit)
+            pdot = -r0 / ((r1 - r0) / p)
+        taudot, kdot, _ = self._vapor_field_rates(R, Rd, p, tau, k, pdot)
+        return pdot, np.concatenate([taudot, kdot], axis=0)
+
     def polytropic_pressure(self, R):
         r"""Polytropic bubble pressure $p_{b0}(R_0/R)^{3k}$ ($k = \kappa$ or 1)."""
         return self.p_b0 * (self.R0 / R) ** (3.0 * self.k_poly)
@@ -274,6 +418,8 @@ class _Model:
         """
         if self.gas == "energy":
             pdot, dtau = self.energy_rhs(R, Rd, p, tau)
+        elif self.gas == "vapor-diffusion":
+            pdot, dtau = self.vapor_rhs(R, Rd, p, tau)
         else:
             p = self.polytropic_pressure(R)
             pdot = -3.0 * self.k_poly * p * Rd / R
@@ -294,17 +440,22 @@ class _Scaling:
     def __init__(self, model: _Model, scaled: bool):
         self.m = model
         self.scaled = scaled
-        self.energy = model.gas == "energy"
+        self.energy = model.gas in ("energy", "vapor-diffusion")
+        n_fields = 2 if model.gas == "vapor-diffusion" else 1
         self.t_unit = _T_UNIT if scaled else 1.0
         self.U = math.sqrt(model.P0 / model.rho)
         self.tau_unit = model.K_inf * model.T_inf
+        # scale of the gas unknowns: tau by K(T_inf) T_inf; the vapour mass fraction by 1
+        self.extra_unit = np.concatenate([np.full(model.N, self.tau_unit), np.ones(model.N)])[
+            : n_fields * model.N
+        ]
         self.zener = model.lam > 0.0
-        n = (3 + model.N if self.energy else 2) + int(self.zener)
+        n = (3 + n_fields * model.N if self.energy else 2) + int(self.zener)
         # Typical magnitude of each integration variable (sets finite-difference increments).
         if scaled:
             self.typical = np.ones(n)
         else:
-            typical = [model.R0, self.U, model.P0] + [self.tau_unit] * model.N
+            typical = [model.R0, self.U, model.P0] + list(self.extra_unit)
             typical = typical if self.energy else typical[:2]
             self.typical = np.array(typical + [model.P0] * int(self.zener))
 
@@ -320,7 +471,9 @@ class _Scaling:
         if self.scaled:
             head = [math.log(R / m.R0), Rd / self.U]
             if self.energy:
-                return np.concatenate([head, [math.log(p / m.P0)], np.asarray(tau) / self.tau_unit])
+                return np.concatenate(
+                    [head, [math.log(p / m.P0)], np.asarray(tau) / self.extra_unit]
+                )
             return np.array(head)
         if self.energy:
             return np.concatenate([[R, Rd, p], tau])
@@ -341,7 +494,8 @@ class _Scaling:
         if self.scaled:
             R, Rd = m.R0 * np.exp(s[0]), self.U * s[1]
             if self.energy:
-                return R, Rd, m.P0 * np.exp(s[2]), s[3:] * self.tau_unit
+                unit = self.extra_unit.reshape((-1,) + (1,) * (np.ndim(s) - 1))
+                return R, Rd, m.P0 * np.exp(s[2]), s[3:] * unit
             return R, Rd, None, None
         if self.energy:
             return s[0], s[1], s[2], s[3:]
@@ -356,7 +510,8 @@ class _Scaling:
         if self.scaled:
             rates = [tu * Rd / R, tu * Rdd / self.U]
             if self.energy:
-                rates += [tu * pdot / p, (tu / self.tau_unit) * dtau]
+                unit = self.extra_unit.reshape((-1,) + (1,) * (np.ndim(dtau) - 1))
+                rates += [tu * pdot / p, tu * dtau / unit]
         else:
             rates = [Rd, Rdd] + ([pdot, dtau] if self.energy else [])
         if self.zener:
@@ -402,6 +557,7 @@ def solve_reference(
     scaled=True,
     R_init=None,
     jac="internal",
+    pressure_rate="air-mass",
     **params,
 ):
     r"""Integrate the single-bubble model of `docs/model.md` with `scipy.integrate.solve_ivp`.
@@ -414,7 +570,10 @@ def solve_reference(
 
     - `t_end`: final time [s].
     - `gas`: `"energy"` (homobaric gas with resolved heat conduction), `"polytropic"`
-      ($p_b = p_{b0}(R_0/R)^{3\kappa}$) or `"isothermal"` (exponent 3).
+      ($p_b = p_{b0}(R_0/R)^{3\kappa}$), `"isothermal"` (exponent 3), or
+      `"vapor-diffusion"` (air and water vapour with heat conduction and vapour diffusion,
+      saturated vapour `pv` at the wall; `docs/mass_transfer.md`; its state holds
+      $\tau_j$ then $k_j$, and the result's `k` the vapour mass fractions).
     - `n_points`: number of unknown gas-temperature nodes $N$ (energy gas only, $\ge 3$).
     - `wall`: `"km"` (Keller-Miksis) or `"rp"` (Rayleigh-Plesset, forcing at time $t$).
     - `convention`: Keller-Miksis forcing convention, `"advanced"` ($p_f(t + R/c)$) or
@@ -432,6 +591,8 @@ def solve_reference(
     - `jac`: `"internal"` (default: vectorised forward differences with increments set
       by the variables' typical size, see `_Scaling.jac`) or `"scipy"` (solve_ivp's own
       finite differences; kept for comparison, it is fragile near equilibrium).
+    - `pressure_rate`: vapour diffusion gas only: `"air-mass"` (default) or `"wall-flux"`,
+      how the bubble pressure rate is found (`docs/mass_transfer.md`).
     - `**params`: physical parameters overriding [`DEFAULTS`][].
 
     **Returns:** a dict with arrays `t, R, Rdot, p_b` (at `t_eval`), `T`
@@ -452,22 +613,28 @@ def solve_reference(
         ("wall", wall, _WALLS),
         ("convention", convention, _CONVENTIONS),
         ("forcing", forcing, _FORCINGS),
+        ("pressure_rate", pressure_rate, _PRESSURE_RATES),
     ):
         if val not in allowed:
             raise ValueError(f"{name} must be one of {allowed}, got {val!r}")
-    if gas == "energy" and n_points < 3:
+    if gas in ("energy", "vapor-diffusion") and n_points < 3:
         raise ValueError("n_points must be >= 3")
     if t_end <= 0:
         raise ValueError("t_end must be positive")
 
     p = dict(DEFAULTS)
     p.update(params)
-    model = _Model(gas, n_points, wall, convention, forcing, p)
+    model = _Model(gas, n_points, wall, convention, forcing, p, pressure_rate)
     sc = _Scaling(model, scaled)
 
     R_start = model.R0 if R_init is None else float(R_init)
     p_start = model.p_b0 * (model.R0 / R_start) ** 3
-    s0 = sc.to_state(R_start, 0.0, p_start, np.zeros(model.N))
+    extra0 = np.zeros(model.N)
+    if gas == "vapor-diffusion":
+        # gas expanded isothermally from R0, plus the vapour; vapour in equilibrium with the wall
+        p_start += model.pv
+        extra0 = np.concatenate([extra0, np.full(model.N, model.wall_fraction(p_start))])
+    s0 = sc.to_state(R_start, 0.0, p_start, extra0)
 
     t_eval = np.linspace(0.0, t_end, 2001) if t_eval is None else np.asarray(t_eval, dtype=float)
     tu = sc.t_unit
@@ -534,8 +701,12 @@ def solve_reference(
         if np.any(mask) and sol.sol is not None:
             S_eval[:, mask] = sol.sol(t_eval_hat[mask])
     R, Rd, p_b, tau = sc.from_state(S_eval)
+    k = None
     if gas == "energy":
         T = temperature_from_kirchhoff(tau, model.A, model.B, model.T_inf).T
+    elif gas == "vapor-diffusion":
+        T = temperature_from_kirchhoff(tau[: model.N], model.A, model.B, model.T_inf).T
+        k = tau[model.N :].T
     else:
         p_b = model.polytropic_pressure(R)
         T = None
@@ -560,6 +731,7 @@ def solve_reference(
         Rdot=np.asarray(Rd),
         p_b=np.asarray(p_b),
         T=T,
+        k=k,
         S_arm=None if S_arm is None else np.asarray(S_arm),
         R_max=R_max,
         t_Rmax=t_Rmax,

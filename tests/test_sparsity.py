@@ -24,6 +24,17 @@ def _bubbles():
             300e-6, 40e-6, imrax.NeoHookean(3e3, 0.1), vapor=True, n_points=12
         ),
     )
+    for pressure, b in (("air-mass", 3.0), ("wall-flux", 0.0)):
+        yield (
+            f"laser vapour diffusion N8 {pressure}",
+            imrax.scenes.laser_bubble(
+                300e-6,
+                40e-6,
+                imrax.NeoHookean(3e3, 0.1),
+                vapor="diffusion",
+                gas=imrax.gas.VaporDiffusion(n_points=8, stretching=b, pressure=pressure),
+            ),
+        )
     yield (
         "laser energy N10 newtonian",
         imrax.scenes.laser_bubble(250e-6, 50e-6, imrax.Newtonian(0.05), n_points=10),

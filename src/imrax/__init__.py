@@ -45,6 +45,7 @@ _LAZY = {
     "Isothermal": (".gas", "Isothermal"),
     "Polytropic": (".gas", "Polytropic"),
     "ReducedHeatTransfer": (".gas", "ReducedHeatTransfer"),
+    "VaporDiffusion": (".gas", "VaporDiffusion"),
     "NeoHookean": (".gel", "NeoHookean"),
     "Newtonian": (".gel", "Newtonian"),
     "QuadraticKelvinVoigt": (".gel", "QuadraticKelvinVoigt"),

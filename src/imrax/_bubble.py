@@ -92,7 +92,7 @@ class Bubble(eqx.Module):
         head = jnp.stack([jnp.log(R / self.R0), Rd / sc.velocity, jnp.log(p / sc.pressure)]).astype(
             float
         )
-        parts = [head, self.gas.initial_extra(self.medium)]
+        parts = [head, self.gas.initial_extra(self.medium, p)]
         if self.gel.n_state:
             scale = jax.lax.stop_gradient(self.gel.state_scale(self.medium))
             parts.append(self.gel.initial_state(self.R0) / scale)

@@ -529,6 +529,7 @@ def _simulate_arrays(
     else:
         steps = None
     gel_state = bubble.unpack_gel(ys) if bubble.gel.n_state else None
+    gas_state = extra if bubble.gas.n_extra else None
     (code,) = jax.tree_util.tree_leaves(res)
     return dict(
         t=ts,
@@ -542,4 +543,5 @@ def _simulate_arrays(
         stats=dict(out["stats"]),
         steps=steps,
         gel_state=gel_state,
+        gas_state=gas_state,
     )

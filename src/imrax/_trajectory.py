@@ -28,6 +28,8 @@ class Trajectory(eqx.Module):
       `None` when `simulate(..., save_steps=False)`. Used to locate extrema precisely.
     - `gel_state`: the gel's state [SI] at the save times, shape `(n, gel.n_state)`, or
       `None` for a gel without state (Kelvin-Voigt).
+    - `gas_state`: the gas model's extra state at the save times, as the solver holds it
+      (shape `(n, gas.n_extra)`), or `None` for a gas without one (polytropic).
     """
 
     t: jnp.ndarray
@@ -42,6 +44,7 @@ class Trajectory(eqx.Module):
     stats: dict
     steps: tuple | None = None
     gel_state: jnp.ndarray | None = None
+    gas_state: jnp.ndarray | None = None
 
     # ---- outcome -------------------------------------------------------------------------
     @property

@@ -47,6 +47,7 @@ from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
 from ._parameters import with_parameters
 from ._table1 import LASER_PRESETS as LASER_PRESETS
 from .forcing import NoForcing
+from .gas import VaporDiffusion
 from .gas import WithVapor as WithVapor
 from .gas import saturation_vapor_pressure as saturation_vapor_pressure
 from .gel import AbstractGel
@@ -66,7 +67,7 @@ def laser_bubble(
     R_eq,
     gel: AbstractGel,
     *,
-    vapor=False,
+    vapor: bool | float | str = False,
     medium: Medium = Medium(),
     gas="energy",
     n_points: int = 25,
@@ -93,7 +94,11 @@ def laser_bubble(
       [`imrax.scenes.saturation_vapor_pressure`][], held constant ([`imrax.scenes.WithVapor`][]:
       evaporation and condensation infinitely fast), or a vapour pressure in Pa; or
       `"frozen"`: the opposite limit, the vapour at $R_\max$ ($p_v(T_\infty)$) cannot
-      condense and is compressed with the gas, as part of it (same gas model).
+      condense and is compressed with the gas, as part of it (same gas model); or
+      `"diffusion"`: vapour that evaporates and condenses at the rate diffusion through the
+      air allows ([`imrax.gas.VaporDiffusion`][] with `n_points`, replacing `gas`; saturated
+      at $p_v(T_\infty)$ at $t = 0$), the IMR codes' bubble contents
+      (`docs/mass_transfer.md`).
     - `medium`: [`imrax.Medium`][] (default: water-like, as `model.md` section 1).
     - `gas`: `"energy"` (default; `n_points` grid points), `"polytropic"` (adiabatic,
       $k = 1.4$), `"isothermal"`, or an `imrax.gas` model.
@@ -128,9 +133,33 @@ def laser_bubble(
     the_gas = gas_of(gas, n_points)
     if isinstance(the_gas, WithVapor):
         raise ValueError("pass the bare gas model and `vapor=` instead of a WithVapor gas.")
+    if isinstance(vapor, str) and vapor == "diffusion":
+        if gas not in ("energy", None) and not isinstance(gas, VaporDiffusion):
+            raise ValueError(
+                f"`vapor='diffusion'` brings its own gas model (imrax.gas.VaporDiffusion); "
+                f"leave `gas` at 'energy' or pass a VaporDiffusion, got gas={gas!r}."
+            )
+        the_gas = gas if isinstance(gas, VaporDiffusion) else VaporDiffusion(n_points=n_points)
+        pv = the_gas.vapor_pressure_at_wall(medium)
+        return Bubble(
+            R0=R_eq,
+            medium=medium,
+            gel=gel,
+            gas=the_gas,
+            forcing=NoForcing(),
+            wall=wall_of(wall),
+            initial=FreeOscillation(R_max, vapor_pressure=pv),
+        )
+    if isinstance(the_gas, VaporDiffusion):
+        raise ValueError(
+            "a VaporDiffusion gas carries its own vapour: pass `vapor='diffusion'` with it "
+            f"(got vapor={vapor!r})."
+        )
     frozen = isinstance(vapor, str)
     if frozen and vapor != "frozen":
-        raise ValueError(f"`vapor` must be a bool, a pressure [Pa] or 'frozen', got {vapor!r}.")
+        raise ValueError(
+            f"`vapor` must be a bool, a pressure [Pa], 'frozen' or 'diffusion', got {vapor!r}."
+        )
     if vapor is True or frozen:
         pv = saturation_vapor_pressure(medium.temperature)
     elif vapor is False or vapor is None:
@@ -161,7 +190,7 @@ def preset(
     gas: str = "energy",
     n_points: int = 25,
     wall: str = "km",
-    vapor=False,
+    vapor: bool | float | str = False,
     **overrides,
 ) -> Bubble:
     """A named laser scene, e.g. `"laser-pa"` (also `imrax.preset("laser-pa")`).

@@ -35,9 +35,11 @@ def add_parser(sub):
     s.add_argument(
         "--vapor",
         default="none",
-        choices=("none", "saturated", "frozen"),
+        choices=("none", "saturated", "frozen", "diffusion"),
         help="--scene laser: water vapour in the bubble: none (default), saturated (held at "
-        "its saturation pressure: instant condensation) or frozen (compressed with the gas)",
+        "its saturation pressure: instant condensation), frozen (compressed with the gas) or "
+        "diffusion (evaporation and condensation limited by diffusion through the air, the IMR "
+        "codes' model; replaces --gas, uses --points)",
     )
     s.add_argument(
         "--t-end",
@@ -101,7 +103,11 @@ def run(args):
 
         names = {"R_max": "start_radius", "R_eq": "R0"}  # the laser scene's own words
         overrides = {str(names.get(k, k)): v for k, v in overrides.items()}
-        vapor = {"none": False, "saturated": True, "frozen": "frozen"}[args.vapor]
+        vapor = {"none": False, "saturated": True, "frozen": "frozen", "diffusion": "diffusion"}[
+            args.vapor
+        ]
+        if vapor == "diffusion" and args.gas != "energy":
+            raise UserError("--vapor diffusion brings its own gas model: leave --gas out")
         bubble = laser_preset(
             args.preset,
             gas=args.gas,
@@ -137,7 +143,8 @@ def run(args):
             fmt="%.10e",
         )
     extra = f", vapor={args.vapor}" if laser else ""
-    print(f"preset          {args.preset} (gas={args.gas}, wall={args.wall}{extra})")
+    gas_name = "vapor-diffusion" if args.vapor == "diffusion" else args.gas
+    print(f"preset          {args.preset} (gas={gas_name}, wall={args.wall}{extra})")
     print(f"result          {s['result']}")
     print(f"R_max           {s['R_max_m'] * 1e6:.4f} um")
     print(f"t(R_max)        {s['t_Rmax_s'] * 1e6:.4f} us")

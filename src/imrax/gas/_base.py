@@ -22,8 +22,10 @@ class AbstractGas(eqx.Module):
         """Number of extra state components (static)."""
 
     @abc.abstractmethod
-    def initial_extra(self, medium) -> jnp.ndarray:
-        """Extra state at $t = 0$ (gas at the medium temperature)."""
+    def initial_extra(self, medium, p_b=None) -> jnp.ndarray:
+        """Extra state at $t = 0$ (gas at the medium temperature), given the initial bubble
+        pressure `p_b` [Pa] (which a model whose state depends on it, such as the vapour
+        content of [`imrax.gas.VaporDiffusion`][], needs; `imrax.Bubble` passes it)."""
 
     @abc.abstractmethod
     def rates(self, R, Rdot, p_b, extra, medium) -> tuple[jnp.ndarray, jnp.ndarray]:

@@ -89,7 +89,7 @@ class EnergyEquation(AbstractGas):
         # Guarded square root: an invalid radicand is reported by `temperature_invalid`.
         return (-B + jnp.sqrt(jnp.maximum(rad, 1e-300))) / A
 
-    def initial_extra(self, medium):
+    def initial_extra(self, medium, p_b=None):
         return jnp.zeros((self.n_points,))
 
     def temperature(self, extra, medium):
@@ -105,27 +105,63 @@ class EnergyEquation(AbstractGas):
 
     def rates(self, R, Rdot, p_b, extra, medium):
         N = self.n_points
-        h = 1.0 / N
         kappa = self.heat_capacity_ratio
-        A, B = self.conductivity_slope, self.conductivity_offset
         tau_ref = self._tau_ref(medium)
         tau = extra * tau_ref
-        full = jnp.concatenate([tau, jnp.zeros((1,))])  # tau_N = 0 at the wall
-        y = jnp.arange(N, dtype=float) * h
-        left = jnp.concatenate([full[1:2], full[: N - 1]])  # ghost tau_{-1} = tau_1 at the centre
-        right = full[1:]
-        tau_y = jnp.where(jnp.arange(N) == 0, 0.0, (right - left) / (2 * h))
-        tau_yy = (right - 2 * tau + left) / h**2
-        y_safe = jnp.where(y == 0, 1.0, y)
-        lap = jnp.where(y == 0, 3.0 * tau_yy, tau_yy + 2.0 * tau_y / y_safe)
-        wall_grad = (-4.0 * full[N - 1] + full[N - 2]) / (
-            2 * h
-        )  # (3 tau_N - 4 tau_{N-1} + tau_{N-2})/2h
+        tau_y, lap, wall_grad = radial_derivatives(tau, 0.0)  # tau_N = 0 at the wall
+        y = jnp.arange(N, dtype=float) / N
         pdot = 3.0 / R * ((kappa - 1) * wall_grad / R - kappa * p_b * Rdot)
         T = self._temperature_from_tau(tau, medium)
-        K = A * T + B
+        K = self.conductivity_slope * T + self.conductivity_offset
         v = ((kappa - 1) * tau_y / R - y * R * pdot / 3.0) / (kappa * p_b)
         taudot = (kappa - 1) / kappa * T * K / p_b * (pdot + lap / R**2) + (
             y * Rdot - v
         ) / R * tau_y
         return pdot, taudot / tau_ref
+
+
+def _central(f, wall_value):
+    # First and second central differences on the uniform grid j/N (ghost f_{-1} = f_1 at the
+    # centre, f_N = wall_value), and the one-sided second-order gradient at the wall.
+    N = f.shape[-1]
+    h = 1.0 / N
+    full = jnp.concatenate([f, jnp.reshape(jnp.asarray(wall_value, dtype=f.dtype), (1,))])
+    left = jnp.concatenate([full[1:2], full[: N - 1]])
+    right = full[1:]
+    f_y = jnp.where(jnp.arange(N) == 0, 0.0, (right - left) / (2 * h))
+    f_yy = (right - 2 * f + left) / h**2
+    wall_grad = (3.0 * full[N] - 4.0 * full[N - 1] + full[N - 2]) / (2 * h)
+    return f_y, f_yy, wall_grad
+
+
+def radial_derivatives(f, wall_value):
+    r"""Derivatives in $y = r/R$ of a radial field on the gas grid: `(f_y, lap, f_y(1))`.
+
+    `f` holds the $N$ unknowns at $y_j = j/N$, $j = 0..N-1$; `wall_value` is $f_N$ at
+    $y = 1$. Second-order central differences; at the centre $f_y = 0$ (symmetry) and the
+    Laplacian $f_{yy} + 2f_y/y$ is $3 f_{yy}$; the wall gradient is the one-sided
+    $(3f_N - 4f_{N-1} + f_{N-2})/(2h)$.
+    """
+    N = f.shape[-1]
+    f_y, f_yy, wall_grad = _central(f, wall_value)
+    y = jnp.arange(N, dtype=float) / N
+    y_safe = jnp.where(y == 0, 1.0, y)
+    lap = jnp.where(y == 0, 3.0 * f_yy, f_yy + 2.0 * f_y / y_safe)
+    return f_y, lap, wall_grad
+
+
+def mapped_derivatives(f, wall_value, dy, d2y, y):
+    r"""As [`radial_derivatives`][] on nodes $y_j = y(\xi_j)$ mapped from the uniform
+    $\xi_j = j/N$ by an odd map with $y(1) = 1$: `dy`, `d2y` are $y'(\xi_j)$ and
+    $y''(\xi_j)$, `y` the nodes ($j = 0..N$). $f_y = f_\xi/y'$ and
+    $f_{yy} = (f_{\xi\xi} - y'' f_y)/y'^2$, second order in $1/N$; at the centre $f_y = 0$
+    and the Laplacian is $3 f_{yy}$ ($y''(0) = 0$ for an odd map).
+    """
+    N = f.shape[-1]
+    f_xi, f_xixi, wall_xi = _central(f, wall_value)
+    f_y = f_xi / dy[:N]
+    f_yy = (f_xixi - d2y[:N] * f_y) / dy[:N] ** 2
+    centre = jnp.arange(N) == 0
+    y_safe = jnp.where(centre, 1.0, y[:N])
+    lap = jnp.where(centre, 3.0 * f_yy, f_yy + 2.0 * f_y / y_safe)
+    return f_y, lap, wall_xi / dy[N]

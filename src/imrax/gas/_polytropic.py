@@ -28,7 +28,7 @@ class Polytropic(AbstractGas):
     def n_extra(self):
         return 0
 
-    def initial_extra(self, medium):
+    def initial_extra(self, medium, p_b=None):
         return jnp.zeros((0,))
 
     def rates(self, R, Rdot, p_b, extra, medium):
@@ -42,7 +42,7 @@ class Isothermal(AbstractGas):
     def n_extra(self):
         return 0
 
-    def initial_extra(self, medium):
+    def initial_extra(self, medium, p_b=None):
         return jnp.zeros((0,))
 
     def rates(self, R, Rdot, p_b, extra, medium):

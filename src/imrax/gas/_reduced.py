@@ -84,7 +84,7 @@ class ReducedHeatTransfer(AbstractGas):
     def n_extra(self):
         return 1
 
-    def initial_extra(self, medium):
+    def initial_extra(self, medium, p_b=None):
         return jnp.zeros((1,))
 
     def temperature(self, extra, medium):

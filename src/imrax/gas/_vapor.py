@@ -60,8 +60,8 @@ class WithVapor(AbstractGas):
         """The wrapped gas's temperature grid (energy equation), if it has one."""
         return getattr(self.gas, "grid", None)
 
-    def initial_extra(self, medium):
-        return self.gas.initial_extra(medium)
+    def initial_extra(self, medium, p_b=None):
+        return self.gas.initial_extra(medium, None if p_b is None else self._gas_pressure(p_b))
 
     def _gas_pressure(self, p_b):
         # p_g > 0 in any exact solution (it only scales with the volume); the floor only
