@@ -46,12 +46,13 @@ ts = dlmread('{times}');
 [t, R] = f_imr_fd('radial', 2, 'bubtherm', 1, 'medtherm', 0, 'masstrans', 1, 'vapor', 1, ...
     'stress', 1, 'r0', {R_max:.17g}, 'req', {R_eq:.17g}, 'g', {G:.17g}, 'mu', {mu:.17g}, ...
     'rho8', {rho:.17g}, 'c8', {c:.17g}, 'surft', {S:.17g}, 'p8', {P0:.17g}, ...
-    'kappa', {kappa:.17g}, 'nt', {nt:d}, 'method', 15, 'tvector', ts, 'dimout', 1);
+    'kappa', {kappa:.17g}, 'atv', {atv:.17g}, 'btv', {btv:.17g}, ...
+    'nt', {nt:d}, 'method', 15, 'tvector', ts, 'dimout', 1);
 dlmwrite('{out}', [t(:), R(:)], 'precision', '%.17g');
 """
 
 
-def run_imrv2(src, ts, n_points, kappa, workdir):
+def run_imrv2(src, ts, n_points, kappa, workdir, atv, btv):
     """R(t) of IMRv2's `f_imr_fd` at the save times `ts` [s] (Octave, ode15s, its tolerances)."""
     times = os.path.join(workdir, "ts.txt")
     out = os.path.join(workdir, f"imrv2_N{n_points}.txt")
@@ -69,6 +70,8 @@ def run_imrv2(src, ts, n_points, kappa, workdir):
         S=float(MEDIUM.surface_tension),
         P0=float(MEDIUM.ambient_pressure),
         kappa=kappa,
+        atv=atv,
+        btv=btv,
         nt=n_points + 1,  # IMRv2's Nt counts the wall node
     )
     path = os.path.join(workdir, f"run_N{n_points}.m")
@@ -133,14 +136,31 @@ def main():
     ap.add_argument("--t-end", type=float, default=150e-6)
     ap.add_argument("--n-save", type=int, default=1501)
     ap.add_argument("--kappa", type=float, default=1.4)
+    ap.add_argument("--R-max", type=float, default=385e-6, help="initial radius [m]")
+    ap.add_argument("--R-eq", type=float, default=47e-6, help="equilibrium radius [m]")
+    ap.add_argument(
+        "--vapor-conductivity",
+        choices=["air", "vapor"],
+        default="air",
+        help="air (default): the vapour's conductivity set to the air's in both codes, so "
+        "that the two codes' ways of carrying the mixture's conduction coincide and the "
+        "check isolates the mass transfer; vapor: each species its own (IMRv2's defaults)",
+    )
     ap.add_argument("--json", help="write the JSON here as well")
     args = ap.parse_args()
+    globals().update(R_MAX=args.R_max, R_EQ=args.R_eq)
     if shutil.which("octave") is None:
         raise SystemExit("GNU Octave is not on PATH (apt-get install octave)")
     src = os.path.abspath(args.imrv2)
     if not os.path.exists(os.path.join(src, "f_imr_fd.m")):
         raise SystemExit(f"--imrv2 {src}: no f_imr_fd.m there (give IMRv2's src/ folder)")
     ts = np.linspace(0.0, args.t_end, args.n_save)
+    air = VaporDiffusion()
+    k_v = (
+        (float(air.conductivity_slope), float(air.conductivity_offset))
+        if args.vapor_conductivity == "air"
+        else (float(air.vapor_conductivity_slope), float(air.vapor_conductivity_offset))
+    )
     out = {
         "scene": {
             "R_max_m": R_MAX,
@@ -159,19 +179,28 @@ def main():
             "grid": "IMRv2 Nt = N + 1 uniform nodes; imrax VaporDiffusion(stretching=0)",
             "pressure rate": "wall flux in both (imrax pressure='wall-flux')",
             "wall equation": "Keller-Miksis in pressure (IMRv2 radial=2, imrax 'km'; no pulse)",
+            "vapour conductivity": f"{args.vapor_conductivity} (K_v = {k_v[0]:.4g} T + "
+            f"{k_v[1]:.4g} W/(m K) in both)",
             "not matched": "conduction of the mixture: imrax carries the air's Kirchhoff "
-            "variable and K_m/K_a in the flux, IMRv2 a Kirchhoff variable of the local "
-            "mixture; IMRv2 integrates with ode15s at RelTol 1e-8, imrax Rodas5P at 1e-9",
+            "variable and K_m/K_a in the flux (exact), IMRv2 a Kirchhoff variable of the "
+            "local mixture (it drops the composition's part of its rate and gradient; the "
+            "two coincide when K_v = K_a); IMRv2 normalises K by the mean of K_a and K_v at "
+            "T_inf; IMRv2 integrates with ode15s at RelTol 1e-8, imrax Rodas5P at 1e-9",
         },
         "grids": [],
     }
     with tempfile.TemporaryDirectory() as work:
         for n in args.points:
-            t_m, R_m, wall_m = run_imrv2(src, ts, n, args.kappa, work)
+            t_m, R_m, wall_m = run_imrv2(src, ts, n, args.kappa, work, *k_v)
             if len(t_m) != len(ts) or not np.allclose(t_m, ts, rtol=0, atol=1e-12):
                 raise RuntimeError("IMRv2 returned other save times than asked")
             gas = VaporDiffusion(
-                n_points=n, stretching=0.0, pressure="wall-flux", heat_capacity_ratio=args.kappa
+                n_points=n,
+                stretching=0.0,
+                pressure="wall-flux",
+                heat_capacity_ratio=args.kappa,
+                vapor_conductivity_slope=k_v[0],
+                vapor_conductivity_offset=k_v[1],
             )
             tr, wall_i = run_imrax(gas, ts, args.t_end)
             R_i = np.asarray(tr.R)
