@@ -11,8 +11,6 @@ import os
 import pathlib
 import sys
 
-import numpy as np
-
 #: Display units for the table.
 _SCALE = {
     "Pa": (1e-3, "kPa"),
@@ -76,51 +74,11 @@ def save_json(name: str, payload) -> pathlib.Path:
 
 
 def plot_fit(res, path, *, title="", units_of_sigma=None):
-    """Data (dots) and fitted model (line) per record, with residuals below."""
-    import matplotlib
+    """Data (dots) and fitted model (line) per record, with residuals below
+    ([`imrax.rheometry.laser_report.plot_laser_fit`][])."""
+    from imrax.rheometry.laser_report import plot_laser_fit
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    K = res.misfit.n_records
-    fig, axes = plt.subplots(
-        2,
-        K,
-        figsize=(4.2 * K + 0.8, 5.6),
-        squeeze=False,
-        gridspec_kw={"height_ratios": [3, 1.3]},
-        sharex="col",
-    )
-    for k in range(K):
-        m = res.misfit.record(k)
-        w = np.asarray(m.weights) > 0
-        t = np.asarray(m.t)[w]
-        R = np.asarray(m.R)[w]
-        ts, Rs = res.simulated(k)
-        ax = axes[0, k]
-        ax.plot(t * 1e6, R * 1e6, "o", ms=3.5, color="k", label="data")
-        ax.plot(ts * 1e6, Rs * 1e6, "-", color="C3", lw=1.2, label="fit")
-        ax.set_title(res.misfit.names[k], fontsize=9)
-        ax.set_ylabel("R [um]")
-        r = np.asarray(res.residuals[k])[w]
-        # residual in um: r * R_scale / sqrt(weight)
-        sw = np.sqrt(np.asarray(m.weights)[w])
-        r_um = r / sw * float(m.R_scale) * 1e6
-        axes[1, k].axhline(0, color="0.6", lw=0.8)
-        axes[1, k].plot(t * 1e6, r_um, "o-", ms=3, lw=0.6, color="C0")
-        if units_of_sigma is not None:
-            s = np.atleast_1d(units_of_sigma)[min(k, np.size(units_of_sigma) - 1)] * 1e6
-            axes[1, k].fill_between(t * 1e6, -2 * s, 2 * s, color="C2", alpha=0.2, label="±2 noise")
-            axes[1, k].legend(fontsize=7, loc="upper right")
-        axes[1, k].set_xlabel("t - t(R_max frame) [us]")
-        axes[1, k].set_ylabel("model - data [um]")
-    axes[0, 0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return plot_laser_fit(res, path, title=title, noise=units_of_sigma)
 
 
 def qlkv_from_nh(data, nh, *, transforms, grid_G, **kwargs):

@@ -51,6 +51,38 @@ def add_arguments(parser) -> None:
         "and compares them by AIC/BIC; one record only; default %(default)s)",
     )
     parser.add_argument(
+        "--scene",
+        default="histotripsy",
+        choices=["histotripsy", "laser"],
+        help="histotripsy (a nucleus driven by the pulse; default) or laser (a laser-"
+        "nucleated bubble oscillating freely from its maximum radius: the fit of "
+        "docs/real_data.md, window from the peak through --collapses collapses)",
+    )
+    parser.add_argument(
+        "--protocol",
+        default="imrax",
+        choices=["imrax", "imr"],
+        help="--scene laser: imrax (default: the peak's time and radius from the frames "
+        "around it, R_eq fitted) or imr (the IMR codes' way: t = 0 and R_max at the "
+        "frame of largest radius, R_eq held at the tail's median radius, their initial "
+        "gas); both with vapour mass transfer unless --vapor says otherwise "
+        "(docs/real_data.md)",
+    )
+    parser.add_argument(
+        "--vapor",
+        default="diffusion",
+        choices=["diffusion", "saturated", "frozen", "none"],
+        help="--scene laser: water vapour in the bubble: diffusion (evaporation and "
+        "condensation at the rate diffusion allows, docs/mass_transfer.md; default), "
+        "saturated (instant), frozen (none) or none (no vapour)",
+    )
+    parser.add_argument(
+        "--collapses",
+        type=int,
+        default=3,
+        help="--scene laser: collapses in the window (default 3)",
+    )
+    parser.add_argument(
         "--method",
         default=None,
         choices=["lm", "optax"],
@@ -66,7 +98,11 @@ def add_arguments(parser) -> None:
         "4e-4 of R_max of the energy equation, docs/performance.md)",
     )
     parser.add_argument(
-        "--points", type=int, default=25, help="grid points of the energy equation (default 25)"
+        "--points",
+        type=int,
+        default=None,
+        help="grid points of the gas (energy equation or vapour diffusion; default 25, "
+        "--scene laser 12)",
     )
     parser.add_argument(
         "--window",
@@ -203,6 +239,10 @@ def run(args) -> int:
         from .._extras import require_sampler
 
         require_sampler("--uncertainty posterior")
+    if args.scene == "laser":
+        return _run_laser(args)
+    if args.points is None:
+        args.points = 25
     from ..rheometry.series import is_manifest
 
     files = list(args.data)
@@ -678,3 +718,140 @@ def _run_series(args, files) -> int:
             file=sys.stderr,
         )
     return 0 if res.converged and not bad else 1
+
+
+# --------------------------------------------------------------------------------------
+# A laser-cavitation record (or several records of one material)
+
+#: G (1 kPa per unit) and alpha (0.1 per unit) on linear scales in laser fits: their
+#: intervals may reach 0 (no elasticity; the NH limit) instead of an unbounded log interval.
+_LASER_LINEAR = {"shear_modulus": 1e3, "stiffening": 0.1}
+
+
+def _run_laser(args) -> int:
+    from ._common import UserError
+
+    for opt, given in (
+        ("--window", args.window is not None),
+        ("--amplitudes", args.amplitudes is not None),
+        ("--multistart", args.multistart != 1),
+        ("--uncertainty-plot", bool(args.uncertainty_plot)),
+    ):
+        if given:
+            raise UserError(f"{opt} is not used by --scene laser")
+    if args.uncertainty != "laplace":
+        raise UserError(
+            "--scene laser reports Laplace intervals (with the held start's uncertainty "
+            "added); --uncertainty profile / posterior are for the histotripsy fits"
+        )
+    if args.model == "both":
+        raise UserError("--scene laser fits one model at a time: --model nh or --model qlkv")
+    if args.protocol == "imr" and args.vapor != "diffusion":
+        raise UserError("--protocol imr runs with vapour mass transfer: leave --vapor out")
+    if args.collapses < 1:
+        raise UserError(f"--collapses must be a positive integer, got {args.collapses}")
+    from ..rheometry.data import load_csv
+    from ..rheometry.joint import fit_laser
+    from ..rheometry.laser_report import first_rebound, format_laser_table, laser_rows
+    from ..rheometry.transforms import AffineTransform
+    from ..rheometry.transforms import canonical_name as _canon
+
+    records = [
+        load_csv(
+            f,
+            time_column=args.time_column,
+            radius_column=args.radius_column,
+            time_unit=args.time_unit,
+            radius_unit=args.radius_unit,
+        )
+        for f in args.data
+    ]
+    points = 12 if args.points is None else args.points
+    vapor = {"diffusion": "diffusion", "saturated": True, "frozen": "frozen", "none": False}[
+        args.vapor
+    ]
+    protocol = (
+        {"start": "frames", "R_eq": None, "initial_gas": "imrax"}
+        if args.protocol == "imrax"
+        else {"start": "frame", "R_eq": "tail", "initial_gas": "imr"}
+    )
+    from ..rheometry.joint import laser_template
+    from ..rheometry.losses import gel_parameters
+
+    fitted = gel_parameters(laser_template(args.model))
+    transforms = {n: AffineTransform(0.0, v) for n, v in _LASER_LINEAR.items() if n in fitted}
+    options = {}
+    if args.max_iterations is not None:
+        options["max_iterations"] = args.max_iterations
+    init = _parse_init(args.init) or None
+    if init is not None:
+        init = {_canon(k): v for k, v in init.items()}
+    if not args.quiet:
+        print(
+            f"imrax fit: laser scene, {args.model}, protocol {args.protocol}, vapour "
+            f"{args.vapor} ({points} points); coarse grid start, then Levenberg-Marquardt",
+            file=sys.stderr,
+            flush=True,
+        )
+    res = fit_laser(
+        records if len(records) > 1 else records[0],
+        args.model,
+        n_collapses=args.collapses,
+        gas="energy",
+        n_points=points,
+        vapor=vapor,
+        transforms=transforms,
+        rtol=args.rtol,
+        init=init,
+        **protocol,
+        **options,
+    )
+    summary = res.summary()
+    rows = laser_rows(summary)
+    sigma_m = [float(s) * float(res.record(k).R_scale) for k, s in enumerate(res.record_sigma())]
+    rebounds = [first_rebound(res, k) for k in range(res.n_records)]
+    for k, f in enumerate(args.data):
+        print(f"record          {f} ({len(records[k])} frames)")
+    print(
+        f"model           {args.model}, laser scene, protocol {args.protocol} "
+        f"(start: {summary['start']['rule'] if summary['start'] else 'free'}; R_eq "
+        f"{summary['start']['R_eq'] if summary['start'] else 'fitted'}), vapour {args.vapor}, "
+        f"{points} gas points"
+    )
+    print(
+        f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
+        f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)"
+    )
+    for k, s in enumerate(sigma_m):
+        rb = rebounds[k]
+        rb_text = (
+            f"; first rebound {rb['model_m'] * 1e6:.1f} um (data {rb['data_m'] * 1e6:.1f} um)"
+            if rb["data_m"] is not None and rb["model_m"] is not None
+            else ""
+        )
+        print(f"residual        {s * 1e6:.2f} um rms ({res.n_frames} frames){rb_text}")
+    print(format_laser_table({**summary, "n_records": res.n_records}))
+    out = {
+        "scene": "laser",
+        "model": args.model,
+        "protocol": args.protocol,
+        "vapor": args.vapor,
+        "gas_points": points,
+        "data": [os.path.abspath(f) for f in args.data],
+        **{k: v for k, v in summary.items() if k != "parameters"},
+        "interval_method": "laplace",
+        "parameters": [{**r, "interval": "laplace"} for r in rows],
+        "residual_rms_m": sigma_m,
+        "first_rebound": rebounds,
+    }
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(_finite(out), f, indent=2)
+        print(f"wrote           {args.out}")
+    if args.plot:
+        from ..rheometry.laser_report import plot_laser_fit
+
+        plot_laser_fit(res, args.plot, title=f"{os.path.basename(args.data[0])}: {args.model}, "
+                       f"protocol {args.protocol}, vapour {args.vapor}")  # fmt: skip
+        print(f"wrote           {args.plot}")
+    return 0 if res.converged else 1

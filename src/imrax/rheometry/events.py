@@ -6,6 +6,8 @@ accordingly (the windows a misfit fits, the free-oscillation window of laser rec
 zero-weight padding for records stacked in one program).
 """
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -14,10 +16,14 @@ from .records import RadiusData, _positive_scalar
 __all__ = [
     "collapse_times",
     "crop_free_oscillation",
+    "FramePeak",
     "find_collapses",
+    "frame_noise",
     "free_oscillation_record",
     "guess_equilibrium_radius",
     "pad_record",
+    "peak_from_frames",
+    "peak_window",
     "window_label",
 ]
 
@@ -314,3 +320,150 @@ def pad_record(data: RadiusData, n: int) -> RadiusData:
         name=data.name,
         source=data.source,
     )
+
+
+# --------------------------------------------------------------------------------------
+# The peak from the frames around it
+
+
+@dataclasses.dataclass(frozen=True)
+class FramePeak:
+    r"""The maximum radius of a record and its time, from the frames around the peak.
+
+    **Fields:**
+
+    - `t_peak`, `R_peak`: the vertex of the parabola through the frame of largest radius
+      and its two neighbours [s], [m].
+    - `t_se`, `R_se`: their standard errors, the frame noise `noise` propagated through
+      the vertex (first order); `t_se` at most that of a uniform spread over `bracket`
+      (a flat, noisy peak).
+    - `t_systematic`, `R_systematic`: the quartic through the five frames around the peak
+      minus the parabola (signed; 0 when fewer than five frames are there): how much the
+      local model of the peak moves it.
+    - `bracket`: `(t_before, t_after)`, the times of the frames either side of the frame
+      of largest radius: the peak lies between them.
+    - `t_frame`, `R_frame`: the frame of largest radius.
+    - `noise`: the frame noise used [m] (given, or estimated from the record).
+    """
+
+    t_peak: float
+    R_peak: float
+    t_se: float
+    R_se: float
+    t_systematic: float
+    R_systematic: float
+    bracket: tuple[float, float]
+    t_frame: float
+    R_frame: float
+    noise: float
+
+    def as_dict(self) -> dict:
+        return {
+            "t_peak_s": self.t_peak,
+            "t_peak_se_s": self.t_se,
+            "R_peak_m": self.R_peak,
+            "R_peak_se_m": self.R_se,
+            "t_systematic_s": self.t_systematic,
+            "R_systematic_m": self.R_systematic,
+            "bracket_s": list(self.bracket),
+            "t_frame_s": self.t_frame,
+            "R_frame_m": self.R_frame,
+            "noise_m": self.noise,
+        }
+
+
+def frame_noise(data: RadiusData) -> float:
+    r"""A robust estimate of the radius noise of a record [m]: the median absolute third
+    difference of the valid frames, scaled to a standard deviation for white noise
+    ($\mathrm{Var}\,\Delta^3 R = 20\sigma^2$; the median ignores the collapses, where the
+    signal's own third difference is large)."""
+    R = np.asarray(data.R, dtype=np.float64)[np.asarray(data.weights) > 0]
+    if R.size < 8:
+        return 0.0
+    d3 = np.diff(R, 3)
+    return float(1.4826 * np.median(np.abs(d3)) / np.sqrt(20.0))
+
+
+def _vertex(t, R):
+    """Vertex (time, value) of the parabola through three points."""
+    c2, c1, c0 = np.polyfit(t, R, 2)
+    if c2 >= 0:  # not a maximum: the middle frame
+        return float(t[1]), float(R[1])
+    tv = -c1 / (2 * c2)
+    return float(tv), float(c0 + c1 * tv + c2 * tv * tv)
+
+
+def peak_from_frames(data: RadiusData, noise: float | None = None) -> FramePeak:
+    r"""The peak of a record from the frames around its largest radius ([`FramePeak`][]).
+
+    The parabola through the frame of largest radius and its two neighbours gives the
+    peak's time and radius; its standard errors propagate `noise` (default
+    [`imrax.rheometry.events.frame_noise`][] of the record) through the vertex formula;
+    the quartic through five frames gives the systematic error of the local model. A
+    peak in the first or last frame keeps that frame (its standard error half a frame
+    interval over $\sqrt 3$).
+    """
+    t_all = np.asarray(data.t, dtype=np.float64)
+    valid = np.flatnonzero(np.asarray(data.weights) > 0)
+    t, R = t_all[valid], np.asarray(data.R, dtype=np.float64)[valid]
+    i = int(np.argmax(R))
+    sigma = frame_noise(data) if noise is None else float(noise)
+    if i == 0 or i == R.size - 1:
+        dt = float(np.median(np.diff(t)))
+        lo = t[i - 1] if i > 0 else t[i]
+        hi = t[i + 1] if i < R.size - 1 else t[i]
+        return FramePeak(
+            float(t[i]), float(R[i]), dt / (2 * np.sqrt(3)), sigma, 0.0, 0.0,
+            (float(lo), float(hi)), float(t[i]), float(R[i]), sigma,
+        )  # fmt: skip
+    ts, Rs = t[i - 1 : i + 2], R[i - 1 : i + 2]
+    tv, Rv = _vertex(ts, Rs)
+    # first-order propagation of independent frame noise through the vertex
+    grad = np.zeros((2, 3))
+    h = max(sigma, 1e-9 * float(R[i]))
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        tp, Rp = _vertex(ts, Rs + e)
+        tm, Rm = _vertex(ts, Rs - e)
+        grad[:, j] = [(tp - tm) / (2 * h), (Rp - Rm) / (2 * h)]
+    t_se, R_se = (float(sigma * np.linalg.norm(g)) for g in grad)
+    # the peak lies between the frames either side (the middle one is the largest): its
+    # time is known at least as well as a uniform spread over that bracket
+    t_se = min(t_se, float(t[i + 1] - t[i - 1]) / np.sqrt(12.0))
+    t_sys = R_sys = 0.0
+    if 2 <= i <= R.size - 3:
+        t5, R5 = t[i - 2 : i + 3], R[i - 2 : i + 3]
+        c = np.polyfit(t5 - t[i], R5, 4)
+        roots = np.roots(np.polyder(c))
+        real = roots[np.abs(roots.imag) < 1e-12].real + t[i]
+        inside = real[(real > t[i - 1]) & (real < t[i + 1])]
+        if inside.size:
+            tq = float(inside[np.argmax(np.polyval(c, inside - t[i]))])
+            t_sys, R_sys = tq - tv, float(np.polyval(c, tq - t[i])) - Rv
+    return FramePeak(
+        tv, Rv, t_se, R_se, t_sys, R_sys, (float(t[i - 1]), float(t[i + 1])),
+        float(t[i]), float(R[i]), sigma,
+    )  # fmt: skip
+
+
+def peak_window(data: RadiusData, n_collapses: int = 3, peak: FramePeak | None = None,
+                *, depth=0.5, prominence=0.02) -> tuple[RadiusData, FramePeak]:  # fmt: skip
+    r"""The free-oscillation window with $t = 0$ at the peak from the frames.
+
+    As [`imrax.rheometry.joint.free_oscillation_record`][], but the time origin is the
+    peak's time `peak.t_peak` ([`peak_from_frames`][]) instead of the frame of largest
+    radius, and a frame before the peak (the frame of largest radius, when the peak comes
+    after it) is dropped: the model starts at rest at the peak.
+
+    **Returns:** `(window, peak)`.
+    """
+    pk = peak_from_frames(data) if peak is None else peak
+    win = free_oscillation_record(data, n_collapses, depth=depth, prominence=prominence)
+    # free_oscillation_record puts t = 0 at the frame of largest radius
+    moved = win.shift(pk.t_frame - pk.t_peak)
+    keep = np.asarray(moved.t) >= -1e-15 * max(abs(pk.t_peak), 1.0)
+    out = moved._subset(keep, "peak_window")
+    t = np.array(out.t, dtype=np.float64)
+    t[0] = max(t[0], 0.0)
+    return RadiusData(t, out.R, out.weights, name=out.name, source=out.source), pk

@@ -546,6 +546,9 @@ def fit_laser(
     n_starts: int = 3,
     local_init=None,
     pad_to=None,
+    start: str = "free",
+    R_eq=None,
+    initial_gas: str = "imrax",
     **lm_options,
 ) -> FitResult:
     r"""Fit the laser scene to one or several LIC records of one material.
@@ -583,10 +586,48 @@ def fit_laser(
     - `local_init`: per-record starting values `[{"R0": ..., "start_radius": ...,
       "t_offset": ...}, ...]` (with `init`, e.g. from single fits, for a joint fit).
     - `pad_to`: see [`imrax.rheometry.joint.make_joint_misfit`][].
+    - `start`: how the model's start (its $t = 0$, at rest at $R_\max$) is placed on the
+      record's clock (`docs/real_data.md`):
+        - `"free"` (default): $R_\max$ and the offset are fitted (the offset can move the
+          peak by more than a frame, where the frames do not put it);
+        - `"frames"`: the peak from the frames around it
+          ([`imrax.rheometry.events.peak_from_frames`][]: the parabola through the frame of
+          largest radius and its neighbours) fixes $R_\max$ and the offset; their standard
+          errors are propagated into the intervals (`FitResult.extra_cov_z`) and the
+          quartic-minus-parabola shift is reported as the start's systematic error
+          (`start_systematic` in the summary's parameter rows);
+        - `"frame"`: IMR's codes' convention, $t = 0$ and $R_\max$ at the frame of largest
+          radius; the parabola's peak minus that frame is reported as the systematic error.
+    - `R_eq`: `None` (fitted, default), `"tail"` (held at the record's tail radius,
+      [`imrax.rheometry.joint.guess_equilibrium_radius`][]: the median of the last 20 %
+      of the frames after $R_\max$; its standard error, the tail's scatter over the
+      square root of its frame count, propagated as above), or a radius [m] (one or one
+      per record).
+    - `initial_gas`: `"imrax"` (default: the gas of a bubble at rest at $R_{eq}$,
+      $P_0 + 2S/R_{eq}$, expanded isothermally to $R_\max$, plus the vapour) or `"imr"`
+      (IMRv2's: at $R_{eq}$ gas and vapour together hold $P_0 + 2S/R_{eq}$, so the gas
+      part is $p_v$ less; needs $R_{eq}$ and the start held and a scene with vapour).
     - `**lm_options`: passed to [`imrax.rheometry.joint.fit_joint`][].
 
     **Returns:** a [`imrax.rheometry.FitResult`][].
     """
+    if start not in ("free", "frames", "frame"):
+        raise ValueError(f"`start` must be 'free', 'frames' or 'frame', got {start!r}.")
+    if initial_gas not in ("imrax", "imr"):
+        raise ValueError(f"`initial_gas` must be 'imrax' or 'imr', got {initial_gas!r}.")
+    if initial_gas == "imr" and (start == "free" or R_eq is None or vapor in (False, None)):
+        raise ValueError(
+            "`initial_gas='imr'` needs R_eq and the start held (R_eq='tail' and start="
+            "'frame' or 'frames') and vapour in the scene (vapor='diffusion' or True)."
+        )
+    if start != "free" or R_eq is not None:
+        return _fit_laser_pinned(
+            records, model, n_collapses=n_collapses, gas=gas, n_points=n_points, vapor=vapor,
+            medium=medium, wall=wall, init=init, R_eq_init=R_eq_init, noise=noise,
+            transforms=transforms, rtol=rtol, atol=atol, max_steps=max_steps, grid=grid,
+            R_eq_factors=R_eq_factors, n_starts=n_starts, pad_to=pad_to, start=start,
+            R_eq=R_eq, initial_gas=initial_gas, **lm_options,
+        )  # fmt: skip
     if isinstance(records, RadiusData):
         records = [records]
     records = list(records)
@@ -648,4 +689,198 @@ def fit_laser(
         lambda r: (r.wall_time, r.compile_time, r.message),
         best,
         (total + t_grid, compile_total, best.message + note),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Laser fits whose start (and R_eq) are held at values the record gives
+
+
+def tail_radius(data: RadiusData, fraction: float = 0.2) -> tuple[float, float]:
+    r"""$R_{eq}$ from a record's tail [m] and its standard error: the median of the last
+    `fraction` of the frames after $R_\max$ ([`guess_equilibrium_radius`][]), and
+    $1.2533\,s/\sqrt n$ with $s$ the tail's standard deviation (the median's standard
+    error for normal scatter)."""
+    t = np.asarray(data.t)
+    R = np.asarray(data.R, dtype=np.float64)
+    w = np.asarray(data.weights) > 0
+    i_max = int(np.argmax(np.where(w, R, -np.inf)))
+    idx = np.flatnonzero(w & (np.arange(t.size) > i_max))
+    tail = idx[-max(3, int(round(fraction * idx.size))) :]
+    return guess_equilibrium_radius(data, fraction), float(
+        1.2533 * np.std(R[tail], ddof=1) / np.sqrt(tail.size)
+    )
+
+
+def _pinned_sensitivity(res: FitResult, jm: JointMisfit, pins):
+    """dz/d(pin) of the optimum for each pinned value, by the implicit function theorem:
+    -J^+ dr/d(pin), with dr/d(pin) by central differences of the residuals (the pinned
+    values are leaves of the misfit, so no recompilation)."""
+    z = jnp.asarray(res.z)
+    jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
+    cols = []
+    for k, kind, _value, _se, _sys in pins:
+        dt_k = float(np.median(np.diff(np.asarray(jm.stacked.t[k]))))
+        h = 1e-4 * jm.stacked.R_scale[k] if kind != "t" else 1e-3 * dt_k
+        h = float(h)
+        r = []
+        for sign in (1.0, -1.0):
+            if kind == "t":
+                leaf = lambda m: m.stacked.offset  # noqa: E731
+            elif kind == "start_radius":
+                leaf = lambda m: m.stacked.bubble.initial.start_radius  # noqa: E731
+            else:
+                leaf = lambda m: m.stacked.bubble.R0  # noqa: E731
+            jm_p = eqx.tree_at(leaf, jm_c, leaf(jm_c).at[k].add(sign * h))
+            r.append(np.asarray(_joint_residuals(z, jm_p)).ravel())
+        cols.append((r[0] - r[1]) / (2 * h))
+    J_pin = np.stack(cols, axis=1)
+    J = np.asarray(res.jacobian, dtype=np.float64)
+    S = -np.linalg.lstsq(J, J_pin, rcond=None)[0]
+    return S
+
+
+def _fit_laser_pinned(records, model, *, n_collapses, gas, n_points, vapor, medium, wall,
+                      init, R_eq_init, noise, transforms, rtol, atol, max_steps, grid,
+                      R_eq_factors, n_starts, pad_to, start, R_eq, initial_gas,
+                      **lm_options):  # fmt: skip
+    from .._parameters import with_parameters
+    from .events import peak_from_frames, peak_window
+
+    if isinstance(records, RadiusData):
+        records = [records]
+    records = list(records)
+    K = len(records)
+    tmpl = laser_template(model, gas=gas, n_points=n_points, vapor=vapor, medium=medium, wall=wall)
+    shared = gel_parameters(tmpl)
+    wins, peaks, pins, templates, local_rows = [], [], [], [], []
+    if isinstance(R_eq, str) and R_eq != "tail":
+        raise ValueError(f"`R_eq` must be None, 'tail' or a radius [m], got {R_eq!r}.")
+    if R_eq is not None and not isinstance(R_eq, str):
+        R_eq_fixed = list(np.broadcast_to(np.asarray(R_eq, dtype=float), (K,)))
+    else:
+        R_eq_fixed = None
+    for k, d in enumerate(records):
+        pk = peak_from_frames(d)
+        if start == "frames":
+            win, _ = peak_window(d, n_collapses, pk)
+            R_start, t_sys, R_sys = pk.R_peak, pk.t_systematic, pk.R_systematic
+            t_se, R_se = pk.t_se, pk.R_se
+        elif start == "frame":
+            win = free_oscillation_record(d, n_collapses)
+            # the frame's clock against the parabola's peak: model t = 0 at the frame
+            R_start, t_sys, R_sys = pk.R_frame, pk.t_frame - pk.t_peak, pk.R_peak - pk.R_frame
+            t_se, R_se = 0.0, pk.noise
+        else:  # R_eq pinned, start free
+            win = free_oscillation_record(d, n_collapses)
+            R_start, t_sys, R_sys, t_se, R_se = None, 0.0, 0.0, 0.0, 0.0
+        row = {"peak": pk.as_dict(), "start_radius_m": R_start}
+        b = tmpl
+        if R_start is not None:
+            b = with_parameters(b, start_radius=R_start)
+            pins.append((k, "t", 0.0, t_se, t_sys))
+            pins.append((k, "start_radius", R_start, R_se, R_sys))
+        if R_eq == "tail" or R_eq_fixed is not None:
+            if R_eq_fixed is not None:
+                r_eq, r_se = float(R_eq_fixed[k]), 0.0
+            else:
+                r_eq, r_se = tail_radius(d)
+            b = with_parameters(b, R0=r_eq)
+            pins.append((k, "R0", r_eq, r_se, 0.0))
+            row.update(R_eq_m=r_eq, R_eq_se_m=r_se)
+            if initial_gas == "imr" and R_start is not None:
+                # IMRv2: the gas at R_eq is P0 + 2S/R_eq - p_v; expanded isothermally
+                from .._initial import FreeOscillation
+
+                initial = b.initial
+                assert isinstance(initial, FreeOscillation)  # the laser scene's
+                v = float(initial.vapor_pressure) * (1.0 - (r_eq / R_start) ** 3)
+                b = eqx.tree_at(lambda x: x.initial.vapor_pressure, b, jnp.asarray(v))
+        wins.append(win)
+        peaks.append(pk)
+        templates.append(b)
+        local_rows.append(row)
+    local = tuple(
+        n
+        for n, held in (
+            ("R0", R_eq is not None),
+            ("start_radius", start != "free"),
+            ("t_offset", start != "free"),
+        )
+        if not held
+    )
+    jm = make_joint_misfit(
+        wins, templates, shared=shared, local=local, noise=noise, transforms=transforms,
+        rtol=rtol, atol=atol, max_steps=max_steps, pad_to=pad_to,
+    )  # fmt: skip
+    if R_eq_init is None:
+        R_eq_init = [guess_equilibrium_radius(d) for d in records]
+    R_eq_init = list(np.broadcast_to(np.asarray(R_eq_init, dtype=float), (K,)))
+    t_start = time.perf_counter()
+    if init is None and grid is not False:
+        grid_kwargs = {"offsets": np.zeros(1)} if start != "free" else {}
+        factors = R_eq_factors if "R0" in local else (1.0,)
+        guess = [float(t.R0) if "R0" not in local else g for t, g in zip(templates, R_eq_init)]
+        starts, _ = grid_start(
+            wins, tmpl, shared, R_eq_guess=guess,
+            grid=grid if isinstance(grid, dict) else None, R_eq_factors=factors,
+            rank=list(range(n_starts)), rtol=rtol, atol=atol, **grid_kwargs,
+        )  # fmt: skip
+    else:
+        g0 = dict(GEL_INIT)
+        g0.update({canonical_name(a): v for a, v in (init or {}).items()})
+        starts = [
+            (
+                {n: g0[n] for n in shared},
+                [{"R0": float(r), "start_radius": float(w.R_max)} for r, w in zip(R_eq_init, wins)],
+            )
+        ]  # fmt: skip
+    t_grid = time.perf_counter() - t_start
+    best, total, compile_total = None, 0.0, 0.0
+    for shared0, local0 in starts:
+        res = fit_joint(jm, shared0, local0, **lm_options)
+        total += res.wall_time
+        compile_total += res.compile_time
+        if best is None or (res.loss < best.loss and np.isfinite(res.loss)):
+            best = res
+    assert best is not None
+    tic = time.perf_counter()
+    S = _pinned_sensitivity(best, jm, pins) if pins else np.zeros((len(best.z), 0))
+    se = np.array([p[3] for p in pins], dtype=float)
+    sys = np.array([p[4] for p in pins], dtype=float)
+    extra = (S * se**2) @ S.T
+    sys_z = S @ sys
+    rule = {
+        "frames": "peak from the frames (parabola through the frame of largest radius and "
+        "its neighbours); R_max and t = 0 held there",
+        "frame": "t = 0 and R_max at the frame of largest radius (IMR's convention)",
+        "free": "R_max and the offset fitted",
+    }[start]
+    start_info = {
+        "rule": start,
+        "initial_gas": initial_gas,
+        "description": rule,
+        "R_eq": "fitted" if R_eq is None else ("tail" if R_eq == "tail" else "given"),
+        "records": local_rows,
+        "held": [
+            {
+                "record": jm.names[k],
+                "name": kind,
+                "value": float(v),
+                "se": float(e),
+                "systematic": float(y),
+            }
+            for k, kind, v, e, y in pins
+        ],  # fmt: skip
+    }
+    t_prop = time.perf_counter() - tic
+    note = f" (grid start {t_grid:.1f} s; best of {len(starts)} starts)" if len(starts) > 1 else ""
+    return dataclasses.replace(
+        best,
+        wall_time=total + t_grid + t_prop,
+        compile_time=compile_total,
+        message=best.message + note,
+        start=start_info,
+        extra_cov_z=extra if pins else None,
+        systematic_z=sys_z if pins else None,
     )

@@ -60,6 +60,12 @@ class FitResult(eqx.Module):
     - `evaluations`: `{"solves", "jacobians", "gradients"}` executed (per record).
     - `history`: the loss per iteration where recorded, or `None`.
     - `message`: outcome in words (names a record whose solve failed).
+    - `start`: for a laser fit whose start is fixed by the frames, what fixed it (the
+      rule, each record's peak and the parameters held at it), else `None`.
+    - `extra_cov_z`: covariance added to the Laplace one in $z$ (the uncertainty of the
+      values held fixed, propagated through the fit's sensitivity to them), or `None`.
+    - `systematic_z`: the shift of $z$ that the start's systematic error causes (first
+      order), or `None`.
     """
 
     misfit: Misfit | JointMisfit
@@ -77,6 +83,9 @@ class FitResult(eqx.Module):
     evaluations: dict
     history: list | None
     message: str
+    start: dict | None = None
+    extra_cov_z: np.ndarray | None = None
+    systematic_z: np.ndarray | None = None
 
     # ----------------------------------------------------------------------------------
     # Shape
@@ -270,13 +279,29 @@ class FitResult(eqx.Module):
                 "best_viscous_combination": unc.best_viscous_combination(),
             }
         shared, local = self._split()
+        parameters = self.table(level)
+        start = None
+        if self.start is not None:
+            start = dict(self.start)
+            if self.systematic_z is not None:
+                dxdz = np.abs(np.asarray(self.space.derivative(jnp.asarray(self.z))))
+                sys_x = dxdz * np.asarray(self.systematic_z)
+                for row, v in zip(parameters, sys_x):
+                    row["start_systematic"] = float(v)
+            if self.extra_cov_z is not None:
+                import dataclasses
+
+                bare = dataclasses.replace(self, extra_cov_z=None).table(level)
+                for row, b in zip(parameters, bare):
+                    row["se_without_start"] = b["se"]
         return {
+            "start": start,
             "records": list(self.misfit.names),
             "shared": [_LABELS.get(n, n) for n in shared],
             "local": [_LABELS.get(n, n) for n in local],
             "method": self.method,
             "n_params": len(self.names),
-            "parameters": self.table(level),
+            "parameters": parameters,
             "correlation": {"names": list(unc.names), "matrix": np.round(unc.corr, 6).tolist()},
             "sigma": self.sigma,
             "record_sigma": self.record_sigma().tolist(),

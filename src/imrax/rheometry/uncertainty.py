@@ -330,6 +330,10 @@ def laplace(fit, *, level: float = 0.95, sigma: float | None = None) -> Uncertai
     with np.errstate(divide="ignore"):
         inv = np.where(sv > 0, 1.0 / sv**2, np.inf)
     cov = s2 * (Vt.T * inv) @ Vt
+    extra = getattr(fit, "extra_cov_z", None)
+    if extra is not None:
+        # the values the fit held fixed (a laser fit's start), their uncertainty propagated
+        cov = cov + np.asarray(extra, dtype=np.float64)
     se_z = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se_z, se_z)
