@@ -11,14 +11,7 @@ import os
 import pathlib
 import sys
 
-#: Display units for the table.
-_SCALE = {
-    "Pa": (1e-3, "kPa"),
-    "Pa s": (1.0, "Pa s"),
-    "m": (1e6, "um"),
-    "s": (1e6, "us"),
-    "-": (1.0, "-"),
-}
+from imrax.rheometry.laser_report import SCALE as _SCALE
 
 
 def out_dir() -> pathlib.Path:

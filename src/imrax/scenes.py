@@ -140,16 +140,23 @@ def laser_bubble(
                 f"leave `gas` at 'energy' or pass a VaporDiffusion, got gas={gas!r}."
             )
         the_gas = gas if isinstance(gas, VaporDiffusion) else VaporDiffusion(n_points=n_points)
-        pv = the_gas.vapor_pressure_at_wall(medium)
-        return Bubble(
-            R0=R_eq,
-            medium=medium,
-            gel=gel,
-            gas=the_gas,
-            forcing=NoForcing(),
-            wall=wall_of(wall),
-            initial=FreeOscillation(R_max, vapor_pressure=pv),
-        )
+        initial = FreeOscillation(R_max, vapor_pressure=the_gas.vapor_pressure_at_wall(medium))
+    else:
+        the_gas, initial = _vapor_limits(the_gas, vapor, R_max, medium)
+    return Bubble(
+        R0=R_eq,
+        medium=medium,
+        gel=gel,
+        gas=the_gas,
+        forcing=NoForcing(),
+        wall=wall_of(wall),
+        initial=initial,
+    )
+
+
+def _vapor_limits(the_gas, vapor, R_max, medium):
+    """The gas and initial state of the laser scene without vapour diffusion: no vapour,
+    a constant vapour pressure (instant condensation) or frozen vapour."""
     if isinstance(the_gas, VaporDiffusion):
         raise ValueError(
             "a VaporDiffusion gas carries its own vapour: pass `vapor='diffusion'` with it "
@@ -167,20 +174,10 @@ def laser_bubble(
     else:
         check_nonnegative(vapor, "vapor", " Pa")
         pv = jnp.asarray(vapor, dtype=float)
-    if pv is not None:
-        if not frozen:
-            the_gas = WithVapor(the_gas, pv)
-        initial = FreeOscillation(R_max, vapor_pressure=pv)
-    else:
-        initial = FreeOscillation(R_max)
-    return Bubble(
-        R0=R_eq,
-        medium=medium,
-        gel=gel,
-        gas=the_gas,
-        forcing=NoForcing(),
-        wall=wall_of(wall),
-        initial=initial,
+    if pv is None:
+        return the_gas, FreeOscillation(R_max)
+    return (the_gas if frozen else WithVapor(the_gas, pv)), FreeOscillation(
+        R_max, vapor_pressure=pv
     )
 
 

@@ -77,6 +77,15 @@ def add_arguments(parser) -> None:
         "saturated (instant), frozen (none) or none (no vapour)",
     )
     parser.add_argument(
+        "--R-eq",
+        dest="R_eq",
+        default=None,
+        choices=["fit", "tail"],
+        help="--scene laser: R_eq fitted (the imrax protocol's default) or held at the "
+        "record's tail radius, the median of the last 20 %% of the frames (the imr "
+        "protocol's)",
+    )
+    parser.add_argument(
         "--collapses",
         type=int,
         default=3,
@@ -770,7 +779,7 @@ def _run_laser(args) -> int:
     vapor = {"diffusion": "diffusion", "saturated": True, "frozen": "frozen", "none": False}[
         args.vapor
     ]
-    protocol = (
+    protocol: dict[str, str | None] = (
         {"start": "frames", "R_eq": None, "initial_gas": "imrax"}
         if args.protocol == "imrax"
         else {"start": "frame", "R_eq": "tail", "initial_gas": "imr"}
@@ -780,6 +789,10 @@ def _run_laser(args) -> int:
 
     fitted = gel_parameters(laser_template(args.model))
     transforms = {n: AffineTransform(0.0, v) for n, v in _LASER_LINEAR.items() if n in fitted}
+    if args.R_eq is not None:
+        protocol["R_eq"] = None if args.R_eq == "fit" else "tail"
+        if protocol["R_eq"] is None and protocol["initial_gas"] == "imr":
+            raise UserError("--protocol imr holds R_eq at the tail: leave --R-eq out")
     options = {}
     if args.max_iterations is not None:
         options["max_iterations"] = args.max_iterations

@@ -46,15 +46,7 @@ class EnergyEquation(AbstractGas):
     max_temperature: float = eqx.field(default=1e6, static=True)
 
     def __check_init__(self):
-        if not isinstance(self.n_points, int) or self.n_points < 3:
-            raise ValueError(
-                f"`n_points` must be an integer >= 3, got {self.n_points!r}: the energy equation "
-                "needs at least 3 grid points (25 is the default)."
-            )
-        check_positive(self.heat_capacity_ratio - 1.0, "heat_capacity_ratio - 1")
-        check_positive(self.conductivity_offset, "conductivity_offset", " W/(m K)")
-        check_positive(self.conductivity_slope, "conductivity_slope", " W/(m K^2)")
-        check_positive(self.max_temperature, "max_temperature", " K")
+        check_conducting_gas(self, "the energy equation needs at least 3 grid points")
 
     @property
     def n_extra(self):
@@ -76,18 +68,13 @@ class EnergyEquation(AbstractGas):
         return pdot_on, extra_on
 
     def _tau_ref(self, medium):
-        T = medium.temperature
-        return (self.conductivity_slope * T + self.conductivity_offset) * T
+        return kirchhoff_reference(self, medium)
 
     def _radicand(self, tau, medium):
-        A, B, Ti = self.conductivity_slope, self.conductivity_offset, medium.temperature
-        return B**2 + 2 * A * (tau + 0.5 * A * Ti**2 + B * Ti)
+        return kirchhoff_radicand(self, tau, medium)
 
     def _temperature_from_tau(self, tau, medium):
-        A, B = self.conductivity_slope, self.conductivity_offset
-        rad = self._radicand(tau, medium)
-        # Guarded square root: an invalid radicand is reported by `temperature_invalid`.
-        return (-B + jnp.sqrt(jnp.maximum(rad, 1e-300))) / A
+        return kirchhoff_temperature(self, tau, medium)
 
     def initial_extra(self, medium, p_b=None):
         return jnp.zeros((self.n_points,))
@@ -118,6 +105,40 @@ class EnergyEquation(AbstractGas):
             y * Rdot - v
         ) / R * tau_y
         return pdot, taudot / tau_ref
+
+
+def check_conducting_gas(gas, what: str) -> None:
+    r"""The checks of a gas with a resolved temperature field (`n_points`, $\kappa$, $K(T)$,
+    `max_temperature`); `what` says why 3 points are the least."""
+    if not isinstance(gas.n_points, int) or gas.n_points < 3:
+        raise ValueError(
+            f"`n_points` must be an integer >= 3, got {gas.n_points!r}: {what} (25 is the default)."
+        )
+    check_positive(gas.heat_capacity_ratio - 1.0, "heat_capacity_ratio - 1")
+    check_positive(gas.conductivity_offset, "conductivity_offset", " W/(m K)")
+    check_positive(gas.conductivity_slope, "conductivity_slope", " W/(m K^2)")
+    check_positive(gas.max_temperature, "max_temperature", " K")
+
+
+def kirchhoff_reference(gas, medium):
+    r"""$K(T_\infty)T_\infty$, the scale of the Kirchhoff variable in the state, for a gas
+    with `conductivity_slope` $A$ and `conductivity_offset` $B$ ($K = AT + B$)."""
+    T = medium.temperature
+    return (gas.conductivity_slope * T + gas.conductivity_offset) * T
+
+
+def kirchhoff_radicand(gas, tau, medium):
+    r"""$B^2 + 2A(\tau + AT_\infty^2/2 + BT_\infty)$: positive for a physical temperature."""
+    A, B, Ti = gas.conductivity_slope, gas.conductivity_offset, medium.temperature
+    return B**2 + 2 * A * (tau + 0.5 * A * Ti**2 + B * Ti)
+
+
+def kirchhoff_temperature(gas, tau, medium):
+    r"""$T(\tau)$, the inverse of $\tau = \int_{T_\infty}^T K\,dT$ (guarded square root: an
+    invalid radicand is reported by the gas's `temperature_invalid`)."""
+    A, B = gas.conductivity_slope, gas.conductivity_offset
+    rad = kirchhoff_radicand(gas, tau, medium)
+    return (-B + jnp.sqrt(jnp.maximum(rad, 1e-300))) / A
 
 
 def _central(f, wall_value):

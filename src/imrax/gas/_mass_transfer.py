@@ -11,7 +11,14 @@ import numpy as np
 
 from .._checks import check_nonnegative, check_positive
 from ._base import AbstractGas
-from ._energy import mapped_derivatives, radial_derivatives
+from ._energy import (
+    check_conducting_gas,
+    kirchhoff_radicand,
+    kirchhoff_reference,
+    kirchhoff_temperature,
+    mapped_derivatives,
+    radial_derivatives,
+)
 from ._vapor import saturation_vapor_pressure
 
 #: Universal gas constant [J/(mol K)] and molar masses [kg/mol] of water and air (IMRv2's
@@ -90,14 +97,7 @@ class VaporDiffusion(AbstractGas):
     max_temperature: float = eqx.field(default=1e6, static=True)
 
     def __check_init__(self):
-        if not isinstance(self.n_points, int) or self.n_points < 3:
-            raise ValueError(
-                f"`n_points` must be an integer >= 3, got {self.n_points!r}: the mass-transfer "
-                "gas needs at least 3 grid points per field (25 is the default)."
-            )
-        check_positive(self.heat_capacity_ratio - 1.0, "heat_capacity_ratio - 1")
-        check_positive(self.conductivity_offset, "conductivity_offset", " W/(m K)")
-        check_positive(self.conductivity_slope, "conductivity_slope", " W/(m K^2)")
+        check_conducting_gas(self, "the mass-transfer gas needs at least 3 points per field")
         check_positive(self.vapor_conductivity_offset, "vapor_conductivity_offset", " W/(m K)")
         check_nonnegative(self.vapor_conductivity_slope, "vapor_conductivity_slope", " W/(m K^2)")
         check_positive(self.diffusivity, "diffusivity", " m^2/s")
@@ -105,7 +105,6 @@ class VaporDiffusion(AbstractGas):
         check_positive(self.gas_constant, "gas_constant", " J/(kg K)")
         if self.saturation_pressure is not None:
             check_nonnegative(self.saturation_pressure, "saturation_pressure", " Pa")
-        check_positive(self.max_temperature, "max_temperature", " K")
         if self.pressure not in ("wall-flux", "air-mass"):
             raise ValueError(
                 f"`pressure` must be 'wall-flux' or 'air-mass', got {self.pressure!r}."
@@ -175,16 +174,13 @@ class VaporDiffusion(AbstractGas):
 
     # ---- mixture -------------------------------------------------------------------------
     def _tau_ref(self, medium):
-        T = medium.temperature
-        return (self.conductivity_slope * T + self.conductivity_offset) * T
+        return kirchhoff_reference(self, medium)
 
     def _radicand(self, tau, medium):
-        A, B, Ti = self.conductivity_slope, self.conductivity_offset, medium.temperature
-        return B**2 + 2 * A * (tau + 0.5 * A * Ti**2 + B * Ti)
+        return kirchhoff_radicand(self, tau, medium)
 
     def _temperature_from_tau(self, tau, medium):
-        A, B = self.conductivity_slope, self.conductivity_offset
-        return (-B + jnp.sqrt(jnp.maximum(self._radicand(tau, medium), 1e-300))) / A
+        return kirchhoff_temperature(self, tau, medium)
 
     def vapor_pressure_at_wall(self, medium):
         r"""$p_v^*$ [Pa]: `saturation_pressure`, or $p_v(T_\infty)$ when it is `None`."""

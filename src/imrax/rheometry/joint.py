@@ -523,6 +523,32 @@ def laser_template(
     )
 
 
+def _grid_template(tmpl, model, vapor, medium, wall, R_eq_fitted=True):
+    """The template of the coarse grid start: the fit's own, except that with R_eq fitted
+    vapour diffusion is replaced by its cheap limit, saturated vapour over an
+    energy-equation gas of 8 points (the grid only picks where Levenberg-Marquardt starts;
+    its 6 R_eq factors make the diffusion gas's grid 7x as costly on the stiff-PA record).
+    With R_eq held the grid is 6x smaller and keeps the fit's gas: there the vapour limits
+    and diffusion differ most (docs/real_data.md), and a limit's grid point misleads."""
+    if vapor != "diffusion" or not R_eq_fitted:
+        return tmpl
+    return laser_template(model, gas="energy", n_points=8, vapor=True, medium=medium, wall=wall)
+
+
+def _best_start(jm, starts, lm_options):
+    """The fit of lowest loss over `starts` (`[(shared, local), ...]`), and the wall and
+    compile seconds of all of them."""
+    best, total, compile_total = None, 0.0, 0.0
+    for shared0, local0 in starts:
+        res = fit_joint(jm, shared0, local0, **lm_options)
+        total += res.wall_time
+        compile_total += res.compile_time
+        if best is None or (res.loss < best.loss and np.isfinite(res.loss)):
+            best = res
+    assert best is not None  # at least one start
+    return best, total, compile_total
+
+
 def fit_laser(
     records,
     model: str = "nh",
@@ -652,7 +678,7 @@ def fit_laser(
     if init is None and grid is not False:
         starts, _ = grid_start(
             wins,
-            tmpl,
+            _grid_template(tmpl, model, vapor, medium, wall),
             shared,
             R_eq_guess=R_eq_init,
             grid=grid if isinstance(grid, dict) else None,
@@ -673,18 +699,11 @@ def fit_laser(
             local0 = [{**a, **b} for a, b in zip(local0, local_init)]
         starts = [(shared0, local0)]
     t_grid = time.perf_counter() - t_start
-    best, total, compile_total = None, 0.0, 0.0
-    for shared0, local0 in starts:
-        res = fit_joint(jm, shared0, local0, **lm_options)
-        total += res.wall_time
-        compile_total += res.compile_time
-        if best is None or (res.loss < best.loss and np.isfinite(res.loss)):
-            best = res
+    best, total, compile_total = _best_start(jm, starts, lm_options)
     note = f" (grid start {t_grid:.1f} s" if t_grid > 0.5 else ""
     if len(starts) > 1:
         note += f"; best of {len(starts)} starts" if note else f" (best of {len(starts)} starts"
     note += ")" if note else ""
-    assert best is not None  # at least one start
     return eqx.tree_at(
         lambda r: (r.wall_time, r.compile_time, r.message),
         best,
@@ -822,7 +841,8 @@ def _fit_laser_pinned(records, model, *, n_collapses, gas, n_points, vapor, medi
         factors = R_eq_factors if "R0" in local else (1.0,)
         guess = [float(t.R0) if "R0" not in local else g for t, g in zip(templates, R_eq_init)]
         starts, _ = grid_start(
-            wins, tmpl, shared, R_eq_guess=guess,
+            wins, _grid_template(tmpl, model, vapor, medium, wall, "R0" in local), shared,
+            R_eq_guess=guess,
             grid=grid if isinstance(grid, dict) else None, R_eq_factors=factors,
             rank=list(range(n_starts)), rtol=rtol, atol=atol, **grid_kwargs,
         )  # fmt: skip
@@ -836,14 +856,7 @@ def _fit_laser_pinned(records, model, *, n_collapses, gas, n_points, vapor, medi
             )
         ]  # fmt: skip
     t_grid = time.perf_counter() - t_start
-    best, total, compile_total = None, 0.0, 0.0
-    for shared0, local0 in starts:
-        res = fit_joint(jm, shared0, local0, **lm_options)
-        total += res.wall_time
-        compile_total += res.compile_time
-        if best is None or (res.loss < best.loss and np.isfinite(res.loss)):
-            best = res
-    assert best is not None
+    best, total, compile_total = _best_start(jm, starts, lm_options)
     tic = time.perf_counter()
     S = _pinned_sensitivity(best, jm, pins) if pins else np.zeros((len(best.z), 0))
     se = np.array([p[3] for p in pins], dtype=float)
