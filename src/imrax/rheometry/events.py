@@ -335,8 +335,9 @@ class FramePeak:
     - `t_peak`, `R_peak`: the vertex of the parabola through the frame of largest radius
       and its two neighbours [s], [m].
     - `t_se`, `R_se`: their standard errors, the frame noise `noise` propagated through
-      the vertex (first order); `t_se` at most that of a uniform spread over `bracket`
-      (a flat, noisy peak).
+      the vertex (a parametric bootstrap, so that a peak whose curvature is barely above
+      the noise gets the wide spread it has); `t_se` at most that of a uniform spread
+      over `bracket` (a flat, noisy peak).
     - `t_systematic`, `R_systematic`: the quartic through the five frames around the peak
       minus the parabola (signed; 0 when fewer than five frames are there): how much the
       local model of the peak moves it.
@@ -393,6 +394,30 @@ def _vertex(t, R):
     return float(tv), float(c0 + c1 * tv + c2 * tv * tv)
 
 
+def _vertex_spread(ts, Rs, sigma, n_draws=4000):
+    """Standard deviations of the vertex (time, radius) of the parabola through three
+    frames whose radii carry independent noise `sigma`, by a parametric bootstrap about
+    the observed radii; a draw without a maximum between the outer frames is put at the
+    nearer end of that bracket."""
+    if sigma <= 0:
+        return 0.0, 0.0
+    rng = np.random.default_rng(20261223)
+    R = Rs[None, :] + sigma * rng.standard_normal((n_draws, 3))
+    t = ts - ts[1]
+    # coefficients of R = c0 + c1 t + c2 t^2 through the three points (Lagrange)
+    d0, d1, d2 = (t[0] - t[1]) * (t[0] - t[2]), (t[1] - t[0]) * (t[1] - t[2]), (
+        t[2] - t[0]) * (t[2] - t[1])  # fmt: skip
+    c2 = R[:, 0] / d0 + R[:, 1] / d1 + R[:, 2] / d2
+    c1 = -(R[:, 0] * (t[1] + t[2]) / d0 + R[:, 1] * (t[0] + t[2]) / d1
+           + R[:, 2] * (t[0] + t[1]) / d2)  # fmt: skip
+    c0 = R[:, 0] * t[1] * t[2] / d0 + R[:, 1] * t[0] * t[2] / d1 + R[:, 2] * t[0] * t[1] / d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tv = np.where(c2 < 0, -c1 / (2 * c2), np.where(c1 > 0, t[2], t[0]))
+    tv = np.clip(tv, t[0], t[2])
+    Rv = c0 + c1 * tv + c2 * tv * tv
+    return float(np.std(tv)), float(np.std(Rv))
+
+
 def peak_from_frames(data: RadiusData, noise: float | None = None) -> FramePeak:
     r"""The peak of a record from the frames around its largest radius ([`FramePeak`][]).
 
@@ -418,19 +443,10 @@ def peak_from_frames(data: RadiusData, noise: float | None = None) -> FramePeak:
         )  # fmt: skip
     ts, Rs = t[i - 1 : i + 2], R[i - 1 : i + 2]
     tv, Rv = _vertex(ts, Rs)
-    # first-order propagation of independent frame noise through the vertex
-    grad = np.zeros((2, 3))
-    h = max(sigma, 1e-9 * float(R[i]))
-    for j in range(3):
-        e = np.zeros(3)
-        e[j] = h
-        tp, Rp = _vertex(ts, Rs + e)
-        tm, Rm = _vertex(ts, Rs - e)
-        grad[:, j] = [(tp - tm) / (2 * h), (Rp - Rm) / (2 * h)]
-    t_se, R_se = (float(sigma * np.linalg.norm(g)) for g in grad)
-    # the peak lies between the frames either side (the middle one is the largest): its
-    # time is known at least as well as a uniform spread over that bracket
-    t_se = min(t_se, float(t[i + 1] - t[i - 1]) / np.sqrt(12.0))
+    # the frame noise propagated through the vertex by a parametric bootstrap (fixed
+    # seed): where the peak's curvature is not much above the noise, the first-order
+    # propagation at the noisy curvature understates the spread several-fold
+    t_se, R_se = _vertex_spread(ts, Rs, sigma)
     t_sys = R_sys = 0.0
     if 2 <= i <= R.size - 3:
         t5, R5 = t[i - 2 : i + 3], R[i - 2 : i + 3]
