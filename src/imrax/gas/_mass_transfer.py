@@ -173,15 +173,6 @@ class VaporDiffusion(AbstractGas):
         return pdot_on, extra_on
 
     # ---- mixture -------------------------------------------------------------------------
-    def _tau_ref(self, medium):
-        return kirchhoff_reference(self, medium)
-
-    def _radicand(self, tau, medium):
-        return kirchhoff_radicand(self, tau, medium)
-
-    def _temperature_from_tau(self, tau, medium):
-        return kirchhoff_temperature(self, tau, medium)
-
     def vapor_pressure_at_wall(self, medium):
         r"""$p_v^*$ [Pa]: `saturation_pressure`, or $p_v(T_\infty)$ when it is `None`."""
         if self.saturation_pressure is None:
@@ -219,9 +210,9 @@ class VaporDiffusion(AbstractGas):
 
     def temperature(self, extra, medium):
         N = self.n_points
-        tau = extra[..., :N] * self._tau_ref(medium)
+        tau = extra[..., :N] * kirchhoff_reference(self, medium)
         tau_full = jnp.concatenate([tau, jnp.zeros(tau.shape[:-1] + (1,))], axis=-1)
-        return self._temperature_from_tau(tau_full, medium)
+        return kirchhoff_temperature(self, tau_full, medium)
 
     def mass_fraction(self, extra, p_b, medium):
         """Vapour mass fraction [-] at the grid nodes, centre to wall (wall: $k_w(p_b)$)."""
@@ -240,9 +231,9 @@ class VaporDiffusion(AbstractGas):
         return 4 * jnp.pi * jnp.asarray(R) ** 3 * jnp.sum(f * self._quadrature(), axis=-1)
 
     def temperature_invalid(self, extra, medium):
-        tau = extra[..., : self.n_points] * self._tau_ref(medium)
-        rad = self._radicand(tau, medium)
-        T = self._temperature_from_tau(tau, medium)
+        tau = extra[..., : self.n_points] * kirchhoff_reference(self, medium)
+        rad = kirchhoff_radicand(self, tau, medium)
+        T = kirchhoff_temperature(self, tau, medium)
         return jnp.any(rad <= 0) | jnp.any(T > self.max_temperature) | jnp.any(T <= 0)
 
     def rates(self, R, Rdot, p_b, extra, medium):
@@ -250,11 +241,11 @@ class VaporDiffusion(AbstractGas):
         kappa = self.heat_capacity_ratio
         D = self.diffusivity
         dR = self.vapor_gas_constant - self.gas_constant
-        tau_ref = self._tau_ref(medium)
+        tau_ref = kirchhoff_reference(self, medium)
         tau = extra[:N] * tau_ref
         k = extra[N:]
         k_w = self.wall_mass_fraction(p_b, medium)
-        T = self._temperature_from_tau(tau, medium)
+        T = kirchhoff_temperature(self, tau, medium)
         T_inf = medium.temperature
 
         tau_y, lap_tau, tau_y_wall = self._derivatives(tau, 0.0)
