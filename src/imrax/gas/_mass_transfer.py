@@ -73,7 +73,7 @@ class VaporDiffusion(AbstractGas):
     - `max_temperature`: as for the energy equation (static; default 1e6 K).
 
     Cost and accuracy (laser bubble, R_max 385 um, R_eq 47 um, NH 7.5 kPa / 0.1 Pa s, Rodas5P
-    at rtol 1e-6, 150 us on one core): N = 25 0.8 s, radius at the first rebound's descent
+    at rtol 1e-6, 150 us, warm, 2 cores): N = 25 0.8 s, radius at the first rebound's descent
     (60 us) 1.7 % below the N = 400 value; N = 50 1.9 s, 0.3 %; N = 100 6.9 s, 0.1 %
     (`docs/mass_transfer.md`).
     """
