@@ -146,3 +146,25 @@ def test_laser_cli_end_to_end(tmp_path):
         assert r["lower"] <= truth <= r["upper"]
     assert js["start"]["rule"] == "frames" and js["scene"] == "laser"
     assert "first rebound" in p.stdout
+
+
+@pytest.mark.skipif(real_data_dir() is None, reason="../shared/data/real not present")
+def test_laser_cli_reads_a_nondimensional_bdt_yang_trial():
+    """`imrax fit .../bdt_yang/PEG8K_water/trial_01.csv --scene laser` reads the trial as
+    `load_bdt_yang_trial` does (SI units from the folder's trials_Rmax.csv)."""
+    import argparse
+
+    from imrax.cli._fit import _laser_record
+
+    real = real_data_dir()
+    assert real is not None
+    folder = real / "bdt_yang" / "PEG8K_water"
+    if not folder.exists():
+        pytest.skip("bdt_yang/PEG8K_water not present")
+    args = argparse.Namespace(time_column="t_s", radius_column="R_m", time_unit="s",
+                              radius_unit="m")  # fmt: skip
+    d = _laser_record(folder / "trial_01.csv", args)
+    ref = imrax.rheometry.load_bdt_yang_trial(folder, 1)
+    np.testing.assert_array_equal(np.asarray(d.t), np.asarray(ref.t))
+    np.testing.assert_array_equal(np.asarray(d.R), np.asarray(ref.R))
+    assert 50e-6 < float(d.R_max) < 500e-6  # metres, not the file's R/R_max

@@ -737,6 +737,31 @@ def _run_series(args, files) -> int:
 _LASER_LINEAR = {"shear_modulus": 1e3, "stiffening": 0.1}
 
 
+def _laser_record(path, args):
+    """A laser record: a CSV in SI (or the given units), or a nondimensional `bdt_yang`
+    trial (`trial_NN.csv` with columns `t_nondim,R_nondim` beside a `trials_Rmax.csv`),
+    read with [`imrax.rheometry.load_bdt_yang_trial`][]."""
+    import pathlib
+    import re
+
+    from ..rheometry.data import load_bdt_yang_trial, load_csv
+
+    p = pathlib.Path(path)
+    m = re.fullmatch(r"trial_(\d+)\.csv", p.name)
+    if m and (p.parent / "trials_Rmax.csv").exists():
+        with open(p) as f:
+            header = f.readline().strip().split(",")
+        if header[:2] == ["t_nondim", "R_nondim"]:
+            return load_bdt_yang_trial(p.parent, int(m.group(1)))
+    return load_csv(
+        path,
+        time_column=args.time_column,
+        radius_column=args.radius_column,
+        time_unit=args.time_unit,
+        radius_unit=args.radius_unit,
+    )
+
+
 def _run_laser(args) -> int:
     from ._common import UserError
 
@@ -759,22 +784,12 @@ def _run_laser(args) -> int:
         raise UserError("--protocol imr runs with vapour mass transfer: leave --vapor out")
     if args.collapses < 1:
         raise UserError(f"--collapses must be a positive integer, got {args.collapses}")
-    from ..rheometry.data import load_csv
     from ..rheometry.joint import fit_laser
     from ..rheometry.laser_report import first_rebound, format_laser_table, laser_rows
     from ..rheometry.transforms import AffineTransform
     from ..rheometry.transforms import canonical_name as _canon
 
-    records = [
-        load_csv(
-            f,
-            time_column=args.time_column,
-            radius_column=args.radius_column,
-            time_unit=args.time_unit,
-            radius_unit=args.radius_unit,
-        )
-        for f in args.data
-    ]
+    records = [_laser_record(f, args) for f in args.data]
     points = 12 if args.points is None else args.points
     vapor = {"diffusion": "diffusion", "saturated": True, "frozen": "frozen", "none": False}[
         args.vapor
