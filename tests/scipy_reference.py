@@ -39,6 +39,7 @@ from scipy.integrate import solve_ivp
 
 __all__ = [
     "DEFAULTS",
+    "vapor_rest_radius",
     "solve_reference",
     "pulse",
     "pulse_rate",
@@ -136,6 +137,22 @@ def elastic_stress_integral(R, R0, G, alpha):
     J = a * (5.0 - 4.0 * x - x4) + b * (27.0 / 40.0 + x4 * x4 / 8.0 + x4 * x / 5.0 + x2 - 2.0 / x)
     dJdx = a * (-4.0 - 4.0 * x2 * x) + b * (x4 * x2 * x + x4 + 2.0 * x + 2.0 / x2)
     return J, dJdx * (-x / R)
+
+
+def vapor_rest_radius(R_eq, pv, P0=101325.0, S=0.056):
+    r"""Rest radius $R_f$ of a bubble of isothermal gas plus vapour at a constant partial
+    pressure $p_v$ in a Newtonian liquid: the root in $[R_{eq}, 1.1 R_{eq}]$ of
+    $p_{g,eq}(R_{eq}/R_f)^3 + p_v = P_0 + 2S/R_f$ with $p_{g,eq} = P_0 + 2S/R_{eq}$
+    (bisection)."""
+    peq = P0 + 2 * S / R_eq
+    lo, hi = R_eq, 1.1 * R_eq
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if peq * (R_eq / mid) ** 3 + pv - P0 - 2 * S / mid > 0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 def temperature_from_kirchhoff(tau, A, B, T_inf):

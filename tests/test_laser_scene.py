@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy_reference import vapor_rest_radius
 
 import imrax
 from imrax.rheometry import from_arrays, joint
@@ -80,14 +81,7 @@ def test_vapor_rest_radius_solves_static_balance():
     b = laser_bubble(300e-6, R_eq, imrax.Newtonian(0.3), vapor=True, gas="isothermal")
     tr = imrax.simulate(b, 400e-6, n_save=11)
     assert tr.ok
-    peq = P0 + 2 * S / R_eq
-    lo, hi = R_eq, 1.1 * R_eq
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if peq * (R_eq / mid) ** 3 + pv - P0 - 2 * S / mid > 0:
-            lo = mid
-        else:
-            hi = mid
+    lo = vapor_rest_radius(R_eq, pv, P0, S)
     assert float(tr.R[-1]) == pytest.approx(lo, rel=1e-5)
     assert float(tr.R[-1]) > R_eq * 1.005  # the vapour pushes it ~1 % above R_eq
 

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy_reference import solve_reference
+from scipy_reference import solve_reference, vapor_rest_radius
 
 import imrax
 from imrax.gas import EnergyEquation, VaporDiffusion, saturation_vapor_pressure
@@ -165,14 +165,7 @@ def test_rest_radius_is_the_static_balance_of_air_and_saturated_vapour():
     b = laser_bubble(250e-6, R_eq, imrax.Newtonian(0.2), vapor="diffusion", n_points=12)
     tr = imrax.simulate(b, 400e-6, n_save=11, solver="Rodas5P")
     assert tr.ok
-    peq = P0 + 2 * S / R_eq
-    lo, hi = R_eq, 1.1 * R_eq
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if peq * (R_eq / mid) ** 3 + PV - P0 - 2 * S / mid > 0:
-            lo = mid
-        else:
-            hi = mid
+    lo = vapor_rest_radius(R_eq, PV, P0, S)
     assert float(tr.R[-1]) == pytest.approx(lo, rel=1e-5)
     k = np.asarray(b.gas.mass_fraction(tr.gas_state[-1], tr.p_b[-1], b.medium))
     k_w = 1 / (1 + (461.5 / 287.0) * (float(tr.p_b[-1]) / PV - 1))

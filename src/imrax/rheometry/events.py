@@ -287,18 +287,26 @@ def free_oscillation_record(
     return out.shift(-float(out.t_Rmax))
 
 
+def tail_frames(data: RadiusData, fraction: float = 0.2) -> np.ndarray:
+    r"""The radii [m] of the last `fraction` of the valid frames after $R_\max$ (at least
+    3; empty when fewer than 3 frames follow $R_\max$)."""
+    R = np.asarray(data.R, dtype=np.float64)
+    w = np.asarray(data.weights) > 0
+    i_max = int(np.argmax(np.where(w, R, -np.inf)))
+    idx = np.flatnonzero(w & (np.arange(R.size) > i_max))
+    if idx.size < 3:
+        return np.zeros(0)
+    return R[idx[-max(3, int(round(fraction * idx.size))) :]]
+
+
 def guess_equilibrium_radius(data: RadiusData, fraction: float = 0.2) -> float:
     r"""A starting value for $R_{eq}$ [m]: the median radius over the last `fraction` of
     the frames after $R_\max$ (pass the whole record: its tail is closest to rest)."""
-    t = np.asarray(data.t)
-    R = np.asarray(data.R)
-    w = np.asarray(data.weights) > 0
-    i_max = int(np.argmax(np.where(w, R, -np.inf)))
-    idx = np.flatnonzero(w & (np.arange(t.size) > i_max))
-    if idx.size < 3:
-        return float(R[i_max]) / 8.0
-    tail = idx[-max(3, int(round(fraction * idx.size))) :]
-    return float(np.median(R[tail]))
+    tail = tail_frames(data, fraction)
+    if tail.size == 0:
+        R = np.asarray(data.R)
+        return float(np.max(np.where(np.asarray(data.weights) > 0, R, -np.inf))) / 8.0
+    return float(np.median(tail))
 
 
 def pad_record(data: RadiusData, n: int) -> RadiusData:

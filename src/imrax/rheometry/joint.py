@@ -720,15 +720,15 @@ def tail_radius(data: RadiusData, fraction: float = 0.2) -> tuple[float, float]:
     `fraction` of the frames after $R_\max$ ([`guess_equilibrium_radius`][]), and
     $1.2533\,s/\sqrt n$ with $s$ the tail's standard deviation (the median's standard
     error for normal scatter)."""
-    t = np.asarray(data.t)
-    R = np.asarray(data.R, dtype=np.float64)
-    w = np.asarray(data.weights) > 0
-    i_max = int(np.argmax(np.where(w, R, -np.inf)))
-    idx = np.flatnonzero(w & (np.arange(t.size) > i_max))
-    tail = idx[-max(3, int(round(fraction * idx.size))) :]
-    return guess_equilibrium_radius(data, fraction), float(
-        1.2533 * np.std(R[tail], ddof=1) / np.sqrt(tail.size)
-    )
+    from .events import tail_frames
+
+    tail = tail_frames(data, fraction)
+    if tail.size == 0:
+        raise ValueError(
+            f"R_eq='tail' needs at least 3 frames after R_max in {data._label()}; pass R_eq=None "
+            "(fitted) or a radius."
+        )
+    return float(np.median(tail)), float(1.2533 * np.std(tail, ddof=1) / np.sqrt(tail.size))
 
 
 def _pinned_sensitivity(res: FitResult, jm: JointMisfit, pins):
