@@ -364,6 +364,10 @@ def test_unidentified_direction_gets_a_wide_interval():
     assert u.corr[iG, ia] < -0.99
     assert u.se_z[iG] > 1 and not u.identified("G") and not u.identified("alpha")
     assert u.identified("mu")
+    # a combination far along the unidentified direction: its interval is (0, inf), not
+    # an overflow error
+    c = u.combination({"G": 400.0, "alpha": -400.0})
+    assert c["lower"] == 0.0 and c["upper"] == math.inf and c["rel_se"] > 400
     comb = u.best_elastic_combination()
     assert comb["rel_se"] < 0.05
     assert comb["exponents"]["stiffening"] == pytest.approx(1.0, abs=0.2)

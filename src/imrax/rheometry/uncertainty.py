@@ -148,12 +148,14 @@ class Uncertainty(eqx.Module):
             a[k] = float(e)
         lz = float(a @ self.z)
         s = float(np.sqrt(max(a @ self.cov_z @ a, 0.0)))
+        with np.errstate(over="ignore"):  # an unidentified combination: 0 or inf, not an error
+            lower, value, upper = np.exp([lz - self.quantile * s, lz, lz + self.quantile * s])
         return {
             "exponents": {self.names[k]: float(a[k]) for k in np.flatnonzero(a)},
-            "value": math.exp(lz),
+            "value": float(value),
             "rel_se": s,
-            "lower": math.exp(lz - self.quantile * s),
-            "upper": math.exp(lz + self.quantile * s),
+            "lower": float(lower),
+            "upper": float(upper),
         }
 
     def derived(self, fn, label: str = "derived") -> dict:
