@@ -38,6 +38,7 @@ import numpy as np  # noqa: E402
 import imrax  # noqa: E402
 from imrax import cache, rheometry  # noqa: E402
 from imrax.rheometry import design  # noqa: E402
+from imrax.rheometry import posterior as post  # noqa: E402
 from imrax.rheometry.profile import profile  # noqa: E402
 
 SHARED = ("shear_modulus", "stiffening", "viscosity")
@@ -77,8 +78,31 @@ def main(argv=None):
         metavar="JSON",
         help="print the table of several runs' JSON files together, and exit",
     )
+    ap.add_argument(
+        "--methods",
+        default="laplace,profile",
+        help="comma-separated intervals to compare: laplace, profile, posterior "
+        "(laplace is always computed)",
+    )
+    ap.add_argument("--chains", type=int, default=2, help="posterior: chains per draw")
+    ap.add_argument("--post-draws", type=int, default=300, help="posterior: draws per chain")
+    ap.add_argument("--post-warmup", type=int, default=200, help="posterior: warm-up per chain")
+    ap.add_argument("--max-tree-depth", type=int, default=5, help="posterior: NUTS depth cap")
+    ap.add_argument(
+        "--decrement-tol",
+        type=float,
+        default=1e-3,
+        help="the fits' stopping rule (Gauss-Newton step left, in standard errors): tight, "
+        "because a fit started at the truth and stopped early stays nearer the truth than "
+        "the optimum and inflates every coverage (0.05 gave 100 of 100 for mu)",
+    )
+    ap.add_argument("--max-iterations", type=int, default=300)
     ap.add_argument("--json")
     args = ap.parse_args(argv)
+    methods = ["laplace", *(m for m in args.methods.split(",") if m and m != "laplace")]
+    for m in methods:
+        if m not in ("laplace", "profile", "posterior"):
+            raise SystemExit(f"--methods: unknown interval {m!r} (laplace, profile, posterior).")
     if args.merge:
         runs = [json.load(open(p)) for p in args.merge]
         merged = {
@@ -134,11 +158,39 @@ def main(argv=None):
         )
         t0 = time.perf_counter()
         res = rheometry.fit_lm(
-            m, {**truth, "R0": R0, "t_offset": 0.0}, max_iterations=100, decrement_tol=0.05
+            m,
+            {**truth, "R0": R0, "t_offset": 0.0},
+            max_iterations=args.max_iterations,
+            decrement_tol=args.decrement_tol,
         )
         t_fit = time.perf_counter() - t0
         unc = res.uncertainty()
-        row = {"draw": d, "converged": bool(res.converged), "fit_s": t_fit}
+        row = {
+            "draw": d,
+            "converged": bool(res.converged),
+            "iterations": int(res.n_steps),
+            "fit_s": t_fit,
+        }
+        pr = None
+        if "posterior" in methods:
+            tp = time.perf_counter()
+            pr = post.sample(
+                res,
+                chains=args.chains,
+                draws=args.post_draws,
+                warmup=args.post_warmup,
+                seed=d,
+                max_tree_depth=args.max_tree_depth,
+            )
+            s = pr.summary()
+            row["posterior_run"] = {
+                "seconds": time.perf_counter() - tp,
+                "compile_s": float(pr.compile_time),
+                "gradients": int(s["gradients"]),
+                "max_rhat": float(s["max_rhat"]),
+                "min_ess_bulk": float(s["min_ess_bulk"]),
+                "divergences": int(np.sum(pr.sample_stats["diverging"])),
+            }
         for q in quantities:
             truth_q = true_comb if q == "elastic" else truths[q]
             if q == "elastic":
@@ -147,23 +199,28 @@ def main(argv=None):
             else:
                 k = unc.index(q)
                 lap = (float(unc.lower[k]), float(unc.upper[k]))
-            prof = profile(res, exps if q == "elastic" else q)
-            row[q] = {
-                "truth": truth_q,
-                "laplace": lap,
-                "profile": (prof.lower, prof.upper),
-                "bounded": [prof.lower_bounded, prof.upper_bounded],
-            }
+            row[q] = {"truth": truth_q, "laplace": lap}
+            if "profile" in methods:
+                prof = profile(res, exps if q == "elastic" else q)
+                row[q]["profile"] = (prof.lower, prof.upper)
+                row[q]["bounded"] = [prof.lower_bounded, prof.upper_bounded]
+            if pr is not None:
+                if q == "elastic":
+                    x = np.exp(sum(e * np.log(np.ravel(pr.draws[n])) for n, e in exps.items()))
+                    lo, hi = np.quantile(x, [0.025, 0.975])
+                    row[q]["posterior"] = (float(lo), float(hi))
+                else:
+                    row[q]["posterior"] = pr.interval(q, 0.95)
         row["wall_s"] = time.perf_counter() - t0
         draws.append(row)
         print(
             f"draw {d:3d}: "
             + " ".join(
-                f"{q[:5]} L{'+' if _inside(row[q], 'laplace') else '-'}"
-                f"P{'+' if _inside(row[q], 'profile') else '-'}"
+                f"{q[:5]} "
+                + "".join(f"{m[:2]}{'+' if _inside(row[q], m) else '-'}" for m in methods)
                 for q in quantities
             )
-            + f"  (fit {t_fit:.1f} s, all {row['wall_s']:.1f} s, converged {res.converged})",
+            + f"  (fit {t_fit:.1f} s, {res.n_steps} iterations, all {row['wall_s']:.1f} s, converged {res.converged})",
             flush=True,
         )
     out = {
@@ -176,6 +233,18 @@ def main(argv=None):
         "solver": args.solver,
         "rtol": args.rtol,
         "elastic_exponents": exps,
+        "methods": methods,
+        "posterior_settings": (
+            {
+                "chains": args.chains,
+                "draws": args.post_draws,
+                "warmup": args.post_warmup,
+                "max_tree_depth": args.max_tree_depth,
+                "priors": "imrax.rheometry.posterior defaults",
+            }
+            if "posterior" in methods
+            else None
+        ),
         "quantities": quantities,
         "draws": draws,
     }
@@ -213,21 +282,32 @@ def _elastic_exponents(t, R, bubble, truths, args):
 def report(out):
     """The coverage table of one run's (or several merged runs') draws."""
     draws, quantities = out["draws"], out["quantities"]
+    methods = out.get("methods", ["laplace", "profile"])
     n = len(draws)
     walls = [d["wall_s"] for d in draws]
     print(
         f"\n{n} draws ({sum(d['converged'] for d in draws)} fits converged), median "
-        f"{np.median(walls):.1f} s per draw (fit + 5 profiles); binomial s.e. of a 0.95 "
+        f"{np.median(walls):.1f} s per draw ({', '.join(methods)}); binomial s.e. of a 0.95 "
         f"coverage: {math.sqrt(0.95 * 0.05 / n):.3f}"
     )
-    print(
-        "| quantity | Laplace coverage | profile coverage | median log-width Laplace | "
-        "median log-width profile | profile not bounded (draws) |"
-    )
-    print("|---|---|---|---|---|---|")
+    runs = [d["posterior_run"] for d in draws if "posterior_run" in d]
+    if runs:
+        print(
+            f"posterior per draw: median {np.median([r['seconds'] for r in runs]):.0f} s, "
+            f"{np.median([r['gradients'] for r in runs]):.0f} gradients; worst R-hat "
+            f"{max(r['max_rhat'] for r in runs):.3f} (median {np.median([r['max_rhat'] for r in runs]):.3f}), "
+            f"lowest bulk ESS {min(r['min_ess_bulk'] for r in runs):.0f} "
+            f"(median {np.median([r['min_ess_bulk'] for r in runs]):.0f}), divergences in "
+            f"{sum(r['divergences'] > 0 for r in runs)} draws"
+        )
+    head = " | ".join(f"{m} coverage" for m in methods)
+    widths = " | ".join(f"median log-width {m}" for m in methods)
+    extra = " | profile not bounded (draws)" if "profile" in methods else ""
+    print(f"| quantity | {head} | {widths}{extra} |")
+    print("|---" * (1 + 2 * len(methods) + bool(extra)) + "|")
     summary = []
     for q in quantities:
-        cov = {m: float(np.mean([_inside(d[q], m) for d in draws])) for m in ("laplace", "profile")}
+        cov = {m: float(np.mean([_inside(d[q], m) for d in draws])) for m in methods}
         width = {
             m: float(
                 np.median(
@@ -237,17 +317,16 @@ def report(out):
                     ]
                 )
             )
-            for m in ("laplace", "profile")
+            for m in methods
         }
-        unb = sum(not all(d[q]["bounded"]) for d in draws)
         label = "G alpha^a R0^b" if q == "elastic" else q
-        print(
-            f"| {label} | {cov['laplace']:.2f} | {cov['profile']:.2f} | "
-            f"{width['laplace']:.3g} | {width['profile']:.3g} | {unb} |"
-        )
-        summary.append(
-            {"name": label, "coverage": cov, "median_log_width": width, "profile_unbounded": unb}
-        )
+        row = {"name": label, "coverage": cov, "median_log_width": width}
+        cells = [f"{cov[m]:.2f}" for m in methods] + [f"{width[m]:.3g}" for m in methods]
+        if "profile" in methods:
+            row["profile_unbounded"] = sum(not all(d[q]["bounded"]) for d in draws)
+            cells.append(str(row["profile_unbounded"]))
+        print(f"| {label} | " + " | ".join(cells) + " |")
+        summary.append(row)
     out["summary"] = summary
     return summary
 

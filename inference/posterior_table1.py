@@ -112,6 +112,12 @@ def main(argv=None):
         help="override a default prior, e.g. --prior alpha=Uniform:0,1 "
         "--prior mu=Flat (repeatable)",
     )
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="also the profile-likelihood interval of every parameter, against the "
+        "posterior's (with a flat prior on an identified parameter they should agree)",
+    )
     p.add_argument("--json", help="write the fit, the posterior summary and the costs here")
     p.add_argument("--plot", help="write a corner plot here (e.g. corner.png)")
     args = p.parse_args(argv)
@@ -132,8 +138,12 @@ def main(argv=None):
         # the cheaper gas model's error at the optimum, against the noise: the energy
         # equation's residuals at the same parameters (one solve)
         m_e = rh.make_misfit(data, model, gas="energy", pad_to=256)
-        r_e = np.asarray(rh.residuals(jnp.asarray(fit.z), m_e))
-        diff = (r_e - np.asarray(fit.residuals))[np.asarray(m.weights) > 0]
+        # the same physical parameters (fit.z is in fit.misfit's coordinates, whose time
+        # origin the fit set)
+        z_e = m_e.space.to_unconstrained(fit.params)
+        r_e = np.asarray(rh.residuals(jnp.asarray(z_e), m_e))
+        r_c = np.asarray(rh.residuals(jnp.asarray(fit.z), fit.misfit))
+        diff = (r_e - r_c)[np.asarray(m.weights) > 0]
         gas_error = float(np.sqrt(np.mean(diff**2)))
         print(
             f"{args.gas} gas against the energy equation at the optimum: rms difference "
@@ -179,6 +189,34 @@ def main(argv=None):
         f"({res.compile_time:.0f} s compiling, {1e3 * per_grad:.1f} ms per gradient "
         f"overall), total {time.perf_counter() - t_all:.0f} s"
     )
+    agreement = None
+    if args.profile:
+        from imrax.rheometry.profile import profile
+
+        agreement = {}
+        print(
+            f"\n{'parameter':<10} {'prior':<28} {'95 % profile':<25} {'95 % posterior':<25} "
+            f"ends apart (of the profile width)   width ratio"
+        )
+        for r in res.table():
+            pf = profile(fit, r["name"])
+            width = pf.upper - pf.lower
+            d_lo = abs(r["lower"] - pf.lower) / width
+            d_hi = abs(r["upper"] - pf.upper) / width
+            ratio = (r["upper"] - r["lower"]) / width
+            agreement[r["name"]] = {
+                "prior": str(res.priors[r["name"]]),
+                "profile": [pf.lower, pf.upper],
+                "profile_bounded": [bool(pf.lower_bounded), bool(pf.upper_bounded)],
+                "posterior": [r["lower"], r["upper"]],
+                "ends_apart_rel_width": [d_lo, d_hi],
+                "width_ratio": ratio,
+            }
+            print(
+                f"{r['label']:<10} {str(res.priors[r['name']])[:28]:<28} [{pf.lower:10.4g}, {pf.upper:10.4g}] "
+                f"[{r['lower']:10.4g}, {r['upper']:10.4g}] {100 * d_lo:5.1f} % / {100 * d_hi:5.1f} %"
+                f"{'':17} {ratio:.3f}"
+            )
     if args.plot:
         res.plot_corner(args.plot, truth={n: truth[n] for n in res.names})
         print(f"corner plot: {args.plot}")
@@ -193,6 +231,7 @@ def main(argv=None):
             "gas_error_rms_rel": gas_error,
             "truth": {n: truth[n] for n in res.names},
             "inside": {lb: {"posterior": bool(a), "laplace": bool(b)} for lb, a, b in rows},
+            "profile_agreement": agreement,
             "total_s": time.perf_counter() - t_all,
         }
         pathlib.Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
