@@ -10,7 +10,9 @@ tension 0.070 N/m, c = 1484 m/s, vapour pressure 3116.78 Pa (= our
 
 Model: the laser scene (`imrax.scenes.laser_bubble`) of each experiment (its R_max and
 R_eq = R_max/lambda), with the medium above, the constant vapour partial pressure,
-Keller-Miksis wall, energy-equation gas (10 points), NH gel; t1 is the first local minimum
+Keller-Miksis wall, energy-equation gas (10 points) with vapour mass transfer
+(`--vapor diffusion`, the default: air and vapour, saturated vapour at the cold wall) or the
+constant vapour partial pressure above (`--vapor constant`, the earlier study's), NH gel; t1 is the first local minimum
 of R (`Trajectory.first_collapse`, refined on the solver's steps). All experiments of a
 group are solved at once (`jax.vmap`).
 
@@ -50,6 +52,9 @@ MEDIUM = imrax.Medium(
     temperature=298.15,
 )
 PV = 3116.7757
+#: the vapour in the bubble: "diffusion" (vapour mass transfer, `imrax.gas.VaporDiffusion`,
+#: saturated at the cold wall) or the constant partial pressure PV (`--vapor constant`)
+VAPOR: object = "diffusion"
 
 
 def rayleigh_time(R_max):
@@ -72,7 +77,7 @@ def predicted_ratio(R_max, stretch, G, mu, points):
             float(r),
             float(r / s),
             imrax.NeoHookean(G, mu),
-            vapor=PV,
+            vapor=VAPOR,
             medium=MEDIUM,
             gas="energy",
             n_points=points,
@@ -131,7 +136,16 @@ def fit_group(R_max, stretch, tau, points, init=(3e3, 0.05), max_iter=12, h=0.03
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=10)
+    ap.add_argument(
+        "--vapor",
+        choices=["diffusion", "constant"],
+        default="diffusion",
+        help="vapour mass transfer (default) or the constant vapour pressure of the "
+        "source's code (the earlier study's model)",
+    )
     args = ap.parse_args(argv)
+    global VAPOR
+    VAPOR = "diffusion" if args.vapor == "diffusion" else PV
     real = _report.real_dir_or_exit()
     q = statistics.NormalDist().inv_cdf(0.975)
     groups = {}
@@ -166,7 +180,7 @@ def main(argv=None):
         corr = cov[0, 1] / (se[0] * se[1])
         wall = time.perf_counter() - t0
         print(
-            f"  fit of shared G, mu (NH, energy gas, vapour), {iters} Gauss-Newton "
+            f"  fit of shared G, mu (NH, energy gas, vapour {args.vapor}), {iters} Gauss-Newton "
             f"iterations, {wall:.1f} s:"
         )
         print(f"  {'parameter':<10s} {'value':>10s} {'std.err':>10s}   95 % interval")
