@@ -85,6 +85,25 @@ def test_fit_with_start_from_frames_covers_the_truth():
         assert row["se"] >= row["se_without_start"] * (1 - 1e-12)
 
 
+@pytest.mark.slow  # ~3 min: an NH fit and two QLKV fits
+def test_qlkv_from_the_nh_optimum_is_no_worse_than_nh():
+    """QLKV nests NH (alpha = 0): started from the NH optimum, the QLKV fit's loss cannot
+    exceed NH's; on an NH record its alpha interval holds 0 and G, mu cover the truth."""
+    from imrax.rheometry.joint import fit_laser_qlkv
+
+    d, _ = _record(0.4, noise=0.5e-6, seed=11, n=70)
+    kw = dict(n_collapses=2, gas="energy", n_points=8, start="frames", rtol=1e-7)
+    nh = fit_laser(d, "nh", **kw)
+    res = fit_laser_qlkv(d, nh=nh, **kw)
+    assert res.converged
+    assert res.loss <= nh.loss * (1 + 1e-6)
+    assert "best start" in res.message
+    unc = res.uncertainty()
+    assert unc.contains("shear_modulus", G) and unc.contains("viscosity", MU)
+    k = unc.index("stiffening")
+    assert unc.lower[k] <= 0.02  # the NH truth (alpha = 0) is not excluded by much
+
+
 @pytest.mark.skipif(real_data_dir() is None, reason="../shared/data/real not present")
 def test_peak_within_the_bracket_on_real_records():
     real = real_data_dir()

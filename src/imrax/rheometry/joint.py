@@ -49,7 +49,7 @@ from .losses import gel_parameters, make_misfit, reset_counts, unreached_frames
 from .problem import JointMisfit as JointMisfit
 from .records import RadiusData
 from .result import FitResult
-from .transforms import canonical_name
+from .transforms import AffineTransform, canonical_name
 
 __all__ = [
     "JointFitResult",
@@ -535,17 +535,42 @@ def _grid_template(tmpl, model, vapor, medium, wall, R_eq_fitted=True):
     return laser_template(model, gas="energy", n_points=8, vapor=True, medium=medium, wall=wall)
 
 
+#: Levenberg-Marquardt iterations of one chunk: with several starts, each start runs one
+#: chunk and only the lowest (loss) goes on, a chunk at a time, to the iteration budget
+START_CHUNK = 25
+
+
 def _best_start(jm, starts, lm_options):
     """The fit of lowest loss over `starts` (`[(shared, local), ...]`), and the wall and
-    compile seconds of all of them."""
+    compile seconds of all of them.
+
+    With several starts, each runs `START_CHUNK` iterations; the lowest then goes on from
+    where it stopped, `START_CHUNK` at a time (one compiled program for every chunk), until
+    it converges or the budget (`max_iterations`, default 100) is spent. Running every start
+    to the budget spent most of a fit's time on the starts that lose: on one Brown trace
+    3 x 100 iterations, 321 s; on a PEG trial 238 s for a best start that needed 20."""
+    budget = int(lm_options.get("max_iterations", 100))
+    chunked = len(starts) > 1 and budget > START_CHUNK
+    opts = {**lm_options, "max_iterations": START_CHUNK} if chunked else lm_options
     best, total, compile_total = None, 0.0, 0.0
     for shared0, local0 in starts:
-        res = fit_joint(jm, shared0, local0, **lm_options)
+        res = fit_joint(jm, shared0, local0, **opts)
         total += res.wall_time
         compile_total += res.compile_time
         if best is None or (res.loss < best.loss and np.isfinite(res.loss)):
             best = res
     assert best is not None  # at least one start
+    steps, last = best.n_steps, best.n_steps
+    while chunked and last >= START_CHUNK and steps < budget:  # the chunk's budget stopped it
+        sec = best.sections()
+        more = fit_joint(jm, sec["shared"], sec["records"], **opts)
+        total += more.wall_time
+        compile_total += more.compile_time
+        last = more.n_steps
+        steps += last
+        if not (np.isfinite(more.loss) and more.loss <= best.loss):
+            break
+        best = dataclasses.replace(more, n_steps=steps)
     return best, total, compile_total
 
 
@@ -708,6 +733,65 @@ def fit_laser(
         lambda r: (r.wall_time, r.compile_time, r.message),
         best,
         (total + t_grid, compile_total, best.message + note),
+    )
+
+
+def fit_laser_qlkv(records, *, nh: FitResult | None = None, transforms=None, grid_G=None, **kwargs):
+    r"""A QLKV laser fit started from the neo-Hookean optimum: the better (lower loss) of a
+    fit from the NH optimum itself ($\alpha = 0$, or $10^{-4}$ where $\alpha$ is fitted
+    through a log: NH is nested in QLKV, so the QLKV loss can
+    be no worse than NH's) and one from a small grid about it ($G$ in $\{G_{NH}/3,
+    G_{NH}\}$, $\alpha \in \{0, 0.03, 0.3\}$, $\mu \times \{1/1.5, 1, 1.5\}$). QLKV's
+    coarse grid alone can miss the NH valley (on the stiff-PA record it stopped at a residual
+    twice the NH fit's).
+
+    **Arguments:**
+
+    - `records`: as [`imrax.rheometry.joint.fit_laser`][].
+    - `nh`: the NH fit of the same records with the same settings (default: fitted here).
+    - `transforms`: as `fit_laser`; those of parameters NH lacks are dropped for its fit.
+    - `grid_G`: the grid's values of $G$ [Pa] (default $\{G/3, G\}$, $G$ = the NH
+      optimum's, at least 300 Pa).
+    - `kwargs`: every other argument of `fit_laser` (protocol, vapour, gas points...).
+
+    **Returns:** the better [`imrax.rheometry.FitResult`][]; its `wall_time` is the sum of
+    the fits run here and its `message` says which start won.
+    """
+    if nh is None:
+        nh_names = gel_parameters(laser_template("nh"))
+        nh_tf = {k: v for k, v in (transforms or {}).items() if canonical_name(k) in nh_names}
+        nh = fit_laser(records, "nh", transforms=nh_tf or None, **kwargs)
+        t_nh = float(nh.wall_time)
+    else:
+        t_nh = 0.0
+    p = nh.sections()
+    G, mu = float(p["shared"]["shear_modulus"]), float(p["shared"]["viscosity"])
+    R_eq0 = [float(r.get("R0", np.nan)) for r in p["records"]]
+    R_eq_init = None if not np.all(np.isfinite(R_eq0)) else R_eq0
+    kw = {k: v for k, v in kwargs.items() if k not in ("init", "grid", "R_eq_init")}
+    # alpha = 0 itself where alpha is fitted on a linear scale; just above it through a log
+    linear = {canonical_name(k) for k, v in (transforms or {}).items()
+              if isinstance(v, AffineTransform)}  # fmt: skip
+    a0 = 0.0 if "stiffening" in linear else 1e-4
+    nested = fit_laser(
+        records, "qlkv", init={"shear_modulus": G, "stiffening": a0, "viscosity": mu},
+        grid=False, R_eq_init=R_eq_init, transforms=transforms, **kw,
+    )  # fmt: skip
+    if grid_G is None:
+        grid_G = (max(G, 300.0) / 3, max(G, 300.0))
+    gridded = fit_laser(
+        records, "qlkv", transforms=transforms, R_eq_init=R_eq_init,
+        grid={"shear_modulus": tuple(grid_G), "stiffening": (a0, 0.03, 0.3),
+              "viscosity": (mu / 1.5, mu, 1.5 * mu)},
+        **kw,
+    )  # fmt: skip
+    best, other = (nested, gridded) if nested.loss <= gridded.loss else (gridded, nested)
+    which = "the NH optimum (alpha = 0)" if best is nested else "the grid about the NH optimum"
+    return dataclasses.replace(
+        best,
+        wall_time=t_nh + float(nested.wall_time) + float(gridded.wall_time),
+        message=best.message + f"; best start: {which} (the other's loss "
+        f"{other.loss / best.loss:.4f} x; NH loss {nh.loss / best.loss:.4f} x)",
     )
 
 
