@@ -74,49 +74,13 @@ def plot_fit(res, path, *, title="", units_of_sigma=None):
     return plot_laser_fit(res, path, title=title, noise=units_of_sigma)
 
 
-def qlkv_from_nh(data, nh, *, transforms, grid_G, **kwargs):
-    """The QLKV fit of a record whose NH fit is `nh`: the better (lower loss) of two fits,
-    one from the NH optimum itself (alpha = 0, the NH model nested in QLKV, so the QLKV loss
-    can be no worse than NH's) and one from a small grid about it (G in `grid_G`, alpha in
-    {0, 0.03, 0.3}, mu x {1/1.5, 1, 1.5}). The wall time is the sum of both."""
-    import equinox as eqx
+def qlkv_from_nh(data, nh, *, transforms, grid_G=None, **kwargs):
+    """The QLKV fit of a record whose NH fit is `nh`
+    (`imrax.rheometry.joint.fit_laser_qlkv`: the better of a start at the NH optimum,
+    alpha = 0, and a small grid about it). The wall time is the sum of both."""
+    from imrax.rheometry.joint import fit_laser_qlkv
 
-    from imrax.rheometry.joint import fit_laser
-
-    p = nh.sections()
-    G, mu = p["shared"]["shear_modulus"], p["shared"]["viscosity"]
-    nested = fit_laser(
-        data,
-        "qlkv",
-        init={"shear_modulus": G, "stiffening": 0.0, "viscosity": mu},
-        local_init=p["records"],
-        grid=False,
-        transforms=transforms,
-        **kwargs,
-    )
-    gridded = fit_laser(
-        data,
-        "qlkv",
-        transforms=transforms,
-        grid={
-            "shear_modulus": tuple(grid_G),
-            "stiffening": (0.0, 0.03, 0.3),
-            "viscosity": (mu / 1.5, mu, 1.5 * mu),
-        },
-        R_eq_init=p["records"][0]["R0"],
-        **kwargs,
-    )
-    best, other = (nested, gridded) if nested.loss <= gridded.loss else (gridded, nested)
-    which = "the NH optimum" if best is nested else "the grid about it"
-    return eqx.tree_at(
-        lambda r: (r.wall_time, r.message),
-        best,
-        (
-            nested.wall_time + gridded.wall_time,
-            best.message + f"; best start: {which} (other start's loss "
-            f"{other.loss / best.loss:.4f} x)",
-        ),
-    )
+    return fit_laser_qlkv(data, nh=nh, transforms=transforms, grid_G=grid_G, **kwargs)
 
 
 def markdown_table(summary: dict) -> str:

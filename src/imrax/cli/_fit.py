@@ -18,6 +18,7 @@ import json
 import math
 import os
 import sys
+from typing import Any
 
 from .._components import GASES, GELS
 
@@ -821,19 +822,31 @@ def _run_laser(args) -> int:
             file=sys.stderr,
             flush=True,
         )
-    res = fit_laser(
-        records if len(records) > 1 else records[0],
-        args.model,
+    common: dict[str, Any] = dict(
         n_collapses=args.collapses,
         gas="energy",
         n_points=points,
         vapor=vapor,
         transforms=transforms,
         rtol=args.rtol,
-        init=init,
         **protocol,
         **options,
     )
+    recs = records if len(records) > 1 else records[0]
+    if args.model == "qlkv" and init is None:
+        # QLKV's coarse grid alone can miss the NH valley: start from the NH optimum
+        from ..rheometry.joint import fit_laser_qlkv
+
+        if not args.quiet:
+            print(
+                "imrax fit: QLKV from the NH optimum (an NH fit first, then the better of "
+                "alpha = 0 and a small grid about it)",
+                file=sys.stderr,
+                flush=True,
+            )
+        res = fit_laser_qlkv(recs, **common)
+    else:
+        res = fit_laser(recs, args.model, init=init, **common)
     summary = res.summary()
     rows = laser_rows(summary)
     sigma_m = [float(s) * float(res.record(k).R_scale) for k, s in enumerate(res.record_sigma())]
