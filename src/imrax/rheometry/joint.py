@@ -501,7 +501,13 @@ GEL_INIT = {"shear_modulus": 2e3, "stiffening": 0.1, "viscosity": 0.1}
 
 
 def laser_template(
-    model: str = "nh", *, gas="energy", n_points: int = 12, vapor=False, medium=None, wall="km"
+    model: str = "nh",
+    *,
+    gas="energy",
+    n_points: int = 12,
+    vapor: bool | float | str = False,
+    medium=None,
+    wall="km",
 ) -> Bubble:
     r"""The laser-scene template of a fit: `model` is a gel name of `imrax._components.GELS`
     (`"nh"`, `"qlkv"`, `"zener"`, `"nh-zener"`, `"newtonian"`; the values in it are
@@ -581,7 +587,7 @@ def fit_laser(
     n_collapses: int = 3,
     gas="energy",
     n_points: int = 12,
-    vapor=False,
+    vapor: bool | float | str = False,
     medium=None,
     wall="km",
     init=None,
