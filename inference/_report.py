@@ -74,15 +74,6 @@ def plot_fit(res, path, *, title="", units_of_sigma=None):
     return plot_laser_fit(res, path, title=title, noise=units_of_sigma)
 
 
-def qlkv_from_nh(data, nh, *, transforms, grid_G=None, **kwargs):
-    """The QLKV fit of a record whose NH fit is `nh`
-    (`imrax.rheometry.joint.fit_laser_qlkv`: the better of a start at the NH optimum,
-    alpha = 0, and a small grid about it). The wall time is the sum of both."""
-    from imrax.rheometry.joint import fit_laser_qlkv
-
-    return fit_laser_qlkv(data, nh=nh, transforms=transforms, grid_G=grid_G, **kwargs)
-
-
 def markdown_table(summary: dict) -> str:
     """A Markdown table (parameter, value, standard error, 95 % interval, unit) of a fit's
     `summary()` as saved by `save_json`, in the display units of `print_table`."""

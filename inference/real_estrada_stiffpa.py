@@ -25,7 +25,7 @@ jax.config.update("jax_enable_x64", True)
 import _report  # noqa: E402
 
 from imrax.rheometry import load_csv  # noqa: E402
-from imrax.rheometry.joint import fit_laser  # noqa: E402
+from imrax.rheometry.joint import fit_laser, fit_laser_qlkv  # noqa: E402
 from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 
 #: G (1 kPa per unit) and alpha (0.1 per unit) on linear scales: their intervals may reach
@@ -53,9 +53,9 @@ def main(argv=None):
         if model == "qlkv" and "nh" in out:
             # QLKV from the NH optimum (alpha = 0) and from a small grid about it
             G = max(out["nh"].sections()["shared"]["shear_modulus"], 300.0)
-            res = _report.qlkv_from_nh(
+            res = fit_laser_qlkv(
                 data,
-                out["nh"],
+                nh=out["nh"],
                 transforms=QLKV_TRANSFORMS,
                 grid_G=(G / 3, G),
                 gas="energy",

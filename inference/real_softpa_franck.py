@@ -26,7 +26,7 @@ jax.config.update("jax_enable_x64", True)
 import _report  # noqa: E402
 
 from imrax.rheometry import find_collapses, load_csv, load_meta  # noqa: E402
-from imrax.rheometry.joint import fit_laser  # noqa: E402
+from imrax.rheometry.joint import fit_laser, fit_laser_qlkv  # noqa: E402
 from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 
 #: G (1 kPa per unit) and alpha (0.1 per unit) on linear scales: this soft gel's G is
@@ -66,9 +66,9 @@ def main(argv=None):
         if model == "qlkv" and "nh" in results:
             # from the NH optimum (alpha = 0) and from a small grid about it
             G = max(results["nh"].sections()["shared"]["shear_modulus"], 100.0)
-            res = _report.qlkv_from_nh(
+            res = fit_laser_qlkv(
                 data,
-                results["nh"],
+                nh=results["nh"],
                 transforms=TRANSFORMS,
                 grid_G=(G, 3 * G),
                 gas="energy",
