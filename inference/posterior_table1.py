@@ -1,7 +1,7 @@
 """Posterior of a Table I record: NUTS on the fit's own misfit, against its Laplace intervals.
 
     python inference/posterior_table1.py [--case agarose-0.3-qlkv] [--gas reduced|energy]
-        [--chains 4] [--draws 500] [--warmup 300] [--max-tree-depth 5]
+        [--chains 4] [--draws 500] [--warmup 300] [--max-tree-depth 5] [--devices 2]
         [--prior alpha=Uniform:0,1 ...] [--json out.json] [--plot corner.png]
 
 Fits the record data/<case>.csv (made by data/generate.py: energy-equation model, 1 % noise,
@@ -14,16 +14,37 @@ R-hat and the effective sample size, then divergences and the wall time.
 
 The QLKV records are the interesting ones: at large stretch G and alpha trade off along a
 curved valley that the Laplace parabola does not follow.
+
+`--devices N` splits the chains over N host devices (one per core; N must divide the
+chains), XLA's intra-op threads off: each device runs its chains on its own core.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import time
 
-import jax
+
+def _host_devices(argv=None) -> int:
+    """`--devices N` read before jax starts: N host devices, one XLA thread each."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--devices", type=int, default=1)
+    n = pre.parse_known_args(argv)[0].devices
+    if n > 1:
+        flags = os.environ.get("XLA_FLAGS", "")
+        os.environ["XLA_FLAGS"] = (
+            f"{flags} --xla_force_host_platform_device_count={n} "
+            "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        ).strip()
+    return n
+
+
+_host_devices()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -99,6 +120,12 @@ def main(argv=None):
     p.add_argument("--max-tree-depth", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
+        "--devices",
+        type=int,
+        default=1,
+        help="host devices (cores) the chains are split over; must divide --chains",
+    )
+    p.add_argument(
         "--chain-method",
         choices=["vectorized", "sequential"],
         default=None,
@@ -164,6 +191,7 @@ def main(argv=None):
         seed=args.seed,
         max_tree_depth=args.max_tree_depth,
         chain_method=args.chain_method,
+        devices=args.devices,
     )
     print(res.format())
     print(

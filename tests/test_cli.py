@@ -135,6 +135,28 @@ def test_without_blackjax_the_posterior_fails_first_and_names_its_extra(
     assert not (tmp_path / "f.json").exists()
 
 
+@pytest.mark.parametrize("cores,chains,expect", [(2, 4, 2), (16, 4, 4), (3, 4, 2), (2, 3, 1)])
+def test_posterior_command_splits_the_chains_over_the_cores(monkeypatch, cores, chains, expect):
+    """`imrax fit --uncertainty posterior` asks XLA for one host device per core, as many
+    as divide the chains (none for 1), and leaves a count the user set alone."""
+    from imrax.cli import _main
+
+    monkeypatch.setattr(
+        _main.os, "sched_getaffinity", lambda _pid: set(range(cores)), raising=False
+    )
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+    _main._host_devices_for_chains(chains)
+    flags = _main.os.environ["XLA_FLAGS"]
+    assert flags.startswith("--xla_cpu_multi_thread_eigen=false")
+    if expect == 1:
+        assert "device_count" not in flags
+    else:
+        assert flags.endswith(f"--xla_force_host_platform_device_count={expect}")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=3")
+    _main._host_devices_for_chains(chains)
+    assert _main.os.environ["XLA_FLAGS"] == "--xla_force_host_platform_device_count=3"
+
+
 def test_simulate_a_laser_scene_from_its_own_words(tmp_path, capsys):
     """`imrax simulate --scene laser --set R_max=... --set R_eq=...`: the bubble starts at rest
     at R_max (the first CSV row, and the printed maximum at t = 0) and settles towards R_eq;

@@ -13,6 +13,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
+import textwrap
 
 import jax
 import jax.numpy as jnp
@@ -161,6 +165,63 @@ def test_nonfinite_log_density_is_rejected():
     assert abs(u.mean() - mean) < 0.06
     assert abs(u.var() - var) < 0.06
     assert res.divergences > 0  # trajectories into the NaN region were cut
+
+
+_SPLIT = textwrap.dedent(
+    """
+    import jax, jax.numpy as jnp, numpy as np
+    jax.config.update("jax_enable_x64", True)
+    from imrax.rheometry import posterior as post
+    from imrax.rheometry.transforms import AffineTransform, ParameterSpace
+    rng = np.random.default_rng(1)
+    A = rng.standard_normal((40, 3))
+    b = A @ np.array([0.3, -1.0, 2.0]) + 0.5 * rng.standard_normal(40)
+    Aj, bj = jnp.asarray(A), jnp.asarray(b)
+    z = np.linalg.lstsq(A, b, rcond=None)[0]
+    space = ParameterSpace(("a", "b", "c"), (AffineTransform(0.0, 1.0),) * 3)
+    flat = {k: post.Flat() for k in space.names}
+    kw = dict(priors=flat, sigma=0.5, draws=600, warmup=150, seed=3)
+    four = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, chains=4, **kw)
+    two = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, chains=2, devices=1, **kw)
+    cov = 0.25 * np.linalg.inv(A.T @ A)
+    w = (four.z.reshape(-1, 3) - z) @ np.linalg.cholesky(np.linalg.inv(cov))
+    print(len(jax.local_devices()), four.settings["devices"], two.settings["devices"],
+          float(np.max(np.abs(four.z[:2] - two.z))), float(np.max(np.abs(four.z[2:] - two.z))),
+          float(np.max(np.abs(w.mean(0)))), float(np.max(np.abs(np.cov(w.T) - np.eye(3)))),
+          max(d[0] for d in four.diagnostics.values()))
+    """
+)
+
+
+def test_chains_split_over_host_devices():
+    """4 chains on 2 host devices (a fresh process started with
+    `--xla_force_host_platform_device_count=2`; by default the chains are split over every
+    device that divides them): device 0's two chains are exactly those of a one-device run
+    of two chains (the same keys, starts and pooled warm-up), device 1's are other chains,
+    and all four together sample the exact Gaussian posterior of a linear model (whitened
+    mean 0 and covariance I within Monte-Carlo error, ESS ~ 2000)."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    out = subprocess.run(
+        [sys.executable, "-c", _SPLIT], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    n, d4, d2, same, other, mean, cov, rhat = out.stdout.split()[-8:]
+    assert (int(n), int(d4), int(d2)) == (2, 2, 1)
+    assert float(same) < 1e-9 and float(other) > 0.1
+    assert float(mean) < 0.1 and float(cov) < 0.15 and float(rhat) < 1.01
+
+
+def test_bad_device_counts_name_the_argument():
+    fn, A, b, z_ls, space = _linear_problem()
+    flat = {k: post.Flat() for k in space.names}
+    n = len(jax.local_devices())
+    with pytest.raises(ValueError, match="`devices` must lie in"):
+        post.sample_least_squares(fn, z_ls, space, priors=flat, draws=5, devices=n + 1)
+    if n == 1:
+        with pytest.raises(ValueError, match="multiple of the number of devices"):
+            post.sample_least_squares(
+                fn, z_ls, space, priors=flat, chains=3, draws=5, devices=jax.local_devices() * 2
+            )
 
 
 # --------------------------------------------------------------------------------------

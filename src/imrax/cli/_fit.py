@@ -179,7 +179,11 @@ def add_arguments(parser) -> None:
         "profiles, or the corner plot",
     )
     parser.add_argument(
-        "--chains", type=int, default=4, help="--uncertainty posterior: chains (default 4)"
+        "--chains",
+        type=int,
+        default=4,
+        help="--uncertainty posterior: chains (default 4; split over the CPU's cores, "
+        "as many as divide the chains)",
     )
     parser.add_argument(
         "--draws",

@@ -85,6 +85,20 @@ def _single_threaded_xla() -> None:
         ).strip()
 
 
+def _host_devices_for_chains(chains) -> None:
+    """For `--uncertainty posterior`: one host device per core, as many as divide the
+    chains (each device runs its share of the chains on its own core:
+    `imrax.rheometry.posterior.nuts`), unless XLA_FLAGS sets the count. Only a process
+    whose XLA has not started yet takes it (the command's does)."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" in flags or not isinstance(chains, int):
+        return
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    n = max(d for d in range(1, max(min(cores or 1, chains), 1) + 1) if chains % d == 0)
+    if n > 1:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+
+
 #: jaxlib releases whose XLA is known to accept `--xla_cpu_use_fusion_emitters` (XLA aborts
 #: the process on a flag it does not know, so it is only set where it was checked).
 _FUSION_EMITTER_FLAG_JAXLIB = ("0.10.",)
@@ -142,6 +156,8 @@ def main(argv=None):
     before = os.environ.get("XLA_FLAGS")
     if args.command == "simulate":
         _quick_compile_xla()
+    if args.command == "fit" and getattr(args, "uncertainty", None) == "posterior":
+        _host_devices_for_chains(getattr(args, "chains", 1))
     _setup(getattr(args, "no_cache", False))
     try:
         return args.func(args)

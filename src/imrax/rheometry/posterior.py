@@ -717,13 +717,15 @@ class Chains(eqx.Module):
     - `stats`: `{"lp", "acceptance_rate", "diverging", "n_steps", "tree_depth", "energy"}`,
       each `(chains, draws)`.
     - `step_size`: the adapted step size of each chain; `metric`: the inverse mass matrix
-      used for the draws (`(p, p)`).
+      used for the draws (`(p, p)`; `(devices, p, p)` when the chains were split over
+      devices, each device pooling its own chains' warm-up).
     - `warmup_steps`, `warmup_divergences`: leapfrog steps and divergences per warm-up
       iteration, `(chains, warmup)`.
     - `started_at_fallback`: chains whose start had a non-finite density (started at the
       fallback point instead).
     - `wall_time`, `compile_time`: seconds (all; tracing and compiling).
-    - `chain_method`: `"vectorized"` or `"sequential"`.
+    - `chain_method`: `"vectorized"` or `"sequential"`; `n_devices`: the devices the
+      chains were split over.
     """
 
     z: np.ndarray
@@ -736,6 +738,7 @@ class Chains(eqx.Module):
     wall_time: float
     compile_time: float
     chain_method: str
+    n_devices: int = 1
 
     @property
     def gradients(self) -> int:
@@ -770,6 +773,7 @@ def nuts(
     step_size: float = 0.5,
     z_fallback=None,
     chain_method: str | None = None,
+    devices=None,
 ) -> Chains:
     r"""NUTS on any log density, every chain and the warm-up in one compiled program.
 
@@ -793,6 +797,16 @@ def nuts(
       (default the first start).
     - `chain_method`: `"vectorized"` (`jax.vmap` over the chains) or `"sequential"`
       (`jax.lax.map`); default sequential on a CPU, vectorized otherwise.
+    - `devices`: the devices the chains are split over, a number or a sequence of
+      devices; default as many of `jax.local_devices()` as divide the number of chains.
+      Each device runs its share of the chains (by `chain_method`) in its own program and
+      thread, its warm-up pooling only its own chains for the metric; device 0's chains
+      are those of a one-device run of them, the others' keys are folded with the
+      device's index. On a CPU with
+      several cores, start Python with `XLA_FLAGS=--xla_force_host_platform_device_count=N`
+      (or call `jax.config.update("jax_num_cpu_devices", N)` before any computation) to
+      get N host devices: 4 chains on 2 devices ran 1.9x faster than on one on a 2-core
+      machine (`docs/posterior.md`).
 
     **Returns:** a [`imrax.rheometry.posterior.Chains`][].
     """
@@ -821,34 +835,47 @@ def nuts(
             f"`chain_method` must be 'vectorized' or 'sequential', got {chain_method!r}."
         )
     vectorized = chain_method == "vectorized"
+    devs = _chain_devices(devices, chains)
     n1 = int(round(0.4 * warmup)) if (adapt_metric and warmup >= 20) else 0
     n2 = int(warmup) - n1
     zf = z_init[0] if z_fallback is None else jnp.asarray(z_fallback, dtype=float)
-    args = (
-        logdensity,
-        z_init,
-        zf,
-        M,
-        jnp.full((chains,), float(step_size)),
-        jax.random.key(int(seed)),
-        n1,
-        n2,
-        int(draws),
-        int(max_tree_depth),
-        float(target_accept),
-        vectorized,
-    )
+    eps0 = jnp.full((chains,), float(step_size))
+    key = jax.random.key(int(seed))
+    per = chains // len(devs)
+    # one program per device, each with its share of the chains (device 0 the first ones,
+    # with the seed's key, so that its chains are those of a one-device run of them)
+    parts = []
+    for d, dev in enumerate(devs):
+        sl = slice(d * per, (d + 1) * per)
+        dyn = (
+            logdensity,
+            z_init[sl],
+            zf,
+            M,
+            eps0[sl],
+            key if d == 0 else jax.random.fold_in(key, d),
+        )
+        if len(devs) > 1:
+            dyn = jax.tree_util.tree_map(
+                lambda x, dev=dev: jax.device_put(x, dev) if eqx.is_array(x) else x, dyn
+            )
+        parts.append(
+            (*dyn, n1, n2, int(draws), int(max_tree_depth), float(target_accept), vectorized)
+        )
     t0 = time.perf_counter()
     program = eqx.filter_jit(_run)
-    compiled = program.lower(*args).compile()
+    outs = _on_devices(lambda a: program.lower(*a).compile(), parts)
     t_compile = time.perf_counter() - t0
-    trace, eps, metric, ok, fb_ok = jax.block_until_ready(compiled(*args))
-    if not bool(fb_ok) and not bool(np.all(ok)):
+    outs = _on_devices(lambda ca: jax.block_until_ready(ca[0](*ca[1])), list(zip(outs, parts)))
+    if not bool(outs[0][4]) and not all(bool(np.all(o[3])) for o in outs):
         raise ValueError(
             "the log density is not finite at `z_fallback` nor at some start "
             "(a failed solve, or a start outside a prior's support)."
         )
-    trace = jax.tree_util.tree_map(np.asarray, trace)
+    trace = {k: np.concatenate([np.asarray(o[0][k]) for o in outs], axis=0) for k in outs[0][0]}
+    eps = np.concatenate([np.asarray(o[1]) for o in outs])
+    metric = np.stack([np.asarray(o[2]) for o in outs]) if len(devs) > 1 else np.asarray(outs[0][2])
+    ok = np.concatenate([np.asarray(o[3]) for o in outs])
     n_warm = n1 + n2
     warm = {k: v[:, :n_warm] for k, v in trace.items()}
     trace = {k: v[:, n_warm:] for k, v in trace.items()}
@@ -856,15 +883,54 @@ def nuts(
     return Chains(
         z=z,
         stats=trace,
-        step_size=np.asarray(eps),
-        metric=np.asarray(metric),
+        step_size=eps,
+        metric=metric,
         warmup_steps=warm["n_steps"],
         warmup_divergences=warm["diverging"],
-        started_at_fallback=~np.asarray(ok),
+        started_at_fallback=~ok,
         wall_time=time.perf_counter() - t0,
         compile_time=t_compile,
         chain_method=chain_method,
+        n_devices=len(devs),
     )
+
+
+def _on_devices(fn, items):
+    """`[fn(x) for x in items]`, each in its own thread when there are several (XLA
+    releases the GIL while it compiles and runs, and a CPU device runs a program on the
+    calling thread: one thread per device is what puts each device on its own core)."""
+    if len(items) == 1:
+        return [fn(items[0])]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(len(items)) as pool:
+        return list(pool.map(fn, items))
+
+
+def _chain_devices(devices, chains: int) -> list:
+    """The devices the chains are split over (in equal shares)."""
+    local = jax.local_devices()
+    if devices is None:
+        n = max(d for d in range(1, len(local) + 1) if chains % d == 0)
+        devs = local[:n]
+    elif isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
+        if not 1 <= devices <= len(local):
+            raise ValueError(
+                f"`devices` must lie in [1, {len(local)}] (the local devices), got {devices}; "
+                "for more host devices set XLA_FLAGS=--xla_force_host_platform_device_count=N "
+                "before jax starts."
+            )
+        devs = local[: int(devices)]
+    else:
+        devs = list(devices)
+        if not devs:
+            raise ValueError("`devices` must name at least one device.")
+    if chains % len(devs):
+        raise ValueError(
+            f"`chains` ({chains}) must be a multiple of the number of devices ({len(devs)}): "
+            "change `chains` or `devices`."
+        )
+    return devs
 
 
 # --------------------------------------------------------------------------------------
@@ -1072,8 +1138,12 @@ class Posterior(eqx.Module):
             f"(max {self.settings['max_tree_depth']} reached in "
             f"{100 * s['hit_max_tree_depth']:.0f} %)"
         )
+        how = self.settings.get("chain_method", "sequential")
+        rounds = f", {self.gradient_rounds} batched rounds" if how == "vectorized" else ""
+        ndev = self.settings.get("devices", 1)
+        on = f" on {ndev} devices" if ndev > 1 else ""
         lines.append(
-            f"{self.gradients} gradients ({self.gradient_rounds} batched rounds); "
+            f"{self.gradients} gradients ({how} chains{on}{rounds}); "
             f"{self.wall_time:.1f} s ({self.compile_time:.1f} s compiling)"
         )
         return "\n".join(lines)
@@ -1153,6 +1223,7 @@ def sample_least_squares(
     init_scale: float = 1.0,
     laplace: dict | None = None,
     chain_method: str | None = None,
+    devices=None,
 ) -> Posterior:
     r"""Sample the posterior of a least-squares problem $r(z)$ around its optimum `z`.
 
@@ -1175,7 +1246,7 @@ def sample_least_squares(
     - `sigma`: the known noise level in the residuals' units; default unknown
       (Jeffreys prior, marginalised).
     - `chains`, `draws`, `warmup`, `seed`, `max_tree_depth`, `target_accept`,
-      `adapt_metric`, `chain_method`: as [`imrax.rheometry.posterior.nuts`][].
+      `adapt_metric`, `chain_method`, `devices`: as [`imrax.rheometry.posterior.nuts`][].
     - `level`: the coverage of the reported intervals.
     - `init_scale`: the spread of the starts, in Laplace standard deviations.
     - `laplace`: `{name: (value, lower, upper)}` to report beside the posterior (default
@@ -1259,6 +1330,7 @@ def sample_least_squares(
         adapt_metric=adapt_metric,
         z_fallback=u_hat,
         chain_method=chain_method,
+        devices=devices,
     )
     zs = np.asarray(bounds.to_z(jnp.asarray(ch.z)))
     stats = dict(ch.stats)
@@ -1278,6 +1350,7 @@ def sample_least_squares(
         "adapt_metric": bool(adapt_metric),
         "init_scale": float(init_scale),
         "chain_method": ch.chain_method,
+        "devices": ch.n_devices,
         "noise": (
             "unknown (Jeffreys prior, marginalised)"
             if sigma is None
@@ -1336,6 +1409,7 @@ def sample(
     adapt_metric: bool = True,
     init_scale: float = 1.0,
     chain_method: str | None = None,
+    devices=None,
 ) -> Posterior:
     r"""Sample the posterior of a fit's parameters with NUTS.
 
@@ -1365,6 +1439,9 @@ def sample(
       each leapfrog step one batched gradient; the default on a GPU) or `"sequential"`
       (`jax.lax.map`: each chain its own trajectory; the default on a CPU, where a
       batched solve costs nearly as much as the solves one after another).
+    - `devices`: the devices the chains are split over (default as many local devices
+      as divide `chains`; see [`imrax.rheometry.posterior.nuts`][] for host devices on a
+      multi-core CPU).
 
     **Returns:** a [`imrax.rheometry.posterior.Posterior`][].
     """
@@ -1404,6 +1481,7 @@ def sample(
         init_scale=init_scale,
         laplace=lap,
         chain_method=chain_method,
+        devices=devices,
     )
     return post
 
