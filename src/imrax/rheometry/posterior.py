@@ -913,7 +913,9 @@ def _chain_devices(devices, chains: int) -> list:
     if devices is None:
         n = max(d for d in range(1, len(local) + 1) if chains % d == 0)
         devs = local[:n]
-    elif isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
+    elif isinstance(devices, bool):
+        raise ValueError(f"`devices` must be a number of devices or a sequence, got {devices}.")
+    elif isinstance(devices, (int, np.integer)):
         if not 1 <= devices <= len(local):
             raise ValueError(
                 f"`devices` must lie in [1, {len(local)}] (the local devices), got {devices}; "
