@@ -180,15 +180,15 @@ _SPLIT = textwrap.dedent(
     z = np.linalg.lstsq(A, b, rcond=None)[0]
     space = ParameterSpace(("a", "b", "c"), (AffineTransform(0.0, 1.0),) * 3)
     flat = {k: post.Flat() for k in space.names}
-    kw = dict(priors=flat, sigma=0.5, draws=600, warmup=150, seed=3)
-    four = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, chains=4, **kw)
-    two = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, chains=2, devices=1, **kw)
+    kw = dict(priors=flat, sigma=0.5, chains=4, draws=600, warmup=150, seed=3)
+    two = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, **kw)
+    one = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, devices=1, **kw)
     cov = 0.25 * np.linalg.inv(A.T @ A)
-    w = (four.z.reshape(-1, 3) - z) @ np.linalg.cholesky(np.linalg.inv(cov))
-    print(len(jax.local_devices()), four.settings["devices"], two.settings["devices"],
-          float(np.max(np.abs(four.z[:2] - two.z))), float(np.max(np.abs(four.z[2:] - two.z))),
+    w = (two.z.reshape(-1, 3) - z) @ np.linalg.cholesky(np.linalg.inv(cov))
+    print(len(jax.local_devices()), two.settings["devices"], one.settings["devices"],
+          float(np.max(np.abs(two.z - one.z))), float(np.max(np.abs(two.z - two.z[::-1]))),
           float(np.max(np.abs(w.mean(0)))), float(np.max(np.abs(np.cov(w.T) - np.eye(3)))),
-          max(d[0] for d in four.diagnostics.values()))
+          max(d[0] for d in two.diagnostics.values()))
     """
 )
 
@@ -196,18 +196,18 @@ _SPLIT = textwrap.dedent(
 def test_chains_split_over_host_devices():
     """4 chains on 2 host devices (a fresh process started with
     `--xla_force_host_platform_device_count=2`; by default the chains are split over every
-    device that divides them): device 0's two chains are exactly those of a one-device run
-    of two chains (the same keys, starts and pooled warm-up), device 1's are other chains,
-    and all four together sample the exact Gaussian posterior of a linear model (whitened
+    device that divides them) are the 4 chains of a one-device run: each chain keeps its
+    random keys and the warm-up's metric pools both devices' chains, so the draws agree
+    to rounding; and they sample the exact Gaussian posterior of a linear model (whitened
     mean 0 and covariance I within Monte-Carlo error, ESS ~ 2000)."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     out = subprocess.run(
         [sys.executable, "-c", _SPLIT], env=env, capture_output=True, text=True, timeout=600
     )
     assert out.returncode == 0, out.stderr[-3000:]
-    n, d4, d2, same, other, mean, cov, rhat = out.stdout.split()[-8:]
-    assert (int(n), int(d4), int(d2)) == (2, 2, 1)
-    assert float(same) < 1e-9 and float(other) > 0.1
+    n, d2, d1, same, other, mean, cov, rhat = out.stdout.split()[-8:]
+    assert (int(n), int(d2), int(d1)) == (2, 2, 1)
+    assert float(same) < 1e-6 and float(other) > 0.1
     assert float(mean) < 0.1 and float(cov) < 0.15 and float(rhat) < 1.01
 
 

@@ -606,6 +606,17 @@ def _where_chain(ok, a, b):
     return jnp.where(ok, a, b)
 
 
+def _pooled_metric(s1, s2, cnt, inv_mass):
+    """The pooled covariance of the chains' stage-1 positions (sums `s1`, `s2` of `cnt`
+    draws), shrunk toward the regularised Laplace covariance `inv_mass` (Stan's shrinkage,
+    toward a better target), and whether it is a usable metric."""
+    mean = s1 / jnp.maximum(cnt, 1)
+    S = (s2 - cnt * jnp.outer(mean, mean)) / jnp.maximum(cnt - 1, 1)
+    S = 0.5 * (S + S.T)
+    S = (cnt / (cnt + 5.0)) * S + (5.0 / (cnt + 5.0)) * inv_mass
+    return S, jnp.all(jnp.isfinite(S)) & jnp.all(jnp.linalg.eigvalsh(S) > 0)
+
+
 def _run(
     logdensity,
     z_init,
@@ -619,10 +630,20 @@ def _run(
     max_depth,
     target,
     vectorized,
+    segment=None,
+    carry_in=None,
+    chain_slice=None,
 ):
     """The whole sampling program: one `lax.scan` over warm-up and draws, the chains
     advanced inside each iteration (`vmap` or `lax.map`), so that the NUTS kernel is
-    traced once and the warm-up can pool the chains to estimate the metric."""
+    traced once and the warm-up can pool the chains to estimate the metric.
+
+    Chains split over devices run it in two segments, so that the metric pools every
+    device's chains: `segment="stage1"` (the first `n_warm1` iterations from the starts;
+    returns the carry with the pooling sums, no metric switch) and `segment="rest"` (from
+    `carry_in`, whose sums the host has replaced by the pooled ones: the switch first, then
+    the remaining iterations). `chain_slice = (first, total)`: these chains are
+    `first, first + 1, ...` of `total` (their random keys are those chains' keys)."""
     import blackjax
     from blackjax.adaptation.step_size import dual_averaging_adaptation
 
@@ -630,23 +651,22 @@ def _run(
         return _guarded(z, logdensity)
 
     kernel = blackjax.nuts.build_kernel()
-    # the starts and the fallback in one batched evaluation (one copy of the gradient's
-    # program besides the kernel's: compiling it is most of the compile time)
     n_chains, p = z_init.shape
-    both = jax.vmap(lambda z: blackjax.nuts.init(z, ld))(
-        jnp.concatenate([z_init, z_fallback[None]], axis=0)
-    )
-    states = jax.tree_util.tree_map(lambda a: a[:n_chains], both)
-    fb = jax.tree_util.tree_map(lambda a: a[n_chains], both)
-    ok = jnp.isfinite(states.logdensity)
-    states = jax.tree_util.tree_map(lambda a, b: _where_chain(ok, a, b), states, fb)
     n_warm = n_warm1 + n_warm2
+    total = n_warm + n_draws
     first = n_warm1 // 2  # the stage-1 iterations pooled for the metric: [first, n_warm1)
     da_init, da_update, da_final = dual_averaging_adaptation(target)
     da_init, da_update, da_final = jax.vmap(da_init), jax.vmap(da_update), jax.vmap(da_final)
 
     def select(c, a, b):
         return jax.tree_util.tree_map(lambda u, v: jnp.where(c, u, v), a, b)
+
+    def switch_metric(da, metric, s1, s2, cnt):
+        # end of stage 1: the pooled metric; the step sizes restart
+        S, good = _pooled_metric(s1, s2, cnt, inv_mass)
+        return da_init(da_final(da)), jnp.where(good, S, metric)
+
+    local_switch = segment is None and bool(n_warm1 and n_warm2)
 
     def body(carry, inp):
         i, k = inp
@@ -658,7 +678,8 @@ def _run(
             kk, st, e = args
             return kernel(kk, st, ld, e, metric, max_num_doublings=max_depth)
 
-        chain_args = (jax.random.split(k, n_chains), states, eps)
+        c0, c_all = (0, n_chains) if chain_slice is None else chain_slice
+        chain_args = (jax.random.split(k, c_all)[c0 : c0 + n_chains], states, eps)
         # vectorized: one batched trajectory (each leapfrog step is one batched gradient,
         # as long as the longest chain's); sequential: each chain its own
         states, info = jax.vmap(step)(chain_args) if vectorized else jax.lax.map(step, chain_args)
@@ -670,17 +691,11 @@ def _run(
         s1 = s1 + jnp.where(take, jnp.sum(x, axis=0), 0.0)
         s2 = s2 + jnp.where(take, x.T @ x, 0.0)
         cnt = cnt + jnp.where(take, n_chains, 0)
-        if n_warm1 and n_warm2:
-            # end of stage 1: the pooled covariance, shrunk toward the regularised Laplace
-            # covariance (Stan's shrinkage, toward a better target); step sizes restart
-            mean = s1 / jnp.maximum(cnt, 1)
-            S = (s2 - cnt * jnp.outer(mean, mean)) / jnp.maximum(cnt - 1, 1)
-            S = 0.5 * (S + S.T)
-            S = (cnt / (cnt + 5.0)) * S + (5.0 / (cnt + 5.0)) * inv_mass
-            good = jnp.all(jnp.isfinite(S)) & jnp.all(jnp.linalg.eigvalsh(S) > 0)
-            switch = i == n_warm1 - 1
-            metric = jnp.where(switch & good, S, metric)
-            da = select(switch, da_init(da_final(da)), da)
+        if local_switch:
+            da_s, metric_s = switch_metric(da, metric, s1, s2, cnt)
+            sw = i == n_warm1 - 1
+            da = select(sw, da_s, da)
+            metric = jnp.where(sw, metric_s, metric)
         eps_fixed = jnp.where(i == n_warm - 1, da_final(da), eps_fixed)
         out = {
             "position": x,
@@ -693,21 +708,39 @@ def _run(
         }
         return (states, da, metric, eps_fixed, s1, s2, cnt), out
 
-    total = n_warm + n_draws
-    carry = (
-        states,
-        da_init(step0),
-        inv_mass,
-        step0,
-        jnp.zeros(p),
-        jnp.zeros((p, p)),
-        jnp.asarray(0),
-    )
-    inputs = (jnp.arange(total), jax.random.split(key, total))
-    (_, _, metric, eps, *_), trace = jax.lax.scan(body, carry, inputs)
+    if carry_in is None:
+        # the starts and the fallback in one batched evaluation (one copy of the gradient's
+        # program besides the kernel's: compiling it is most of the compile time)
+        both = jax.vmap(lambda z: blackjax.nuts.init(z, ld))(
+            jnp.concatenate([z_init, z_fallback[None]], axis=0)
+        )
+        states = jax.tree_util.tree_map(lambda a: a[:n_chains], both)
+        fb = jax.tree_util.tree_map(lambda a: a[n_chains], both)
+        ok = jnp.isfinite(states.logdensity)
+        fb_ok = jnp.isfinite(fb.logdensity)
+        states = jax.tree_util.tree_map(lambda a, b: _where_chain(ok, a, b), states, fb)
+        carry = (
+            states,
+            da_init(step0),
+            inv_mass,
+            step0,
+            jnp.zeros(p),
+            jnp.zeros((p, p)),
+            jnp.asarray(0),
+        )
+    else:
+        carry, ok, fb_ok = carry_in
+        states, da, metric, eps_fixed, s1, s2, cnt = carry
+        if n_warm1 and n_warm2:
+            da, metric = switch_metric(da, metric, s1, s2, cnt)
+        carry = (states, da, metric, eps_fixed, s1, s2, cnt)
+    i0, i1 = {None: (0, total), "stage1": (0, n_warm1), "rest": (n_warm1, total)}[segment]
+    inputs = (jnp.arange(i0, i1), jax.random.split(key, total)[i0:i1])
+    carry, trace = jax.lax.scan(body, carry, inputs)
     # (iterations, chains, ...) -> (chains, iterations, ...)
     trace = jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), trace)
-    return trace, eps, metric, ok, jnp.isfinite(fb.logdensity)
+    _, _, metric, eps, *_ = carry
+    return trace, eps, metric, ok, fb_ok, (carry, ok, fb_ok)
 
 
 class Chains(eqx.Module):
@@ -717,8 +750,7 @@ class Chains(eqx.Module):
     - `stats`: `{"lp", "acceptance_rate", "diverging", "n_steps", "tree_depth", "energy"}`,
       each `(chains, draws)`.
     - `step_size`: the adapted step size of each chain; `metric`: the inverse mass matrix
-      used for the draws (`(p, p)`; `(devices, p, p)` when the chains were split over
-      devices, each device pooling its own chains' warm-up).
+      used for the draws (`(p, p)`).
     - `warmup_steps`, `warmup_divergences`: leapfrog steps and divergences per warm-up
       iteration, `(chains, warmup)`.
     - `started_at_fallback`: chains whose start had a non-finite density (started at the
@@ -800,9 +832,9 @@ def nuts(
     - `devices`: the devices the chains are split over, a number or a sequence of
       devices; default as many of `jax.local_devices()` as divide the number of chains.
       Each device runs its share of the chains (by `chain_method`) in its own program and
-      thread, its warm-up pooling only its own chains for the metric; device 0's chains
-      are those of a one-device run of them, the others' keys are folded with the
-      device's index. On a CPU with
+      thread; the warm-up's metric pools every device's chains (the program runs in two
+      segments, the pooled sums passed between them) and every chain keeps its random
+      keys, so the draws are those of a one-device run to rounding. On a CPU with
       several cores, start Python with `XLA_FLAGS=--xla_force_host_platform_device_count=N`
       (or call `jax.config.update("jax_num_cpu_devices", N)` before any computation) to
       get N host devices: 4 chains on 2 devices ran 1.9x faster than on one on a 2-core
@@ -853,7 +885,7 @@ def nuts(
             zf,
             M,
             eps0[sl],
-            key if d == 0 else jax.random.fold_in(key, d),
+            key,
         )
         if len(devs) > 1:
             dyn = jax.tree_util.tree_map(
@@ -862,11 +894,50 @@ def nuts(
         parts.append(
             (*dyn, n1, n2, int(draws), int(max_tree_depth), float(target_accept), vectorized)
         )
+    where = [(d * per, chains) for d in range(len(devs))]
     t0 = time.perf_counter()
     program = eqx.filter_jit(_run)
-    outs = _on_devices(lambda a: program.lower(*a).compile(), parts)
-    t_compile = time.perf_counter() - t0
-    outs = _on_devices(lambda ca: jax.block_until_ready(ca[0](*ca[1])), list(zip(outs, parts)))
+    if len(devs) == 1 or not (n1 and n2):
+        compiled = _on_devices(lambda a: program.lower(*a).compile(), parts)
+        t_compile = time.perf_counter() - t0
+        outs = _on_devices(
+            lambda ca: jax.block_until_ready(ca[0](*ca[1])), list(zip(compiled, parts))
+        )
+    else:
+        # stage 1 on every device, the pooled sums of all chains, then the rest: the
+        # same adaptation as on one device
+        def first(aw):
+            a, w = aw
+            c = program.lower(*a, "stage1", chain_slice=w).compile()
+            t = time.perf_counter()
+            return jax.block_until_ready(c(*a, "stage1", chain_slice=w)), time.perf_counter() - t
+
+        res1 = _on_devices(first, list(zip(parts, where)))
+        t_compile = time.perf_counter() - t0 - max(t for _, t in res1)
+        outs1 = [o for o, _ in res1]
+        carries = [o[5][0] for o in outs1]
+        pooled = [sum(np.asarray(c[k]) for c in carries) for k in (4, 5, 6)]
+
+        def rest(arg):
+            a, o, dev, w = arg
+            carry, ok1, fb1 = o[5]
+            cin = ((*carry[:4], *(jax.device_put(v, dev) for v in pooled)), ok1, fb1)
+            t = time.perf_counter()
+            c = program.lower(*a, "rest", cin, chain_slice=w).compile()
+            dt = time.perf_counter() - t
+            return jax.block_until_ready(c(*a, "rest", cin, chain_slice=w)), dt
+
+        res2 = _on_devices(rest, list(zip(parts, outs1, devs, where)))
+        t_compile += max(t for _, t in res2)
+        outs = [
+            (
+                jax.tree_util.tree_map(lambda u, v: np.concatenate([u, v], axis=1), o1[0], o2[0]),
+                *o2[1:3],
+                o1[3],
+                o1[4],
+            )
+            for o1, (o2, _) in zip(outs1, res2, strict=True)
+        ]
     if not bool(outs[0][4]) and not all(bool(np.all(o[3])) for o in outs):
         raise ValueError(
             "the log density is not finite at `z_fallback` nor at some start "
@@ -874,7 +945,7 @@ def nuts(
         )
     trace = {k: np.concatenate([np.asarray(o[0][k]) for o in outs], axis=0) for k in outs[0][0]}
     eps = np.concatenate([np.asarray(o[1]) for o in outs])
-    metric = np.stack([np.asarray(o[2]) for o in outs]) if len(devs) > 1 else np.asarray(outs[0][2])
+    metric = np.asarray(outs[0][2])
     ok = np.concatenate([np.asarray(o[3]) for o in outs])
     n_warm = n1 + n2
     warm = {k: v[:, :n_warm] for k, v in trace.items()}
