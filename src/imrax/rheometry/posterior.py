@@ -834,11 +834,13 @@ def nuts(
       Each device runs its share of the chains (by `chain_method`) in its own program and
       thread; the warm-up's metric pools every device's chains (the program runs in two
       segments, the pooled sums passed between them) and every chain keeps its random
-      keys, so the draws are those of a one-device run to rounding. On a CPU with
+      keys: the same algorithm as on one device (the pooled sums are added in another
+      order, and that rounding can make long chains part ways). On a CPU with
       several cores, start Python with `XLA_FLAGS=--xla_force_host_platform_device_count=N`
       (or call `jax.config.update("jax_num_cpu_devices", N)` before any computation) to
-      get N host devices: 4 chains on 2 devices ran 1.9x faster than on one on a 2-core
-      machine (`docs/posterior.md`).
+      get N host devices: 4 chains on 2 devices sampled 1.98x faster than on one on a
+      2-core machine, compiling took 3x longer (`benchmarks/posterior_devices.py`,
+      `docs/posterior.md`).
 
     **Returns:** a [`imrax.rheometry.posterior.Chains`][].
     """
