@@ -838,9 +838,9 @@ def nuts(
       order, and that rounding can make long chains part ways). On a CPU with
       several cores, start Python with `XLA_FLAGS=--xla_force_host_platform_device_count=N`
       (or call `jax.config.update("jax_num_cpu_devices", N)` before any computation) to
-      get N host devices: 4 chains on 2 devices sampled 1.98x faster than on one on a
-      2-core machine, compiling took 3x longer (`benchmarks/posterior_devices.py`,
-      `docs/posterior.md`).
+      get N host devices: 4 chains on 2 devices sampled 1.03-1.98x faster than on one in
+      three runs on a 2-core VM (whose timings vary by ~30 %), compiling took 2-3x longer
+      (`benchmarks/posterior_devices.py`, `docs/posterior.md`).
 
     **Returns:** a [`imrax.rheometry.posterior.Chains`][].
     """
