@@ -18,7 +18,7 @@ the chains' work balanced between the devices (2844 and 2564 leapfrog steps): sa
 81.9 s on one device, 55.5 s on two (1.48x); an identical run before it gave 63.6 s
 against 61.8 s (1.03x): the one-device time of the same work varied by 29 % between runs
 on this machine. (A first version of this benchmark, on a synthetic record: 88.0 s against
-44.4 s, 1.98x.) Compiling: 18-20 s on one device, 38-57 s on two (two segments, each
+44.4 s, 1.98x.) Compiling: 18-25 s on one device, 46-58 s on two (two segments, each
 compiled for each device), which a run this short does not recover.
 """
 
