@@ -57,7 +57,6 @@ from imrax.rheometry.profile import profile_all  # noqa: E402
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
 CASES = ("agarose-1.0-nh", "agarose-1.0-qlkv", "agarose-0.3-nh", "agarose-0.3-qlkv")
-GEL = {"nh": ("shear_modulus", "viscosity"), "qlkv": ("shear_modulus", "stiffening", "viscosity")}
 
 
 def _fit(case: str, gas: str):
@@ -69,18 +68,13 @@ def _fit(case: str, gas: str):
         model = truth["model"]
         records = rs.load_manifest(folder / "manifest.csv")
         fit = rs.fit_series(records, model=model, gas=gas)
-        return fit, {k: truth[k] for k in _gel(model)}, model
+        return fit, {k: truth[k] for k in fit.shared if k in truth}, model
     truth = json.loads((DATA / "truth.json").read_text())["records"][case]
     model = truth["model"]
     data = rh.load_csv(DATA / f"{case}.csv")
     m = rh.make_misfit(data, model, gas=gas, pad_to=256)
     fit = rh.fit_lm(m, rh.default_initial(model))
-    names = (*_gel(model), "R0", "t_offset")
-    return fit, {k: truth[k] for k in names if k in truth}, model
-
-
-def _gel(model: str) -> tuple[str, ...]:
-    return GEL[model]
+    return fit, {k: truth[k] for k in fit.names if k in truth}, model
 
 
 def _elastic_truth(exps: dict, truth: dict):
