@@ -183,10 +183,14 @@ _SPLIT = textwrap.dedent(
     kw = dict(priors=flat, sigma=0.5, chains=4, draws=600, warmup=150, seed=3)
     two = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, **kw)
     one = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, devices=1, **kw)
+    kw["adapt_metric"] = False  # one program per device, no pooling
+    fixed = [post.sample_least_squares(lambda u: Aj @ u - bj, z, space, devices=n, **kw)
+             for n in (2, 1)]
     cov = 0.25 * np.linalg.inv(A.T @ A)
     w = (two.z.reshape(-1, 3) - z) @ np.linalg.cholesky(np.linalg.inv(cov))
     print(len(jax.local_devices()), two.settings["devices"], one.settings["devices"],
-          float(np.max(np.abs(two.z - one.z))), float(np.max(np.abs(two.z - two.z[::-1]))),
+          max(float(np.max(np.abs(two.z - one.z))), float(np.max(np.abs(fixed[0].z - fixed[1].z)))),
+          float(np.max(np.abs(two.z - two.z[::-1]))),
           float(np.max(np.abs(w.mean(0)))), float(np.max(np.abs(np.cov(w.T) - np.eye(3)))),
           max(d[0] for d in two.diagnostics.values()))
     """

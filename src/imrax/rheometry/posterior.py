@@ -900,10 +900,13 @@ def nuts(
     t0 = time.perf_counter()
     program = eqx.filter_jit(_run)
     if len(devs) == 1 or not (n1 and n2):
-        compiled = _on_devices(lambda a: program.lower(*a).compile(), parts)
+        compiled = _on_devices(
+            lambda aw: program.lower(*aw[0], chain_slice=aw[1]).compile(), list(zip(parts, where))
+        )
         t_compile = time.perf_counter() - t0
         outs = _on_devices(
-            lambda ca: jax.block_until_ready(ca[0](*ca[1])), list(zip(compiled, parts))
+            lambda caw: jax.block_until_ready(caw[0](*caw[1], chain_slice=caw[2])),
+            list(zip(compiled, parts, where)),
         )
     else:
         # stage 1 on every device, the pooled sums of all chains, then the rest: the
