@@ -135,6 +135,34 @@ def test_priors_alone_through_the_change_of_variables():
     )
 
 
+def test_bound_map_is_a_smooth_clamp_of_the_laplace_scale():
+    """The sampler's map u -> z of a bounded coordinate: inverse of itself, its derivative
+    and log-Jacobian those of autodiff, the identity (to exp(-d/s)) more than d = 8 scales
+    from every bound, and inside the support everywhere."""
+    inf = math.inf
+    bm = post._BoundMap(
+        lo=jnp.array([-inf, 0.0, -inf, 0.0, -20.0]),
+        hi=jnp.array([inf, inf, 1.0, 1.0, -12.2]),
+        scale=jnp.array([1.0, 0.3, 0.2, 0.25, 0.12]),
+    )
+    z = jnp.array([0.3, 0.05, 0.9, 0.5, -13.2])
+    u = bm.to_u(z)
+    np.testing.assert_allclose(bm.to_z(u), z, rtol=0, atol=1e-12)
+    for uu in (u - 3.0, u, u + 3.0):
+        d = jnp.diagonal(jax.jacfwd(bm.to_z)(uu))
+        np.testing.assert_allclose(bm.derivative(uu), d, rtol=1e-7)
+        assert float(bm.log_jacobian(uu)) == pytest.approx(float(jnp.sum(jnp.log(d))), abs=1e-6)
+    far = post._BoundMap(
+        lo=jnp.array([0.0, -inf]), hi=jnp.array([10.0, 5.0]), scale=jnp.array([0.1, 0.5])
+    )
+    zf = jnp.array([2.0, 0.0])  # 20 and 10 scales from the nearest bound
+    np.testing.assert_allclose(far.to_u(zf), zf, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(far.derivative(zf), 1.0, rtol=0, atol=1e-4)
+    zz = bm.to_z(jnp.linspace(-60.0, 60.0, 241)[:, None] * jnp.ones(5))
+    lo, hi = np.asarray(bm.lo), np.asarray(bm.hi)
+    assert np.all(np.asarray(zz) >= lo) and np.all(np.asarray(zz) <= hi)
+
+
 def test_nonfinite_log_density_is_rejected():
     """A residual function that is NaN for z > 0.5 (a failed solve): the sampler does not
     crash, never returns a draw there, and the draws follow the Gaussian N(0, 1)

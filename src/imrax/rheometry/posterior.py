@@ -42,8 +42,9 @@ coordinates $z$ (log for $G$, $\mu$, $R_0$, $\alpha$; affine for the time offset
   long as the longest chain's (measured: 3x slower).
 - **Bounds.** A bounded prior would put a hard wall in $z$, where trajectories diverge and
   the adapted step size collapses; the sampler therefore works in coordinates $u$ that
-  map each bounded $z$ interval smoothly onto $\mathbb{R}$ (logistic for two bounds,
-  softplus for one), as Stan does; draws are reported in $z$ and physical units.
+  map each bounded $z$ interval smoothly onto $\mathbb{R}$ (a softened clamp whose scale
+  is the coordinate's Laplace standard deviation: the identity away from the bounds, an
+  exponential tail near one); draws are reported in $z$ and physical units.
 - **Failed solves.** A non-finite log density or gradient becomes $-\infty$ with a zero
   gradient: NUTS treats it as a divergence and never accepts the point. A solve that
   stops early leaves the fits' penalty residuals, a very low (finite) density.
@@ -531,59 +532,75 @@ class _BoundMap(eqx.Module):
     r"""The sampler's coordinates $u$ -> the fit's $z$, removing the priors' bounds.
 
     A prior with a bounded support has a hard wall in $z$, where NUTS's trajectories
-    diverge and the step size collapses. As Stan does, each bounded coordinate is mapped
-    smoothly onto $\mathbb{R}$: $z = z_l + (z_h - z_l)\,\mathrm{sigmoid}(u)$ for two
-    bounds, $z = z_l + \mathrm{softplus}(u)$ for a lower one, $z = z_h -
-    \mathrm{softplus}(-u)$ for an upper one (both close to the identity far from the
-    bound), $z = u$ without bounds; $\ln|dz/du|$ is added to the density.
+    diverge and the step size collapses. Each bounded coordinate is mapped smoothly onto
+    $\mathbb{R}$ by a softened clamp of scale $s$ (the coordinate's Laplace standard
+    deviation): $z = z_l + s\,\mathrm{sp}((u - z_l)/s)$ for a lower bound, $z = z_h -
+    s\,\mathrm{sp}((z_h - u)/s)$ for an upper one, $z = z_l + s\,[\mathrm{sp}((u -
+    z_l)/s) - \mathrm{sp}((u - z_h)/s)]$ for two ($\mathrm{sp}$ = softplus), $z = u$
+    without bounds; $\ln|dz/du|$ is added to the density. More than a few $s$ from a
+    bound the map is the identity to $e^{-d/s}$, so a posterior away from its bounds is
+    sampled in the fit's own coordinates, where the Laplace metric is exact; a posterior
+    that reaches a bound meets an exponential tail of scale $s$ in $u$ instead of a wall.
+    (The logistic map that Stan uses for two bounds is nowhere the identity: on a
+    nucleus 1 log-unit below its prior's upper end it bent a thin $\mu$-$R_0$ ridge, and
+    the Table I posterior mixed along it at a bulk ESS of 5 % of its draws.)
     """
 
     lo: jnp.ndarray
     hi: jnp.ndarray
+    scale: jnp.ndarray
 
     def _parts(self):
         fl, fh = jnp.isfinite(self.lo), jnp.isfinite(self.hi)
         lo = jnp.where(fl, self.lo, 0.0)
         hi = jnp.where(fh, self.hi, 1.0)
-        width = jnp.where(fl & fh, hi - lo, 1.0)
-        return fl, fh, lo, hi, width
+        return fl, fh, lo, hi, self.scale
 
     def to_z(self, u):
-        fl, fh, lo, hi, w = self._parts()
-        both = lo + w * jax.nn.sigmoid(u)
-        lower = lo + jax.nn.softplus(u)
-        upper = hi - jax.nn.softplus(-u)
+        fl, fh, lo, hi, s = self._parts()
+        lower = lo + s * jax.nn.softplus((u - lo) / s)
+        upper = hi - s * jax.nn.softplus((hi - u) / s)
+        # (clipped: far out, the difference of two large softplus values rounds past hi)
+        both = jnp.clip(lower - s * jax.nn.softplus((u - hi) / s), lo, hi)
         return jnp.where(fl & fh, both, jnp.where(fl, lower, jnp.where(fh, upper, u)))
 
     def log_jacobian(self, u):
         r"""$\sum_k \ln|dz_k/du_k|$."""
-        fl, fh, lo, hi, w = self._parts()
-        ls, lms = jax.nn.log_sigmoid(u), jax.nn.log_sigmoid(-u)
-        lj = jnp.where(fl & fh, jnp.log(w) + ls + lms, jnp.where(fl, ls, jnp.where(fh, lms, 0.0)))
+        fl, fh, lo, hi, s = self._parts()
+        a, b = (u - lo) / s, (u - hi) / s
+        # sigmoid(a) - sigmoid(b) = sigmoid(a) sigmoid(-b) (1 - exp(b - a)), b - a < 0
+        both = (
+            jax.nn.log_sigmoid(a)
+            + jax.nn.log_sigmoid(-b)
+            + jnp.log(-jnp.expm1(jnp.where(fl & fh, (lo - hi) / s, -1.0)))
+        )
+        lj = jnp.where(
+            fl & fh,
+            both,
+            jnp.where(fl, jax.nn.log_sigmoid(a), jnp.where(fh, jax.nn.log_sigmoid(-b), 0.0)),
+        )
         return jnp.sum(lj, axis=-1)
 
     def derivative(self, u):
         """$dz_k/du_k$."""
-        fl, fh, lo, hi, w = self._parts()
-        sg = jax.nn.sigmoid(u)
-        return jnp.where(fl & fh, w * sg * (1 - sg), jnp.where(fl, sg, jnp.where(fh, 1 - sg, 1.0)))
+        fl, fh, lo, hi, s = self._parts()
+        sa, sb = jax.nn.sigmoid((u - lo) / s), jax.nn.sigmoid((u - hi) / s)
+        return jnp.where(fl & fh, sa - sb, jnp.where(fl, sa, jnp.where(fh, 1 - sb, 1.0)))
 
     def to_u(self, z):
-        fl, fh, lo, hi, w = self._parts()
+        fl, fh, lo, hi, s = self._parts()
         z = jnp.asarray(z, dtype=float)
 
-        def softplus_inv(d):
+        def log_expm1(d):
+            # ln(e^d - 1) for d > 0
             d = jnp.maximum(d, 1e-300)
-            return jnp.where(
-                d > 30,
-                d + jnp.log1p(-jnp.exp(-jnp.minimum(d, 700.0))),
-                jnp.log(jnp.expm1(jnp.minimum(d, 30.0))),
-            )
+            return d + jnp.log(-jnp.expm1(-d))
 
-        s = jnp.clip((z - lo) / w, 1e-15, 1 - 1e-15)
-        both = jnp.log(s) - jnp.log1p(-s)
-        lower = softplus_inv(z - lo)
-        upper = -softplus_inv(hi - z)
+        dl, dh = (z - lo) / s, (hi - z) / s
+        lower = lo + s * log_expm1(dl)
+        upper = hi - s * log_expm1(dh)
+        # (z - lo)/s = ln((1 + e^a) / (1 + e^(a - W))), W = (hi - lo)/s: solved for a
+        both = lo + s * (log_expm1(dl) - jnp.log(-jnp.expm1(-jnp.maximum(dh, 1e-300))))
         return jnp.where(fl & fh, both, jnp.where(fl, lower, jnp.where(fh, upper, z)))
 
 
@@ -1392,7 +1409,13 @@ def sample_least_squares(
         sigma=None if sigma is None else float(sigma),
     )
     # the sampler's coordinates: the priors' bounds removed, the metric mapped to them
-    bounds = _BoundMap(lo=jnp.asarray(zlh[:, 0]), hi=jnp.asarray(zlh[:, 1]))
+    # the bound map's scale: each coordinate's Laplace standard deviation (at most a
+    # quarter of a two-sided support)
+    width = np.where(np.isfinite(zlh).all(axis=1), zlh[:, 1] - zlh[:, 0], np.inf)
+    scale = np.minimum(np.sqrt(np.diag(cov)), width / 4)
+    bounds = _BoundMap(
+        lo=jnp.asarray(zlh[:, 0]), hi=jnp.asarray(zlh[:, 1]), scale=jnp.asarray(scale)
+    )
     u_hat = np.asarray(bounds.to_u(jnp.asarray(z)))
     D = np.asarray(bounds.derivative(jnp.asarray(u_hat)))
     cov_u = cov / np.outer(D, D)
