@@ -1,22 +1,28 @@
 """Do the intervals cover the truth at their stated rate? Laplace against profile likelihood
-(and, with `--posterior`, the NUTS posterior) over independent noise draws of one QLKV record.
+and the NUTS posterior over independent noise draws of one QLKV record.
 
     python inference/interval_coverage.py [--preset agarose-1.0-qlkv] [--amplitude -24e6]
-        [--frame-rate 10e6] [--noise 0.005] [--gas polytropic] [--draws 100] [--seed 0]
-        [--first 0] [--json out/interval_coverage.json]
+        [--frame-rate 5e6] [--noise 0.01] [--gas polytropic] [--draws 100] [--seed 0]
+        [--methods laplace,profile,posterior] [--first 0] [--json out/interval_coverage.json]
     python inference/interval_coverage.py --merge out/a.json out/b.json
 
 Each draw: the record of the design (frames at t = j / frame_rate through the first
 collapse, as `imrax.rheometry.design` films them) with Gaussian radius noise of `noise` x
-R_max; a Levenberg-Marquardt fit (`imrax.rheometry.fit_lm`: G, alpha, mu, R0 and the camera
-offset) started at the truth; its 95 % Laplace
-intervals and profile-likelihood intervals (`imrax.rheometry.profile`) of G, alpha, mu, R0
-and the elastic combination G alpha^a R0^b (exponents fixed: the best-identified
-combination at the truth). Reported per quantity: how often each interval holds the truth, the median
-width (log), and how often a profile side is not bounded by the data. The default scene
-(10 Mfps, 0.5 % noise) identifies G and alpha only weakly (Cramer-Rao 63 % and 74 %): the
-misfit is a curved valley there, where the Laplace interval is not exact. A cheap gas
-model is the default: the intervals of one model are compared, whatever its gas.
+R_max (a frame whose noisy radius is not positive is not seen: weight 0); a
+Levenberg-Marquardt fit (`imrax.rheometry.fit_lm`: G, alpha, mu, R0 and the camera offset)
+started at the truth; its 95 % Laplace intervals, profile-likelihood intervals
+(`imrax.rheometry.profile`) and posterior intervals (`imrax.rheometry.posterior`, default
+priors) of G, alpha, mu, R0 and the elastic combination G alpha^a R0^b (exponents fixed:
+the best-identified combination at the truth). Reported per quantity: how often each
+interval holds the truth, the median width (log), and how often a profile side is not
+bounded by the data. The JSON is written after every draw, so a study stopped part-way
+keeps its draws (`--first` and `--merge` split one over processes or sessions).
+
+The default scene is the Table I camera and noise (5 Mfps, 1 % of R_max) on the 1 % QLKV
+gel: G and alpha are not identified there (Cramer-Rao 184 % and 215 %) and the Laplace
+interval of G under-covers (0.88 over 100 draws; `--methods laplace` takes 1.5 min,
+docs/rheometry.md "Where the Laplace interval under-covers"). A cheap gas model is the
+default: the intervals of one model are compared, whatever its gas.
 """
 
 from __future__ import annotations
@@ -33,11 +39,12 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import imrax  # noqa: E402
 from imrax import cache, rheometry  # noqa: E402
-from imrax.rheometry import design  # noqa: E402
+from imrax.rheometry import design, engine  # noqa: E402
 from imrax.rheometry import posterior as post  # noqa: E402
 from imrax.rheometry.profile import profile  # noqa: E402
 
@@ -49,8 +56,8 @@ def main(argv=None):
     ap.add_argument("--preset", default="agarose-1.0-qlkv")
     ap.add_argument("--gas", default="polytropic")
     ap.add_argument("--amplitude", type=float, default=-24e6)
-    ap.add_argument("--frame-rate", type=float, default=10e6)
-    ap.add_argument("--noise", type=float, default=0.005)
+    ap.add_argument("--frame-rate", type=float, default=5e6)
+    ap.add_argument("--noise", type=float, default=0.01)
     ap.add_argument("--draws", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
@@ -146,8 +153,39 @@ def main(argv=None):
     )
     true_comb = math.exp(sum(e * math.log(truths[n]) for n, e in exps.items()))
     draws = []
+    out = {
+        "preset": args.preset,
+        "gas": args.gas,
+        "amplitude": args.amplitude,
+        "frame_rate": args.frame_rate,
+        "noise": args.noise,
+        "seed": args.seed,
+        "solver": args.solver,
+        "rtol": args.rtol,
+        "elastic_exponents": exps,
+        "methods": methods,
+        "posterior_settings": (
+            {
+                "chains": args.chains,
+                "draws": args.post_draws,
+                "warmup": args.post_warmup,
+                "max_tree_depth": args.max_tree_depth,
+                "priors": "imrax.rheometry.posterior defaults",
+            }
+            if "posterior" in methods
+            else None
+        ),
+        "quantities": quantities,
+        "draws": draws,
+    }
     for d in range(args.first, args.first + args.draws):
-        data = rheometry.from_arrays(t, R + sigma * noise[d], nonpositive="drop", name=name)
+        # a frame whose noisy radius is not positive is not seen: weight 0 rather than
+        # dropped, so that every draw has the same arrays and reuses the compiled code
+        Rd = R + sigma * noise[d]
+        seen = Rd > 0
+        data = rheometry.from_arrays(
+            t, np.where(seen, Rd, sigma), weights=seen.astype(float), name=name
+        )
         m = rheometry.make_misfit(
             data,
             bubble,
@@ -174,16 +212,10 @@ def main(argv=None):
         pr = None
         if "posterior" in methods:
             tp = time.perf_counter()
-            pr = post.sample(
-                res,
-                chains=args.chains,
-                draws=args.post_draws,
-                warmup=args.post_warmup,
-                seed=d,
-                max_tree_depth=args.max_tree_depth,
-            )
+            pr, moved = _posterior(res, args, seed=d)
             s = pr.summary()
             row["posterior_run"] = {
+                "start_moved_inside_priors": moved,
                 "seconds": time.perf_counter() - tp,
                 "compile_s": float(pr.compile_time),
                 "gradients": int(s["gradients"]),
@@ -223,36 +255,65 @@ def main(argv=None):
             + f"  (fit {t_fit:.1f} s, {res.n_steps} iterations, all {row['wall_s']:.1f} s, converged {res.converged})",
             flush=True,
         )
-    out = {
-        "preset": args.preset,
-        "gas": args.gas,
-        "amplitude": args.amplitude,
-        "frame_rate": args.frame_rate,
-        "noise": args.noise,
-        "seed": args.seed,
-        "solver": args.solver,
-        "rtol": args.rtol,
-        "elastic_exponents": exps,
-        "methods": methods,
-        "posterior_settings": (
-            {
-                "chains": args.chains,
-                "draws": args.post_draws,
-                "warmup": args.post_warmup,
-                "max_tree_depth": args.max_tree_depth,
-                "priors": "imrax.rheometry.posterior defaults",
-            }
-            if "posterior" in methods
-            else None
-        ),
-        "quantities": quantities,
-        "draws": draws,
-    }
+        _write(out, args.json)
     report(out)
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as fh:
+    _write(out, args.json)
+
+
+def _write(out, path):
+    """The run's JSON (written after every draw: a long study stopped part-way keeps its
+    draws, which `--merge` combines with another run's)."""
+    if path:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, "w") as fh:
             json.dump(out, fh, indent=2)
+
+
+def _posterior(res, args, seed):
+    """The draw's NUTS posterior (default priors), and whether its start was moved.
+
+    `posterior.sample` refuses a fit whose optimum lies outside a prior's support (a user
+    should hear of that conflict); on a weakly identified record a noise draw can put the
+    least-squares optimum there (alpha = 66 on the 5 Mfps, 1 % record), yet its posterior
+    is as well defined as any other draw's. Leaving such draws out would bias the
+    coverage, so their chains start from the optimum moved just inside the supports
+    (the target density is the same; only the start and the start's metric differ)."""
+    kw = dict(
+        chains=args.chains,
+        draws=args.post_draws,
+        warmup=args.post_warmup,
+        seed=seed,
+        max_tree_depth=args.max_tree_depth,
+    )
+    names = res.space.names
+    pri = post.resolve_priors(names)
+    x = {k: float(v) for k, v in res.space.to_physical(res.z).items()}
+    inside = {}
+    for n in names:
+        lo, hi = pri[n].support()
+        if not lo < x[n] < hi:
+            # 1 % of the support's width inside (of ln x for a log-uniform prior)
+            log = isinstance(pri[n], post.LogUniform)
+            a, b, v = (math.log(lo), math.log(hi), math.log(x[n])) if log else (lo, hi, x[n])
+            v = min(max(v, a + 0.01 * (b - a)), b - 0.01 * (b - a))
+            inside[n] = math.exp(v) if log else v
+    if not inside:
+        return post.sample(res, **kw), False
+    z = res.space.to_unconstrained({**x, **inside})
+    residual_fn = _Residuals(engine.as_problem(res.misfit))
+    pr = post.sample_least_squares(
+        residual_fn, np.asarray(z), res.space, n_frames=res.n_frames, **kw
+    )
+    return pr, True
+
+
+class _Residuals(eqx.Module):
+    """`z -> r`: the fits' residuals of a problem (`imrax.rheometry.engine`)."""
+
+    problem: eqx.Module
+
+    def __call__(self, z):
+        return engine.problem_residuals(z, self.problem)
 
 
 def _inside(q, method):
@@ -264,8 +325,6 @@ def _elastic_exponents(t, R, bubble, truths, args):
     """The best-identified combination G alpha^a R0^b at the truth (conditional variance of
     ln G given ln alpha, ln R0 from the Fisher information J^T J of the clean record), so
     that every draw, in any process, profiles the same quantity."""
-    from imrax.rheometry import engine
-
     data = rheometry.from_arrays(t, R, nonpositive="drop", name="record")
     m = rheometry.make_misfit(
         data, bubble, window=float(t[-1]), solver=args.solver, rtol=args.rtol, atol=1e-3 * args.rtol
