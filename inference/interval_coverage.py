@@ -317,7 +317,13 @@ class _Residuals(eqx.Module):
 
 
 def _inside(q, method):
+    """Whether the interval holds the truth. A profile side the data do not bound ends
+    where the profile stopped exploring (a factor 1000 from the optimum), not where the
+    data say: that side is open, and it holds any value beyond it."""
     lo, hi = q[method]
+    if method == "profile":
+        lo_b, hi_b = q["bounded"]
+        lo, hi = (lo if lo_b else -math.inf), (hi if hi_b else math.inf)
     return bool(lo <= q["truth"] <= hi)
 
 
