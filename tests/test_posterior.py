@@ -136,9 +136,9 @@ def test_priors_alone_through_the_change_of_variables():
 
 
 def test_bound_map_is_a_smooth_clamp_of_the_laplace_scale():
-    """The sampler's map u -> z of a bounded coordinate: inverse of itself, its derivative
-    and log-Jacobian those of autodiff, the identity (to exp(-d/s)) more than d = 8 scales
-    from every bound, and inside the support everywhere."""
+    """The sampler's map u -> z of a bounded coordinate: `to_u` inverts `to_z`, its
+    derivative and log-Jacobian are those of autodiff, it is the identity (to ~exp(-d/s))
+    d = 10-20 scales from every bound, and it stays inside the support everywhere."""
     inf = math.inf
     bm = post._BoundMap(
         lo=jnp.array([-inf, 0.0, -inf, 0.0, -20.0]),

@@ -543,7 +543,7 @@ class _BoundMap(eqx.Module):
     that reaches a bound meets an exponential tail of scale $s$ in $u$ instead of a wall.
     (The logistic map that Stan uses for two bounds is nowhere the identity: on a
     nucleus 1 log-unit below its prior's upper end it bent a thin $\mu$-$R_0$ ridge, and
-    the Table I posterior mixed along it at a bulk ESS of 5 % of its draws.)
+    the Table I posterior mixed along it at a bulk ESS of 5-17 % of its draws.)
     """
 
     lo: jnp.ndarray
