@@ -39,7 +39,6 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import imrax  # noqa: E402
@@ -291,29 +290,16 @@ def _posterior(res, args, seed):
     inside = {}
     for n in names:
         lo, hi = pri[n].support()
-        if not lo < x[n] < hi:
-            # 1 % of the support's width inside (of ln x for a log-uniform prior)
-            log = isinstance(pri[n], post.LogUniform)
-            a, b, v = (math.log(lo), math.log(hi), math.log(x[n])) if log else (lo, hi, x[n])
-            v = min(max(v, a + 0.01 * (b - a)), b - 0.01 * (b - a))
-            inside[n] = math.exp(v) if log else v
+        if not lo < x[n] < hi:  # to the prior's 1 % (or 99 %) quantile
+            inside[n] = pri[n].quantile(0.01 if x[n] <= lo else 0.99)
     if not inside:
         return post.sample(res, **kw), False
     z = res.space.to_unconstrained({**x, **inside})
-    residual_fn = _Residuals(engine.as_problem(res.misfit))
+    residual_fn = post._ProblemResiduals(engine.as_problem(res.misfit))
     pr = post.sample_least_squares(
         residual_fn, np.asarray(z), res.space, n_frames=res.n_frames, **kw
     )
     return pr, True
-
-
-class _Residuals(eqx.Module):
-    """`z -> r`: the fits' residuals of a problem (`imrax.rheometry.engine`)."""
-
-    problem: eqx.Module
-
-    def __call__(self, z):
-        return engine.problem_residuals(z, self.problem)
 
 
 def _inside(q, method):
