@@ -378,12 +378,14 @@ def profile(
         rss = np.where(np.isfinite(rss), rss, np.inf)
         return rss, np.concatenate(ws)[:m], np.concatenate(ok)[:m]
 
-    def repair(offsets, rss, ws, ok, rounds=4):
+    def repair(offsets, rss, ws, ok, last, rounds=4):
         """Continuation: re-run every re-fit from its neighbour nearer the optimum (the
         optimum itself for the innermost), keeping what lowers its misfit, until a round
         changes nothing. A re-fit from the quadratic model's start can converge to a
         worse local optimum of a curved valley (a rugged profile); the neighbour's
-        solution, a small step away on the same constraint path, is the better start."""
+        solution, a small step away on the same constraint path, is the better start.
+        `last` holds the start each point was last run from: a re-fit is deterministic,
+        so a point whose start has not changed since is not run again."""
         for _ in range(rounds):
             starts = []
             for j in range(offsets.size):
@@ -398,37 +400,44 @@ def profile(
                     if inner.size
                     else np.zeros(B.shape[1])
                 )
-            idx = np.flatnonzero(offsets != 0)
-            r2, w2, ok2 = run(offsets[idx], np.asarray(starts)[idx])
+            starts = np.asarray(starts)
+            idx = np.flatnonzero((offsets != 0) & ~np.all(starts == last, axis=1))
+            if idx.size == 0:
+                break
+            r2, w2, ok2 = run(offsets[idx], starts[idx])
+            last[idx] = starts[idx]
             better = r2 < rss[idx] - 0.01 * s2  # lowers D by more than 0.01
             rss[idx] = np.where(better, r2, rss[idx])
             ws[idx] = np.where(better[:, None], w2, ws[idx])
             ok[idx] = np.where(better, ok2, ok[idx])
             if not np.any(better):
                 break
-        return rss, ws, ok
+        return rss, ws, ok, last
 
     def measure(offsets):
-        rss, ws, ok = run(offsets, predicted(offsets))
-        return repair(offsets, rss, ws, ok)
+        w0 = predicted(offsets)
+        rss, ws, ok = run(offsets, w0)
+        return repair(offsets, rss, ws, ok, w0.copy())
 
     lim = min(span * se, step_cap)
     offsets = np.linspace(-lim, lim, int(n) | 1)
     offsets = offsets[np.abs(offsets) > 1e-15 * max(lim, 1.0)]
-    rss, ws, ok = measure(offsets)
+    rss, ws, ok, last = measure(offsets)
     offsets = np.concatenate([offsets, [0.0]])  # the optimum itself
     rss = np.concatenate([rss, [rss0]])
     ws = np.concatenate([ws, np.zeros((1, B.shape[1]))])
     ok = np.concatenate([ok, [True]])
+    last = np.concatenate([last, np.zeros((1, B.shape[1]))])
 
     def add(more):
-        nonlocal offsets, rss, ws, ok
+        nonlocal offsets, rss, ws, ok, last
         offsets = np.concatenate([offsets, more])
         rss = np.concatenate([rss, np.full(more.size, np.inf)])
         ws = np.concatenate([ws, predicted(more)])
         ok = np.concatenate([ok, np.zeros(more.size, bool)])
+        last = np.concatenate([last, np.full((more.size, B.shape[1]), np.nan)])
         # the new points start from the converged neighbours inward (continuation)
-        rss, ws, ok = repair(offsets, rss, ws, ok)
+        rss, ws, ok, last = repair(offsets, rss, ws, ok, last)
 
     def deviance():
         return np.maximum((rss - np.min(rss)) / s2, 0.0)
