@@ -282,6 +282,7 @@ def profile(
     extend: int = 2,
     max_z: float = 6.9,
     max_iterations: int = 30,
+    batch: int | None = None,
 ) -> Profile:
     r"""The profile likelihood of one parameter or combination of a fit, and its interval.
 
@@ -299,6 +300,13 @@ def profile(
     - `max_z`: the largest excursion from the optimum in $z$ (6.9: a factor 1000 for a log
       parameter).
     - `max_iterations`: Levenberg-Marquardt iterations per grid point.
+    - `batch`: grid points re-fitted in one vmapped program. Default: every point of a
+      pass (`n - 1`) on an accelerator, and 1 on a CPU: there a vmapped batch runs each
+      of its points for as many solver steps and iterations as its slowest point needs
+      (one point where the bubble oscillates fast made a batch of 12 cost 30 s); one
+      point at a time made the five profiles of a draw of the coverage study
+      (`inference/interval_coverage.py`) 2.0-2.3x cheaper, the elastic combination's
+      2.3-5.5x.
 
     **Returns:** a [`imrax.rheometry.profile.Profile`][].
     """
@@ -339,7 +347,13 @@ def profile(
     # identify (a standard error above 1 in z) change D by less, and are not waited for
     solver = LevenbergMarquardt(rtol=1e-8, atol=1e-8, decrement_tol=0.05, identified_se=1.0)
 
-    batch = int(n) - 1  # every pass runs in batches of this size: one compiled program
+    if batch is None:
+        import jax
+
+        batch = 1 if jax.default_backend() == "cpu" else int(n) - 1
+    if not isinstance(batch, (int, np.integer)) or batch < 1:
+        raise ValueError(f"`batch` must be a positive integer, got {batch!r}.")
+    batch = int(batch)  # every pass runs in batches of this size: one compiled program
     # the quadratic model's conditional optimum moves only the directions of c's complement
     # that the data identify (standard error below 1 in z): along an unidentified one it
     # would start the re-fit far out, where the solve can fail
