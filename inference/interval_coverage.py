@@ -36,6 +36,7 @@ import time
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -111,10 +112,7 @@ def main(argv=None):
             raise SystemExit(f"--methods: unknown interval {m!r} (laplace, profile, posterior).")
     if args.merge:
         runs = [json.load(open(p)) for p in args.merge]
-        merged = {
-            **runs[0],
-            "draws": sorted((d for r in runs for d in r["draws"]), key=lambda d: d["draw"]),
-        }
+        merged = _merge(runs)
         report(merged)
         if args.json:
             with open(args.json, "w") as fh:
@@ -259,6 +257,36 @@ def main(argv=None):
     _write(out, args.json)
 
 
+def _merge(runs):
+    """Several runs' draws in one study: the draws of runs split with `--first`, and the
+    intervals of runs of other methods on the same draws (the same design and seed), a
+    draw's entries joined."""
+    keys = ("preset", "gas", "amplitude", "frame_rate", "noise", "seed", "elastic_exponents")
+    for r in runs[1:]:
+        if any(r.get(k) != runs[0].get(k) for k in keys):
+            raise SystemExit(f"--merge: the runs differ in their design ({', '.join(keys)}).")
+    quantities = runs[0]["quantities"]
+    methods = []
+    for r in runs:
+        methods += [m for m in r.get("methods", ["laplace", "profile"]) if m not in methods]
+    by = {}
+    for r in runs:
+        for d in r["draws"]:
+            row = by.setdefault(d["draw"], {})
+            for k, v in d.items():
+                if k in quantities and k in row:
+                    row[k] = {**row[k], **v}
+                elif k == "wall_s" and k in row:
+                    row[k] += v
+                else:
+                    row[k] = v
+    merged = {**runs[0], "methods": methods, "draws": [by[k] for k in sorted(by)]}
+    merged["posterior_settings"] = next(
+        (r["posterior_settings"] for r in runs if r.get("posterior_settings")), None
+    )
+    return merged
+
+
 def _write(out, path):
     """The run's JSON (written after every draw: a long study stopped part-way keeps its
     draws, which `--merge` combines with another run's)."""
@@ -294,11 +322,21 @@ def _posterior(res, args, seed):
             inside[n] = pri[n].quantile(0.01 if x[n] <= lo else 0.99)
     if not inside:
         return post.sample(res, **kw), False
-    z = res.space.to_unconstrained({**x, **inside})
-    residual_fn = post._ProblemResiduals(engine.as_problem(res.misfit))
-    pr = post.sample_least_squares(
-        residual_fn, np.asarray(z), res.space, n_frames=res.n_frames, **kw
+    # the moved coordinates held there and the others re-fitted: the chains start on the
+    # misfit's valley inside the supports (moving one coordinate alone, alpha = 66 -> 0.99
+    # with G kept at 4 Pa, started them far off it, where they stayed)
+    z = np.asarray(res.space.to_unconstrained({**x, **inside}))
+    problem = engine.as_problem(res.misfit)
+    free = [i for i, n in enumerate(names) if n not in inside]
+    B = np.eye(len(names))[:, free]
+    sol = engine.solve(
+        engine.Subspace(problem=problem, origin=jnp.asarray(z), basis=jnp.asarray(B)),
+        jnp.zeros(len(free)),
+        max_iterations=100,
     )
+    z = z + B @ np.asarray(sol.z)
+    residual_fn = post._ProblemResiduals(problem)
+    pr = post.sample_least_squares(residual_fn, z, res.space, n_frames=res.n_frames, **kw)
     return pr, True
 
 
@@ -341,6 +379,9 @@ def report(out):
         f"{np.median(walls):.1f} s per draw ({', '.join(methods)}); binomial s.e. of a 0.95 "
         f"coverage: {math.sqrt(0.95 * 0.05 / n):.3f}"
     )
+    counts = {m: sum(m in d[quantities[0]] for d in draws) for m in methods}
+    if len(set(counts.values())) > 1:
+        print("draws per method: " + ", ".join(f"{m} {k}" for m, k in counts.items()))
     runs = [d["posterior_run"] for d in draws if "posterior_run" in d]
     if runs:
         print(
@@ -358,23 +399,29 @@ def report(out):
     print("|---" * (1 + 2 * len(methods) + bool(extra)) + "|")
     summary = []
     for q in quantities:
-        cov = {m: float(np.mean([_inside(d[q], m) for d in draws])) for m in methods}
+        have = {m: [d for d in draws if m in d[q]] for m in methods}
+        cov = {m: float(np.mean([_inside(d[q], m) for d in have[m]])) for m in methods}
         width = {
             m: float(
                 np.median(
                     [
                         math.log(d[q][m][1] / d[q][m][0]) if d[q][m][0] > 0 else math.inf
-                        for d in draws
+                        for d in have[m]
                     ]
                 )
             )
             for m in methods
         }
         label = "G alpha^a R0^b" if q == "elastic" else q
-        row = {"name": label, "coverage": cov, "median_log_width": width}
+        row = {
+            "name": label,
+            "coverage": cov,
+            "median_log_width": width,
+            "draws": {m: len(have[m]) for m in methods},
+        }
         cells = [f"{cov[m]:.2f}" for m in methods] + [f"{width[m]:.3g}" for m in methods]
         if "profile" in methods:
-            row["profile_unbounded"] = sum(not all(d[q]["bounded"]) for d in draws)
+            row["profile_unbounded"] = sum(not all(d[q]["bounded"]) for d in have["profile"])
             cells.append(str(row["profile_unbounded"]))
         print(f"| {label} | " + " | ".join(cells) + " |")
         summary.append(row)

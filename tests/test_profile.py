@@ -229,3 +229,32 @@ def test_cli_posterior_intervals_in_table_and_json(tmp_path, capsys):
     assert png.stat().st_size > 20_000
     assert main(["fit", str(csv), "--uncertainty", "posterior", "--draws", "0"]) == 2
     assert "--draws" in capsys.readouterr().err
+
+
+def test_one_point_at_a_time_gives_the_vmapped_profile_and_never_reruns_a_start(
+    nh_fit, nh_profiles, monkeypatch
+):
+    """`batch=1` (the CPU default) and one vmapped batch of a pass give the same profile,
+    and continuation never re-fits a grid point from the start it was last run from (a
+    re-fit is deterministic: that run would change nothing)."""
+    runs = []
+    solve = engine.solve
+
+    def counting(problem, z0, **kw):
+        origins = np.asarray(problem.origin).reshape(-1, problem.origin.shape[-1])
+        starts = np.asarray(z0).reshape(origins.shape[0], -1)
+        runs.extend(zip(map(bytes, origins), map(bytes, starts), strict=True))
+        return solve(problem, z0, **kw)
+
+    monkeypatch.setattr(engine, "solve", counting)
+    one = profile(nh_fit, "viscosity", batch=1)
+    assert len(runs) == len(set(runs))
+    many = profile(nh_fit, "viscosity", batch=12)
+    ref = nh_profiles["viscosity"]  # default: batch 1 on a CPU
+    np.testing.assert_allclose(one.deviance, ref.deviance, rtol=0, atol=0)
+    np.testing.assert_allclose(many.psi, one.psi, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(many.deviance, one.deviance, rtol=1e-6, atol=1e-6)
+    assert many.lower == pytest.approx(one.lower, rel=1e-8)
+    assert many.upper == pytest.approx(one.upper, rel=1e-8)
+    with pytest.raises(ValueError, match="`batch`"):
+        profile(nh_fit, "viscosity", batch=0)
