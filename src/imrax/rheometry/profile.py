@@ -15,8 +15,10 @@ Student-$t$ quantile at $(1 + \ell)/2$ (for a misfit linear in $z$, $D$ is exact
 $((\psi - \hat\psi)/s_\psi)^2$ and the interval is the Laplace one; the threshold is the
 $F_{1,N-p}$ quantile, which is the $\chi^2_1$ one, 3.84, for many frames). The re-fits
 are the inversion engine's Levenberg-Marquardt on the subspace $c^\top z = \psi$
-([`imrax.rheometry.engine.Subspace`][]), all grid points in one vmapped program, each
-started at the quadratic model's conditional optimum. The crossing of the threshold is
+([`imrax.rheometry.engine.Subspace`][]), the grid points of a pass in one vmapped program
+on an accelerator (one at a time on a CPU, where a vmapped batch costs its slowest
+point's steps for every point), each started at the quadratic model's conditional
+optimum. The crossing of the threshold is
 interpolated in the signed root $\operatorname{sign}(\psi - \hat\psi)\sqrt{D}$, which is
 linear in $\psi$ for a parabola.
 
@@ -30,7 +32,8 @@ parameter): a side the set still reaches there is reported as not bounded by the
 (`lower_bounded` / `upper_bounded` false), the honest answer for a parameter the record
 does not identify. A crossing between two grid points far apart in $D$ is resolved by
 more points between them. Every re-fit is then re-run from its neighbour's solution nearer
-the optimum (continuation), keeping the lower misfit, until a round changes nothing: from
+the optimum (continuation), keeping the lower misfit, until a round changes nothing (a point
+whose start did not change is not run again): from
 the quadratic model's start alone a re-fit along a curved valley can stop in a worse local
 optimum, which makes the profile rugged and the interval too narrow.
 
