@@ -46,7 +46,7 @@ import imrax  # noqa: E402
 from imrax import cache, rheometry  # noqa: E402
 from imrax.rheometry import design, engine  # noqa: E402
 from imrax.rheometry import posterior as post  # noqa: E402
-from imrax.rheometry.profile import profile  # noqa: E402
+from imrax.rheometry.profile import profile, valley_starts  # noqa: E402
 
 SHARED = ("shear_modulus", "stiffening", "viscosity")
 
@@ -104,6 +104,13 @@ def main(argv=None):
         "the optimum and inflates every coverage (0.05 gave 100 of 100 for mu)",
     )
     ap.add_argument("--max-iterations", type=int, default=300)
+    ap.add_argument(
+        "--valley-z",
+        type=float,
+        default=13.8,
+        help="how far (in z) the profiles of G and alpha follow the valley (13.8: a factor "
+        "1e6 from the optimum); their points start the other profiles' re-fits",
+    )
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     methods = ["laplace", *(m for m in args.methods.split(",") if m and m != "laplace")]
@@ -220,6 +227,21 @@ def main(argv=None):
                 "min_ess_bulk": float(s["min_ess_bulk"]),
                 "divergences": int(np.sum(pr.sample_stats["diverging"])),
             }
+        profs = {}
+        if "profile" in methods:
+            # the least identified first; every later profile also starts its re-fits
+            # from the earlier ones' confidence sets (`profile.valley_starts`)
+            order = sorted(quantities[:-1], key=lambda q: -float(unc.se_z[unc.index(q)]))
+            for q in [*order, "elastic"]:
+                st = valley_starts(profs.values()) if profs else None
+                wide = q in ("shear_modulus", "stiffening")
+                profs[q] = profile(
+                    res,
+                    exps if q == "elastic" else q,
+                    starts=st if st is not None and st.size else None,
+                    # G and alpha: the valley is followed to a factor 1e6 from the optimum
+                    **({"max_z": args.valley_z, "extend": 3} if wide else {}),
+                )
         for q in quantities:
             truth_q = true_comb if q == "elastic" else truths[q]
             if q == "elastic":
@@ -230,7 +252,7 @@ def main(argv=None):
                 lap = (float(unc.lower[k]), float(unc.upper[k]))
             row[q] = {"truth": truth_q, "laplace": lap}
             if "profile" in methods:
-                prof = profile(res, exps if q == "elastic" else q)
+                prof = profs[q]
                 row[q]["profile"] = (prof.lower, prof.upper)
                 row[q]["bounded"] = [prof.lower_bounded, prof.upper_bounded]
             if pr is not None:

@@ -58,7 +58,7 @@ from .engine import LevenbergMarquardt, Subspace
 from .losses import Misfit
 from .transforms import LABELS, UNITS, LogTransform, canonical_name
 
-__all__ = ["Profile", "profile", "profile_all"]
+__all__ = ["Profile", "profile", "profile_all", "valley_starts"]
 
 
 class Profile(eqx.Module):
@@ -286,6 +286,7 @@ def profile(
     max_z: float = 6.9,
     max_iterations: int = 30,
     batch: int | None = None,
+    starts=None,
 ) -> Profile:
     r"""The profile likelihood of one parameter or combination of a fit, and its interval.
 
@@ -310,6 +311,12 @@ def profile(
       point at a time made the five profiles of a draw of the coverage study
       (`inference/interval_coverage.py`) 2.0-2.3x cheaper, the elastic combination's
       2.3-5.5x.
+    - `starts`: more starts for every re-fit of the first pass, `(k, p)` full parameter
+      vectors in z (each moved onto the point's constraint), the lowest misfit kept: on a
+      long flat valley (QLKV's $G$-$\alpha$ where the record identifies neither) a re-fit
+      from the optimum stays on the optimum's stretch of it, and a constrained optimum
+      elsewhere along it is missed, which narrows the interval
+      ([`imrax.rheometry.profile.valley_starts`][] picks them from other profiles).
 
     **Returns:** a [`imrax.rheometry.profile.Profile`][].
     """
@@ -431,9 +438,23 @@ def profile(
                 break
         return rss, ws, ok, last
 
+    extra = np.zeros((0, z_hat.size)) if starts is None else np.asarray(starts, dtype=float)
+    if extra.ndim != 2 or extra.shape[1] != z_hat.size or not np.all(np.isfinite(extra)):
+        raise ValueError(
+            f"`starts` must be a finite (k, {z_hat.size}) array of parameter vectors in z, "
+            f"got shape {np.shape(starts)}."
+        )
+
     def measure(offsets):
         w0 = predicted(offsets)
         rss, ws, ok = run(offsets, w0)
+        for z_s in extra:  # the start moved onto each point's constraint
+            w_s = np.repeat((B.T @ (z_s - z_hat))[None, :], offsets.size, axis=0)
+            r2, w2, ok2 = run(offsets, w_s)
+            better = r2 < rss
+            rss = np.where(better, r2, rss)
+            ws = np.where(better[:, None], w2, ws)
+            ok = np.where(better, ok2, ok)
         return repair(offsets, rss, ws, ok, w0.copy())
 
     lim = min(span * se, step_cap)
@@ -524,24 +545,80 @@ def profile(
     )
 
 
+def valley_starts(profiles, k: int = 5) -> np.ndarray:
+    """Up to `k` parameter vectors (z, `(k, p)`) inside the confidence set of `profiles`
+    (an iterable of [`imrax.rheometry.profile.Profile`][]), spread along it: for the
+    `starts` of another profile. Of the re-fitted points whose deviance is below the
+    threshold, the lowest-misfit one and points evenly spaced along the spread of the
+    profiled quantities (the ends of a valley included)."""
+    zs, dev = [], []
+    for p in profiles:
+        inside = np.flatnonzero(p.deviance < p.threshold)
+        zs.append(p.z[inside])
+        dev.append(p.deviance[inside])
+    if not zs or sum(len(z) for z in zs) == 0:
+        return np.zeros((0, 0))
+    z = np.concatenate(zs)
+    d = np.concatenate(dev)
+    # order along the first principal direction of the points (the valley's length)
+    zc = z - z.mean(axis=0)
+    _, _, Vt = np.linalg.svd(zc, full_matrices=False)
+    order = np.argsort(zc @ Vt[0])
+    pick = {int(np.argmin(d))}
+    for j in np.linspace(0, order.size - 1, max(int(k) - 1, 1)).round().astype(int):
+        pick.add(int(order[j]))
+    return z[sorted(pick)][: int(k)]
+
+
 def profile_all(
-    fit, *, names=None, level: float = 0.95, combinations=("elastic",), **kwargs
+    fit,
+    *,
+    names=None,
+    level: float = 0.95,
+    combinations=("elastic",),
+    share_starts: bool = True,
+    **kwargs,
 ) -> dict:
     """Profiles of the fitted parameters `names` (default: every one of a single record,
     the shared ones of several) and of the named combinations that apply to the fit:
-    `{label: Profile}`. Keyword arguments go to [`imrax.rheometry.profile.profile`][]."""
+    `{label: Profile}`. Keyword arguments go to [`imrax.rheometry.profile.profile`][].
+
+    With `share_starts`, the parameters are profiled from the least identified (largest
+    Laplace standard error in z) to the best, and every profile after the first also starts
+    its re-fits from points of the earlier ones' confidence sets
+    ([`imrax.rheometry.profile.valley_starts`][]): the profile of an unidentified $G$
+    traces the $G$-$\alpha$ valley, and from its points the profile of $\\mu$ finds the
+    constrained optima along all of it, not only near the fit's optimum."""
     if names is None:
         names = fit.names if fit.n_records == 1 else tuple(fit.shared)
-    out = {}
-    for name in names:
-        out[name] = profile(fit, name, level=level, **kwargs)
     unc = fit.uncertainty(level)
+    order = list(names)
+    if share_starts:
+        order.sort(key=lambda n: -float(unc.se_z[unc.index(n)]))
+    done = {}
+    for name in order:
+        starts = valley_starts(done.values()) if share_starts and done else None
+        done[name] = profile(
+            fit,
+            name,
+            level=level,
+            starts=starts if starts is not None and starts.size else None,
+            **kwargs,
+        )
+    out = {name: done[name] for name in names}
     for comb in combinations:
         if comb == "elastic" and unc.best_elastic_combination() is None:
             continue
         if comb == "viscous" and unc.best_viscous_combination() is None:
             continue
-        prof = profile(fit, comb, level=level, **kwargs)
+        starts = valley_starts(done.values()) if share_starts else None
+        prof = profile(
+            fit,
+            comb,
+            level=level,
+            starts=starts if starts is not None and starts.size else None,
+            **kwargs,
+        )
         out[prof.label] = prof
     return out
 
