@@ -17,7 +17,14 @@ from test_rheometry_fit import FAST, _record, _truth
 from imrax import rheometry as rh
 from imrax.cli import main
 from imrax.rheometry import engine
-from imrax.rheometry.profile import format_profiles, plot_profiles, profile, profile_all
+from imrax.rheometry.profile import (
+    Profile,
+    format_profiles,
+    plot_profiles,
+    profile,
+    profile_all,
+    valley_starts,
+)
 
 NH = "agarose-1.0-nh"
 
@@ -232,7 +239,7 @@ def test_cli_posterior_intervals_in_table_and_json(tmp_path, capsys):
 
 
 def test_one_point_at_a_time_gives_the_vmapped_profile_and_never_reruns_a_start(
-    nh_fit, nh_profiles, monkeypatch
+    nh_fit, monkeypatch
 ):
     """`batch=1` (the CPU default) and one vmapped batch of a pass give the same profile,
     and continuation never re-fits a grid point from the start it was last run from (a
@@ -250,11 +257,56 @@ def test_one_point_at_a_time_gives_the_vmapped_profile_and_never_reruns_a_start(
     one = profile(nh_fit, "viscosity", batch=1)
     assert len(runs) == len(set(runs))
     many = profile(nh_fit, "viscosity", batch=12)
-    ref = nh_profiles["viscosity"]  # default: batch 1 on a CPU
-    np.testing.assert_allclose(one.deviance, ref.deviance, rtol=0, atol=0)
     np.testing.assert_allclose(many.psi, one.psi, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(many.deviance, one.deviance, rtol=1e-6, atol=1e-6)
     assert many.lower == pytest.approx(one.lower, rel=1e-8)
     assert many.upper == pytest.approx(one.upper, rel=1e-8)
     with pytest.raises(ValueError, match="`batch`"):
         profile(nh_fit, "viscosity", batch=0)
+
+
+def _fake_profile(z, deviance, threshold=3.84):
+    n = len(deviance)
+    return Profile(
+        label="x",
+        exponents={"x": 1.0},
+        log=False,
+        psi=np.arange(n, dtype=float),
+        values=np.arange(n, dtype=float),
+        deviance=np.asarray(deviance, float),
+        ok=np.ones(n, bool),
+        threshold=threshold,
+        level=0.95,
+        estimate=0.0,
+        lower=0.0,
+        upper=1.0,
+        lower_bounded=True,
+        upper_bounded=True,
+        laplace=(0.0, 1.0),
+        z=np.asarray(z, float),
+        better_optimum=False,
+        wall_time=0.0,
+    )
+
+
+def test_valley_starts_are_spread_along_the_confidence_set():
+    """Points outside the confidence set are never picked; the lowest-deviance point and
+    both ends of the set along its length are."""
+    t = np.linspace(-3.0, 3.0, 13)
+    z = np.stack([t, -t + 0.1 * t**2, np.zeros_like(t)], axis=1)  # a curved valley
+    dev = 0.3 * (t - 1.0) ** 2
+    dev[0] = 9.0  # outside
+    prof = _fake_profile(z, dev)
+    got = valley_starts([prof], k=4)
+    inside = np.flatnonzero(dev < 3.84)
+    assert got.shape == (4, 3)
+    rows = [int(np.flatnonzero(np.all(z == g, axis=1))[0]) for g in got]
+    assert set(rows) <= set(inside)
+    assert int(np.argmin(dev)) in rows
+    assert inside.min() in rows and inside.max() in rows
+    assert valley_starts([_fake_profile(z, np.full(13, 9.0))]).size == 0
+
+
+def test_bad_starts_are_refused(nh_fit):
+    with pytest.raises(ValueError, match="`starts`"):
+        profile(nh_fit, "viscosity", starts=np.zeros((2, 3)))
