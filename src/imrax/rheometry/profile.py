@@ -579,7 +579,7 @@ def profile_all(
     share_starts: bool = True,
     **kwargs,
 ) -> dict:
-    """Profiles of the fitted parameters `names` (default: every one of a single record,
+    r"""Profiles of the fitted parameters `names` (default: every one of a single record,
     the shared ones of several) and of the named combinations that apply to the fit:
     `{label: Profile}`. Keyword arguments go to [`imrax.rheometry.profile.profile`][].
 
@@ -587,7 +587,7 @@ def profile_all(
     Laplace standard error in z) to the best, and every profile after the first also starts
     its re-fits from points of the earlier ones' confidence sets
     ([`imrax.rheometry.profile.valley_starts`][]): the profile of an unidentified $G$
-    traces the $G$-$\alpha$ valley, and from its points the profile of $\\mu$ finds the
+    traces the $G$-$\alpha$ valley, and from its points the profile of $\mu$ finds the
     constrained optima along all of it, not only near the fit's optimum."""
     if names is None:
         names = fit.names if fit.n_records == 1 else tuple(fit.shared)
