@@ -442,7 +442,7 @@ def profile(
     if extra.ndim != 2 or extra.shape[1] != z_hat.size or not np.all(np.isfinite(extra)):
         raise ValueError(
             f"`starts` must be a finite (k, {z_hat.size}) array of parameter vectors in z, "
-            f"got shape {np.shape(starts)}."
+            f"got shape {extra.shape}."
         )
 
     def measure(offsets):
