@@ -11,7 +11,8 @@ collapse, as `imrax.rheometry.design` films them) with Gaussian radius noise of 
 R_max (a frame whose noisy radius is not positive is not seen: weight 0); a
 Levenberg-Marquardt fit (`imrax.rheometry.fit_lm`: G, alpha, mu, R0 and the camera offset)
 started at the truth; its 95 % Laplace intervals, profile-likelihood intervals
-(`imrax.rheometry.profile`) and posterior intervals (`imrax.rheometry.posterior`, default
+(`imrax.rheometry.profile`; G and alpha followed along their valley to `--valley-z`, the
+others started also from points of it) and posterior intervals (`imrax.rheometry.posterior`, default
 priors) of G, alpha, mu, R0 and the elastic combination G alpha^a R0^b (exponents fixed:
 the best-identified combination at the truth). Reported per quantity: how often each
 interval holds the truth, the median width (log), and how often a profile side is not
