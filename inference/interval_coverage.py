@@ -234,12 +234,11 @@ def main(argv=None):
             # from the earlier ones' confidence sets (`profile.valley_starts`)
             order = sorted(quantities[:-1], key=lambda q: -float(unc.se_z[unc.index(q)]))
             for q in [*order, "elastic"]:
-                st = valley_starts(profs.values()) if profs else None
                 wide = q in ("shear_modulus", "stiffening")
                 profs[q] = profile(
                     res,
                     exps if q == "elastic" else q,
-                    starts=st if st is not None and st.size else None,
+                    starts=valley_starts(profs.values()),
                     # G and alpha: the valley is followed to a factor 1e6 from the optimum
                     **({"max_z": args.valley_z, "extend": 3} if wide else {}),
                 )

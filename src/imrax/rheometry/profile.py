@@ -316,7 +316,8 @@ def profile(
       long flat valley (QLKV's $G$-$\alpha$ where the record identifies neither) a re-fit
       from the optimum stays on the optimum's stretch of it, and a constrained optimum
       elsewhere along it is missed, which narrows the interval
-      ([`imrax.rheometry.profile.valley_starts`][] picks them from other profiles).
+      ([`imrax.rheometry.profile.valley_starts`][] picks them from other profiles); an
+      empty array is none.
 
     **Returns:** a [`imrax.rheometry.profile.Profile`][].
     """
@@ -439,6 +440,8 @@ def profile(
         return rss, ws, ok, last
 
     extra = np.zeros((0, z_hat.size)) if starts is None else np.asarray(starts, dtype=float)
+    if extra.size == 0:  # none (`valley_starts` of nothing)
+        extra = np.zeros((0, z_hat.size))
     if extra.ndim != 2 or extra.shape[1] != z_hat.size or not np.all(np.isfinite(extra)):
         raise ValueError(
             f"`starts` must be a finite (k, {z_hat.size}) array of parameter vectors in z, "
@@ -597,14 +600,8 @@ def profile_all(
         order.sort(key=lambda n: -float(unc.se_z[unc.index(n)]))
     done = {}
     for name in order:
-        starts = valley_starts(done.values()) if share_starts and done else None
-        done[name] = profile(
-            fit,
-            name,
-            level=level,
-            starts=starts if starts is not None and starts.size else None,
-            **kwargs,
-        )
+        starts = valley_starts(done.values()) if share_starts else None
+        done[name] = profile(fit, name, level=level, starts=starts, **kwargs)
     out = {name: done[name] for name in names}
     for comb in combinations:
         if comb == "elastic" and unc.best_elastic_combination() is None:
@@ -612,13 +609,7 @@ def profile_all(
         if comb == "viscous" and unc.best_viscous_combination() is None:
             continue
         starts = valley_starts(done.values()) if share_starts else None
-        prof = profile(
-            fit,
-            comb,
-            level=level,
-            starts=starts if starts is not None and starts.size else None,
-            **kwargs,
-        )
+        prof = profile(fit, comb, level=level, starts=starts, **kwargs)
         out[prof.label] = prof
     return out
 
