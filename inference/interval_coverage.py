@@ -97,6 +97,30 @@ def main(argv=None):
     ap.add_argument("--post-warmup", type=int, default=200, help="posterior: warm-up per chain")
     ap.add_argument("--max-tree-depth", type=int, default=5, help="posterior: NUTS depth cap")
     ap.add_argument(
+        "--sampler",
+        default="smc",
+        choices=("smc", "nuts"),
+        help="posterior: tempered SMC (--chains runs of --particles) or NUTS (--chains "
+        "chains of --post-warmup + --post-draws)",
+    )
+    ap.add_argument("--particles", type=int, default=256, help="posterior (SMC): particles a run")
+    ap.add_argument(
+        "--prior",
+        action="append",
+        default=[],
+        metavar="NAME=KIND:LO:HI",
+        help="posterior: a prior instead of the default, e.g. stiffening=LogUniform:1e-4:1 "
+        "(KIND Uniform, LogUniform, Normal, LogNormal; repeatable)",
+    )
+    ap.add_argument("--mcmc-steps", type=int, default=5, help="posterior (SMC): moves a stage")
+    ap.add_argument(
+        "--valley-deviance",
+        type=float,
+        default=30.0,
+        help="posterior (SMC): the profile points (of the least identified parameter, "
+        "to --valley-z) below this deviance centre the reference too",
+    )
+    ap.add_argument(
         "--decrement-tol",
         type=float,
         default=1e-3,
@@ -115,6 +139,7 @@ def main(argv=None):
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     methods = ["laplace", *(m for m in args.methods.split(",") if m and m != "laplace")]
+    args.priors = _priors(args.prior)
     for m in methods:
         if m not in ("laplace", "profile", "posterior"):
             raise SystemExit(f"--methods: unknown interval {m!r} (laplace, profile, posterior).")
@@ -171,11 +196,27 @@ def main(argv=None):
         "methods": methods,
         "posterior_settings": (
             {
+                "sampler": args.sampler,
                 "chains": args.chains,
-                "draws": args.post_draws,
-                "warmup": args.post_warmup,
-                "max_tree_depth": args.max_tree_depth,
-                "priors": "imrax.rheometry.posterior defaults",
+                **(
+                    {
+                        "particles": args.particles,
+                        "mcmc_steps": args.mcmc_steps,
+                        "reference": "the optimum and the least identified parameter's "
+                        f"profile points to z {args.valley_z} below deviance "
+                        f"{args.valley_deviance}",
+                    }
+                    if args.sampler == "smc"
+                    else {
+                        "draws": args.post_draws,
+                        "warmup": args.post_warmup,
+                        "max_tree_depth": args.max_tree_depth,
+                    }
+                ),
+                "priors": {
+                    "defaults": "imrax.rheometry.posterior.default_priors",
+                    **{k: v.to_dict() for k, v in args.priors.items()},
+                },
             }
             if "posterior" in methods
             else None
@@ -224,6 +265,7 @@ def main(argv=None):
                 "seconds": time.perf_counter() - tp,
                 "compile_s": float(pr.compile_time),
                 "gradients": int(s["gradients"]),
+                "evaluations": int(s.get("evaluations", 0)),
                 "max_rhat": float(s["max_rhat"]),
                 "min_ess_bulk": float(s["min_ess_bulk"]),
                 "divergences": int(np.sum(pr.sample_stats["diverging"])),
@@ -309,6 +351,23 @@ def _merge(runs):
     return merged
 
 
+def _priors(specs):
+    """`--prior NAME=KIND:LO:HI` -> `{name: prior}`."""
+    kinds = {k: getattr(post, k) for k in ("Uniform", "LogUniform", "Normal", "LogNormal")}
+    out = {}
+    for spec in specs:
+        try:
+            name, rest = spec.split("=", 1)
+            kind, a, b = rest.split(":")
+            out[name] = kinds[kind](float(a), float(b))
+        except (ValueError, KeyError):
+            raise SystemExit(
+                f"--prior {spec!r}: expected NAME=KIND:A:B with KIND one of {sorted(kinds)}, "
+                "e.g. stiffening=LogUniform:1e-4:1."
+            ) from None
+    return out
+
+
 def _write(out, path):
     """The run's JSON (written after every draw: a long study stopped part-way keeps its
     draws, which `--merge` combines with another run's)."""
@@ -327,15 +386,33 @@ def _posterior(res, args, seed):
     is as well defined as any other draw's. Leaving such draws out would bias the
     coverage, so their chains start from the optimum moved just inside the supports
     (the target density is the same; only the start and the start's metric differ)."""
-    kw = dict(
-        chains=args.chains,
-        draws=args.post_draws,
-        warmup=args.post_warmup,
-        seed=seed,
-        max_tree_depth=args.max_tree_depth,
-    )
+    if args.sampler == "smc":
+        kw = dict(
+            sampler="smc",
+            chains=args.chains,
+            draws=args.particles,
+            mcmc_steps=args.mcmc_steps,
+            seed=seed,
+        )
+    else:
+        kw = dict(
+            chains=args.chains,
+            draws=args.post_draws,
+            warmup=args.post_warmup,
+            seed=seed,
+            max_tree_depth=args.max_tree_depth,
+        )
+    kw["priors"] = args.priors or None
+    if args.sampler == "smc":
+        # the SMC reference: Gaussians along the valley of the least identified
+        # parameter (its profile's re-fitted points), not only at the optimum
+        unc = res.uncertainty()
+        worst = max(res.space.names, key=lambda n: float(unc.se_z[unc.index(n)]))
+        pv = profile(res, worst, max_z=args.valley_z, extend=3)
+        keep = pv.ok & (pv.deviance < args.valley_deviance)
+        kw["reference_points"] = pv.z[keep]
     names = res.space.names
-    pri = post.resolve_priors(names)
+    pri = post.resolve_priors(names, args.priors or None)
     x = {k: float(v) for k, v in res.space.to_physical(res.z).items()}
     inside = {}
     for n in names:

@@ -257,6 +257,82 @@ def test_bad_device_counts_name_the_argument():
 
 
 # --------------------------------------------------------------------------------------
+# Tempered SMC
+
+
+def test_smc_linear_model_posterior_is_exact():
+    """`sampler="smc"` on the linear model with the noise marginalised: the draws of 2 runs
+    of 1000 particles follow the multivariate t (whitened mean 0, covariance I within
+    Monte-Carlo error), the runs agree (R-hat < 1.01) and nothing needs a gradient."""
+    fn, A, b, z_ls, space = _linear_problem()
+    n, p = A.shape
+    flat = {k: post.Flat() for k in space.names}
+    res = post.sample_least_squares(
+        fn, z_ls, space, priors=flat, chains=2, draws=1000, seed=4, sampler="smc"
+    )
+    S = float(np.sum((A @ z_ls - b) ** 2))
+    cov = S / (n - p - 2) * np.linalg.inv(A.T @ A)
+    z = res.z.reshape(-1, p)
+    w = (z - z_ls) @ np.linalg.cholesky(np.linalg.inv(cov))
+    np.testing.assert_allclose(w.mean(axis=0), 0.0, atol=0.1)
+    np.testing.assert_allclose(np.cov(w.T), np.eye(p), atol=0.15)
+    assert max(d[0] for d in res.diagnostics.values()) < 1.01
+    s = res.summary()
+    assert s["sampler"].startswith("adaptive tempered SMC") and s["gradients"] == 0
+    assert s["evaluations"] > 0 and res.settings["stages"][0] >= 1
+    assert "tempered SMC: 2 runs x 1000 particles" in res.format()
+
+
+def _mixture(lo_w=0.3):
+    """A normalised 2-D mixture: weight `lo_w` at (-3, 0) (sd 0.2), the rest at (3, 0.5)
+    (sd 0.6 and 0.3)."""
+
+    def logdensity(u):
+        a = jax.scipy.stats.norm.logpdf(u, jnp.array([-3.0, 0.0]), 0.2).sum() + math.log(lo_w)
+        b = jax.scipy.stats.norm.logpdf(u, jnp.array([3.0, 0.5]), jnp.array([0.6, 0.3])).sum()
+        return jnp.logaddexp(a, b + math.log(1 - lo_w))
+
+    return logdensity
+
+
+def test_smc_weighs_separate_modes_by_their_mass_and_estimates_the_evidence():
+    """Two modes 6 apart (14-30 of their widths): a chain started in one never reaches the
+    other; SMC's particles, started from one broad Gaussian over both, end in each in
+    proportion to its mass (0.3 / 0.7, binomial s.e. 0.015 for 1000 particles), with each
+    mode's mean and spread, and each run's log evidence is ln 1 = 0 (the density is
+    normalised) within 0.15."""
+    pt = post.smc(_mixture(0.3), np.zeros(2), np.diag([4.0, 1.0]), particles=1000, seed=2)
+    assert pt.z.shape == (2, 1000, 2)
+    for z in pt.z:
+        right = z[:, 0] > 0
+        assert abs(right.mean() - 0.7) < 0.06
+        np.testing.assert_allclose(z[right].mean(0), [3.0, 0.5], atol=0.08)
+        np.testing.assert_allclose(z[~right].mean(0), [-3.0, 0.0], atol=0.05)
+        np.testing.assert_allclose(z[right].std(0), [0.6, 0.3], rtol=0.15)
+        np.testing.assert_allclose(z[~right].std(0), [0.2, 0.2], rtol=0.15)
+    np.testing.assert_allclose(pt.log_evidence, 0.0, atol=0.15)
+    assert all(t[0] == 0.0 and t[-1] == 1.0 and np.all(np.diff(t) > 0) for t in pt.temperatures)
+    np.testing.assert_allclose(
+        pt.lp, np.asarray(jax.vmap(_mixture(0.3))(pt.z.reshape(-1, 2))).reshape(2, -1), rtol=1e-12
+    )
+
+
+def test_smc_bad_input_names_the_argument():
+    fn, A, b, z_ls, space = _linear_problem()
+    flat = {k: post.Flat() for k in space.names}
+    with pytest.raises(ValueError, match="`sampler` must be 'nuts' or 'smc'"):
+        post.sample_least_squares(fn, z_ls, space, priors=flat, sampler="mh")
+    with pytest.raises(ValueError, match="`particles` must be an integer >= 8"):
+        post.smc(_mixture(), np.zeros(2), np.eye(2), particles=4)
+    with pytest.raises(ValueError, match="`target_ess` must lie in"):
+        post.smc(_mixture(), np.zeros(2), np.eye(2), target_ess=1.0)
+    with pytest.raises(ValueError, match="`cov` must be symmetric positive definite"):
+        post.smc(_mixture(), np.zeros(2), -np.eye(2))
+    with pytest.raises(ValueError, match="the reference does not cover the target"):
+        post.smc(_mixture(), np.full(2, 40.0), 1e-4 * np.eye(2), particles=64, max_stages=2)
+
+
+# --------------------------------------------------------------------------------------
 # Priors
 
 

@@ -310,3 +310,44 @@ def test_valley_starts_are_spread_along_the_confidence_set():
 def test_bad_starts_are_refused(nh_fit):
     with pytest.raises(ValueError, match="`starts`"):
         profile(nh_fit, "viscosity", starts=np.zeros((2, 3)))
+
+
+@pytest.mark.slow
+def test_cli_smc_posterior_intervals_in_json(tmp_path, capsys):
+    """`--uncertainty posterior --sampler smc`: the JSON names the sampler, carries no
+    gradients and the runs' evaluations, and the posterior interval of the identified
+    viscosity overlaps its Laplace interval."""
+    csv = _write_record(tmp_path)
+    out = tmp_path / "fit.json"
+    rc = main(
+        [
+            "fit",
+            str(csv),
+            "--model",
+            "nh",
+            "--gas",
+            "polytropic",
+            *START,
+            "--uncertainty",
+            "posterior",
+            "--sampler",
+            "smc",
+            "--chains",
+            "2",
+            "--draws",
+            "64",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "tempered SMC: 2 runs x 64 particles" in cap.out
+    js = json.loads(out.read_text())
+    post = js["posterior"]
+    assert post["sampler"].startswith("adaptive tempered SMC") and post["gradients"] == 0
+    assert post["evaluations"] > 0 and post["chains"] == 2 and post["draws"] == 64
+    mu = {r["name"]: r for r in js["parameters"]}["viscosity"]
+    assert mu["interval"] == "posterior" and mu["lower"] < mu["median"] < mu["upper"]
+    assert mu["lower"] < mu["laplace_upper"] and mu["laplace_lower"] < mu["upper"]

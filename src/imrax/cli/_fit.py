@@ -169,8 +169,9 @@ def add_arguments(parser) -> None:
         "optimum; instant), profile (the others re-fitted along a grid of "
         "each parameter and of the best-identified elastic combination: "
         "honest along curved valleys and for unidentified parameters; "
-        "minutes) or posterior (NUTS with physical priors, R-hat and ESS "
-        "reported; tens of minutes). Default laplace",
+        "minutes) or posterior (NUTS or, with --sampler smc, tempered SMC, with "
+        "physical priors, R-hat and ESS reported; minutes to tens of minutes). "
+        "Default laplace",
     )
     parser.add_argument(
         "--uncertainty-plot",
@@ -179,17 +180,27 @@ def add_arguments(parser) -> None:
         "profiles, or the corner plot",
     )
     parser.add_argument(
+        "--sampler",
+        default="nuts",
+        choices=["nuts", "smc"],
+        help="--uncertainty posterior: nuts (chains started at the optimum; default) or "
+        "smc (tempered sequential Monte Carlo: --chains independent runs of --draws "
+        "particles, spread from a widened Laplace approximation; for a long curved "
+        "valley such as QLKV's G-alpha one, where NUTS's chains stay where they start)",
+    )
+    parser.add_argument(
         "--chains",
         type=int,
         default=4,
-        help="--uncertainty posterior: chains (default 4; split over the CPU's cores, "
-        "as many as divide the chains)",
+        help="--uncertainty posterior: chains, or SMC runs (default 4; NUTS's chains are "
+        "split over the CPU's cores, as many as divide the chains)",
     )
     parser.add_argument(
         "--draws",
         type=int,
         default=500,
-        help="--uncertainty posterior: draws per chain after warm-up (default 500)",
+        help="--uncertainty posterior: draws per chain after warm-up, or particles per "
+        "SMC run (default 500)",
     )
     parser.add_argument(
         "--warmup",
@@ -368,17 +379,25 @@ def _profiles(res, args):
 
 
 def _posterior(res, args):
-    """The NUTS posterior of a fit (printed), an `imrax.rheometry.posterior.Posterior`."""
+    """The posterior of a fit (NUTS or SMC; printed), an
+    `imrax.rheometry.posterior.Posterior`."""
     from ..rheometry.posterior import sample
 
+    smc = getattr(args, "sampler", "nuts") == "smc"
     if not args.quiet:
-        print(
-            f"imrax fit: sampling the posterior ({args.chains} chains x {args.warmup} "
-            f"warm-up + {args.draws} draws)",
-            file=sys.stderr,
-            flush=True,
+        how = (
+            f"tempered SMC, {args.chains} runs x {args.draws} particles"
+            if smc
+            else f"{args.chains} chains x {args.warmup} warm-up + {args.draws} draws"
         )
-    post = sample(res, chains=args.chains, draws=args.draws, warmup=args.warmup)
+        print(f"imrax fit: sampling the posterior ({how})", file=sys.stderr, flush=True)
+    post = sample(
+        res,
+        chains=args.chains,
+        draws=args.draws,
+        warmup=args.warmup,
+        sampler="smc" if smc else "nuts",
+    )
     print(post.format())
     return post
 

@@ -81,6 +81,7 @@ __all__ = [
     "LogPosterior",
     "LogUniform",
     "Normal",
+    "Particles",
     "Posterior",
     "Uniform",
     "default_priors",
@@ -89,6 +90,7 @@ __all__ = [
     "resolve_priors",
     "sample",
     "sample_least_squares",
+    "smc",
 ]
 
 _LABELS = {**LABELS, "start_radius": "R_max"}
@@ -1032,6 +1034,310 @@ def _chain_devices(devices, chains: int) -> list:
 # Diagnostics (ArviZ)
 
 
+# --------------------------------------------------------------------------------------
+# Tempered SMC
+
+
+class Particles(eqx.Module):
+    """What [`imrax.rheometry.posterior.smc`][] returns (host arrays).
+
+    - `z`: equal-weight draws at the target, shape `(runs, particles, p)`.
+    - `lp`: their log densities, `(runs, particles)`.
+    - `temperatures`: each run's tempering schedule (from 0, the reference, to 1).
+    - `acceptance`, `jump_acceptance`: each run's mean acceptance per stage of the
+      random-walk steps and of the jumps proposed from the reference.
+    - `log_evidence`: each run's estimate of $\\ln \\int p$ (the reference is
+      normalised): runs that disagree by much more than a few tenths found different
+      parts of the target.
+    - `evaluations`: log-density evaluations, all runs (batched over the particles).
+    - `wall_time`: seconds, all runs; `compile_time`: seconds of the first stage
+      (tracing and compiling, and that stage's run).
+    """
+
+    z: np.ndarray
+    lp: np.ndarray
+    temperatures: list
+    acceptance: list
+    jump_acceptance: list
+    log_evidence: np.ndarray
+    evaluations: int
+    wall_time: float
+    compile_time: float
+
+
+class _Tempering(eqx.Module):
+    r"""The tempering path of [`imrax.rheometry.posterior.smc`][]: the reference
+    $\ln q$ (an equal mixture of Gaussians $N(m_k, L_kL_k^T)$: the rows of `mean`,
+    `chol`) and the increment $\ln p - \ln q$."""
+
+    logdensity: Callable
+    mean: jnp.ndarray
+    chol: jnp.ndarray
+
+    def reference(self, u):
+        lk = self._responsibilities(u)
+        return (
+            jax.scipy.special.logsumexp(lk)
+            - math.log(self.mean.shape[0])
+            - 0.5 * self.mean.shape[1] * math.log(2 * math.pi)
+        )
+
+    def draw_reference(self, key):
+        ka, kb = jax.random.split(key)
+        k = jax.random.randint(ka, (), 0, self.mean.shape[0])
+        eps = jax.random.normal(kb, self.mean.shape[1:], dtype=self.mean.dtype)
+        return self.mean[k] + self.chol[k] @ eps
+
+    def _responsibilities(self, u):
+        def one(m, L):
+            w = jax.scipy.linalg.solve_triangular(L, u - m, lower=True)
+            return -0.5 * jnp.sum(w**2) - jnp.sum(jnp.log(jnp.diag(L)))
+
+        return jax.vmap(one)(self.mean, self.chol)
+
+    def _local_step(self, u, v, scale):
+        r"""$\ln Q(v \mid u)$ of the local random walk: $N(u, c^2 L_k L_k^T)$, $k$ the
+        reference component nearest `u` (highest responsibility), $c$ = `scale`."""
+        L = scale * self.chol[jnp.argmax(self._responsibilities(u))]
+        w = jax.scipy.linalg.solve_triangular(L, v - u, lower=True)
+        return -0.5 * jnp.sum(w**2) - jnp.sum(jnp.log(jnp.diag(L)))
+
+    def move(self, rng_key, state, logdensity_fn, scale):
+        """One move of a particle at the current temperature: an independence
+        Metropolis-Hastings step proposing from the reference (a jump anywhere along the
+        valley its centres cover), then a random-walk Metropolis step shaped by the
+        reference component nearest the particle (the valley's local cross-section:
+        a global covariance of particles spread along a curved valley proposes off it),
+        `scale` times that component's covariance. Returns the state and both
+        acceptances."""
+        import blackjax
+
+        rw = blackjax.mcmc.random_walk
+        k1, k2 = jax.random.split(rng_key)
+        # blackjax's energy of a -> b is -ln p(b) - f(b, a), its acceptance
+        # exp(E(b -> a) - E(a -> b)): the Metropolis-Hastings ratio
+        # p(b) Q(a | b) / (p(a) Q(b | a)) needs f(b, a) = ln Q(a | b)
+        state, jump = rw.build_rmh()(
+            k1,
+            state,
+            logdensity_fn,
+            lambda key, u: self.draw_reference(key),
+            lambda b, a: self.reference(a.position),
+        )
+
+        def local(key, u):
+            L = scale * self.chol[jnp.argmax(self._responsibilities(u))]
+            return u + L @ jax.random.normal(key, u.shape, dtype=u.dtype)
+
+        state, walk = rw.build_rmh()(
+            k2,
+            state,
+            logdensity_fn,
+            local,
+            lambda b, a: self._local_step(b.position, a.position, scale),
+        )
+        return state, (walk.acceptance_rate, jump.acceptance_rate)
+
+    def increment(self, u):
+        # zero density as a finite -1e150: the tempered density q^(1-b) p^b at b = 0 is
+        # then q, where -inf would give 0 x -inf = NaN
+        v = self.logdensity(u)
+        return jnp.where(jnp.isfinite(v), v, -1e150) - self.reference(u)
+
+
+def _smc_kernel(path: _Tempering, target_ess: float):
+    import blackjax
+    from blackjax.smc import adaptive_tempered, resampling
+
+    return adaptive_tempered.build_kernel(
+        logprior_fn=path.reference,
+        loglikelihood_fn=path.increment,
+        mcmc_step_fn=path.move,
+        mcmc_init_fn=blackjax.mcmc.random_walk.init,
+        resampling_fn=resampling.systematic,
+        target_ess=target_ess,
+    )
+
+
+@eqx.filter_jit
+def _batched_logdensity(logdensity, u):
+    return jax.vmap(logdensity)(u)
+
+
+@eqx.filter_jit
+def _batched_jacobian(residual_fn, z):
+    return jax.vmap(jax.jacfwd(residual_fn))(z)
+
+
+@eqx.filter_jit
+def _smc_stage(path, keys, states, scales, mcmc_steps, target_ess):
+    """One SMC stage of every run together (`jax.vmap` over the runs: one batch of all
+    their particles per move): resample, `mcmc_steps` moves (`_Tempering.move`, the
+    local walk's scale `scales`) at the current temperature, re-weight to the next (a run
+    already at 1 stays there, its weights uniform). Returns the states, each run's mean
+    acceptances (walk, jump) and log evidence increment."""
+
+    def one(key, state, scale):
+        new, info = _smc_kernel(path, target_ess)(key, state, mcmc_steps, {"scale": scale[None]})
+        walk, jump = info.update_info
+        return new, jnp.mean(walk), jnp.mean(jump), info.log_likelihood_increment
+
+    return jax.vmap(one)(keys, states, scales)
+
+
+def smc(
+    logdensity,
+    mean,
+    cov,
+    *,
+    particles: int = 256,
+    runs: int = 2,
+    mcmc_steps: int = 5,
+    target_ess: float = 0.5,
+    reference_scale: float = 2.0,
+    seed: int = 0,
+    max_stages: int = 60,
+) -> Particles:
+    r"""Adaptive tempered sequential Monte Carlo (blackjax) on any log density.
+
+    Particles drawn from a Gaussian reference $q = N(\text{mean}, s^2\,\text{cov})$
+    ($s$ = `reference_scale`; with several means, an equal mixture of such Gaussians,
+    one at each: points along a valley) are carried along $\pi_\beta \propto q^{1-\beta}
+    p^{\beta}$ from $\beta = 0$ to 1: each stage resamples them (systematic), moves
+    each by `mcmc_steps` random-walk Metropolis steps at the current $\beta$ (the
+    proposal: the particles' covariance times $2.38^2/p$, that factor adapted toward an
+    acceptance of 0.3) and picks the next $\beta$ so that the re-weighting keeps an
+    effective sample size of `target_ess` x `particles`. Once at $\beta = 1$ a last
+    stage resamples and moves them once more, so the draws have equal weights.
+
+    Unlike a chain, the particles do not have to find their way along the target: they
+    start spread over the reference and the re-weighting moves them to where the target
+    is, in proportion to its mass, also between separate stretches of a valley that a
+    chain started on one of them never leaves. The runs are `jax.vmap`ped together:
+    each random-walk step is one batched evaluation of all `runs * particles` log
+    densities (plus three a stage). On a CPU a batch of 256 solves of the 82-frame QLKV
+    record cost 1.4 ms a solve, against 52 ms for one solve alone. No gradients are
+    needed.
+
+    **Arguments:**
+
+    - `logdensity`: `u -> ln p(u)` (traceable; a non-finite value is zero density).
+    - `mean`, `cov`: the reference's centre `(p,)` (or centres `(k, p)`) and covariance
+      `(p, p)` (or one per centre, `(k, p, p)`; e.g. the Laplace approximation at each
+      centre); it should cover the target:
+      `reference_scale` widens it, and centres spread along a valley (the re-fitted
+      points of a profile) lengthen it.
+    - `particles`, `runs`: particles per run; independent runs (their draws are
+      reported as separate "chains", so that R-hat compares them).
+    - `mcmc_steps`: random-walk steps per stage.
+    - `target_ess`: the fraction of particles kept effective at each re-weighting
+      (smaller: fewer stages, each a bigger step in $\beta$).
+    - `seed`: the random seed.
+    - `max_stages`: a run still short of $\beta = 1$ after this many stages raises an
+      error (the reference is too far from the target).
+
+    **Returns:** a [`imrax.rheometry.posterior.Particles`][].
+    """
+    require_sampler("tempered SMC")
+    from blackjax.smc import tempered
+
+    mean = jnp.asarray(mean, dtype=float)
+    cov = jnp.asarray(cov, dtype=float)
+    p = mean.shape[-1] if mean.ndim in (1, 2) else -1
+    k = 1 if mean.ndim == 1 else mean.shape[0]
+    if mean.ndim not in (1, 2) or k == 0 or cov.shape not in ((p, p), (k, p, p)):
+        raise ValueError(
+            "`mean` must have shape (p,) or (k, p) and `cov` (p, p) or (k, p, p), got "
+            f"{mean.shape} and {cov.shape}."
+        )
+    if not bool(jnp.all(jnp.isfinite(mean))):
+        raise ValueError("`mean` must be finite.")
+    mean = jnp.atleast_2d(mean)
+    for name, v, lo in (
+        ("particles", particles, 8),
+        ("runs", runs, 1),
+        ("mcmc_steps", mcmc_steps, 1),
+        ("max_stages", max_stages, 1),
+    ):
+        if not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"`{name}` must be an integer >= {lo}, got {v!r}.")
+    if not 0 < target_ess < 1:
+        raise ValueError(f"`target_ess` must lie in (0, 1), got {target_ess!r}.")
+    if not (math.isfinite(reference_scale) and reference_scale > 0):
+        raise ValueError(f"`reference_scale` must be positive, got {reference_scale!r}.")
+    try:
+        chol = np.broadcast_to(np.linalg.cholesky(np.asarray(cov)), (k, p, p))
+    except np.linalg.LinAlgError:
+        raise ValueError("`cov` must be symmetric positive definite.") from None
+    path = _Tempering(logdensity=logdensity, mean=mean, chol=reference_scale * jnp.asarray(chol))
+    n, m = int(runs), int(particles)
+    key, k0, k1 = jax.random.split(jax.random.key(int(seed)), 3)
+    which = jax.random.randint(k1, (n, m), 0, mean.shape[0])
+    eps = jax.random.normal(k0, (n, m, p), dtype=mean.dtype)
+    x0 = mean[which] + jnp.einsum("nmij,nmj->nmi", path.chol[which], eps)
+    states = jax.vmap(tempered.init)(x0)
+    t_start = time.perf_counter()
+    t_compile = 0.0
+    # the local random walk's scale, in units of the reference components' own widths
+    scales = np.full(n, 2.38 / math.sqrt(p) / float(reference_scale))
+    beta = np.zeros(n)
+    schedule, logz = [[0.0] for _ in range(n)], np.zeros(n)
+    accept, jumps = [[] for _ in range(n)], [[] for _ in range(n)]
+    evaluations, done = 0, np.zeros(n, dtype=bool)
+    for stage in range(int(max_stages) + 1):
+        final = beta >= 1.0  # runs at 1 before this stage: its moves are their last
+        key, k = jax.random.split(key)
+        t0 = time.perf_counter()
+        states, acc, acc_jump, inc = _smc_stage(
+            path,
+            jax.random.split(k, n),
+            states,
+            jnp.asarray(scales),
+            int(mcmc_steps),
+            float(target_ess),
+        )
+        acc, acc_jump, inc = np.asarray(acc), np.asarray(acc_jump), np.asarray(inc)
+        if stage == 0:
+            t_compile = time.perf_counter() - t0  # the first call: tracing and compiling
+        evaluations += n * m * (2 * int(mcmc_steps) + 3)
+        beta_new = np.asarray(states.tempering_param, dtype=float)
+        for r in range(n):
+            if done[r]:
+                continue
+            accept[r].append(float(acc[r]))
+            jumps[r].append(float(acc_jump[r]))
+            if final[r]:
+                done[r] = True
+            else:
+                schedule[r].append(float(beta_new[r]))
+                logz[r] += float(inc[r])
+        if done.all():
+            break
+        beta = beta_new
+        # each proposal's scale toward an acceptance of 0.3
+        scales = scales * np.exp(2.0 * np.clip(acc - 0.3, -0.25, 0.25))
+    else:
+        raise ValueError(
+            f"tempered SMC: a run reached beta = {beta.min():.3g} after {max_stages} "
+            "stages; the reference does not cover the target (widen `reference_scale` "
+            "or centre it better) or raise `max_stages`."
+        )
+    z = np.asarray(states.particles)
+    lp = np.asarray(_batched_logdensity(path.logdensity, states.particles.reshape(n * m, p)))
+    evaluations += n * m
+    return Particles(
+        z=z,
+        lp=lp.reshape(n, m),
+        temperatures=[np.asarray(t) for t in schedule],
+        acceptance=[np.asarray(a) for a in accept],
+        jump_acceptance=[np.asarray(a) for a in jumps],
+        log_evidence=logz,
+        evaluations=evaluations,
+        wall_time=time.perf_counter() - t_start,
+        compile_time=t_compile,
+    )
+
+
 def _arviz():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # ArviZ 0.x announces its 1.0 refactor on import
@@ -1083,6 +1389,10 @@ class Posterior(eqx.Module):
     - `wall_time`, `compile_time`: seconds (the sampling program; compiling).
     - `gradients`, `gradient_rounds`: see [`imrax.rheometry.posterior.Chains`][].
     - `warmup_divergences`: divergent transitions during the warm-up (not in the draws).
+    - `evaluations`: log-density evaluations (SMC; 0 for NUTS, which counts `gradients`).
+
+    For `sampler="smc"` a "chain" is one independent SMC run and its "draws" are its
+    equal-weight particles; `sample_stats` has `lp` and `diverging` (all false) only.
     """
 
     names: tuple
@@ -1099,6 +1409,12 @@ class Posterior(eqx.Module):
     gradients: int
     gradient_rounds: int
     warmup_divergences: int
+    evaluations: int = 0
+
+    @property
+    def sampler(self) -> str:
+        """`"nuts"` or `"smc"`."""
+        return self.settings.get("sampler", "nuts")
 
     @property
     def n_chains(self) -> int:
@@ -1171,6 +1487,24 @@ class Posterior(eqx.Module):
         st = self.sample_stats
         rh = [d[0] for d in self.diagnostics.values() if math.isfinite(d[0])]
         ess = [d[1] for d in self.diagnostics.values() if math.isfinite(d[1])]
+        if self.sampler == "smc":
+            return {
+                "kind": "posterior",
+                "sampler": "adaptive tempered SMC, random-walk moves (blackjax)",
+                "chains": self.n_chains,
+                "draws": self.n_draws,
+                "level": self.level,
+                "parameters": self.table(),
+                "settings": dict(self.settings),
+                "divergences": 0,
+                "acceptance_rate_mean": self.settings["acceptance_rate_mean"],
+                "evaluations": int(self.evaluations),
+                "gradients": 0,
+                "wall_time_s": float(self.wall_time),
+                "compile_time_s": float(self.compile_time),
+                "max_rhat": max(rh) if rh else None,
+                "min_ess_bulk": min(ess) if ess else None,
+            }
         return {
             "kind": "posterior",
             "sampler": "NUTS (blackjax)",
@@ -1225,6 +1559,19 @@ class Posterior(eqx.Module):
                 f"  {self.priors[r['name']]}"
             )
         s = self.summary()
+        if self.sampler == "smc":
+            st = self.settings
+            lines.append(
+                f"tempered SMC: {self.n_chains} runs x {self.n_draws} particles, "
+                f"{'/'.join(str(k) for k in st['stages'])} stages, {st['mcmc_steps']} "
+                f"random-walk moves a stage (acceptance {st['acceptance_rate_mean']:.2f}); "
+                "log evidence of the runs " + ", ".join(f"{v:.2f}" for v in st["log_evidence"])
+            )
+            lines.append(
+                f"{self.evaluations} log-density evaluations (batched over the particles); "
+                f"{self.wall_time:.1f} s ({self.compile_time:.1f} s in first calls)"
+            )
+            return "\n".join(lines)
         lines.append(
             f"{self.n_chains} chains x {self.n_draws} draws "
             f"(warm-up {self.settings['warmup']}); divergences {s['divergences']} "
@@ -1251,7 +1598,7 @@ class Posterior(eqx.Module):
         az = _arviz()
         attrs = {
             "inference_library": "blackjax",
-            "sampler": "NUTS",
+            "sampler": "NUTS" if self.sampler == "nuts" else "adaptive tempered SMC",
             "priors": json.dumps({n: self.priors[n].to_dict() for n in self.names}),
             "units": json.dumps({n: _UNITS.get(_base_name(n), "") for n in self.names}),
             "settings": json.dumps(self.settings),
@@ -1319,6 +1666,11 @@ def sample_least_squares(
     laplace: dict | None = None,
     chain_method: str | None = None,
     devices=None,
+    sampler: str = "nuts",
+    mcmc_steps: int = 5,
+    target_ess: float = 0.5,
+    reference_scale: float = 2.0,
+    reference_points=None,
 ) -> Posterior:
     r"""Sample the posterior of a least-squares problem $r(z)$ around its optimum `z`.
 
@@ -1346,10 +1698,22 @@ def sample_least_squares(
     - `init_scale`: the spread of the starts, in Laplace standard deviations.
     - `laplace`: `{name: (value, lower, upper)}` to report beside the posterior (default
       computed from $J$: Student-$t$ intervals, as [`imrax.rheometry.laplace`][]).
+    - `sampler`: `"nuts"` (chains, [`imrax.rheometry.posterior.nuts`][]) or `"smc"`
+      (tempered sequential Monte Carlo, [`imrax.rheometry.posterior.smc`][]: `chains`
+      independent runs of `draws` particles each, from the Laplace approximation widened
+      by `reference_scale`; `warmup`, `max_tree_depth`, `target_accept`,
+      `adapt_metric`, `init_scale`, `chain_method` and `devices` are NUTS's and unused).
+    - `mcmc_steps`, `target_ess`, `reference_scale`: SMC's, as
+      [`imrax.rheometry.posterior.smc`][].
+    - `reference_points`: SMC: more centres of its reference, `(k, p)` in z (e.g. a
+      profile's re-fitted points, `Profile.z`, along a valley), each with its own
+      regularised Laplace covariance; points outside a prior's support are left out.
 
     **Returns:** a [`imrax.rheometry.posterior.Posterior`][].
     """
     require_sampler("posterior sampling")
+    if sampler not in ("nuts", "smc"):
+        raise ValueError(f"`sampler` must be 'nuts' or 'smc', got {sampler!r}.")
     if not 0 < level < 1:
         raise ValueError(f"`level` must lie in (0, 1), got {level!r}.")
     if not isinstance(chains, (int, np.integer)) or chains < 1:
@@ -1408,6 +1772,49 @@ def sample_least_squares(
         n_frames=N,
         sigma=None if sigma is None else float(sigma),
     )
+    if sampler == "smc":
+        # in z itself: a particle outside a support has zero weight and a random-walk
+        # move there is rejected, no wall to diverge at; the bound map's u would stretch
+        # the reference over its exponential tails instead (near a bound, where
+        # dz/du ~ 0, a Laplace width in z is a very wide one in u)
+        centres, covs = z[None], cov[None]
+        if reference_points is not None:
+            extra = np.asarray(reference_points, dtype=np.float64).reshape(-1, p)
+            extra = extra[np.isfinite(np.asarray(jax.vmap(logpost.log_prior)(jnp.asarray(extra))))]
+            if extra.size:
+                # each centre's own regularised Laplace covariance (the valley's local
+                # cross-section), the noise level of the optimum's
+                Js = np.asarray(_batched_jacobian(residual_fn, jnp.asarray(extra)))
+                Hs = np.einsum("kni,knj->kij", Js, Js) / s2 + np.diag(prec)
+                good = np.all(np.isfinite(Hs), axis=(1, 2))
+                cs = np.linalg.inv(Hs[good] + np.eye(p) * 1e-10 * np.max(np.diag(H)))
+                centres = np.concatenate([centres, extra[good]])
+                covs = np.concatenate([covs, 0.5 * (cs + np.swapaxes(cs, 1, 2))])
+        return _smc_posterior(
+            logpost,
+            centres,
+            covs,
+            space,
+            pri,
+            laplace
+            if laplace is not None
+            else _laplace_from_jacobian(z, r0, J, N, space, level, sigma),
+            level=level,
+            runs=chains,
+            particles=draws,
+            mcmc_steps=mcmc_steps,
+            target_ess=target_ess,
+            reference_scale=reference_scale,
+            seed=seed,
+            settings={
+                "noise": (
+                    "unknown (Jeffreys prior, marginalised)"
+                    if sigma is None
+                    else f"known sigma = {float(sigma):g}"
+                ),
+                "n_frames": N,
+            },
+        )
     # the sampler's coordinates: the priors' bounds removed, the metric mapped to them
     # the bound map's scale: each coordinate's Laplace standard deviation (at most a
     # quarter of a two-sided support)
@@ -1458,6 +1865,7 @@ def sample_least_squares(
             else f"known sigma = {float(sigma):g}"
         ),
         "n_frames": N,
+        "sampler": "nuts",
         "step_size": [float(e) for e in ch.step_size],
         "started_at_optimum": int(np.sum(ch.started_at_fallback)),
     }
@@ -1476,6 +1884,74 @@ def sample_least_squares(
         gradients=ch.gradients,
         gradient_rounds=ch.gradient_rounds,
         warmup_divergences=int(np.sum(ch.warmup_divergences)),
+    )
+
+
+def _smc_posterior(
+    logdensity,
+    z_hat,
+    cov,
+    space,
+    pri,
+    laplace,
+    *,
+    level,
+    runs,
+    particles,
+    mcmc_steps,
+    target_ess,
+    reference_scale,
+    seed,
+    settings,
+) -> Posterior:
+    """`sample_least_squares(..., sampler="smc")`: the SMC draws as a `Posterior`."""
+    pt = smc(
+        logdensity,
+        z_hat,
+        cov,
+        particles=particles,
+        runs=runs,
+        mcmc_steps=mcmc_steps,
+        target_ess=target_ess,
+        reference_scale=reference_scale,
+        seed=seed,
+    )
+    zs, lp = pt.z, pt.lp
+    phys = space.to_physical(jnp.asarray(zs))
+    names = space.names
+    draws_x = {n: np.asarray(phys[n], dtype=np.float64) for n in names}
+    acc = np.concatenate(pt.acceptance)
+    jump = np.concatenate(pt.jump_acceptance)
+    return Posterior(
+        names=names,
+        draws=draws_x,
+        z=zs,
+        sample_stats={"lp": lp, "diverging": np.zeros(lp.shape, dtype=bool)},
+        priors=pri,
+        diagnostics=_diagnostics(draws_x),
+        laplace=laplace,
+        level=float(level),
+        settings={
+            "sampler": "smc",
+            "runs": int(runs),
+            "particles": int(particles),
+            "mcmc_steps": int(mcmc_steps),
+            "target_ess": float(target_ess),
+            "reference_scale": float(reference_scale),
+            "reference_centres": int(np.shape(z_hat)[0]),
+            "seed": int(seed),
+            **settings,
+            "stages": [int(t.size) - 1 for t in pt.temperatures],
+            "acceptance_rate_mean": float(np.mean(acc)),
+            "jump_acceptance_rate_mean": float(np.mean(jump)),
+            "log_evidence": [float(v) for v in pt.log_evidence],
+        },
+        wall_time=pt.wall_time,
+        compile_time=pt.compile_time,
+        gradients=0,
+        gradient_rounds=0,
+        warmup_divergences=0,
+        evaluations=pt.evaluations,
     )
 
 
@@ -1511,8 +1987,13 @@ def sample(
     init_scale: float = 1.0,
     chain_method: str | None = None,
     devices=None,
+    sampler: str = "nuts",
+    mcmc_steps: int = 5,
+    target_ess: float = 0.5,
+    reference_scale: float = 2.0,
+    reference_points=None,
 ) -> Posterior:
-    r"""Sample the posterior of a fit's parameters with NUTS.
+    r"""Sample the posterior of a fit's parameters with NUTS (or tempered SMC).
 
     The likelihood is the fit's own residual function
     ([`imrax.rheometry.engine.problem_residuals`][], one record or several) with the
@@ -1543,6 +2024,15 @@ def sample(
     - `devices`: the devices the chains are split over (default as many local devices
       as divide `chains`; see [`imrax.rheometry.posterior.nuts`][] for host devices on a
       multi-core CPU).
+    - `sampler`: `"nuts"` or `"smc"`: tempered sequential Monte Carlo,
+      [`imrax.rheometry.posterior.smc`][], `chains` runs of `draws` particles. Choose
+      SMC where chains started near the optimum stay on one stretch of a long curved
+      valley (QLKV's $G$-$\alpha$ valley on one weakly informative record: NUTS's
+      R-hat 2.3-3.3, where SMC's runs agree; `docs/rheometry.md`).
+    - `mcmc_steps`, `target_ess`, `reference_scale`, `reference_points`: SMC's, as
+      [`imrax.rheometry.posterior.sample_least_squares`][]. A valley longer than the
+      Laplace approximation at the optimum needs `reference_points` along it, e.g.
+      `profile(fit, "stiffening", max_z=13.8).z` ([`imrax.rheometry.profile.profile`][]).
 
     **Returns:** a [`imrax.rheometry.posterior.Posterior`][].
     """
@@ -1583,6 +2073,11 @@ def sample(
         laplace=lap,
         chain_method=chain_method,
         devices=devices,
+        sampler=sampler,
+        mcmc_steps=mcmc_steps,
+        target_ess=target_ess,
+        reference_scale=reference_scale,
+        reference_points=reference_points,
     )
     return post
 
