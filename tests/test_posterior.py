@@ -311,6 +311,17 @@ def test_smc_weighs_separate_modes_by_their_mass_and_estimates_the_evidence():
         np.testing.assert_allclose(z[right].std(0), [0.6, 0.3], rtol=0.15)
         np.testing.assert_allclose(z[~right].std(0), [0.2, 0.2], rtol=0.15)
     np.testing.assert_allclose(pt.log_evidence, 0.0, atol=0.15)
+    # a reference of two centres (one near each mode, each its own covariance; padded
+    # with 14 components of weight 0): the same weights and evidence
+    two = post.smc(
+        _mixture(0.3),
+        np.array([[-2.5, 0.0], [2.5, 0.0]]),
+        np.stack([0.1 * np.eye(2), np.diag([0.3, 0.1])]),
+        particles=1000,
+        seed=3,
+    )
+    assert all(abs((z[:, 0] > 0).mean() - 0.7) < 0.06 for z in two.z)
+    np.testing.assert_allclose(two.log_evidence, 0.0, atol=0.15)
     assert all(t[0] == 0.0 and t[-1] == 1.0 and np.all(np.diff(t) > 0) for t in pt.temperatures)
     np.testing.assert_allclose(
         pt.lp, np.asarray(jax.vmap(_mixture(0.3))(pt.z.reshape(-1, 2))).reshape(2, -1), rtol=1e-12

@@ -1067,24 +1067,23 @@ class Particles(eqx.Module):
 
 class _Tempering(eqx.Module):
     r"""The tempering path of [`imrax.rheometry.posterior.smc`][]: the reference
-    $\ln q$ (an equal mixture of Gaussians $N(m_k, L_kL_k^T)$: the rows of `mean`,
-    `chol`) and the increment $\ln p - \ln q$."""
+    $\ln q$ (a mixture of Gaussians $N(m_k, L_kL_k^T)$: the rows of `mean`, `chol`,
+    with weights $e^{w_k}$, `log_weight`; padded components have weight 0, so that a
+    number of centres compiles once for every count up to a multiple of 16) and the
+    increment $\ln p - \ln q$."""
 
     logdensity: Callable
     mean: jnp.ndarray
     chol: jnp.ndarray
+    log_weight: jnp.ndarray
 
     def reference(self, u):
         lk = self._responsibilities(u)
-        return (
-            jax.scipy.special.logsumexp(lk)
-            - math.log(self.mean.shape[0])
-            - 0.5 * self.mean.shape[1] * math.log(2 * math.pi)
-        )
+        return jax.scipy.special.logsumexp(lk) - 0.5 * self.mean.shape[1] * math.log(2 * math.pi)
 
     def draw_reference(self, key):
         ka, kb = jax.random.split(key)
-        k = jax.random.randint(ka, (), 0, self.mean.shape[0])
+        k = jax.random.categorical(ka, self.log_weight)
         eps = jax.random.normal(kb, self.mean.shape[1:], dtype=self.mean.dtype)
         return self.mean[k] + self.chol[k] @ eps
 
@@ -1093,7 +1092,7 @@ class _Tempering(eqx.Module):
             w = jax.scipy.linalg.solve_triangular(L, u - m, lower=True)
             return -0.5 * jnp.sum(w**2) - jnp.sum(jnp.log(jnp.diag(L)))
 
-        return jax.vmap(one)(self.mean, self.chol)
+        return jax.vmap(one)(self.mean, self.chol) + self.log_weight
 
     def _local_step(self, u, v, scale):
         r"""$\ln Q(v \mid u)$ of the local random walk: $N(u, c^2 L_k L_k^T)$, $k$ the
@@ -1269,12 +1268,17 @@ def smc(
         chol = np.broadcast_to(np.linalg.cholesky(np.asarray(cov)), (k, p, p))
     except np.linalg.LinAlgError:
         raise ValueError("`cov` must be symmetric positive definite.") from None
-    path = _Tempering(logdensity=logdensity, mean=mean, chol=reference_scale * jnp.asarray(chol))
+    pad = -k % 16 if k > 1 else 0
+    path = _Tempering(
+        logdensity=logdensity,
+        mean=jnp.concatenate([mean, jnp.broadcast_to(mean[:1], (pad, p))]),
+        chol=reference_scale
+        * jnp.asarray(np.concatenate([chol, np.broadcast_to(chol[:1], (pad, p, p))])),
+        log_weight=jnp.asarray(np.r_[np.full(k, -math.log(k)), np.full(pad, -np.inf)]),
+    )
     n, m = int(runs), int(particles)
-    key, k0, k1 = jax.random.split(jax.random.key(int(seed)), 3)
-    which = jax.random.randint(k1, (n, m), 0, mean.shape[0])
-    eps = jax.random.normal(k0, (n, m, p), dtype=mean.dtype)
-    x0 = mean[which] + jnp.einsum("nmij,nmj->nmi", path.chol[which], eps)
+    key, k0 = jax.random.split(jax.random.key(int(seed)))
+    x0 = jax.vmap(jax.vmap(path.draw_reference))(jax.random.split(k0, (n, m)))
     states = jax.vmap(tempered.init)(x0)
     t_start = time.perf_counter()
     t_compile = 0.0
@@ -1784,7 +1788,9 @@ def sample_least_squares(
             if extra.size:
                 # each centre's own regularised Laplace covariance (the valley's local
                 # cross-section), the noise level of the optimum's
-                Js = np.asarray(_batched_jacobian(residual_fn, jnp.asarray(extra)))
+                # (padded to a multiple of 16 points: one compiled program for many counts)
+                padded = np.concatenate([extra, np.broadcast_to(extra[:1], (-len(extra) % 16, p))])
+                Js = np.asarray(_batched_jacobian(residual_fn, jnp.asarray(padded)))[: len(extra)]
                 Hs = np.einsum("kni,knj->kij", Js, Js) / s2 + np.diag(prec)
                 good = np.all(np.isfinite(Hs), axis=(1, 2))
                 cs = np.linalg.inv(Hs[good] + np.eye(p) * 1e-10 * np.max(np.diag(H)))
