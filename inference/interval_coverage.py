@@ -47,7 +47,7 @@ import imrax  # noqa: E402
 from imrax import cache, rheometry  # noqa: E402
 from imrax.rheometry import design, engine  # noqa: E402
 from imrax.rheometry import posterior as post  # noqa: E402
-from imrax.rheometry.profile import profile, valley_starts  # noqa: E402
+from imrax.rheometry.profile import profile, valley_points, valley_starts  # noqa: E402
 
 SHARED = ("shear_modulus", "stiffening", "viscosity")
 
@@ -406,11 +406,9 @@ def _posterior(res, args, seed):
     if args.sampler == "smc":
         # the SMC reference: Gaussians along the valley of the least identified
         # parameter (its profile's re-fitted points), not only at the optimum
-        unc = res.uncertainty()
-        worst = max(res.space.names, key=lambda n: float(unc.se_z[unc.index(n)]))
-        pv = profile(res, worst, max_z=args.valley_z, extend=3)
-        keep = pv.ok & (pv.deviance < args.valley_deviance)
-        kw["reference_points"] = pv.z[keep]
+        kw["reference_points"] = valley_points(
+            res, max_z=args.valley_z, max_deviance=args.valley_deviance
+        )
     names = res.space.names
     pri = post.resolve_priors(names, args.priors or None)
     x = {k: float(v) for k, v in res.space.to_physical(res.z).items()}

@@ -128,6 +128,38 @@ def test_an_unidentified_parameter_is_reported_unbounded():
     assert mu.lower_bounded and mu.upper_bounded and mu.contains(_truth(name)["viscosity"])
 
 
+@pytest.mark.slow
+def test_the_smc_reference_follows_the_valley():
+    """The same unidentified QLKV record: `valley_points` spans the least identified
+    parameter's valley (more than 3 log-units of it, every point within its deviance
+    cut), and the SMC posterior started from it (default `reference_points="valley"`)
+    holds the truth of G, alpha and mu, its two runs agreeing (R-hat < 1.1)."""
+    from imrax.rheometry import posterior as post
+    from imrax.rheometry.profile import valley_points
+
+    name = "agarose-0.3-qlkv"
+    d = _record(name, offset=-0.5e-6, noise=0.01, seed=5)
+    m = rh.make_misfit(d, "qlkv", **FAST)
+    res = rh.fit_lm(m, {**_truth(name), "t_offset": -0.5e-6}, max_iterations=60)
+    pts = valley_points(res)
+    unc = res.uncertainty()
+    worst = max(res.space.names, key=lambda n: float(unc.se_z[unc.index(n)]))
+    k = res.space.names.index(worst)
+    assert pts.shape[0] >= 5 and np.ptp(pts[:, k]) > 3.0
+    pr = post.sample(
+        res,
+        sampler="smc",
+        chains=2,
+        draws=256,
+        priors={"stiffening": post.LogUniform(1e-4, 1.0)},
+    )
+    assert pr.settings["reference_centres"] > 1
+    for q in ("shear_modulus", "stiffening", "viscosity"):
+        lo, hi = pr.interval(q)
+        assert lo <= _truth(name)[q] <= hi, (q, lo, hi)
+    assert max(d[0] for d in pr.diagnostics.values()) < 1.1
+
+
 # the CLI fits of the record start near its optimum, at a solver tolerance far below the
 # noise (from the generic start this record's fit stops in a worse basin)
 START = [

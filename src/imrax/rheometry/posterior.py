@@ -1997,7 +1997,7 @@ def sample(
     mcmc_steps: int = 5,
     target_ess: float = 0.5,
     reference_scale: float = 2.0,
-    reference_points=None,
+    reference_points="valley",
 ) -> Posterior:
     r"""Sample the posterior of a fit's parameters with NUTS (or tempered SMC).
 
@@ -2035,10 +2035,14 @@ def sample(
       SMC where chains started near the optimum stay on one stretch of a long curved
       valley (QLKV's $G$-$\alpha$ valley on one weakly informative record: NUTS's
       R-hat 2.3-3.3, where SMC's runs agree; `docs/rheometry.md`).
-    - `mcmc_steps`, `target_ess`, `reference_scale`, `reference_points`: SMC's, as
-      [`imrax.rheometry.posterior.sample_least_squares`][]. A valley longer than the
-      Laplace approximation at the optimum needs `reference_points` along it, e.g.
-      `profile(fit, "stiffening", max_z=13.8).z` ([`imrax.rheometry.profile.profile`][]).
+    - `mcmc_steps`, `target_ess`, `reference_scale`: SMC's, as
+      [`imrax.rheometry.posterior.smc`][].
+    - `reference_points`: SMC: more centres of its reference, `(k, p)` in z, as
+      [`imrax.rheometry.posterior.sample_least_squares`][]; `"valley"` (default): the
+      points of the least identified parameter's profile
+      ([`imrax.rheometry.profile.valley_points`][]: one profile, seconds to a minute),
+      because a valley longer than the Laplace approximation at the optimum is missed
+      by a reference around the optimum alone; `None`: the optimum alone.
 
     **Returns:** a [`imrax.rheometry.posterior.Posterior`][].
     """
@@ -2046,6 +2050,14 @@ def sample(
     for attr in ("misfit", "z", "jacobian", "residuals"):
         if not hasattr(fit, attr):
             raise ValueError(f"`fit` must be an imrax.rheometry.FitResult, got {fit!r}.")
+    if sampler == "smc" and isinstance(reference_points, str):
+        if reference_points != "valley":
+            raise ValueError(
+                f"`reference_points` must be 'valley', None or an array, got {reference_points!r}."
+            )
+        from .profile import valley_points
+
+        reference_points = valley_points(fit)
     problem = as_problem(fit.misfit) if isinstance(fit.misfit, Misfit) else fit.misfit
     space = fit.space
     r = np.asarray(fit.residuals, dtype=np.float64).ravel()

@@ -58,7 +58,7 @@ from .engine import LevenbergMarquardt, Subspace
 from .losses import Misfit
 from .transforms import LABELS, UNITS, LogTransform, canonical_name
 
-__all__ = ["Profile", "profile", "profile_all", "valley_starts"]
+__all__ = ["Profile", "profile", "profile_all", "valley_points", "valley_starts"]
 
 
 class Profile(eqx.Module):
@@ -571,6 +571,22 @@ def valley_starts(profiles, k: int = 5) -> np.ndarray:
     for j in np.linspace(0, order.size - 1, max(int(k) - 1, 1)).round().astype(int):
         pick.add(int(order[j]))
     return z[sorted(pick)][: int(k)]
+
+
+def valley_points(fit, *, max_z: float = 13.8, max_deviance: float = 30.0) -> np.ndarray:
+    """Points along the valley of a fit's least identified parameter (`(k, p)` in z): the
+    re-fitted points of its profile (`profile(fit, name, max_z=max_z, extend=3)`, the
+    name with the largest Laplace standard error in z) whose re-fit converged with a
+    deviance below `max_deviance`. For the reference of the SMC posterior
+    ([`imrax.rheometry.posterior.sample`][] `sampler="smc"`), which must cover the
+    valley's length, not only the optimum's stretch of it. The default follows the
+    valley to a factor $e^{13.8} = 10^6$ either side and keeps points up to 15 log-units
+    of likelihood below the optimum (a prior can favour them that much)."""
+    unc = fit.uncertainty()
+    names = tuple(fit.space.names)
+    worst = max(names, key=lambda n: float(unc.se_z[unc.index(n)]))
+    pv = profile(fit, worst, max_z=max_z, extend=3)
+    return pv.z[pv.ok & (pv.deviance < max_deviance)]
 
 
 def profile_all(
