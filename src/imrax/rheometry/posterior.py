@@ -606,6 +606,15 @@ class _BoundMap(eqx.Module):
         return jnp.where(fl & fh, both, jnp.where(fl, lower, jnp.where(fh, upper, z)))
 
 
+class _InSupport(eqx.Module):
+    """`z -> bool`: inside every prior's support (the priors alone, no solve)."""
+
+    logdensity: LogPosterior
+
+    def __call__(self, z):
+        return jnp.isfinite(self.logdensity.log_prior(z))
+
+
 class _InSamplerCoordinates(eqx.Module):
     r"""$\ln p(u) = \ln p(z(u)) + \ln|dz/du|$."""
 
@@ -1076,10 +1085,17 @@ class _Tempering(eqx.Module):
     mean: jnp.ndarray
     chol: jnp.ndarray
     log_weight: jnp.ndarray
+    support: Callable | None = None
+    log_inside: jnp.ndarray | float = 0.0
+
+    def _inside(self, u):
+        return jnp.asarray(True) if self.support is None else self.support(u)
 
     def reference(self, u):
+        # the mixture truncated to the support (renormalised by the fraction inside)
         lk = self._responsibilities(u)
-        return jax.scipy.special.logsumexp(lk) - 0.5 * self.mean.shape[1] * math.log(2 * math.pi)
+        lq = jax.scipy.special.logsumexp(lk) - 0.5 * self.mean.shape[1] * math.log(2 * math.pi)
+        return jnp.where(self._inside(u), lq - self.log_inside, -1e150)
 
     def draw_reference(self, key):
         ka, kb = jax.random.split(key)
@@ -1139,9 +1155,12 @@ class _Tempering(eqx.Module):
 
     def increment(self, u):
         # zero density as a finite -1e150: the tempered density q^(1-b) p^b at b = 0 is
-        # then q, where -inf would give 0 x -inf = NaN
-        v = self.logdensity(u)
-        return jnp.where(jnp.isfinite(v), v, -1e150) - self.reference(u)
+        # then q, where -inf would give 0 x -inf = NaN. Outside the support the model is
+        # not solved at all (a point far outside, alpha = 130, can take a solver's every
+        # step): it is evaluated at the first centre instead and the value discarded
+        inside = self._inside(u)
+        v = self.logdensity(jnp.where(inside, u, self.mean[0]))
+        return jnp.where(inside & jnp.isfinite(v), v - self.reference(u), -1e150)
 
 
 def _smc_kernel(path: _Tempering, target_ess: float):
@@ -1196,6 +1215,7 @@ def smc(
     reference_scale: float = 2.0,
     seed: int = 0,
     max_stages: int = 60,
+    support=None,
 ) -> Particles:
     r"""Adaptive tempered sequential Monte Carlo (blackjax) on any log density.
 
@@ -1234,6 +1254,11 @@ def smc(
     - `seed`: the random seed.
     - `max_stages`: a run still short of $\beta = 1$ after this many stages raises an
       error (the reference is too far from the target).
+    - `support`: `u -> bool`, cheap (no solve), false where the target is zero (outside
+      the priors' supports). The reference is then truncated to it: the particles start
+      inside (without it, a reference half outside a bound leaves every step in $\beta$
+      with half the particles at zero weight, below `target_ess`, and the tempering never
+      starts), and the log density is never evaluated outside.
 
     **Returns:** a [`imrax.rheometry.posterior.Particles`][].
     """
@@ -1270,6 +1295,7 @@ def smc(
         raise ValueError("`cov` must be symmetric positive definite.") from None
     pad = -k % 16 if k > 1 else 0
     path = _Tempering(
+        support=support,
         logdensity=logdensity,
         mean=jnp.concatenate([mean, jnp.broadcast_to(mean[:1], (pad, p))]),
         chol=reference_scale
@@ -1278,7 +1304,21 @@ def smc(
     )
     n, m = int(runs), int(particles)
     key, k0 = jax.random.split(jax.random.key(int(seed)))
-    x0 = jax.vmap(jax.vmap(path.draw_reference))(jax.random.split(k0, (n, m)))
+    # the starts: reference draws inside the support (8x as many drawn, the first kept)
+    x0 = jax.vmap(jax.vmap(path.draw_reference))(jax.random.split(k0, (n, 8 * m)))
+    if support is not None:
+        ins = np.asarray(jax.vmap(jax.vmap(support))(x0))
+        frac = float(ins.mean())
+        if ins.sum(axis=1).min() < m:
+            raise ValueError(
+                f"tempered SMC: only {100 * frac:.2g} % of the reference lies inside the "
+                "support; centre it inside (`mean`) or narrow it (`reference_scale`)."
+            )
+        order = np.argsort(~ins, axis=1, kind="stable")[:, :m]
+        x0 = jnp.take_along_axis(x0, jnp.asarray(order)[..., None], axis=1)
+        path = eqx.tree_at(lambda t: t.log_inside, path, jnp.asarray(math.log(frac)))
+    else:
+        x0 = x0[:, :m]
     states = jax.vmap(tempered.init)(x0)
     t_start = time.perf_counter()
     t_compile = 0.0
@@ -1915,6 +1955,7 @@ def _smc_posterior(
         logdensity,
         z_hat,
         cov,
+        support=_InSupport(logdensity),
         particles=particles,
         runs=runs,
         mcmc_steps=mcmc_steps,
