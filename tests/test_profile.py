@@ -224,35 +224,22 @@ def test_cli_profile_intervals_in_table_and_json(tmp_path, capsys):
     assert "--uncertainty profile" in capsys.readouterr().err
 
 
+def _cli_posterior(tmp_path, *extra):
+    """`imrax fit` of the tests' NH record with `--uncertainty posterior`, 2 chains (or
+    runs) and `extra` options, the JSON to `tmp_path / "fit.json"`: (status, record)."""
+    csv = _write_record(tmp_path)
+    args = ["fit", str(csv), "--model", "nh", "--gas", "polytropic", *START]
+    args += ["--uncertainty", "posterior", "--chains", "2", *extra]
+    return main([*args, "--out", str(tmp_path / "fit.json"), "--quiet"]), csv
+
+
 @pytest.mark.slow
 def test_cli_posterior_intervals_in_table_and_json(tmp_path, capsys):
     """`--uncertainty posterior` (a short run): the table and JSON carry the posterior's
     intervals, R-hat and prior per row beside the Laplace interval, and the corner plot."""
-    csv = _write_record(tmp_path)
     out, png = tmp_path / "fit.json", tmp_path / "corner.png"
-    rc = main(
-        [
-            "fit",
-            str(csv),
-            "--model",
-            "nh",
-            "--gas",
-            "polytropic",
-            *START,
-            "--uncertainty",
-            "posterior",
-            "--chains",
-            "2",
-            "--draws",
-            "40",
-            "--warmup",
-            "40",
-            "--uncertainty-plot",
-            str(png),
-            "--out",
-            str(out),
-            "--quiet",
-        ]
+    rc, csv = _cli_posterior(
+        tmp_path, "--draws", "40", "--warmup", "40", "--uncertainty-plot", str(png)
     )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
@@ -349,30 +336,8 @@ def test_cli_smc_posterior_intervals_in_json(tmp_path, capsys):
     """`--uncertainty posterior --sampler smc`: the JSON names the sampler, carries no
     gradients and the runs' evaluations, and the posterior interval of the identified
     viscosity overlaps its Laplace interval."""
-    csv = _write_record(tmp_path)
     out = tmp_path / "fit.json"
-    rc = main(
-        [
-            "fit",
-            str(csv),
-            "--model",
-            "nh",
-            "--gas",
-            "polytropic",
-            *START,
-            "--uncertainty",
-            "posterior",
-            "--sampler",
-            "smc",
-            "--chains",
-            "2",
-            "--draws",
-            "64",
-            "--out",
-            str(out),
-            "--quiet",
-        ]
-    )
+    rc, _ = _cli_posterior(tmp_path, "--sampler", "smc", "--draws", "64")
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert "tempered SMC: 2 runs x 64 particles" in cap.out
