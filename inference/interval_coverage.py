@@ -1,5 +1,5 @@
 """Do the intervals cover the truth at their stated rate? Laplace against profile likelihood
-and the NUTS posterior over independent noise draws of one QLKV record.
+and the posterior (tempered SMC, or NUTS) over independent noise draws of one QLKV record.
 
     python inference/interval_coverage.py [--preset agarose-1.0-qlkv] [--amplitude -24e6]
         [--frame-rate 5e6] [--noise 0.01] [--gas polytropic] [--draws 100] [--seed 0]
@@ -12,8 +12,9 @@ R_max (a frame whose noisy radius is not positive is not seen: weight 0); a
 Levenberg-Marquardt fit (`imrax.rheometry.fit_lm`: G, alpha, mu, R0 and the camera offset)
 started at the truth; its 95 % Laplace intervals, profile-likelihood intervals
 (`imrax.rheometry.profile`; G and alpha followed along their valley to `--valley-z`, the
-others started also from points of it) and posterior intervals (`imrax.rheometry.posterior`, default
-priors) of G, alpha, mu, R0 and the elastic combination G alpha^a R0^b (exponents fixed:
+others started also from points of it) and posterior intervals (`imrax.rheometry.posterior`:
+`--sampler smc`, from the optimum and the least identified parameter's profile points; default
+priors, or `--prior`) of G, alpha, mu, R0 and the elastic combination G alpha^a R0^b (exponents fixed:
 the best-identified combination at the truth). Reported per quantity: how often each
 interval holds the truth, the median width (log), and how often a profile side is not
 bounded by the data. The JSON is written after every draw, so a study stopped part-way
