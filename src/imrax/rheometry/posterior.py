@@ -1074,6 +1074,12 @@ class Particles(eqx.Module):
     compile_time: float
 
 
+def _log_normal(d, L):
+    r"""$\ln N(d; 0, LL^T)$ less $\tfrac p2 \ln 2\pi$ ($L$ lower-triangular)."""
+    w = jax.scipy.linalg.solve_triangular(L, d, lower=True)
+    return -0.5 * jnp.sum(w**2) - jnp.sum(jnp.log(jnp.diag(L)))
+
+
 class _Tempering(eqx.Module):
     r"""The tempering path of [`imrax.rheometry.posterior.smc`][]: the reference
     $\ln q$ (a mixture of Gaussians $N(m_k, L_kL_k^T)$: the rows of `mean`, `chol`,
@@ -1104,18 +1110,16 @@ class _Tempering(eqx.Module):
         return self.mean[k] + self.chol[k] @ eps
 
     def _responsibilities(self, u):
-        def one(m, L):
-            w = jax.scipy.linalg.solve_triangular(L, u - m, lower=True)
-            return -0.5 * jnp.sum(w**2) - jnp.sum(jnp.log(jnp.diag(L)))
+        return jax.vmap(lambda m, L: _log_normal(u - m, L))(self.mean, self.chol) + self.log_weight
 
-        return jax.vmap(one)(self.mean, self.chol) + self.log_weight
+    def _local_chol(self, u, scale):
+        """The local random walk's $cL_k$: $k$ the reference component nearest `u`
+        (highest responsibility), $c$ = `scale`."""
+        return scale * self.chol[jnp.argmax(self._responsibilities(u))]
 
     def _local_step(self, u, v, scale):
-        r"""$\ln Q(v \mid u)$ of the local random walk: $N(u, c^2 L_k L_k^T)$, $k$ the
-        reference component nearest `u` (highest responsibility), $c$ = `scale`."""
-        L = scale * self.chol[jnp.argmax(self._responsibilities(u))]
-        w = jax.scipy.linalg.solve_triangular(L, v - u, lower=True)
-        return -0.5 * jnp.sum(w**2) - jnp.sum(jnp.log(jnp.diag(L)))
+        r"""$\ln Q(v \mid u)$ of the local random walk, $N(u, c^2 L_k L_k^T)$."""
+        return _log_normal(v - u, self._local_chol(u, scale))
 
     def move(self, rng_key, state, logdensity_fn, scale):
         """One move of a particle at the current temperature: an independence
@@ -1141,8 +1145,7 @@ class _Tempering(eqx.Module):
         )
 
         def local(key, u):
-            L = scale * self.chol[jnp.argmax(self._responsibilities(u))]
-            return u + L @ jax.random.normal(key, u.shape, dtype=u.dtype)
+            return u + self._local_chol(u, scale) @ jax.random.normal(key, u.shape, dtype=u.dtype)
 
         state, walk = rw.build_rmh()(
             k2,
