@@ -48,9 +48,15 @@ import imrax  # noqa: E402
 from imrax import cache, rheometry  # noqa: E402
 from imrax.rheometry import design, engine  # noqa: E402
 from imrax.rheometry import posterior as post  # noqa: E402
-from imrax.rheometry.profile import profile, valley_points, valley_starts  # noqa: E402
+from imrax.rheometry.profile import (  # noqa: E402
+    ElasticStress,
+    profile,
+    valley_points,
+    valley_starts,
+)
 
 SHARED = ("shear_modulus", "stiffening", "viscosity")
+SHORT = {"elastic": "local", "elastic_stress": "S_e"}
 
 
 def main(argv=None):
@@ -137,6 +143,11 @@ def main(argv=None):
         help="how far (in z) the profiles of G and alpha follow the valley (13.8: a factor "
         "1e6 from the optimum); their points start the other profiles' re-fits",
     )
+    ap.add_argument(
+        "--profile-quantities",
+        help="comma-separated quantities to profile (default: all of them), e.g. "
+        "elastic_stress to add one to a study whose other profiles are done",
+    )
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     methods = ["laplace", *(m for m in args.methods.split(",") if m and m != "laplace")]
@@ -176,13 +187,25 @@ def main(argv=None):
     name = "record"
     r0 = "R0"
     truths = {**truth, r0: R0}
-    quantities = [*SHARED, r0, "elastic"]
+    quantities = [*SHARED, r0, "elastic", "elastic_stress"]
     noise = np.random.default_rng(args.seed).standard_normal((args.first + args.draws, R.size))
     exps = _elastic_exponents(t, R, bubble, truths, args)
     print(
         "elastic combination (fixed, from the Fisher information at the truth):", exps, flush=True
     )
-    true_comb = math.exp(sum(e * math.log(truths[n]) for n, e in exps.items()))
+    # the elastic stress at the clean record's largest radius (fixed: the same quantity in
+    # every draw)
+    stress = ElasticStress(radius=float(R.max()))
+    true_q = {
+        **truths,
+        "elastic": math.exp(sum(e * math.log(truths[n]) for n, e in exps.items())),
+        "elastic_stress": float(stress.value(truths)),
+    }
+    combos = {"elastic": exps, "elastic_stress": stress}
+    to_profile = quantities if not args.profile_quantities else args.profile_quantities.split(",")
+    for q in to_profile:
+        if q not in quantities:
+            raise SystemExit(f"--profile-quantities: unknown {q!r} (one of {quantities}).")
     draws = []
     out = {
         "preset": args.preset,
@@ -194,6 +217,8 @@ def main(argv=None):
         "solver": args.solver,
         "rtol": args.rtol,
         "elastic_exponents": exps,
+        "stress_radius": stress.radius,
+        "profiled": to_profile if "profile" in methods else [],
         "methods": methods,
         "posterior_settings": (
             {
@@ -226,28 +251,8 @@ def main(argv=None):
         "draws": draws,
     }
     for d in range(args.first, args.first + args.draws):
-        # a frame whose noisy radius is not positive is not seen: weight 0 rather than
-        # dropped, so that every draw has the same arrays and reuses the compiled code
-        Rd = R + sigma * noise[d]
-        seen = Rd > 0
-        data = rheometry.from_arrays(
-            t, np.where(seen, Rd, sigma), weights=seen.astype(float), name=name
-        )
-        m = rheometry.make_misfit(
-            data,
-            bubble,
-            window=float(t[-1]),
-            solver=args.solver,
-            rtol=args.rtol,
-            atol=1e-3 * args.rtol,
-        )
         t0 = time.perf_counter()
-        res = rheometry.fit_lm(
-            m,
-            {**truth, "R0": R0, "t_offset": 0.0},
-            max_iterations=args.max_iterations,
-            decrement_tol=args.decrement_tol,
-        )
+        res = _fit_draw(t, R + sigma * noise[d], sigma, bubble, {**truth, "R0": R0}, args, name)
         t_fit = time.perf_counter() - t0
         unc = res.uncertainty()
         row = {
@@ -257,9 +262,16 @@ def main(argv=None):
             "fit_s": t_fit,
         }
         pr = None
+        seeds = []
         if "posterior" in methods:
             tp = time.perf_counter()
-            pr, moved = _posterior(res, args, seed=d)
+            valley = None
+            if args.sampler == "smc":
+                # the least identified parameter's profile along its valley: it centres
+                # the SMC reference and starts the profiles' re-fits
+                valley = _valley_profile(res, args)
+                seeds.append(valley)
+            pr, moved = _posterior(res, args, seed=d, valley=valley)
             s = pr.summary()
             row["posterior_run"] = {
                 "start_moved_inside_priors": moved,
@@ -275,31 +287,39 @@ def main(argv=None):
         if "profile" in methods:
             # the least identified first; every later profile also starts its re-fits
             # from the earlier ones' confidence sets (`profile.valley_starts`)
-            order = sorted(quantities[:-1], key=lambda q: -float(unc.se_z[unc.index(q)]))
-            for q in [*order, "elastic"]:
+            order = sorted(quantities[:4], key=lambda q: -float(unc.se_z[unc.index(q)]))
+            for q in [*order, *combos]:
+                if q not in to_profile:
+                    continue
                 wide = q in ("shear_modulus", "stiffening")
                 profs[q] = profile(
                     res,
-                    exps if q == "elastic" else q,
-                    starts=valley_starts(profs.values()),
+                    combos.get(q, q),
+                    starts=valley_starts([*seeds, *profs.values()]),
                     # G and alpha: the valley is followed to a factor 1e6 from the optimum
                     **({"max_z": args.valley_z, "extend": 3} if wide else {}),
                 )
         for q in quantities:
-            truth_q = true_comb if q == "elastic" else truths[q]
-            if q == "elastic":
+            truth_q = true_q[q]
+            if q == "elastic_stress":
+                lap = stress.laplace(res)
+            elif q == "elastic":
                 c = unc.combination(exps)
                 lap = (c["lower"], c["upper"])
             else:
                 k = unc.index(q)
                 lap = (float(unc.lower[k]), float(unc.upper[k]))
             row[q] = {"truth": truth_q, "laplace": lap}
-            if "profile" in methods:
+            if q in profs:
                 prof = profs[q]
                 row[q]["profile"] = (prof.lower, prof.upper)
                 row[q]["bounded"] = [prof.lower_bounded, prof.upper_bounded]
             if pr is not None:
-                if q == "elastic":
+                if q == "elastic_stress":
+                    x = np.asarray(stress.value({n: np.ravel(v) for n, v in pr.draws.items()}))
+                    lo, hi = np.quantile(x, [0.025, 0.975])
+                    row[q]["posterior"] = (float(lo), float(hi))
+                elif q == "elastic":
                     x = np.exp(sum(e * np.log(np.ravel(pr.draws[n])) for n, e in exps.items()))
                     lo, hi = np.quantile(x, [0.025, 0.975])
                     row[q]["posterior"] = (float(lo), float(hi))
@@ -310,8 +330,10 @@ def main(argv=None):
         print(
             f"draw {d:3d}: "
             + " ".join(
-                f"{q[:5]} "
-                + "".join(f"{m[:2]}{'+' if _inside(row[q], m) else '-'}" for m in methods)
+                f"{SHORT.get(q, q[:5])} "
+                + "".join(
+                    f"{m[:2]}{'+' if _inside(row[q], m) else '-'}" for m in methods if m in row[q]
+                )
                 for q in quantities
             )
             + f"  (fit {t_fit:.1f} s, {res.n_steps} iterations, all {row['wall_s']:.1f} s, converged {res.converged})",
@@ -330,7 +352,13 @@ def _merge(runs):
     for r in runs[1:]:
         if any(r.get(k) != runs[0].get(k) for k in keys):
             raise SystemExit(f"--merge: the runs differ in their design ({', '.join(keys)}).")
-    quantities = runs[0]["quantities"]
+        if "stress_radius" in r and r["stress_radius"] != next(
+            x.get("stress_radius", r["stress_radius"]) for x in runs
+        ):
+            raise SystemExit("--merge: the runs differ in the elastic stress's radius.")
+    quantities = []
+    for r in runs:
+        quantities += [q for q in r["quantities"] if q not in quantities]
     methods = []
     for r in runs:
         methods += [m for m in r.get("methods", ["laplace", "profile"]) if m not in methods]
@@ -345,7 +373,13 @@ def _merge(runs):
                     row[k] += v
                 else:
                     row[k] = v
-    merged = {**runs[0], "methods": methods, "draws": [by[k] for k in sorted(by)]}
+    merged = {
+        **runs[0],
+        "quantities": quantities,
+        "methods": methods,
+        "draws": [by[k] for k in sorted(by)],
+    }
+    merged["stress_radius"] = next((r["stress_radius"] for r in runs if "stress_radius" in r), None)
     merged["posterior_settings"] = next(
         (r["posterior_settings"] for r in runs if r.get("posterior_settings")), None
     )
@@ -378,7 +412,39 @@ def _write(out, path):
             json.dump(out, fh, indent=2)
 
 
-def _posterior(res, args, seed):
+def _fit_draw(t, Rd, sigma, bubble, start, args, name="record"):
+    """The Levenberg-Marquardt fit of one noisy record `Rd`, started at `start`."""
+    # a frame whose noisy radius is not positive is not seen: weight 0 rather than
+    # dropped, so that every draw has the same arrays and reuses the compiled code
+    seen = Rd > 0
+    data = rheometry.from_arrays(
+        t, np.where(seen, Rd, sigma), weights=seen.astype(float), name=name
+    )
+    m = rheometry.make_misfit(
+        data,
+        bubble,
+        window=float(t[-1]),
+        solver=args.solver,
+        rtol=args.rtol,
+        atol=1e-3 * args.rtol,
+    )
+    return rheometry.fit_lm(
+        m,
+        {**start, "t_offset": 0.0},
+        max_iterations=args.max_iterations,
+        decrement_tol=args.decrement_tol,
+    )
+
+
+def _valley_profile(res, args):
+    """The profile of the fit's least identified parameter along its valley (to
+    `--valley-z`), as `profile.valley_points` computes it."""
+    unc = res.uncertainty()
+    worst = max(res.space.names, key=lambda n: float(unc.se_z[unc.index(n)]))
+    return profile(res, worst, max_z=args.valley_z, extend=3)
+
+
+def _posterior(res, args, seed, valley=None):
     """The draw's NUTS posterior (default priors), and whether its start was moved.
 
     `posterior.sample` refuses a fit whose optimum lies outside a prior's support (a user
@@ -407,9 +473,12 @@ def _posterior(res, args, seed):
     if args.sampler == "smc":
         # the SMC reference: Gaussians along the valley of the least identified
         # parameter (its profile's re-fitted points), not only at the optimum
-        kw["reference_points"] = valley_points(
-            res, max_z=args.valley_z, max_deviance=args.valley_deviance
-        )
+        if valley is None:
+            kw["reference_points"] = valley_points(
+                res, max_z=args.valley_z, max_deviance=args.valley_deviance
+            )
+        else:  # the same points, from the profile already computed
+            kw["reference_points"] = valley.z[valley.ok & (valley.deviance < args.valley_deviance)]
     names = res.space.names
     pri = post.resolve_priors(names, args.priors or None)
     x = {k: float(v) for k, v in res.space.to_physical(res.z).items()}
@@ -497,12 +566,17 @@ def report(out):
     print("|---" * (1 + 2 * len(methods) + bool(extra)) + "|")
     summary = []
     for q in quantities:
-        have = {m: [d for d in draws if m in d[q]] for m in methods}
-        cov = {m: float(np.mean([_inside(d[q], m) for d in have[m]])) for m in methods}
+        have = {m: [d for d in draws if m in d.get(q, {})] for m in methods}
+        cov = {
+            m: float(np.mean([_inside(d[q], m) for d in have[m]])) if have[m] else math.nan
+            for m in methods
+        }
         width = {
             m: float(
                 np.median(
-                    [
+                    [math.nan]
+                    if not have[m]
+                    else [
                         math.log(d[q][m][1] / d[q][m][0]) if d[q][m][0] > 0 else math.inf
                         for d in have[m]
                     ]
@@ -510,14 +584,22 @@ def report(out):
             )
             for m in methods
         }
-        label = "G alpha^a R0^b" if q == "elastic" else q
+        label = {
+            "elastic": "G alpha^a R0^b (local)",
+            "elastic_stress": "S_e(R_max) elastic stress",
+        }.get(q, q)
         row = {
             "name": label,
             "coverage": cov,
             "median_log_width": width,
             "draws": {m: len(have[m]) for m in methods},
         }
-        cells = [f"{cov[m]:.2f}" for m in methods] + [f"{width[m]:.3g}" for m in methods]
+        cells = [
+            f"{cov[m]:.2f}" + (f" ({len(have[m])} draws)" if len(have[m]) != n else "")
+            if have[m]
+            else "-"
+            for m in methods
+        ] + [f"{width[m]:.3g}" if have[m] else "-" for m in methods]
         if "profile" in methods:
             row["profile_unbounded"] = sum(not all(d[q]["bounded"]) for d in have["profile"])
             cells.append(str(row["profile_unbounded"]))

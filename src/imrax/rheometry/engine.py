@@ -26,6 +26,7 @@ Progress (iteration, loss) can be reported to the host after every iteration.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -124,12 +125,18 @@ class Subspace(eqx.Module):
     along $c$). Give `origin` a leading batch axis to solve several at once
     ([`imrax.rheometry.engine.solve`][] with a batch of starts, one per origin).
 
+    A profiled quantity that is not log-linear ($\ln q = z_k + g(z)$, $g$ free of $z_k$:
+    [`imrax.rheometry.profile.ElasticStress`][]) holds on a curved set: `curve` then resets
+    $z_k$ of $z_0 + B w$ so that $\ln q$ keeps its value at the origin ($B$ spans the
+    complement of $e_k$).
+
     **Fields:** `problem` (a [`imrax.rheometry.joint.JointMisfit`][]), `origin` `(P,)`
-    or `(B, P)`, `basis` `(P, Q)`."""
+    or `(B, P)`, `basis` `(P, Q)`, `curve` (`None`, or a module `curve(z, origin)`)."""
 
     problem: JointMisfit
     origin: jax.Array
     basis: jax.Array
+    curve: Callable[[jax.Array, jax.Array], jax.Array] | None = None
 
     @property
     def stacked(self):
@@ -144,8 +151,9 @@ class Subspace(eqx.Module):
         return int(self.basis.shape[1])
 
     def full(self, w):
-        """The full parameter vector $z_0 + B w$."""
-        return self.origin + self.basis @ w
+        """The full parameter vector $z_0 + B w$ (moved onto the curve, if any)."""
+        z = self.origin + self.basis @ w
+        return z if self.curve is None else self.curve(z, self.origin)
 
 
 def _residuals(z, problem):
@@ -405,7 +413,9 @@ def _solve_subspaces(w0, problem, solver, max_iterations, scaled):
     """A batch of subspaces (one origin per start), one vmap."""
 
     def one(w, origin):
-        sub = Subspace(problem=problem.problem, origin=origin, basis=problem.basis)
+        sub = Subspace(
+            problem=problem.problem, origin=origin, basis=problem.basis, curve=problem.curve
+        )
         return _core(w, sub, solver, max_iterations, scaled)
 
     return jax.vmap(one)(w0, problem.origin)

@@ -49,16 +49,132 @@ print(prof.lower, prof.upper); prof.plot("profile.png")
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._extras import require_matplotlib
+from ..gel._qlkv import _qlkv_integral
 from . import engine
 from .engine import LevenbergMarquardt, Subspace
 from .losses import Misfit
 from .transforms import LABELS, UNITS, LogTransform, canonical_name
 
-__all__ = ["Profile", "profile", "profile_all", "valley_points", "valley_starts"]
+__all__ = [
+    "ElasticStress",
+    "Profile",
+    "profile",
+    "profile_all",
+    "valley_points",
+    "valley_starts",
+]
+
+
+class ElasticStress(eqx.Module):
+    r"""The gel's elastic stress at a radius $R$: $S_e(R) = -J_E(R_0/R)$ [Pa], the elastic
+    term of the wall equation there (QLKV; neo-Hookean where $\alpha$ is not fitted:
+    $\alpha = 0$). Give it as `what` to [`imrax.rheometry.profile.profile`][], or
+    evaluate it on a posterior's draws with `value`.
+
+    Where a record identifies neither $G$ nor $\alpha$ (QLKV on the 5 Mfps, 1 % design:
+    Cramer-Rao 184 % and 215 %), the misfit's valley is a curve on which $G$ changes by a
+    factor 100 and $\alpha$ by 4000, and no power law $G\alpha^aR_0^b$ stays constant
+    along it: one fitted at a point of the valley is largest there and falls either side.
+    The elastic stress at the maximum radius is what stays constant: on one draw of that
+    design its posterior is 2.6 % wide either side ($\ln$-width 0.10) where
+    $G\alpha^{0.78}R_0^{-0.86}$'s is a factor 13 (docs/rheometry.md). $\ln S_e$ is
+    $\ln G$ plus a function of $\alpha$ and $R_0$, so its profile re-fits on a curved set
+    ([`imrax.rheometry.engine.Subspace`][] `curve`).
+
+    **Arguments:** `radius` [m], the radius at which the stress is taken; default (`None`)
+    the record's largest radius. Fix it (for example to a design's $R_{max}$) to compare
+    the same quantity across records.
+    """
+
+    radius: float | None = None
+
+    def __check_init__(self):
+        if self.radius is not None and not (np.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(f"`radius` must be a positive radius in m, got {self.radius!r}.")
+
+    def value(self, params: dict, radius: float | None = None):
+        """$S_e$ [Pa] of physical parameters `params` (`shear_modulus`, `R0` and, for
+        QLKV, `stiffening`; arrays broadcast, e.g. a posterior's draws)."""
+        R = self.radius if radius is None else radius
+        if R is None:
+            raise ValueError("`radius`: give the radius at which the stress is taken [m].")
+        a = params.get("stiffening", 0.0)
+        x = jnp.asarray(params["R0"]) / R
+        return -_qlkv_integral(jnp.asarray(params["shear_modulus"]), a, x)
+
+    def resolve(self, fit) -> float:
+        """The radius for `fit`: `radius`, or the record's largest radius."""
+        if self.radius is not None:
+            return float(self.radius)
+        if not isinstance(fit.misfit, Misfit):
+            raise ValueError(
+                "ElasticStress(radius=None) takes the radius from a fit of one record; give "
+                "`radius` for a fit of several."
+            )
+        return float(fit.misfit.R_scale)
+
+    def label(self, radius: float) -> str:
+        return f"S_e(R={radius * 1e6:.4g} um)"
+
+    def laplace(self, fit, level: float = 0.95) -> tuple[float, float]:
+        r"""The Laplace interval of $S_e$ [Pa]: $\ln S_e$ linearised at the optimum (its
+        gradient in $z$ against the fit's covariance), at `level`."""
+        unc = fit.uncertainty(level)
+        _, c, psi, _ = _stress_curve(fit, self, np.asarray(fit.z, dtype=np.float64))
+        se = float(np.sqrt(max(c @ unc.cov_z @ c, 0.0)))
+        q = float(unc.quantile)
+        with np.errstate(over="ignore"):
+            return float(np.exp(psi - q * se)), float(np.exp(psi + q * se))
+
+
+class _StressCurve(eqx.Module):
+    r"""$z_k$ ($\ln G$) reset so that $\ln S_e = z_k + g(z)$ keeps its value at the
+    origin: $g = \ln(-J_E/G)$, a function of $\ln\alpha$ and $\ln R_0$."""
+
+    k: int = eqx.field(static=True)
+    i_a: int | None = eqx.field(static=True)
+    i_r: int = eqx.field(static=True)
+    radius: jnp.ndarray
+    g0: jnp.ndarray
+
+    def g(self, z):
+        a = 0.0 if self.i_a is None else jnp.exp(z[..., self.i_a])
+        h = -_qlkv_integral(1.0, a, jnp.exp(z[..., self.i_r]) / self.radius)
+        return jnp.log(jnp.maximum(h, 1e-300))
+
+    def __call__(self, z, origin):
+        return z.at[self.k].set(origin[self.k] + self.g0 - self.g(z))
+
+
+def _stress_curve(fit, what: ElasticStress, z_hat):
+    """`(curve, gradient of ln S_e at z_hat, psi_hat, label)` for a fit of one record."""
+    names = list(fit.names)
+    log = {n for n, tr in zip(names, fit.space.transforms) if isinstance(tr, LogTransform)}
+    need = ["shear_modulus", "R0"] + (["stiffening"] if "stiffening" in names else [])
+    for n in need:
+        if n not in names or n not in log:
+            raise ValueError(
+                f"`what`=ElasticStress needs {n!r} fitted through a log (a fit of one record "
+                f"with G and R0 free); fitted: {names}."
+            )
+    radius = what.resolve(fit)
+    curve = _StressCurve(
+        k=names.index("shear_modulus"),
+        i_a=names.index("stiffening") if "stiffening" in names else None,
+        i_r=names.index("R0"),
+        radius=jnp.asarray(radius),
+        g0=jnp.asarray(0.0),
+    )
+    zj = jnp.asarray(z_hat)
+    g0 = curve.g(zj)
+    curve = eqx.tree_at(lambda c: c.g0, curve, g0)
+    grad = np.asarray(jax.grad(lambda z: z[curve.k] + curve.g(z))(zj), dtype=np.float64)
+    return curve, grad, float(z_hat[curve.k] + g0), what.label(radius)
 
 
 class Profile(eqx.Module):
@@ -294,8 +410,10 @@ def profile(
 
     - `fit`: a [`imrax.rheometry.FitResult`][] (one record or several).
     - `what`: a fitted parameter (`"mu"`, `"G"`, `"R0[trial_01]"`), `"elastic"` (the
-      best-identified combination of $G$ with $\alpha$ and $R_0$), `"viscous"` ($\mu R_0^e$)
-      or `{name: exponent}` (a product of powers of log-transformed parameters).
+      best-identified combination of $G$ with $\alpha$ and $R_0$), `"viscous"` ($\mu R_0^e$),
+      `{name: exponent}` (a product of powers of log-transformed parameters), or an
+      [`imrax.rheometry.profile.ElasticStress`][] (the elastic stress at a radius: what a
+      record identifies where $G$ and $\alpha$ are not).
     - `level`: the interval's coverage.
     - `n`: grid points of the first pass (odd: one at the optimum).
     - `span`: the first pass covers $\pm$`span` Laplace standard errors (default
@@ -331,17 +449,27 @@ def profile(
         raise ValueError(f"`max_z` must be positive, got {max_z!r}.")
     t0 = time.perf_counter()
     unc = fit.uncertainty(level)
-    c, label, exps, log = _direction(fit, what, unc)
     z_hat = np.asarray(fit.z, dtype=np.float64)
+    curve = None
+    if isinstance(what, ElasticStress):
+        # ln S_e = ln G + g(alpha, R0): the constraint is curved; the grid moves ln G and
+        # `curve` keeps every re-fit on ln S_e = psi (c below: its gradient at the optimum)
+        curve, c, psi_hat, label = _stress_curve(fit, what, z_hat)
+        exps, log = {}, True
+        move = np.zeros_like(c)
+        move[curve.k] = 1.0
+    else:
+        c, label, exps, log = _direction(fit, what, unc)
+        psi_hat = float(c @ z_hat)
+        move = c
     q = float(unc.quantile)
     thr = q * q
     if span is None:
         span = 1.6 * q
     se = float(np.sqrt(max(c @ unc.cov_z @ c, 0.0)))
-    cc = float(c @ c)
-    psi_hat = float(c @ z_hat)
-    # the free directions: an orthonormal basis of c's complement
-    _, _, Vt = np.linalg.svd(c[None, :])
+    cc = float(move @ move)
+    # the free directions: an orthonormal basis of the move's complement
+    _, _, Vt = np.linalg.svd(move[None, :])
     B = Vt[1:].T  # (p, p - 1)
     # the quadratic model (Gauss-Newton) of the misfit at the optimum, for the starts
     J = np.asarray(fit.jacobian, dtype=np.float64)
@@ -373,7 +501,14 @@ def profile(
     Hinv = (V * np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)) @ V.T
 
     def origin(offsets):
-        return z_hat[None, :] + offsets[:, None] * (c / cc)[None, :]
+        return z_hat[None, :] + offsets[:, None] * (move / cc)[None, :]
+
+    def full(offsets, ws):
+        """The re-fitted full parameter vectors (on the curve, if any)."""
+        z = origin(offsets) + ws @ B.T
+        if curve is None:
+            return z
+        return np.asarray(jax.vmap(curve)(jnp.asarray(z), jnp.asarray(origin(offsets))))
 
     def predicted(offsets):
         d = origin(offsets) - z_hat[None, :]
@@ -390,7 +525,10 @@ def profile(
         rss, ws, ok = [], [], []
         for i in range(0, offsets.size, batch):
             sub = Subspace(
-                problem=problem, origin=jnp.asarray(origins[i : i + batch]), basis=jnp.asarray(B)
+                problem=problem,
+                origin=jnp.asarray(origins[i : i + batch]),
+                basis=jnp.asarray(B),
+                curve=curve,
             )
             sol = engine.solve(
                 sub, jnp.asarray(w0[i : i + batch]), solver=solver, max_iterations=max_iterations
@@ -508,7 +646,7 @@ def profile(
         add(np.concatenate(new))
     order = np.argsort(offsets)
     offsets, rss, ws, ok = offsets[order], rss[order], ws[order], ok[order]
-    zs = origin(offsets) + ws @ B.T
+    zs = full(offsets, ws)
     best = float(np.min(rss))
     better = best < rss0 * (1 - 1e-9)
     dev = deviance()
