@@ -49,7 +49,7 @@ from imrax import cache, rheometry  # noqa: E402
 from imrax.rheometry import design, engine  # noqa: E402
 from imrax.rheometry import posterior as post  # noqa: E402
 from imrax.rheometry.profile import (  # noqa: E402
-    ElasticStress,
+    ElasticPressure,
     profile,
     valley_points,
     valley_starts,
@@ -195,7 +195,7 @@ def main(argv=None):
     )
     # the elastic stress at the clean record's largest radius (fixed: the same quantity in
     # every draw)
-    stress = ElasticStress(radius=float(R.max()))
+    stress = ElasticPressure(radius=float(R.max()))
     true_q = {
         **truths,
         "elastic": math.exp(sum(e * math.log(truths[n]) for n, e in exps.items())),

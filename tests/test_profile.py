@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from imrax import rheometry as rh
 from imrax.cli import main
 from imrax.rheometry import engine
 from imrax.rheometry.profile import (
+    ElasticPressure,
     Profile,
     format_profiles,
     plot_profiles,
@@ -110,6 +112,49 @@ def test_profile_report_plot_and_bad_input(nh_fit, nh_profiles, tmp_path):
         profile(nh_fit, "mu", level=1.5)
     with pytest.raises(ValueError, match="`n`"):
         profile(nh_fit, "mu", n=2)
+
+
+def test_the_elastic_pressure_is_profiled_on_its_curved_constraint(nh_fit):
+    """`ElasticPressure` (not log-linear: ln p_E = ln G + ln((5 - 4x - x^4)/2), x = R0/R, for
+    NH): every re-fitted point lies on its constraint (the stress recomputed there from the
+    NH formula, not from the class), is a constrained optimum (J^T r has no component
+    along the constraint's tangent space), and the misfit being close to linear, the
+    interval is within 5 % of its width of the Laplace one (the delta method in ln p_E)."""
+    R = 0.8 * float(nh_fit.misfit.R_scale)
+    es = ElasticPressure(radius=R)
+    prof = profile(nh_fit, es)
+    names = nh_fit.names
+    problem = engine.as_problem(nh_fit.misfit)
+    s2 = 2 * nh_fit.loss / nh_fit.dof
+
+    def ln_stress(z):  # independent of the class: the NH elastic integral
+        G, R0 = jnp.exp(z[names.index("shear_modulus")]), jnp.exp(z[names.index("R0")])
+        x = R0 / R
+        return jnp.log(0.5 * G * (5 - 4 * x - x**4))
+
+    assert prof.ok.all() and prof.lower_bounded and prof.upper_bounded
+    assert prof.label == f"p_E(R={R * 1e6:.4g} um)"
+    for j in range(0, prof.psi.size, 3):
+        z = jnp.asarray(prof.z[j])
+        assert float(ln_stress(z)) == pytest.approx(prof.psi[j], abs=1e-10)
+        r, J = engine._jacobian(z, problem)
+        g = np.asarray(J).T @ np.asarray(r)
+        n = np.asarray(jax.grad(ln_stress)(z))
+        T = np.linalg.svd(n[None, :])[2][1:]  # the constraint's tangent space
+        scale = np.sqrt(s2 * np.diag(T @ np.asarray(J).T @ np.asarray(J) @ T.T))
+        assert np.all(np.abs(T @ g) <= 0.2 * scale), (j, T @ g, scale)
+    lap = es.laplace(nh_fit)
+    assert prof.laplace == pytest.approx(lap, rel=1e-9)
+    width = lap[1] - lap[0]
+    assert abs(prof.lower - lap[0]) < 0.05 * width and abs(prof.upper - lap[1]) < 0.05 * width
+    # the value: J_E(R0) = 0 (no stress at the rest radius), NH where alpha is absent
+    x = {"shear_modulus": 2e3, "R0": 1e-6}
+    assert float(ElasticPressure(radius=1e-6).value(x)) == pytest.approx(0.0, abs=1e-9)
+    assert float(ElasticPressure(radius=1e-5).value(x)) == pytest.approx(
+        1e3 * (5 - 0.4 - 1e-4), rel=1e-12
+    )
+    with pytest.raises(ValueError, match="`radius`"):
+        ElasticPressure(radius=-1e-6)
 
 
 @pytest.mark.slow

@@ -126,7 +126,7 @@ class Subspace(eqx.Module):
     ([`imrax.rheometry.engine.solve`][] with a batch of starts, one per origin).
 
     A profiled quantity that is not log-linear ($\ln q = z_k + g(z)$, $g$ free of $z_k$:
-    [`imrax.rheometry.profile.ElasticStress`][]) holds on a curved set: `curve` then resets
+    [`imrax.rheometry.profile.ElasticPressure`][]) holds on a curved set: `curve` then resets
     $z_k$ of $z_0 + B w$ so that $\ln q$ keeps its value at the origin ($B$ spans the
     complement of $e_k$).
 

@@ -1457,6 +1457,28 @@ class Posterior(eqx.Module):
     gradient_rounds: int
     warmup_divergences: int
     evaluations: int = 0
+    derived: dict = eqx.field(default_factory=dict)
+
+    def with_derived(self, label: str, values, unit: str = "") -> Posterior:
+        """The posterior with a derived quantity's summary added (`values`: the quantity at
+        every draw, `(chains, draws)`): median and equal-tailed interval at `level`, in
+        `summary()["derived"]` and `format()`."""
+        x = np.ravel(np.asarray(values, dtype=np.float64))
+        if x.size != self.n_chains * self.n_draws:
+            raise ValueError(
+                f"`values` must hold one value per draw ({self.n_chains} x {self.n_draws}), "
+                f"got {np.shape(values)}."
+            )
+        lo, med, hi = np.quantile(x, [(1 - self.level) / 2, 0.5, (1 + self.level) / 2])
+        row = {
+            "label": label,
+            "unit": unit,
+            "median": float(med),
+            "lower": float(lo),
+            "upper": float(hi),
+            "level": self.level,
+        }
+        return eqx.tree_at(lambda p: p.derived, self, {**self.derived, label: row})
 
     @property
     def sampler(self) -> str:
@@ -1551,6 +1573,7 @@ class Posterior(eqx.Module):
                 "compile_time_s": float(self.compile_time),
                 "max_rhat": max(rh) if rh else None,
                 "min_ess_bulk": min(ess) if ess else None,
+                "derived": dict(self.derived),
             }
         return {
             "kind": "posterior",
@@ -1574,6 +1597,7 @@ class Posterior(eqx.Module):
             "compile_time_s": float(self.compile_time),
             "max_rhat": max(rh) if rh else None,
             "min_ess_bulk": min(ess) if ess else None,
+            "derived": dict(self.derived),
         }
 
     def to_json(self, path=None, indent: int = 2) -> str:
@@ -1604,6 +1628,11 @@ class Posterior(eqx.Module):
                 f"{r['label']:<12} {r['median']:11.5g}   "
                 f"[{r['lower']:10.4g}, {r['upper']:10.4g}] {lap:<25} {rh:>6} {es:>6}"
                 f"  {self.priors[r['name']]}"
+            )
+        for d in self.derived.values():
+            lines.append(
+                f"{d['label']}: median {d['median']:.5g} {d['unit']}, {pct} posterior "
+                f"[{d['lower']:.5g}, {d['upper']:.5g}]"
             )
         s = self.summary()
         if self.sampler == "smc":
@@ -2141,6 +2170,13 @@ def sample(
         reference_scale=reference_scale,
         reference_points=reference_points,
     )
+    from .profile import ElasticPressure, _has_elastic_pressure
+
+    if _has_elastic_pressure(fit):  # the elastic quantity the record identifies
+        pe = ElasticPressure()
+        R = pe.resolve(fit)
+        values = pe.value({n: np.asarray(v) for n, v in post.draws.items()}, R)
+        post = post.with_derived(f"elastic pressure at R_max, {pe.label(R)}", values, "Pa")
     return post
 
 

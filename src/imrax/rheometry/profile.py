@@ -61,7 +61,7 @@ from .losses import Misfit
 from .transforms import LABELS, UNITS, LogTransform, canonical_name
 
 __all__ = [
-    "ElasticStress",
+    "ElasticPressure",
     "Profile",
     "profile",
     "profile_all",
@@ -70,23 +70,26 @@ __all__ = [
 ]
 
 
-class ElasticStress(eqx.Module):
-    r"""The gel's elastic stress at a radius $R$: $S_e(R) = -J_E(R_0/R)$ [Pa], the elastic
-    term of the wall equation there (QLKV; neo-Hookean where $\alpha$ is not fitted:
-    $\alpha = 0$). Give it as `what` to [`imrax.rheometry.profile.profile`][], or
-    evaluate it on a posterior's draws with `value`.
+class ElasticPressure(eqx.Module):
+    r"""The gel's elastic pressure at a radius $R$: $p_E(R) = -J_E(R_0/R)$ [Pa], the
+    elastic term of the wall equation there (QLKV; neo-Hookean where $\alpha$ is not
+    fitted: $\alpha = 0$); at the maximum radius, the quantity of
+    [`imrax.rheometry.Uncertainty.elastic_pressure_at_max`][]. Give it as `what` to
+    [`imrax.rheometry.profile.profile`][], or evaluate it on a posterior's draws with
+    `value` ([`imrax.rheometry.posterior.sample`][] reports it at the record's maximum
+    radius).
 
     Where a record identifies neither $G$ nor $\alpha$ (QLKV on the 5 Mfps, 1 % design:
     Cramer-Rao 184 % and 215 %), the misfit's valley is a curve on which $G$ changes by a
     factor 100 and $\alpha$ by 4000, and no power law $G\alpha^aR_0^b$ stays constant
     along it: one fitted at a point of the valley is largest there and falls either side.
-    The elastic stress at the maximum radius is what stays constant: on one draw of that
-    design its posterior is 2.6 % wide either side ($\ln$-width 0.10) where
-    $G\alpha^{0.78}R_0^{-0.86}$'s is a factor 13 (docs/rheometry.md). $\ln S_e$ is
+    The elastic pressure at the maximum radius is what stays constant: on one draw of
+    that design its posterior is 2.6 % wide either side ($\ln$-width 0.10) where
+    $G\alpha^{0.78}R_0^{-0.86}$'s is a factor 13 (docs/rheometry.md). $\ln p_E$ is
     $\ln G$ plus a function of $\alpha$ and $R_0$, so its profile re-fits on a curved set
     ([`imrax.rheometry.engine.Subspace`][] `curve`).
 
-    **Arguments:** `radius` [m], the radius at which the stress is taken; default (`None`)
+    **Arguments:** `radius` [m], the radius at which it is taken; default (`None`)
     the record's largest radius. Fix it (for example to a design's $R_{max}$) to compare
     the same quantity across records.
     """
@@ -98,11 +101,11 @@ class ElasticStress(eqx.Module):
             raise ValueError(f"`radius` must be a positive radius in m, got {self.radius!r}.")
 
     def value(self, params: dict, radius: float | None = None):
-        """$S_e$ [Pa] of physical parameters `params` (`shear_modulus`, `R0` and, for
+        """$p_E$ [Pa] of physical parameters `params` (`shear_modulus`, `R0` and, for
         QLKV, `stiffening`; arrays broadcast, e.g. a posterior's draws)."""
         R = self.radius if radius is None else radius
         if R is None:
-            raise ValueError("`radius`: give the radius at which the stress is taken [m].")
+            raise ValueError("`radius`: give the radius at which p_E is taken [m].")
         a = params.get("stiffening", 0.0)
         x = jnp.asarray(params["R0"]) / R
         return -_qlkv_integral(jnp.asarray(params["shear_modulus"]), a, x)
@@ -113,27 +116,27 @@ class ElasticStress(eqx.Module):
             return float(self.radius)
         if not isinstance(fit.misfit, Misfit):
             raise ValueError(
-                "ElasticStress(radius=None) takes the radius from a fit of one record; give "
+                "ElasticPressure(radius=None) takes the radius from a fit of one record; give "
                 "`radius` for a fit of several."
             )
         return float(fit.misfit.R_scale)
 
     def label(self, radius: float) -> str:
-        return f"S_e(R={radius * 1e6:.4g} um)"
+        return f"p_E(R={radius * 1e6:.4g} um)"
 
     def laplace(self, fit, level: float = 0.95) -> tuple[float, float]:
-        r"""The Laplace interval of $S_e$ [Pa]: $\ln S_e$ linearised at the optimum (its
+        r"""The Laplace interval of $p_E$ [Pa]: $\ln p_E$ linearised at the optimum (its
         gradient in $z$ against the fit's covariance), at `level`."""
         unc = fit.uncertainty(level)
-        _, c, psi, _ = _stress_curve(fit, self, np.asarray(fit.z, dtype=np.float64))
+        _, c, psi, _ = _pressure_curve(fit, self, np.asarray(fit.z, dtype=np.float64))
         se = float(np.sqrt(max(c @ unc.cov_z @ c, 0.0)))
         q = float(unc.quantile)
         with np.errstate(over="ignore"):
             return float(np.exp(psi - q * se)), float(np.exp(psi + q * se))
 
 
-class _StressCurve(eqx.Module):
-    r"""$z_k$ ($\ln G$) reset so that $\ln S_e = z_k + g(z)$ keeps its value at the
+class _PressureCurve(eqx.Module):
+    r"""$z_k$ ($\ln G$) reset so that $\ln p_E = z_k + g(z)$ keeps its value at the
     origin: $g = \ln(-J_E/G)$, a function of $\ln\alpha$ and $\ln R_0$."""
 
     k: int = eqx.field(static=True)
@@ -151,19 +154,29 @@ class _StressCurve(eqx.Module):
         return z.at[self.k].set(origin[self.k] + self.g0 - self.g(z))
 
 
-def _stress_curve(fit, what: ElasticStress, z_hat):
-    """`(curve, gradient of ln S_e at z_hat, psi_hat, label)` for a fit of one record."""
+def _has_elastic_pressure(fit) -> bool:
+    """Whether `fit` (one record, G and R0 through logs, alpha absent or through a log)
+    has an [`imrax.rheometry.profile.ElasticPressure`][] at its record's largest radius."""
+    if not isinstance(fit.misfit, Misfit):
+        return False
+    log = {n for n, tr in zip(fit.names, fit.space.transforms) if isinstance(tr, LogTransform)}
+    need = {"shear_modulus", "R0"} | ({"stiffening"} & set(fit.names))
+    return need <= log
+
+
+def _pressure_curve(fit, what: ElasticPressure, z_hat):
+    """`(curve, gradient of ln p_E at z_hat, psi_hat, label)` for a fit of one record."""
     names = list(fit.names)
     log = {n for n, tr in zip(names, fit.space.transforms) if isinstance(tr, LogTransform)}
     need = ["shear_modulus", "R0"] + (["stiffening"] if "stiffening" in names else [])
     for n in need:
         if n not in names or n not in log:
             raise ValueError(
-                f"`what`=ElasticStress needs {n!r} fitted through a log (a fit of one record "
+                f"`what`=ElasticPressure needs {n!r} fitted through a log (a fit of one record "
                 f"with G and R0 free); fitted: {names}."
             )
     radius = what.resolve(fit)
-    curve = _StressCurve(
+    curve = _PressureCurve(
         k=names.index("shear_modulus"),
         i_a=names.index("stiffening") if "stiffening" in names else None,
         i_r=names.index("R0"),
@@ -412,8 +425,8 @@ def profile(
     - `what`: a fitted parameter (`"mu"`, `"G"`, `"R0[trial_01]"`), `"elastic"` (the
       best-identified combination of $G$ with $\alpha$ and $R_0$), `"viscous"` ($\mu R_0^e$),
       `{name: exponent}` (a product of powers of log-transformed parameters), or an
-      [`imrax.rheometry.profile.ElasticStress`][] (the elastic stress at a radius: what a
-      record identifies where $G$ and $\alpha$ are not).
+      [`imrax.rheometry.profile.ElasticPressure`][] (the elastic pressure at a radius: what
+      a record identifies where $G$ and $\alpha$ are not).
     - `level`: the interval's coverage.
     - `n`: grid points of the first pass (odd: one at the optimum).
     - `span`: the first pass covers $\pm$`span` Laplace standard errors (default
@@ -451,10 +464,10 @@ def profile(
     unc = fit.uncertainty(level)
     z_hat = np.asarray(fit.z, dtype=np.float64)
     curve = None
-    if isinstance(what, ElasticStress):
-        # ln S_e = ln G + g(alpha, R0): the constraint is curved; the grid moves ln G and
-        # `curve` keeps every re-fit on ln S_e = psi (c below: its gradient at the optimum)
-        curve, c, psi_hat, label = _stress_curve(fit, what, z_hat)
+    if isinstance(what, ElasticPressure):
+        # ln p_E = ln G + g(alpha, R0): the constraint is curved; the grid moves ln G and
+        # `curve` keeps every re-fit on ln p_E = psi (c below: its gradient at the optimum)
+        curve, c, psi_hat, label = _pressure_curve(fit, what, z_hat)
         exps, log = {}, True
         move = np.zeros_like(c)
         move[curve.k] = 1.0
@@ -732,13 +745,16 @@ def profile_all(
     *,
     names=None,
     level: float = 0.95,
-    combinations=("elastic",),
+    combinations=("elastic", "elastic_pressure"),
     share_starts: bool = True,
     **kwargs,
 ) -> dict:
     r"""Profiles of the fitted parameters `names` (default: every one of a single record,
-    the shared ones of several) and of the named combinations that apply to the fit:
-    `{label: Profile}`. Keyword arguments go to [`imrax.rheometry.profile.profile`][].
+    the shared ones of several) and of the named combinations that apply to the fit
+    (`"elastic"`, `"viscous"`, `"elastic_pressure"`: the
+    [`imrax.rheometry.profile.ElasticPressure`][] at the record's largest radius, for one
+    record): `{label: Profile}`. Keyword arguments go to
+    [`imrax.rheometry.profile.profile`][].
 
     With `share_starts`, the parameters are profiled from the least identified (largest
     Laplace standard error in z) to the best, and every profile after the first also starts
@@ -762,6 +778,10 @@ def profile_all(
             continue
         if comb == "viscous" and unc.best_viscous_combination() is None:
             continue
+        if comb == "elastic_pressure":
+            if not _has_elastic_pressure(fit):
+                continue
+            comb = ElasticPressure()
         starts = valley_starts(done.values()) if share_starts else None
         prof = profile(fit, comb, level=level, starts=starts, **kwargs)
         out[prof.label] = prof
