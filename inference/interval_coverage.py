@@ -14,8 +14,10 @@ started at the truth; its 95 % Laplace intervals, profile-likelihood intervals
 (`imrax.rheometry.profile`; G and alpha followed along their valley to `--valley-z`, the
 others started also from points of it) and posterior intervals (`imrax.rheometry.posterior`:
 `--sampler smc`, from the optimum and the least identified parameter's profile points; default
-priors, or `--prior`) of G, alpha, mu, R0 and the elastic combination G alpha^a R0^b (exponents fixed:
-the best-identified combination at the truth). Reported per quantity: how often each
+priors, or `--prior`) of G, alpha, mu, R0, the elastic combination G alpha^a R0^b (exponents fixed:
+the best-identified combination at the truth) and the elastic pressure at the clean record's
+largest radius, p_E = -J_E(R0/R_max) (`imrax.rheometry.profile.ElasticPressure`: constant along
+the G-alpha valley, where the power law is not). Reported per quantity: how often each
 interval holds the truth, the median width (log), and how often a profile side is not
 bounded by the data. The JSON is written after every draw, so a study stopped part-way
 keeps its draws (`--first` and `--merge` split one over processes or sessions).
@@ -56,7 +58,8 @@ from imrax.rheometry.profile import (  # noqa: E402
 )
 
 SHARED = ("shear_modulus", "stiffening", "viscosity")
-SHORT = {"elastic": "local", "elastic_stress": "S_e"}
+# "elastic_stress" (the JSON key): the elastic pressure p_E = -J_E(R0/R_max)
+SHORT = {"elastic": "local", "elastic_stress": "p_E"}
 
 
 def main(argv=None):
@@ -193,8 +196,8 @@ def main(argv=None):
     print(
         "elastic combination (fixed, from the Fisher information at the truth):", exps, flush=True
     )
-    # the elastic stress at the clean record's largest radius (fixed: the same quantity in
-    # every draw)
+    # the elastic pressure at the clean record's largest radius (fixed: the same quantity
+    # in every draw)
     stress = ElasticPressure(radius=float(R.max()))
     true_q = {
         **truths,
@@ -546,7 +549,7 @@ def report(out):
         f"{np.median(walls):.1f} s per draw ({', '.join(methods)}); binomial s.e. of a 0.95 "
         f"coverage: {math.sqrt(0.95 * 0.05 / n):.3f}"
     )
-    counts = {m: sum(m in d[quantities[0]] for d in draws) for m in methods}
+    counts = {m: sum(any(m in d.get(q, {}) for q in quantities) for d in draws) for m in methods}
     if len(set(counts.values())) > 1:
         print("draws per method: " + ", ".join(f"{m} {k}" for m, k in counts.items()))
     runs = [d["posterior_run"] for d in draws if "posterior_run" in d]
@@ -586,7 +589,7 @@ def report(out):
         }
         label = {
             "elastic": "G alpha^a R0^b (local)",
-            "elastic_stress": "S_e(R_max) elastic stress",
+            "elastic_stress": "p_E = -J_E(R_max)",
         }.get(q, q)
         row = {
             "name": label,
@@ -602,7 +605,7 @@ def report(out):
         ] + [f"{width[m]:.3g}" if have[m] else "-" for m in methods]
         if "profile" in methods:
             row["profile_unbounded"] = sum(not all(d[q]["bounded"]) for d in have["profile"])
-            cells.append(str(row["profile_unbounded"]))
+            cells.append(str(row["profile_unbounded"]) if have["profile"] else "-")
         print(f"| {label} | " + " | ".join(cells) + " |")
         summary.append(row)
     out["summary"] = summary

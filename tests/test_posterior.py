@@ -281,6 +281,18 @@ def test_smc_linear_model_posterior_is_exact():
     assert s["sampler"].startswith("adaptive tempered SMC") and s["gradients"] == 0
     assert s["evaluations"] > 0 and res.settings["stages"][0] >= 1
     assert "tempered SMC: 2 runs x 1000 particles" in res.format()
+    # a derived quantity (a + c, a t marginal of scale^2 S/(N-p) a'(A'A)^-1 a) from the
+    # draws: its interval is the exact t interval within Monte-Carlo error
+    u = np.array([1.0, 0.0, 1.0])
+    scale = math.sqrt(S / (n - p) * u @ np.linalg.inv(A.T @ A) @ u)
+    half = scipy.stats.t.ppf(0.975, n - p) * scale
+    d = res.with_derived("a + c", res.draws["a"] + res.draws["c"], "m")
+    row = d.summary()["derived"]["a + c"]
+    assert row["lower"] == pytest.approx(u @ z_ls - half, abs=0.15 * scale)
+    assert row["upper"] == pytest.approx(u @ z_ls + half, abs=0.15 * scale)
+    assert "a + c: median" in d.format() and res.derived == {}
+    with pytest.raises(ValueError, match="`values`"):
+        res.with_derived("a", np.zeros(3))
 
 
 def _mixture(lo_w=0.3):

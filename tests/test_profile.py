@@ -297,6 +297,13 @@ def test_cli_posterior_intervals_in_table_and_json(tmp_path, capsys):
     assert mu["lower"] < mu["median"] < mu["upper"]
     # the posterior and Laplace intervals of an identified parameter overlap
     assert mu["lower"] < mu["laplace_upper"] and mu["laplace_lower"] < mu["upper"]
+    # the elastic pressure at R_max from the draws, beside its delta-method interval
+    (pe,) = js["posterior"]["derived"].values()
+    lap = js["elastic_pressure_at_max"]
+    assert "elastic pressure at R_max" in cap.out and pe["unit"] == "Pa"
+    assert pe["lower"] < pe["median"] < pe["upper"]
+    assert pe["lower"] < lap["upper"] and lap["lower"] < pe["upper"]
+    assert abs(pe["median"] / lap["value"] - 1) < 0.5 * (lap["upper"] / lap["value"] - 1)
     assert png.stat().st_size > 20_000
     assert main(["fit", str(csv), "--uncertainty", "posterior", "--draws", "0"]) == 2
     assert "--draws" in capsys.readouterr().err
