@@ -291,8 +291,11 @@ class Profile(eqx.Module):
             pad = (hi / lo) ** 0.04
             ax.set_xlim(lo / pad, hi * pad)
         else:
+            from matplotlib.ticker import MaxNLocator
+
             pad = 0.04 * (hi - lo)
             ax.set_xlim(lo - pad, hi + pad)
+            ax.xaxis.set_major_locator(MaxNLocator(5))
         if self.laplace[0] < lo or self.laplace[1] > hi:
             ax.text(
                 0.02,
@@ -303,7 +306,7 @@ class Profile(eqx.Module):
                 va="top",
                 color="C1",
             )
-        unit = UNITS.get(self.label, "")
+        unit = UNITS.get(self.label, "Pa" if self.label.startswith("p_E(") else "")
         ax.set_xlabel(LABELS.get(self.label, self.label) + (f" [{unit}]" if unit else ""))
         ax.set_ylabel(r"$D = \Delta\|r\|^2/\hat\sigma^2$")
         top = max(
