@@ -154,27 +154,29 @@ class _PressureCurve(eqx.Module):
         return z.at[self.k].set(origin[self.k] + self.g0 - self.g(z))
 
 
+def _not_through_logs(fit) -> list[str]:
+    """The parameters p_E needs (G, R0 and, if fitted, alpha) not fitted through a log."""
+    names = list(fit.names)
+    log = {n for n, tr in zip(names, fit.space.transforms) if isinstance(tr, LogTransform)}
+    need = ["shear_modulus", "R0"] + (["stiffening"] if "stiffening" in names else [])
+    return [n for n in need if n not in log]
+
+
 def _has_elastic_pressure(fit) -> bool:
     """Whether `fit` (one record, G and R0 through logs, alpha absent or through a log)
     has an [`imrax.rheometry.profile.ElasticPressure`][] at its record's largest radius."""
-    if not isinstance(fit.misfit, Misfit):
-        return False
-    log = {n for n, tr in zip(fit.names, fit.space.transforms) if isinstance(tr, LogTransform)}
-    need = {"shear_modulus", "R0"} | ({"stiffening"} & set(fit.names))
-    return need <= log
+    return isinstance(fit.misfit, Misfit) and not _not_through_logs(fit)
 
 
 def _pressure_curve(fit, what: ElasticPressure, z_hat):
     """`(curve, gradient of ln p_E at z_hat, psi_hat, label)` for a fit of one record."""
     names = list(fit.names)
-    log = {n for n, tr in zip(names, fit.space.transforms) if isinstance(tr, LogTransform)}
-    need = ["shear_modulus", "R0"] + (["stiffening"] if "stiffening" in names else [])
-    for n in need:
-        if n not in names or n not in log:
-            raise ValueError(
-                f"`what`=ElasticPressure needs {n!r} fitted through a log (a fit of one record "
-                f"with G and R0 free); fitted: {names}."
-            )
+    missing = _not_through_logs(fit)
+    if missing:
+        raise ValueError(
+            f"`what`=ElasticPressure needs {missing[0]!r} fitted through a log (a fit of one "
+            f"record with G and R0 free); fitted: {names}."
+        )
     radius = what.resolve(fit)
     curve = _PressureCurve(
         k=names.index("shear_modulus"),
