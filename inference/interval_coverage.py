@@ -54,6 +54,7 @@ from imrax.rheometry.profile import (  # noqa: E402
     ElasticPressure,
     profile,
     valley_points,
+    valley_profile,
     valley_starts,
 )
 
@@ -272,7 +273,7 @@ def main(argv=None):
             if args.sampler == "smc":
                 # the least identified parameter's profile along its valley: it centres
                 # the SMC reference and starts the profiles' re-fits
-                valley = _valley_profile(res, args)
+                valley = valley_profile(res, max_z=args.valley_z)
                 seeds.append(valley)
             pr, moved = _posterior(res, args, seed=d, valley=valley)
             s = pr.summary()
@@ -439,14 +440,6 @@ def _fit_draw(t, Rd, sigma, bubble, start, args, name="record"):
     )
 
 
-def _valley_profile(res, args):
-    """The profile of the fit's least identified parameter along its valley (to
-    `--valley-z`), as `profile.valley_points` computes it."""
-    unc = res.uncertainty()
-    worst = max(res.space.names, key=lambda n: float(unc.se_z[unc.index(n)]))
-    return profile(res, worst, max_z=args.valley_z, extend=3)
-
-
 def _posterior(res, args, seed, valley=None):
     """The draw's NUTS posterior (default priors), and whether its start was moved.
 
@@ -476,12 +469,9 @@ def _posterior(res, args, seed, valley=None):
     if args.sampler == "smc":
         # the SMC reference: Gaussians along the valley of the least identified
         # parameter (its profile's re-fitted points), not only at the optimum
-        if valley is None:
-            kw["reference_points"] = valley_points(
-                res, max_z=args.valley_z, max_deviance=args.valley_deviance
-            )
-        else:  # the same points, from the profile already computed
-            kw["reference_points"] = valley.z[valley.ok & (valley.deviance < args.valley_deviance)]
+        kw["reference_points"] = valley_points(
+            res, max_z=args.valley_z, max_deviance=args.valley_deviance, valley=valley
+        )
     names = res.space.names
     pri = post.resolve_priors(names, args.priors or None)
     x = {k: float(v) for k, v in res.space.to_physical(res.z).items()}

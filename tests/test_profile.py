@@ -157,6 +157,19 @@ def test_the_elastic_pressure_is_profiled_on_its_curved_constraint(nh_fit):
         ElasticPressure(radius=-1e-6)
 
 
+def test_the_elastic_pressure_takes_a_held_alpha_from_the_model():
+    """A QLKV fit with alpha held (not fitted): p_E at the optimum uses the template's
+    alpha, as `Uncertainty.elastic_pressure_at_max` does through the gel's own J_E."""
+    d = _record(NH, offset=-0.6e-6, noise=0.01, seed=3)
+    m = rh.make_misfit(d, "qlkv", fit=["G", "mu", "R0", "t_offset"], **FAST)
+    init = {k: 1.2 * v for k, v in _truth(NH).items()}
+    res = rh.fit_lm(m, {**init, "t_offset": -0.6e-6}, decrement_tol=0.01)
+    assert float(m.bubble.gel.stiffening) > 0
+    lo, hi = ElasticPressure().laplace(res)
+    ref = res.uncertainty().elastic_pressure_at_max()["value"]
+    assert np.sqrt(lo * hi) == pytest.approx(ref, rel=1e-9)
+
+
 @pytest.mark.slow
 def test_an_unidentified_parameter_is_reported_unbounded():
     """QLKV at large stretch (0.3 % agarose, 1 % noise): G and alpha trade along a valley

@@ -2170,12 +2170,13 @@ def sample(
         reference_scale=reference_scale,
         reference_points=reference_points,
     )
-    from .profile import ElasticPressure, _has_elastic_pressure
+    from .profile import ElasticPressure, _fixed_params, _has_elastic_pressure
 
     if _has_elastic_pressure(fit):  # the elastic quantity the record identifies
         pe = ElasticPressure()
         R = pe.resolve(fit)
-        values = pe.value({n: np.asarray(v) for n, v in post.draws.items()}, R)
+        at = {n: np.asarray(v) for n, v in post.draws.items()}
+        values = pe.value({**at, **(_fixed_params(fit) or {})}, R)
         post = post.with_derived(f"elastic pressure at R_max, {pe.label(R)}", values, "Pa")
     return post
 

@@ -54,7 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._extras import require_matplotlib
-from ..gel._qlkv import _qlkv_integral
+from ..gel._qlkv import NeoHookean, QuadraticKelvinVoigt, _qlkv_integral
 from . import engine
 from .engine import LevenbergMarquardt, Subspace
 from .losses import Misfit
@@ -66,14 +66,15 @@ __all__ = [
     "profile",
     "profile_all",
     "valley_points",
+    "valley_profile",
     "valley_starts",
 ]
 
 
 class ElasticPressure(eqx.Module):
     r"""The gel's elastic pressure at a radius $R$: $p_E(R) = -J_E(R_0/R)$ [Pa], the
-    elastic term of the wall equation there (QLKV; neo-Hookean where $\alpha$ is not
-    fitted: $\alpha = 0$); at the maximum radius, the quantity of
+    elastic term of the wall equation there (QLKV, or neo-Hookean: $\alpha = 0$; an
+    $\alpha$ not fitted is the model template's); at the maximum radius, the quantity of
     [`imrax.rheometry.Uncertainty.elastic_pressure_at_max`][]. Give it as `what` to
     [`imrax.rheometry.profile.profile`][], or evaluate it on a posterior's draws with
     `value` ([`imrax.rheometry.posterior.sample`][] reports it at the record's maximum
@@ -144,9 +145,10 @@ class _PressureCurve(eqx.Module):
     i_r: int = eqx.field(static=True)
     radius: jnp.ndarray
     g0: jnp.ndarray
+    alpha: jnp.ndarray  # alpha where it is not fitted
 
     def g(self, z):
-        a = 0.0 if self.i_a is None else jnp.exp(z[..., self.i_a])
+        a = self.alpha if self.i_a is None else jnp.exp(z[..., self.i_a])
         h = -_qlkv_integral(1.0, a, jnp.exp(z[..., self.i_r]) / self.radius)
         return jnp.log(jnp.maximum(h, 1e-300))
 
@@ -162,15 +164,38 @@ def _not_through_logs(fit) -> list[str]:
     return [n for n in need if n not in log]
 
 
+def _fixed_params(fit) -> dict | None:
+    """The gel parameters p_E needs that `fit` does not fit, from its model template
+    (`{"stiffening": alpha}`: 0 for a neo-Hookean gel, the template's value for QLKV with
+    alpha held), `{}` when it fits them all; `None` for another gel, whose J_E is not
+    QLKV's, or a fit without a template."""
+    gel = getattr(getattr(fit.misfit, "bubble", None), "gel", None)
+    if isinstance(gel, NeoHookean):
+        return {"stiffening": 0.0}
+    if isinstance(gel, QuadraticKelvinVoigt):
+        return {} if "stiffening" in fit.names else {"stiffening": float(gel.stiffening)}
+    return None
+
+
 def _has_elastic_pressure(fit) -> bool:
-    """Whether `fit` (one record, G and R0 through logs, alpha absent or through a log)
-    has an [`imrax.rheometry.profile.ElasticPressure`][] at its record's largest radius."""
-    return isinstance(fit.misfit, Misfit) and not _not_through_logs(fit)
+    """Whether `fit` (one record of a QLKV or neo-Hookean gel, G and R0 through logs, alpha
+    held or through a log) has an [`imrax.rheometry.profile.ElasticPressure`][] at its
+    record's largest radius."""
+    return (
+        isinstance(fit.misfit, Misfit)
+        and _fixed_params(fit) is not None
+        and not _not_through_logs(fit)
+    )
 
 
 def _pressure_curve(fit, what: ElasticPressure, z_hat):
     """`(curve, gradient of ln p_E at z_hat, psi_hat, label)` for a fit of one record."""
     names = list(fit.names)
+    fixed = _fixed_params(fit)
+    if fixed is None:
+        raise ValueError(
+            "`what`=ElasticPressure is defined for a fit of a QLKV or neo-Hookean gel."
+        )
     missing = _not_through_logs(fit)
     if missing:
         raise ValueError(
@@ -184,6 +209,7 @@ def _pressure_curve(fit, what: ElasticPressure, z_hat):
         i_r=names.index("R0"),
         radius=jnp.asarray(radius),
         g0=jnp.asarray(0.0),
+        alpha=jnp.asarray(fixed.get("stiffening", 0.0)),
     )
     zj = jnp.asarray(z_hat)
     g0 = curve.g(zj)
@@ -729,19 +755,27 @@ def valley_starts(profiles, k: int = 5) -> np.ndarray:
     return z[sorted(pick)][: int(k)]
 
 
-def valley_points(fit, *, max_z: float = 13.8, max_deviance: float = 30.0) -> np.ndarray:
+def valley_profile(fit, *, max_z: float = 13.8) -> Profile:
+    """The profile of a fit's least identified parameter (the largest Laplace standard
+    error in z) along its valley: `profile(fit, name, max_z=max_z, extend=3)`."""
+    unc = fit.uncertainty()
+    names = tuple(fit.space.names)
+    worst = max(names, key=lambda n: float(unc.se_z[unc.index(n)]))
+    return profile(fit, worst, max_z=max_z, extend=3)
+
+
+def valley_points(
+    fit, *, max_z: float = 13.8, max_deviance: float = 30.0, valley: Profile | None = None
+) -> np.ndarray:
     """Points along the valley of a fit's least identified parameter (`(k, p)` in z): the
-    re-fitted points of its profile (`profile(fit, name, max_z=max_z, extend=3)`, the
-    name with the largest Laplace standard error in z) whose re-fit converged with a
-    deviance below `max_deviance`. For the reference of the SMC posterior
+    re-fitted points of its profile ([`imrax.rheometry.profile.valley_profile`][], or
+    `valley` if already computed) whose re-fit converged with a deviance below
+    `max_deviance`. For the reference of the SMC posterior
     ([`imrax.rheometry.posterior.sample`][] `sampler="smc"`), which must cover the
     valley's length, not only the optimum's stretch of it. The default follows the
     valley to a factor $e^{13.8} = 10^6$ either side and keeps points up to 15 log-units
     of likelihood below the optimum (a prior can favour them that much)."""
-    unc = fit.uncertainty()
-    names = tuple(fit.space.names)
-    worst = max(names, key=lambda n: float(unc.se_z[unc.index(n)]))
-    pv = profile(fit, worst, max_z=max_z, extend=3)
+    pv = valley_profile(fit, max_z=max_z) if valley is None else valley
     return pv.z[pv.ok & (pv.deviance < max_deviance)]
 
 
