@@ -356,10 +356,8 @@ def _merge(runs):
     for r in runs[1:]:
         if any(r.get(k) != runs[0].get(k) for k in keys):
             raise SystemExit(f"--merge: the runs differ in their design ({', '.join(keys)}).")
-        if "stress_radius" in r and r["stress_radius"] != next(
-            x.get("stress_radius", r["stress_radius"]) for x in runs
-        ):
-            raise SystemExit("--merge: the runs differ in the elastic stress's radius.")
+    if len({r["stress_radius"] for r in runs if "stress_radius" in r}) > 1:
+        raise SystemExit("--merge: the runs differ in the elastic pressure's radius.")
     quantities = []
     for r in runs:
         quantities += [q for q in r["quantities"] if q not in quantities]
