@@ -173,7 +173,7 @@ def test_laser_cli_reads_a_nondimensional_bdt_yang_trial():
     `load_bdt_yang_trial` does (SI units from the folder's trials_Rmax.csv)."""
     import argparse
 
-    from imrax.cli._fit import _laser_record
+    from imrax.cli._fit_shared import read_record
 
     real = real_data_dir()
     assert real is not None
@@ -182,7 +182,7 @@ def test_laser_cli_reads_a_nondimensional_bdt_yang_trial():
         pytest.skip("bdt_yang/PEG8K_water not present")
     args = argparse.Namespace(time_column="t_s", radius_column="R_m", time_unit="s",
                               radius_unit="m")  # fmt: skip
-    d = _laser_record(folder / "trial_01.csv", args)
+    d = read_record(folder / "trial_01.csv", args)
     ref = imrax.rheometry.load_bdt_yang_trial(folder, 1)
     np.testing.assert_array_equal(np.asarray(d.t), np.asarray(ref.t))
     np.testing.assert_array_equal(np.asarray(d.R), np.asarray(ref.R))

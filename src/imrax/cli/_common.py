@@ -28,6 +28,9 @@ def parse_set(items):
     return parse_assignments(items, "--set", "shear_modulus=100e3")
 
 
-def check_out(path, force):
-    if path and os.path.exists(path) and not force:
-        raise UserError(f"{path} exists; pass --force to overwrite it")
+def check_outputs(force: bool, *paths: str | None) -> None:
+    """The one output-file check of every command: an output file that exists is only
+    overwritten with `--force` (checked before the command's work starts)."""
+    for path in paths:
+        if path and os.path.exists(path) and not force:
+            raise UserError(f"{path} exists; pass --force to overwrite it")

@@ -81,9 +81,9 @@ def _numbers(text: str, option: str, kind=float) -> list:
 
 
 def run(args) -> int:
-    from ._common import UserError, check_out, parse_set
+    from ._common import UserError, check_outputs, parse_set
 
-    check_out(args.out, args.force)
+    check_outputs(args.force, args.out)
     amps = _numbers(args.amplitudes, "--amplitudes")
     copies = _numbers(args.copies, "--copies", int)
     if not amps:

@@ -166,7 +166,6 @@ def main(argv=None):
         ValueError,
         FileNotFoundError,
         RuntimeError,
-        KeyError,
         ImportError,
     ) as e:  # ImportError: an optional extra (matplotlib) is missing
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__

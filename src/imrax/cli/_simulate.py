@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .._components import GASES, WALLS
 from .._table1 import LASER_PRESETS, PRESETS
-from ._common import UserError, check_out, parse_set
+from ._common import UserError, check_outputs, parse_set
 
 
 def add_parser(sub):
@@ -84,7 +84,7 @@ def run(args):
     from .._solve import simulate
     from ..presets import preset
 
-    check_out(args.out, args.force)
+    check_outputs(args.force, args.out)
     overrides = parse_set(args.set)
     laser = args.scene == "laser"
     if args.preset is None:

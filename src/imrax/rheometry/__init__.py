@@ -16,6 +16,7 @@ from .data import load_collapse_table as load_collapse_table
 from .data import load_csv as load_csv
 from .data import load_meta as load_meta
 from .data import load_nondimensional as load_nondimensional
+from .data import load_record as load_record
 from .data import real_data_dir as real_data_dir
 from .events import collapse_times as collapse_times
 from .events import free_oscillation_record as free_oscillation_record

@@ -4,13 +4,20 @@ copied), their metadata and collapse tables, and the nondimensional trials of on
 import math
 import os
 import pathlib
+import re
 
 import numpy as np
 
-from .readers import _check_file, _column, _read_table, load_nondimensional
+from .readers import _check_file, _column, _read_table, load_csv, load_nondimensional
 from .records import NanPolicy, NonpositivePolicy, RadiusData
 
-__all__ = ["load_bdt_yang_trial", "load_collapse_table", "load_meta", "real_data_dir"]
+__all__ = [
+    "load_bdt_yang_trial",
+    "load_collapse_table",
+    "load_meta",
+    "load_record",
+    "real_data_dir",
+]
 
 
 def real_data_dir() -> pathlib.Path | None:
@@ -186,4 +193,49 @@ def load_bdt_yang_trial(
         nan=nan,
         nonpositive=nonpositive,
         name=f"{folder.name}/trial_{index:02d}",
+    )
+
+
+def load_record(
+    path,
+    *,
+    time_column: str = "t_s",
+    radius_column: str = "R_m",
+    time_unit: str = "s",
+    radius_unit: str = "m",
+    name: str | None = None,
+) -> RadiusData:
+    """Read one record file, whatever its format: the one entry point of `imrax fit`
+    (single records, series records, laser records) and of the manifest reader.
+
+    A nondimensional `bdt_yang` trial (`trial_NN.csv` with the columns `t_nondim,R_nondim`
+    beside a `trials_Rmax.csv`) is read with [`imrax.rheometry.load_bdt_yang_trial`][];
+    any other file is a CSV read with [`imrax.rheometry.load_csv`][].
+
+    **Arguments:**
+
+    - `path`: the record file.
+    - `time_column`, `radius_column`, `time_unit`, `radius_unit`: as for
+        [`imrax.rheometry.load_csv`][] (not used by a `bdt_yang` trial, which names its
+        own columns and units).
+    - `name`: the record's label (default: the file stem).
+
+    **Returns:**
+
+    A [`imrax.rheometry.RadiusData`][] in SI units.
+    """
+    p = pathlib.Path(path)
+    m = re.fullmatch(r"trial_(\d+)\.csv", p.name)
+    if m and (p.parent / "trials_Rmax.csv").exists():
+        with open(p) as f:
+            header = f.readline().strip().split(",")
+        if header[:2] == ["t_nondim", "R_nondim"]:
+            return load_bdt_yang_trial(p.parent, int(m.group(1)))
+    return load_csv(
+        path,
+        time_column=time_column,
+        radius_column=radius_column,
+        time_unit=time_unit,
+        radius_unit=radius_unit,
+        name=name,
     )
