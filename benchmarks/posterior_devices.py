@@ -58,10 +58,10 @@ def main():
     data = rh.load_csv(ROOT / "data" / "agarose-1.0-nh.csv")
     m = rh.make_misfit(data, "nh", gas="polytropic", solver="Tsit5", rtol=1e-6, atol=1e-8)
     fit = rh.fit_lm(m, rh.default_initial("nh"))
-    kw = dict(chains=args.chains, draws=args.draws, warmup=args.warmup, seed=1)
+    kw = dict(chains=args.chains, draws=args.draws, warmup=args.warmup)
     runs = {}
     for n in (1, args.devices):
-        p = post.sample(fit, devices=n, **kw)
+        p = post.sample(fit, seed=1, sampler=post.NUTS(devices=n, **kw))
         runs[n] = p
     one, many = runs[1], runs[args.devices]
     out = {

@@ -102,11 +102,10 @@ def compare(case: str, args) -> dict:
     if args.posterior:
         pr = post.sample(
             fit,
-            chains=args.chains,
-            draws=args.draws,
-            warmup=args.warmup,
             seed=args.seed,
-            devices=args.devices,
+            sampler=post.NUTS(
+                chains=args.chains, draws=args.draws, warmup=args.warmup, devices=args.devices
+            ),
         )
     else:
         cost = gradient_cost(fit)

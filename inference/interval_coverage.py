@@ -40,7 +40,6 @@ import time
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -439,63 +438,34 @@ def _fit_draw(t, Rd, sigma, bubble, start, args, name="record"):
 
 
 def _posterior(res, args, seed, valley=None):
-    """The draw's NUTS posterior (default priors), and whether its start was moved.
+    """The draw's posterior (default priors), and whether its start was moved.
 
     `posterior.sample` refuses a fit whose optimum lies outside a prior's support (a user
     should hear of that conflict); on a weakly identified record a noise draw can put the
     least-squares optimum there (alpha = 66 on the 5 Mfps, 1 % record), yet its posterior
     is as well defined as any other draw's. Leaving such draws out would bias the
-    coverage, so their chains start from the optimum moved just inside the supports
-    (the target density is the same; only the start and the start's metric differ)."""
-    if args.sampler == "smc":
-        kw = dict(
-            sampler="smc",
-            chains=args.chains,
-            draws=args.particles,
-            mcmc_steps=args.mcmc_steps,
-            seed=seed,
-        )
-    else:
-        kw = dict(
-            chains=args.chains,
-            draws=args.post_draws,
-            warmup=args.post_warmup,
-            seed=seed,
-            max_tree_depth=args.max_tree_depth,
-        )
-    kw["priors"] = args.priors or None
+    coverage, so their chains start inside the supports (`start="inside"`:
+    `posterior.start_inside_priors`; the target density is the same)."""
     if args.sampler == "smc":
         # the SMC reference: Gaussians along the valley of the least identified
         # parameter (its profile's re-fitted points), not only at the optimum
-        kw["reference_points"] = valley_points(
-            res, max_z=args.valley_z, max_deviance=args.valley_deviance, valley=valley
+        sampler = post.SMC(
+            runs=args.chains,
+            particles=args.particles,
+            mcmc_steps=args.mcmc_steps,
+            reference_points=valley_points(
+                res, max_z=args.valley_z, max_deviance=args.valley_deviance, valley=valley
+            ),
         )
-    names = res.space.names
-    pri = post.resolve_priors(names, args.priors or None)
-    x = {k: float(v) for k, v in res.space.to_physical(res.z).items()}
-    inside = {}
-    for n in names:
-        lo, hi = pri[n].support()
-        if not lo < x[n] < hi:  # to the prior's 1 % (or 99 %) quantile
-            inside[n] = pri[n].quantile(0.01 if x[n] <= lo else 0.99)
-    if not inside:
-        return post.sample(res, **kw), False
-    # the moved coordinates held there and the others re-fitted: the chains start on the
-    # misfit's valley inside the supports (moving one coordinate alone, alpha = 66 -> 0.99
-    # with G kept at 4 Pa, started them far off it, where they stayed)
-    z = np.asarray(res.space.to_unconstrained({**x, **inside}))
-    problem = engine.as_problem(res.misfit)
-    free = [i for i, n in enumerate(names) if n not in inside]
-    B = np.eye(len(names))[:, free]
-    sol = engine.solve(
-        engine.Subspace(problem=problem, origin=jnp.asarray(z), basis=jnp.asarray(B)),
-        jnp.zeros(len(free)),
-        max_iterations=100,
-    )
-    z = z + B @ np.asarray(sol.z)
-    residual_fn = post._ProblemResiduals(problem)
-    pr = post.sample_least_squares(residual_fn, z, res.space, n_frames=res.n_frames, **kw)
-    return pr, True
+    else:
+        sampler = post.NUTS(
+            chains=args.chains,
+            draws=args.post_draws,
+            warmup=args.post_warmup,
+            max_tree_depth=args.max_tree_depth,
+        )
+    pr = post.sample(res, sampler=sampler, priors=args.priors or None, seed=seed, start="inside")
+    return pr, bool(pr.settings.get("start_moved_inside_priors"))
 
 
 def _inside(q, method):

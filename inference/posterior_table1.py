@@ -54,6 +54,7 @@ import numpy as np  # noqa: E402
 
 from imrax import rheometry as rh  # noqa: E402
 from imrax.rheometry import posterior as post  # noqa: E402
+from imrax.rheometry.posterior.density import _ProblemResiduals  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
@@ -86,7 +87,7 @@ def gradient_cost(fit, priors=None, repeats: int = 5) -> dict:
     pri = post.resolve_priors(fit.names, priors)
     problem = rh.engine.as_problem(fit.misfit) if isinstance(fit.misfit, rh.Misfit) else fit.misfit
     lp = post.LogPosterior(
-        residual_fn=post._ProblemResiduals(problem),
+        residual_fn=_ProblemResiduals(problem),
         space=fit.space,
         priors=tuple(pri[n] for n in fit.names),
         n_frames=fit.n_frames,
@@ -185,13 +186,15 @@ def main(argv=None):
     res = post.sample(
         fit,
         priors=priors,
-        chains=args.chains,
-        draws=args.draws,
-        warmup=args.warmup,
         seed=args.seed,
-        max_tree_depth=args.max_tree_depth,
-        chain_method=args.chain_method,
-        devices=args.devices,
+        sampler=post.NUTS(
+            chains=args.chains,
+            draws=args.draws,
+            warmup=args.warmup,
+            max_tree_depth=args.max_tree_depth,
+            chain_method=args.chain_method,
+            devices=args.devices,
+        ),
     )
     print(res.format())
     print(

@@ -27,6 +27,7 @@ import scipy.stats
 import imrax
 from imrax import rheometry as rh
 from imrax.rheometry import posterior as post
+from imrax.rheometry.posterior.density import _BoundMap, _ProblemResiduals
 from imrax.rheometry.transforms import AffineTransform, LogTransform, ParameterSpace
 
 DT = 0.2e-6
@@ -50,7 +51,7 @@ def _linear_problem(seed=1, n=40):
 
 
 @pytest.mark.parametrize("known_sigma", [True, False])
-def test_linear_model_posterior_is_exact(known_sigma):
+def test_linear_model_posterior_is_exact(known_sigma, tmp_path):
     """Flat priors, r linear in z. Known sigma: the posterior is N(z_ls, s^2 (A^T A)^-1).
     Unknown sigma (Jeffreys, marginalised, log L = -N/2 log S): multivariate t with N - p
     degrees of freedom, covariance S_min/(N - p - 2) (A^T A)^-1. In coordinates whitened
@@ -61,12 +62,18 @@ def test_linear_model_posterior_is_exact(known_sigma):
     flat = {k: post.Flat() for k in space.names}
     if known_sigma:
         res = post.sample_least_squares(
-            fn, z_ls, space, priors=flat, sigma=0.5, chains=4, draws=1000, warmup=200, seed=3
+            fn,
+            z_ls,
+            space,
+            priors=flat,
+            sigma=0.5,
+            seed=3,
+            sampler=post.NUTS(draws=1000, warmup=200),
         )
         cov = 0.25 * np.linalg.inv(A.T @ A)
     else:
         res = post.sample_least_squares(
-            fn, z_ls, space, priors=flat, chains=4, draws=1000, warmup=200, seed=4
+            fn, z_ls, space, priors=flat, seed=4, sampler=post.NUTS(draws=1000, warmup=200)
         )
         S = float(np.sum((A @ z_ls - b) ** 2))
         cov = S / (n - p - 2) * np.linalg.inv(A.T @ A)
@@ -84,6 +91,60 @@ def test_linear_model_posterior_is_exact(known_sigma):
     se = np.sqrt(np.diag(s2 * np.linalg.inv(A.T @ A)))
     lap = np.array([res.laplace[k][1:] for k in space.names])
     np.testing.assert_allclose(lap, np.stack([z_ls - q * se, z_ls + q * se], 1), rtol=1e-9)
+    if known_sigma:
+        attrs = _read_netcdf_back(res, tmp_path / "post.nc")
+        assert json.loads(attrs["sampler_statistics"])["divergences"] == res.divergences
+
+
+def _read_netcdf_back(res, path):
+    """`res.to_netcdf(path)` read back with ArviZ (0.x: `arviz.from_netcdf`; 1.x:
+    `xarray.open_datatree`): the draws, the sample statistics and the attributes are those
+    of `res`, and R-hat and ESS recomputed by ArviZ from the file equal `res`'s and the
+    ones `format()` prints. Returns the attributes read back."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import arviz as az
+
+    assert res.to_netcdf(path) == str(path)
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        res.to_netcdf(path)
+    major = int(az.__version__.split(".")[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if major >= 1:
+            import xarray as xr
+
+            tree = xr.open_datatree(path, engine="h5netcdf")
+            posterior, stats = tree["posterior"].to_dataset(), tree["sample_stats"].to_dataset()
+            attrs = dict(tree.attrs)
+        else:
+            idata = az.from_netcdf(path)
+            posterior, stats, attrs = idata.posterior, idata.sample_stats, dict(idata.attrs)
+        rhat = az.rhat(posterior)
+        ess_bulk = az.ess(posterior, method="bulk")
+        ess_tail = az.ess(posterior, method="tail")
+    lines = {}
+    for line in res.format().splitlines()[1 : 1 + len(res.names)]:  # the parameters' rows
+        lines[line.split()[0]] = line
+    for row in res.table():
+        n = row["name"]
+        np.testing.assert_array_equal(posterior[n].values, res.draws[n])
+        again = (float(rhat[n]), float(ess_bulk[n]), float(ess_tail[n]))
+        assert again == res.diagnostics[n], (n, again, res.diagnostics[n])
+        # the printed R-hat and bulk ESS (the two columns before the prior) are these
+        shown = lines[row["label"]].rsplit("  " + str(res.priors[n]), 1)[0].split()[-2:]
+        assert shown == [f"{again[0]:.3f}", f"{again[1]:.0f}"], (shown, again)
+    for k, v in res.sample_stats.items():
+        np.testing.assert_array_equal(stats[k].values, v)
+    assert json.loads(attrs["priors"]) == {n: res.priors[n].to_dict() for n in res.names}
+    diag = json.loads(attrs["diagnostics"])
+    assert {n: (d["rhat"], d["ess_bulk"], d["ess_tail"]) for n, d in diag.items()} == {
+        n: v for n, v in res.diagnostics.items()
+    }
+    assert json.loads(attrs["settings"]) == json.loads(json.dumps(res.settings))
+    return attrs
 
 
 def test_priors_alone_through_the_change_of_variables():
@@ -107,7 +168,7 @@ def test_priors_alone_through_the_change_of_variables():
         return jnp.zeros(10) * z[0]
 
     res = post.sample_least_squares(
-        zero, z0, space, priors=priors, sigma=1.0, chains=4, draws=1500, warmup=200, seed=0
+        zero, z0, space, priors=priors, sigma=1.0, seed=0, sampler=post.NUTS(draws=1500, warmup=200)
     )
     lg = np.log(np.ravel(res.draws["g"]))
     al = np.ravel(res.draws["alpha"])
@@ -140,7 +201,7 @@ def test_bound_map_is_a_smooth_clamp_of_the_laplace_scale():
     derivative and log-Jacobian are those of autodiff, it is the identity (to ~exp(-d/s))
     d = 10-20 scales from every bound, and it stays inside the support everywhere."""
     inf = math.inf
-    bm = post._BoundMap(
+    bm = _BoundMap(
         lo=jnp.array([-inf, 0.0, -inf, 0.0, -20.0]),
         hi=jnp.array([inf, inf, 1.0, 1.0, -12.2]),
         scale=jnp.array([1.0, 0.3, 0.2, 0.25, 0.12]),
@@ -152,7 +213,7 @@ def test_bound_map_is_a_smooth_clamp_of_the_laplace_scale():
         d = jnp.diagonal(jax.jacfwd(bm.to_z)(uu))
         np.testing.assert_allclose(bm.derivative(uu), d, rtol=1e-7)
         assert float(bm.log_jacobian(uu)) == pytest.approx(float(jnp.sum(jnp.log(d))), abs=1e-6)
-    far = post._BoundMap(
+    far = _BoundMap(
         lo=jnp.array([0.0, -inf]), hi=jnp.array([10.0, 5.0]), scale=jnp.array([0.1, 0.5])
     )
     zf = jnp.array([2.0, 0.0])  # 20 and 10 scales from the nearest bound
@@ -179,9 +240,7 @@ def test_nonfinite_log_density_is_rejected():
         space,
         priors={"u": post.Flat()},
         sigma=1.0,
-        chains=4,
-        draws=1500,
-        warmup=200,
+        sampler=post.NUTS(draws=1500, warmup=200),
         seed=1,
         jacobian=np.full((4, 1), 0.5),
     )
@@ -208,11 +267,15 @@ _SPLIT = textwrap.dedent(
     z = np.linalg.lstsq(A, b, rcond=None)[0]
     space = ParameterSpace(("a", "b", "c"), (AffineTransform(0.0, 1.0),) * 3)
     flat = {k: post.Flat() for k in space.names}
-    kw = dict(priors=flat, sigma=0.5, chains=4, draws=600, warmup=150, seed=3)
-    two = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, **kw)
-    one = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, devices=1, **kw)
-    kw["adapt_metric"] = False  # one program per device, no pooling
-    fixed = [post.sample_least_squares(lambda u: Aj @ u - bj, z, space, devices=n, **kw)
+    kw = dict(priors=flat, sigma=0.5, seed=3)
+    nuts = post.NUTS(draws=600, warmup=150)
+    two = post.sample_least_squares(lambda u: Aj @ u - bj, z, space, sampler=nuts, **kw)
+    one = post.sample_least_squares(lambda u: Aj @ u - bj, z, space,
+                                    sampler=post.NUTS(draws=600, warmup=150, devices=1), **kw)
+    # without the metric's adaptation: one program per device, no pooling
+    fixed = [post.sample_least_squares(
+                 lambda u: Aj @ u - bj, z, space,
+                 sampler=post.NUTS(draws=600, warmup=150, adapt_metric=False, devices=n), **kw)
              for n in (2, 1)]
     cov = 0.25 * np.linalg.inv(A.T @ A)
     w = (two.z.reshape(-1, 3) - z) @ np.linalg.cholesky(np.linalg.inv(cov))
@@ -248,19 +311,31 @@ def test_bad_device_counts_name_the_argument():
     flat = {k: post.Flat() for k in space.names}
     n = len(jax.local_devices())
     with pytest.raises(ValueError, match="`devices` must lie in"):
-        post.sample_least_squares(fn, z_ls, space, priors=flat, draws=5, devices=n + 1)
+        post.sample_least_squares(
+            fn, z_ls, space, priors=flat, sampler=post.NUTS(draws=5, devices=n + 1)
+        )
     if n == 1:
         with pytest.raises(ValueError, match="multiple of the number of devices"):
             post.sample_least_squares(
-                fn, z_ls, space, priors=flat, chains=3, draws=5, devices=jax.local_devices() * 2
+                fn,
+                z_ls,
+                space,
+                priors=flat,
+                sampler=post.NUTS(chains=3, draws=5, devices=jax.local_devices() * 2),
             )
+    with pytest.raises(ValueError, match="`chains` must be a positive integer"):
+        post.NUTS(chains=0)
+    with pytest.raises(ValueError, match="`warmup` must be an integer >= 0"):
+        post.NUTS(warmup=-1)
+    with pytest.raises(ValueError, match="`chain_method` must be"):
+        post.NUTS(chain_method="parallel")
 
 
 # --------------------------------------------------------------------------------------
 # Tempered SMC
 
 
-def test_smc_linear_model_posterior_is_exact():
+def test_smc_linear_model_posterior_is_exact(tmp_path):
     """`sampler="smc"` on the linear model with the noise marginalised: the draws of 2 runs
     of 1000 particles follow the multivariate t (whitened mean 0, covariance I within
     Monte-Carlo error), the runs agree (R-hat < 1.01) and nothing needs a gradient."""
@@ -268,7 +343,12 @@ def test_smc_linear_model_posterior_is_exact():
     n, p = A.shape
     flat = {k: post.Flat() for k in space.names}
     res = post.sample_least_squares(
-        fn, z_ls, space, priors=flat, chains=2, draws=1000, seed=4, sampler="smc"
+        fn,
+        z_ls,
+        space,
+        priors=flat,
+        seed=4,
+        sampler=post.SMC(runs=2, particles=1000, reference_points=None),
     )
     S = float(np.sum((A @ z_ls - b) ** 2))
     cov = S / (n - p - 2) * np.linalg.inv(A.T @ A)
@@ -291,6 +371,13 @@ def test_smc_linear_model_posterior_is_exact():
     assert row["lower"] == pytest.approx(u @ z_ls - half, abs=0.15 * scale)
     assert row["upper"] == pytest.approx(u @ z_ls + half, abs=0.15 * scale)
     assert "a + c: median" in d.format() and res.derived == {}
+    # the netCDF file holds the runs: each one's tempering schedule and log evidence
+    attrs = _read_netcdf_back(d, tmp_path / "smc.nc")
+    runs = json.loads(attrs["smc_runs"])
+    assert runs["log_evidence"] == res.settings["log_evidence"]
+    assert [len(t) - 1 for t in runs["temperatures"]] == res.settings["stages"]
+    assert all(t[0] == 0.0 and t[-1] == 1.0 for t in runs["temperatures"])
+    assert json.loads(attrs["derived"])["a + c"]["upper"] == row["upper"]
     with pytest.raises(ValueError, match="`values`"):
         res.with_derived("a", np.zeros(3))
 
@@ -313,7 +400,9 @@ def test_smc_weighs_separate_modes_by_their_mass_and_estimates_the_evidence():
     proportion to its mass (0.3 / 0.7, binomial s.e. 0.015 for 1000 particles), with each
     mode's mean and spread, and each run's log evidence is ln 1 = 0 (the density is
     normalised) within 0.15."""
-    pt = post.smc(_mixture(0.3), np.zeros(2), np.diag([4.0, 1.0]), particles=1000, seed=2)
+    pt = post.SMC(particles=1000, runs=2).run(
+        _mixture(0.3), np.zeros(2), np.diag([4.0, 1.0]), seed=2
+    )
     assert pt.z.shape == (2, 1000, 2)
     for z in pt.z:
         right = z[:, 0] > 0
@@ -325,11 +414,10 @@ def test_smc_weighs_separate_modes_by_their_mass_and_estimates_the_evidence():
     np.testing.assert_allclose(pt.log_evidence, 0.0, atol=0.15)
     # a reference of two centres (one near each mode, each its own covariance; padded
     # with 14 components of weight 0): the same weights and evidence
-    two = post.smc(
+    two = post.SMC(particles=1000, runs=2).run(
         _mixture(0.3),
         np.array([[-2.5, 0.0], [2.5, 0.0]]),
         np.stack([0.1 * np.eye(2), np.diag([0.3, 0.1])]),
-        particles=1000,
         seed=3,
     )
     assert all(abs((z[:, 0] > 0).mean() - 0.7) < 0.06 for z in two.z)
@@ -343,16 +431,22 @@ def test_smc_weighs_separate_modes_by_their_mass_and_estimates_the_evidence():
 def test_smc_bad_input_names_the_argument():
     fn, A, b, z_ls, space = _linear_problem()
     flat = {k: post.Flat() for k in space.names}
-    with pytest.raises(ValueError, match="`sampler` must be 'nuts' or 'smc'"):
-        post.sample_least_squares(fn, z_ls, space, priors=flat, sampler="mh")
+    with pytest.raises(ValueError, match="`sampler` must be imrax.rheometry.posterior.NUTS"):
+        post.sample_least_squares(fn, z_ls, space, priors=flat, sampler="mh")  # pyright: ignore[reportArgumentType]
+    with pytest.raises(ValueError, match="SMC.reference_points='valley'. needs a fit"):
+        post.sample_least_squares(fn, z_ls, space, priors=flat, sampler=post.SMC())
     with pytest.raises(ValueError, match="`particles` must be an integer >= 8"):
-        post.smc(_mixture(), np.zeros(2), np.eye(2), particles=4)
+        post.SMC(particles=4)
     with pytest.raises(ValueError, match="`target_ess` must lie in"):
-        post.smc(_mixture(), np.zeros(2), np.eye(2), target_ess=1.0)
+        post.SMC(target_ess=1.0)
+    with pytest.raises(ValueError, match="`reference_points` must be 'valley'"):
+        post.SMC(reference_points="profile")
     with pytest.raises(ValueError, match="`cov` must be symmetric positive definite"):
-        post.smc(_mixture(), np.zeros(2), -np.eye(2))
+        post.SMC(runs=2).run(_mixture(), np.zeros(2), -np.eye(2))
     with pytest.raises(ValueError, match="the reference does not cover the target"):
-        post.smc(_mixture(), np.full(2, 40.0), 1e-4 * np.eye(2), particles=64, max_stages=2)
+        post.SMC(particles=64, runs=2, max_stages=2).run(
+            _mixture(), np.full(2, 40.0), 1e-4 * np.eye(2)
+        )
 
 
 # --------------------------------------------------------------------------------------
@@ -468,7 +562,7 @@ def test_log_posterior_gradient_is_the_transposed_jacobian(nh_fit):
     space = fit.space
     pri = post.resolve_priors(fit.names, {"mu": post.Flat()})
     lp = post.LogPosterior(
-        residual_fn=post._ProblemResiduals(rh.engine.as_problem(fit.misfit)),
+        residual_fn=_ProblemResiduals(rh.engine.as_problem(fit.misfit)),
         space=space,
         priors=tuple(pri[n] for n in fit.names),
         n_frames=fit.n_frames,
@@ -511,7 +605,9 @@ def test_real_fit_posterior_matches_laplace_where_identified(nh_fit):
     posterior is skewed along the mu-R0 trade-off, whose whitened variance is ~2, so
     shorter runs scatter by ~10 % of the width. ~2 min on one core.)"""
     fit = nh_fit
-    res = post.sample(fit, priors={"mu": post.Flat()}, chains=4, draws=300, warmup=150, seed=0)
+    res = post.sample(
+        fit, priors={"mu": post.Flat()}, seed=0, sampler=post.NUTS(draws=300, warmup=150)
+    )
     lap = fit.uncertainty()
     k = lap.index("viscosity")
     width = lap.upper[k] - lap.lower[k]
@@ -534,7 +630,10 @@ def test_real_fit_posterior_outputs(nh_fit, tmp_path):
     the same draws and numbers."""
     fit = nh_fit
     res = post.sample(
-        fit, priors={"mu": post.Flat()}, chains=2, draws=20, warmup=20, seed=1, max_tree_depth=4
+        fit,
+        priors={"mu": post.Flat()},
+        seed=1,
+        sampler=post.NUTS(chains=2, draws=20, warmup=20, max_tree_depth=4),
     )
     assert np.all(np.isfinite(res.sample_stats["lp"]))
     for n in fit.names:
