@@ -84,7 +84,7 @@ def _one(method: str, cache: str | None = None) -> dict:
         "record": str(RECORD.relative_to(ROOT)),
         "model": "qlkv",
         "gas": "energy (25 points)",
-        "window": rh.losses.window_label(misfit),
+        "window": rh.events.window_label(misfit),
         "frames_fitted": res.n_frames,
         "wall_time_s": wall,
         "compile_time_s": res.compile_time,

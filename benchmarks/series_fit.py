@@ -38,7 +38,7 @@ def _series(preset: str, gas: str) -> dict:
 
     import imrax
     from imrax import rheometry as rh
-    from imrax.rheometry import joint
+    from imrax.rheometry import engine, problem
 
     folder = ROOT / "data" / "series" / preset
     rows = list(csv.DictReader(open(folder / "manifest.csv")))
@@ -51,10 +51,10 @@ def _series(preset: str, gas: str) -> dict:
     init = {"G": 2 * truth["shear_modulus"], "mu": 0.7 * truth["viscosity"]}
     if qlkv:
         init["alpha"] = 0.5 * truth["stiffening"]
-    jm = joint.make_joint_misfit(
+    jm = problem.make_joint_misfit(
         records, models, shared=shared, local=("R0", "t_offset"), rtol=1e-5, atol=1e-7, pad_to=192
     )
-    res = joint.fit_joint(
+    res = engine.fit_joint(
         jm, init, [{"R0": truth["R0_median"], "t_offset": -1e-6}] * len(records), max_iterations=60
     )
     est = {}

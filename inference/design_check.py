@@ -8,7 +8,7 @@ over independent noise draws.
 Each draw: the records of the design (frames at t = j / frame_rate up to each window's end,
 as the design tool films them) with Gaussian radius noise of `noise` x R_max, frames whose
 noisy radius is not positive dropped (a camera sees no bubble there); a joint
-Levenberg-Marquardt fit (`imrax.rheometry.joint.fit_joint`) of G, alpha, mu shared and R0,
+Levenberg-Marquardt fit (`imrax.rheometry.engine.fit_joint`) of G, alpha, mu shared and R0,
 offset per record, started at the truth. Reported per shared parameter: the design's s.e.
 (relative), the standard deviation of the fitted log-values over the draws, their ratio, and
 the coverage of the fits' 95 % Laplace intervals. A cheap gas model is the default: the
@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 import imrax  # noqa: E402
 from imrax import cache, rheometry  # noqa: E402
-from imrax.rheometry import design, joint  # noqa: E402
+from imrax.rheometry import design, engine, problem  # noqa: E402
 
 FIVE = [-12e6, -16e6, -20e6, -24e6, -30e6]
 
@@ -87,7 +87,7 @@ def main(argv=None):
             records.append(
                 rheometry.from_arrays(t, Rn, nonpositive="drop", name=f"{amps[k] / 1e6:g} MPa")
             )
-        jm = joint.make_joint_misfit(
+        jm = problem.make_joint_misfit(
             records,
             models,
             shared=names,
@@ -104,7 +104,7 @@ def main(argv=None):
             factor = {"shear_modulus": 2.0, "stiffening": 0.5, "viscosity": 0.7}
             start = {n: v * factor.get(n, 1.0) for n, v in truth.items()}
             local = {"R0": 1.3 * R0, "t_offset": 0.2e-6}
-        res = joint.fit_joint(jm, start, [local] * len(records), max_iterations=60)
+        res = engine.fit_joint(jm, start, [local] * len(records), max_iterations=60)
         walls.append(time.perf_counter() - t0)
         rows = {row["name"]: row for row in res.table() if row["record"] is None}
         est.append([math.log(rows[n]["value"]) for n in names])

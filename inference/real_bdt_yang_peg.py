@@ -32,11 +32,11 @@ import _report  # noqa: E402
 import numpy as np  # noqa: E402
 
 from imrax.rheometry import load_bdt_yang_trial  # noqa: E402
-from imrax.rheometry.joint import (  # noqa: E402
-    fit_laser,
+from imrax.rheometry.events import (  # noqa: E402
     free_oscillation_record,
     guess_equilibrium_radius,
 )
+from imrax.rheometry.laser import fit_laser  # noqa: E402
 from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 
 R_EQ_FACTORS = (0.5, 0.7, 1.0, 1.4, 2.0)
@@ -161,7 +161,7 @@ def _escape(joint, recs, tr, pad, points, rounds=2):
     keep the restart if its loss is lower."""
     import jax.numpy as jnp
 
-    from imrax.rheometry.joint import _joint_residuals
+    from imrax.rheometry.engine import record_residuals as _joint_residuals
 
     offsets = np.linspace(-3e-6, 3e-6, 25)
     factors = (0.85, 1.0, 1.15)
@@ -260,7 +260,9 @@ def _sensitivity(recs, pad, tr, points, kind):
       saturated fit's optimum when `--vapor saturated` has been run."""
     import json
 
-    from imrax.rheometry.joint import fit_joint, laser_template, make_joint_misfit
+    from imrax.rheometry.engine import fit_joint
+    from imrax.rheometry.laser import laser_template
+    from imrax.rheometry.problem import make_joint_misfit
 
     js = json.loads((_report.out_dir() / "real_bdt_yang_peg_joint.json").read_text())
     rows = js["parameters"]

@@ -26,7 +26,8 @@ import _report  # noqa: E402
 import numpy as np  # noqa: E402
 
 from imrax.rheometry import load_csv  # noqa: E402
-from imrax.rheometry.joint import fit_laser, free_oscillation_record  # noqa: E402
+from imrax.rheometry.events import free_oscillation_record  # noqa: E402
+from imrax.rheometry.laser import fit_laser
 from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 
 #: G on a linear scale (1 kPa per unit), so that its interval may include 0.

@@ -2,7 +2,7 @@
 
 Record: `pa_estrada_2018/PAstiff_xy002_RofT.csv` (270 kfps, 2.76 um/px; `R_m` column; the
 mis-scaled `PA1_exp2` file is not used, see PROVENANCE.md). Window: from the R_max frame
-through the third collapse (`imrax.rheometry.joint.free_oscillation_record`). Model: the
+through the third collapse (`imrax.rheometry.events.free_oscillation_record`). Model: the
 laser scene (`imrax.scenes.laser_bubble`), Keller-Miksis wall, energy-equation gas with
 10 points (no vapour; `--vapor` adds the constant saturation vapour pressure), medium
 defaults (water-like, S = 0.056 N/m). Fitted: G, mu (and alpha for QLKV), R_eq, R_max and
@@ -25,7 +25,7 @@ jax.config.update("jax_enable_x64", True)
 import _report  # noqa: E402
 
 from imrax.rheometry import load_csv  # noqa: E402
-from imrax.rheometry.joint import fit_laser, fit_laser_qlkv  # noqa: E402
+from imrax.rheometry.laser import fit_laser, fit_laser_qlkv  # noqa: E402
 from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 
 #: G (1 kPa per unit) and alpha (0.1 per unit) on linear scales: their intervals may reach

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT / "inference"))
 import _report  # noqa: E402
 
 from imrax.rheometry import load_bdt_yang_trial, load_csv  # noqa: E402
-from imrax.rheometry.joint import fit_laser  # noqa: E402
+from imrax.rheometry.laser import fit_laser  # noqa: E402
 from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 
 GROUPS = {

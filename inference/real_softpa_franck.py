@@ -26,7 +26,7 @@ jax.config.update("jax_enable_x64", True)
 import _report  # noqa: E402
 
 from imrax.rheometry import find_collapses, load_csv, load_meta  # noqa: E402
-from imrax.rheometry.joint import fit_laser, fit_laser_qlkv  # noqa: E402
+from imrax.rheometry.laser import fit_laser, fit_laser_qlkv  # noqa: E402
 from imrax.rheometry.transforms import AffineTransform  # noqa: E402
 
 #: G (1 kPa per unit) and alpha (0.1 per unit) on linear scales: this soft gel's G is

@@ -26,7 +26,7 @@ jax.config.update("jax_enable_x64", True)
 
 import imrax  # noqa: E402
 from imrax import cache, rheometry  # noqa: E402
-from imrax.rheometry import joint  # noqa: E402
+from imrax.rheometry import engine, problem  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SERIES = os.path.join(os.path.dirname(HERE), "data", "series")
@@ -52,10 +52,10 @@ def recover(name: str, gas: str) -> dict:
     if qlkv:
         init["alpha"] = 0.5 * truth["stiffening"]
     t0 = time.perf_counter()
-    jm = joint.make_joint_misfit(
+    jm = problem.make_joint_misfit(
         records, models, shared=shared, local=("R0", "t_offset"), rtol=1e-5, atol=1e-7, pad_to=192
     )
-    res = joint.fit_joint(
+    res = engine.fit_joint(
         jm, init, [{"R0": truth["R0_median"], "t_offset": -1e-6}] * len(records), max_iterations=60
     )
     wall = time.perf_counter() - t0

@@ -136,14 +136,14 @@ def test_cli_prints_the_table_and_rejects_bad_lists(report):
 def test_joint_misfit_takes_one_template_per_record(nh):
     """A histotripsy series: each record keeps its own pulse amplitude in the stacked
     misfit; a wrong number of templates is an error naming `model`."""
-    from imrax.rheometry import joint
+    from imrax.rheometry import problem
 
     t = np.linspace(0.0, 10e-6, 21)
     recs = [
         rheometry.from_arrays(t, 1e-6 + 1e-5 * np.sin(np.pi * t / 10e-6) + 1e-7) for _ in range(2)
     ]
     models = [imrax.with_parameters(nh, amplitude=a) for a in (-20e6, -28e6)]
-    jm = joint.make_joint_misfit(recs, models, shared=("G", "mu"), local=("R0", "t_offset"))
+    jm = problem.make_joint_misfit(recs, models, shared=("G", "mu"), local=("R0", "t_offset"))
     np.testing.assert_array_equal(np.asarray(jm.stacked.bubble.forcing.amplitude), [-20e6, -28e6])
     with pytest.raises(ValueError, match="`model` holds 1 templates for 2 records"):
-        joint.make_joint_misfit(recs, models[:1], shared=("G", "mu"), local=("R0", "t_offset"))
+        problem.make_joint_misfit(recs, models[:1], shared=("G", "mu"), local=("R0", "t_offset"))

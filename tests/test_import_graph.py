@@ -17,7 +17,15 @@ SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "imrax"
 LAYERS = [
     (
         "base",
-        ["imrax._checks", "imrax._results", "imrax._table1", "imrax._extras", "imrax._cache"],
+        [
+            "imrax._checks",
+            "imrax._results",
+            "imrax._table1",
+            "imrax._extras",
+            "imrax._cache",
+            "imrax._declared",
+            "imrax._progress",
+        ],
     ),
     (
         "physics components",

@@ -14,7 +14,7 @@ import pytest
 from scipy_reference import vapor_rest_radius
 
 import imrax
-from imrax.rheometry import from_arrays, joint
+from imrax.rheometry import engine, events, from_arrays, laser, problem
 from imrax.scenes import (
     WithVapor,
     laser_bubble,
@@ -243,7 +243,7 @@ def test_bad_input():
 def _synthetic(
     R_max, R_eq, G, mu, *, dt=1e-6, t_end=120e-6, offset=0.4e-6, noise=0.0, seed=0, gas="polytropic"
 ):
-    from imrax.rheometry.losses import simulate_record
+    from imrax.rheometry.problem import simulate_record
 
     b = laser_bubble(R_max, R_eq, imrax.NeoHookean(G, mu), gas=gas)
     t = np.arange(0.0, t_end, dt)
@@ -259,13 +259,13 @@ def _synthetic(
 
 def test_window_rule_starts_at_Rmax_and_stops_at_a_collapse():
     d = _synthetic(250e-6, 30e-6, 2e3, 0.2, t_end=150e-6)
-    w = joint.free_oscillation_record(d, n_collapses=2)
+    w = events.free_oscillation_record(d, n_collapses=2)
     assert float(w.t[0]) == 0.0  # the R_max frame is the new origin
     assert float(w.R[0]) == pytest.approx(float(d.R_max))
     colls = imrax.rheometry.find_collapses(d)
     assert float(w.t[-1]) == pytest.approx(float(d.t[colls[1]] - d.t_Rmax))
     # more collapses asked for than there are: the last one found
-    w9 = joint.free_oscillation_record(d, n_collapses=99)
+    w9 = events.free_oscillation_record(d, n_collapses=99)
     assert float(w9.t[-1]) == pytest.approx(float(d.t[colls[-1]] - d.t_Rmax))
 
 
@@ -285,10 +285,10 @@ def test_joint_residuals_vanish_at_the_truth_and_padding_does_not_count():
         _synthetic(R_max, R_eq, 3e3, 0.15, t_end=150e-6, offset=off)
         for R_max, R_eq, off, _ in cases
     ]
-    recs = [joint.free_oscillation_record(d, n) for d, (*_, n) in zip(raw, cases)]
+    recs = [events.free_oscillation_record(d, n) for d, (*_, n) in zip(raw, cases)]
     assert len(recs[1]) < len(recs[0])
     tmpl = laser_bubble(260e-6, 32e-6, imrax.NeoHookean(3e3, 0.15), gas="polytropic")
-    jm = joint.make_joint_misfit(recs, tmpl)
+    jm = problem.make_joint_misfit(recs, tmpl)
     assert jm.n_params == 2 + 2 * 3 and jm.n_frames == len(recs[0]) + len(recs[1])
     # truth: the record clock starts at its R_max frame, so t_offset = offset + t(frame)
     truth = {("shear_modulus", None): 3e3, ("viscosity", None): 0.15}
@@ -301,14 +301,14 @@ def test_joint_residuals_vanish_at_the_truth_and_padding_does_not_count():
         [float(jm.transform(n, k).inverse(jnp.asarray(truth[(n, k)]))) for n, k in names]
     )
     jm_c = dataclasses.replace(jm, names=("", ""))  # as fit_joint calls it
-    r = np.asarray(joint._joint_residuals(z, jm_c))
+    r = np.asarray(engine.record_residuals(z, jm_c))
     w = np.asarray(jm.stacked.weights) > 0
     assert np.max(np.abs(r[w])) < 1e-3  # relative to R_max
     assert np.all(r[~w] == 0.0)
-    dG = np.asarray(joint._joint_residuals(z.at[0].add(0.3), jm_c))  # G x e^0.3
+    dG = np.asarray(engine.record_residuals(z.at[0].add(0.3), jm_c))  # G x e^0.3
     assert np.all(np.max(np.abs(dG - r), axis=1) > 5e-3)
     i = names.index(("R0", 1))
-    dR = np.asarray(joint._joint_residuals(z.at[i].add(0.1), jm_c))  # R_eq[1] x e^0.1
+    dR = np.asarray(engine.record_residuals(z.at[i].add(0.1), jm_c))  # R_eq[1] x e^0.1
     np.testing.assert_allclose(dR[0], r[0], rtol=0, atol=1e-12)
     assert np.max(np.abs(dR[1] - r[1])) > 1e-3  # (record 1 ends at its first collapse)
 
@@ -326,7 +326,7 @@ def test_joint_fit_recovers_synthetic_records():
     ]
     # a small grid that does not hold the truth (2 x 2 gel points, 4 R_eq factors) and one
     # start, to keep this test short; the studies use the default grid and 3 starts
-    res = joint.fit_laser(
+    res = laser.fit_laser(
         recs,
         "nh",
         gas="polytropic",

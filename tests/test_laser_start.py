@@ -18,7 +18,7 @@ import pytest
 import imrax
 from imrax.rheometry import RadiusData, load_csv, real_data_dir
 from imrax.rheometry.events import frame_noise, peak_from_frames, peak_window
-from imrax.rheometry.joint import fit_laser
+from imrax.rheometry.laser import fit_laser
 
 R_MAX, R_EQ, G, MU = 300e-6, 40e-6, 5e3, 0.05
 
@@ -89,7 +89,7 @@ def test_fit_with_start_from_frames_covers_the_truth():
 def test_qlkv_from_the_nh_optimum_is_no_worse_than_nh():
     """QLKV nests NH (alpha = 0): started from the NH optimum, the QLKV fit's loss cannot
     exceed NH's; on an NH record its alpha interval holds 0 and G, mu cover the truth."""
-    from imrax.rheometry.joint import fit_laser_qlkv
+    from imrax.rheometry.laser import fit_laser_qlkv
 
     d, _ = _record(0.4, noise=0.5e-6, seed=11, n=70)
     kw = dict(n_collapses=2, gas="energy", n_points=8, start="frames", rtol=1e-7)

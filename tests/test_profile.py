@@ -60,7 +60,7 @@ def test_the_refits_are_optima_on_their_constraint(nh_fit, nh_profiles):
     for j in range(0, prof.psi.size, 3):
         z = prof.z[j]
         assert z[k] == pytest.approx(prof.psi[j], abs=1e-12)
-        r, J = engine._jacobian(jnp.asarray(z), problem)
+        r, J = engine.jacobian(jnp.asarray(z), problem)
         r, J = np.asarray(r), np.asarray(J)
         # (a vmapped solve and a single one agree to the solver tolerance)
         assert (r @ r - rss_opt) / s2 == pytest.approx(prof.deviance[j], rel=1e-5, abs=1e-5)
@@ -137,7 +137,7 @@ def test_the_elastic_pressure_is_profiled_on_its_curved_constraint(nh_fit):
     for j in range(0, prof.psi.size, 3):
         z = jnp.asarray(prof.z[j])
         assert float(ln_stress(z)) == pytest.approx(prof.psi[j], abs=1e-10)
-        r, J = engine._jacobian(z, problem)
+        r, J = engine.jacobian(z, problem)
         g = np.asarray(J).T @ np.asarray(r)
         n = np.asarray(jax.grad(ln_stress)(z))
         T = np.linalg.svd(n[None, :])[2][1:]  # the constraint's tangent space

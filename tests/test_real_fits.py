@@ -18,14 +18,17 @@ import pytest
 
 import imrax
 from imrax.rheometry import (
+    engine,
+    events,
     find_collapses,
     from_arrays,
-    joint,
+    laser,
     load_bdt_yang_trial,
     load_collapse_table,
     load_csv,
     load_meta,
     make_misfit,
+    problem,
     real_data_dir,
 )
 from imrax.rheometry.transforms import AffineTransform
@@ -49,7 +52,7 @@ def _softpa():
 
 def _rms_at(data, bubble, t_offset, n_collapses=3):
     """RMS misfit (relative to R_max) of `bubble` on the window of `data`."""
-    w = joint.free_oscillation_record(data, n_collapses)
+    w = events.free_oscillation_record(data, n_collapses)
     t = np.asarray(w.t)
     ts = np.clip(t + t_offset, 0.0, None)
     tr = imrax.simulate(bubble, float(ts[-1]), ts=ts)
@@ -65,18 +68,18 @@ def _rms_at(data, bubble, t_offset, n_collapses=3):
 def test_window_rule_on_real_records():
     soft = _softpa()
     meta = load_meta(REAL / "softpa_franck_da" / "A_E2_002_meta.csv")
-    w = joint.free_oscillation_record(soft, 3)
+    w = events.free_oscillation_record(soft, 3)
     # from the R_max frame (CSV row 31) through the third collapse (row tloc3 = 97)
     assert float(w.t[0]) == 0.0 and float(w.R[0]) == pytest.approx(float(soft.R_max))
     assert len(w) == meta["tloc3"] - 31 + 1
     est = _estrada()
-    we = joint.free_oscillation_record(est, 3)
+    we = events.free_oscillation_record(est, 3)
     ce = find_collapses(est)
     assert float(we.t[-1]) == pytest.approx(float(est.t[ce[2]] - est.t_Rmax))
     # growth-free: no frame before R_max, and the radius at the window's start is R_max
     assert np.all(np.asarray(we.t) >= 0) and float(we.R[0]) == float(est.R_max)
     peg = load_bdt_yang_trial(REAL / "bdt_yang" / "PEG8K_water", 4)
-    wp = joint.free_oscillation_record(peg, 3)
+    wp = events.free_oscillation_record(peg, 3)
     assert 30 < len(wp) < 120 and float(wp.t[-1]) > 0
 
 
@@ -106,7 +109,7 @@ def test_estrada_study_optimum_reproduces_the_record():
     )
     rms = _rms_at(est, opt, 4.005e-6)
     assert rms < 0.015
-    tail = joint.guess_equilibrium_radius(est)
+    tail = events.guess_equilibrium_radius(est)
     assert 44e-6 < tail < 50e-6
     worse = _rms_at(est, imrax.with_parameters(opt, R0=tail), 4.005e-6)
     assert worse > 3 * rms
@@ -122,7 +125,7 @@ def test_softpa_meta_R_eq_lies_between_the_two_vapour_limits():
     soft = _softpa()
     meta = load_meta(REAL / "softpa_franck_da" / "A_E2_002_meta.csv")
     R_eq = float(meta["Req_m"])
-    w = joint.free_oscillation_record(soft, 2)
+    w = events.free_oscillation_record(soft, 2)
     t, R = np.asarray(w.t), np.asarray(w.R)
     i1 = int(find_collapses(w)[0])
     data_rebound = float(R[i1:].max())
@@ -186,7 +189,7 @@ def test_peg_first_collapse_is_slower_than_a_newtonian_liquid_allows():
     medium = imrax.Medium(surface_tension=0.070)
     for i in (2, 3, 4, 5, 6):
         d = load_bdt_yang_trial(REAL / "bdt_yang" / "PEG8K_water", i)
-        w = joint.free_oscillation_record(d, 3)
+        w = events.free_oscillation_record(d, 3)
         R_max = float(d.R_max)
         tR = float(rayleigh_collapse_time(R_max, medium))
         data = float(w.t[find_collapses(w)[0]]) / tR
@@ -205,17 +208,17 @@ def test_peg_first_collapse_is_slower_than_a_newtonian_liquid_allows():
 @pytest.mark.slow
 def test_joint_fit_of_one_record_matches_fit_lm_and_laplace():
     from imrax.rheometry import fit_lm
-    from imrax.rheometry.losses import simulate_record
+    from imrax.rheometry.problem import simulate_record
 
     truth = dict(shear_modulus=2e3, viscosity=0.12, R0=30e-6, start_radius=250e-6)
     tmpl = laser_bubble(250e-6, 30e-6, imrax.NeoHookean(2e3, 0.12), gas="polytropic")
     t = np.arange(0.0, 60e-6, 1e-6)
     R = simulate_record(tmpl, t, offset=0.3e-6)
     R = R + np.random.default_rng(1).normal(0.0, 1.5e-6, R.shape)
-    w = joint.free_oscillation_record(from_arrays(t, R, name="syn"), 2)
+    w = events.free_oscillation_record(from_arrays(t, R, name="syn"), 2)
     init = dict(truth, shear_modulus=2.4e3, viscosity=0.1, R0=32e-6, t_offset=0.0)
-    jm = joint.make_joint_misfit([w], tmpl)
-    res_j = joint.fit_joint(
+    jm = problem.make_joint_misfit([w], tmpl)
+    res_j = engine.fit_joint(
         jm,
         {k: init[k] for k in ("shear_modulus", "viscosity")},
         [{k: init[k] for k in ("R0", "start_radius", "t_offset")}],
@@ -246,7 +249,7 @@ def test_joint_fit_of_one_record_matches_fit_lm_and_laplace():
 @needs_real
 @pytest.mark.slow
 def test_estrada_nh_fit_small():
-    res = joint.fit_laser(_estrada(), "nh", gas="energy", n_points=6)
+    res = laser.fit_laser(_estrada(), "nh", gas="energy", n_points=6)
     p = res.sections()
     assert res.converged, res.message
     assert res.sigma < 0.02  # RMS below 2 % of R_max over three collapses
@@ -268,7 +271,7 @@ def test_estrada_nh_fit_small():
 )
 def test_softpa_fitted_R_eq_agrees_with_meta():
     meta = load_meta(REAL / "softpa_franck_da" / "A_E2_002_meta.csv")
-    res = joint.fit_laser(_softpa(), "nh", gas="energy", n_points=6)
+    res = laser.fit_laser(_softpa(), "nh", gas="energy", n_points=6)
     R_eq = res.sections()["records"][0]["R0"]
     assert R_eq == pytest.approx(float(meta["Req_m"]), rel=0.10)
 
@@ -280,8 +283,8 @@ def test_peg_G_consistent_with_zero_small():
     # (most others prefer G < 0) and mu is not consistent across trials: see the report of
     # inference/real_bdt_yang_peg.py.
     d = load_bdt_yang_trial(REAL / "bdt_yang" / "PEG8K_water", 4)
-    guess = min(joint.guess_equilibrium_radius(d), float(d.R_max) / 4)
-    res = joint.fit_laser(
+    guess = min(events.guess_equilibrium_radius(d), float(d.R_max) / 4)
+    res = laser.fit_laser(
         d,
         "nh",
         gas="energy",
@@ -313,7 +316,7 @@ def test_brown_joint_fit_of_two_traces_small():
         d, s, _ = study.load(REAL, stem)
         recs.append(d)
         noise.append(s)
-    res = joint.fit_laser(recs, "nh", gas="energy", n_points=6, noise=noise, n_starts=1)
+    res = laser.fit_laser(recs, "nh", gas="energy", n_points=6, noise=noise, n_starts=1)
     assert res.converged, res.message
     assert np.all(res.record_sigma() < 3.0)
     mu = res.table()[1]

@@ -108,7 +108,7 @@ def test_misfit_gradients_match_finite_differences():
     z = m.space.to_unconstrained(x) + jnp.array([0.2, -0.1, 0.15, -0.2, 0.7])
     loss = eqx.filter_jit(rh.loss)
     g = np.asarray(eqx.filter_jit(jax.grad(rh.loss))(z, m))
-    r, J = fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
+    r, J = fitmod.engine.jacobian(z, fitmod.engine.as_problem(m))
     J = np.asarray(J)
     h = 1e-4
     resid = eqx.filter_jit(rh.residuals)
@@ -133,7 +133,7 @@ def test_evaluation_counts_and_window():
     assert float(grow.t_window) == pytest.approx(float(d.t_Rmax))
     z = m.space.to_unconstrained({**_truth("agarose-1.0-nh"), "t_offset": -0.7e-6})
     rh.reset_counts()
-    fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
+    fitmod.engine.jacobian(z, fitmod.engine.as_problem(m))
     eqx.filter_jit(rh.residuals)(z, m)
     assert rh.counts() == {"solves": 2, "jacobians": 1, "gradients": 0}
     with pytest.raises(ValueError, match="collapse"):
@@ -266,14 +266,14 @@ def test_one_record_is_the_engine_with_k_1_and_a_joint_fit_agrees(noisy_nh):
     residuals and Jacobian; and a joint fit of that record alone (G, mu shared; R0 and
     the offset per record) reaches the same optimum with the same standard errors, in the
     same result type with the same shared and per-record sections."""
-    from imrax.rheometry import engine, joint
+    from imrax.rheometry import engine, problem
 
     name, d, m, init, single = noisy_nh
-    r, J = engine._jacobian(jnp.asarray(single.z), engine.as_problem(single.misfit))
+    r, J = engine.jacobian(jnp.asarray(single.z), engine.as_problem(single.misfit))
     np.testing.assert_allclose(np.asarray(r), single.residuals, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(J), single.jacobian, rtol=1e-9, atol=1e-12)
     win = d.window(t_max=float(m.t_window))
-    jm = joint.make_joint_misfit(
+    jm = problem.make_joint_misfit(
         [win],
         m.bubble,
         shared=("G", "mu"),
@@ -284,7 +284,7 @@ def test_one_record_is_the_engine_with_k_1_and_a_joint_fit_agrees(noisy_nh):
         pad_to=128,
     )
     lines = []
-    res = joint.fit_joint(
+    res = engine.fit_joint(
         jm,
         {"G": init["shear_modulus"], "mu": init["viscosity"]},
         [{"R0": init["R0"], "t_offset": single.params["t_offset"] + 0.2 * DT}],
@@ -355,7 +355,7 @@ def test_unidentified_direction_gets_a_wide_interval():
     d = _record(name, offset=-0.5e-6, noise=0.01, seed=5)
     m = rh.make_misfit(d, "qlkv", **FAST)
     z = m.space.to_unconstrained({**_truth(name), "t_offset": -0.5e-6})
-    _, J = fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
+    _, J = fitmod.engine.jacobian(z, fitmod.engine.as_problem(m))
     w = np.asarray(m.weights) > 0
     r = np.where(w, 0.01 * np.random.default_rng(5).standard_normal(w.size), 0.0)
     fake = fitmod._make_result(m, np.asarray(z), r, J, 1, True, "t", 0, 0, {}, None, "")
@@ -474,7 +474,7 @@ def test_energy_gradients_match_finite_differences():
     truth = _records()[name]
     x = {k: truth[k] for k in ("shear_modulus", "stiffening", "viscosity", "R0", "t_offset")}
     z = m.space.to_unconstrained(x) + jnp.array([0.2, -0.1, 0.15, -0.2, 0.7])
-    r, J = fitmod.engine._jacobian(z, fitmod.engine.as_problem(m))
+    r, J = fitmod.engine.jacobian(z, fitmod.engine.as_problem(m))
     g = np.asarray(eqx.filter_jit(jax.grad(rh.loss))(z, m))
     np.testing.assert_allclose(np.asarray(J).T @ np.asarray(r), g, rtol=1e-6, atol=1e-10)
     resid = eqx.filter_jit(rh.residuals)

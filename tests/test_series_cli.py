@@ -344,7 +344,7 @@ def test_a_per_record_amplitude_scale_recovers_a_hydrophone_error():
     """The engine's per-record parameters can include the pulse amplitude (a hydrophone's
     calibration error): record 2 was driven 5 % harder than its recorded amplitude, and the
     joint fit, started at the recorded amplitudes, finds it (noise-free, polytropic gas)."""
-    from imrax.rheometry import AffineTransform, joint
+    from imrax.rheometry import AffineTransform, engine, problem
 
     base = imrax.preset("agarose-1.0-nh", gas="polytropic")
     true, known = [-20e6, -31.5e6], [-20e6, -30e6]
@@ -362,7 +362,7 @@ def test_a_per_record_amplitude_scale_recovers_a_hydrophone_error():
         keep = R > 0.01 * R.max()
         recs.append(rh.from_arrays(t[keep], R[keep], name=f"r{k}"))
     models = [imrax.with_parameters(base, amplitude=a) for a in known]
-    jm = joint.make_joint_misfit(
+    jm = problem.make_joint_misfit(
         recs,
         models,
         shared=("G", "mu"),
@@ -373,7 +373,7 @@ def test_a_per_record_amplitude_scale_recovers_a_hydrophone_error():
         atol=1e-11,
         pad_to=128,
     )
-    res = joint.fit_joint(
+    res = engine.fit_joint(
         jm,
         {"G": 25e3, "mu": 0.12},
         [{"R0": 1.3e-6, "t_offset": -0.5e-6, "amplitude": a} for a in known],

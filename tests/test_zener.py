@@ -183,7 +183,7 @@ def test_sparsity_pattern_with_gel_state():
 def test_zener_declares_what_a_fit_estimates():
     """The fit's default parameters of a Zener bubble are its declared ones plus R0 and the
     time offset; an invalid relaxation time is refused by name."""
-    from imrax.rheometry.losses import default_parameters
+    from imrax.rheometry.problem import default_parameters
 
     b = _zener(1e-7, kind="nh")[0]
     assert default_parameters(b) == (

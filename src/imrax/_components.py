@@ -84,12 +84,11 @@ def gel_class(model) -> type:
     return getattr(importlib.import_module(".gel", __package__), name)
 
 
-def gel_of(model, shear_modulus, stiffening, viscosity):
-    """The gel named `model` with these Kelvin-Voigt values; a Zener gel gets its class's
-    initial relaxation time (`GELS[model].initial`), a Newtonian one the viscosity only."""
+def gel_of(model, **values):
+    """The gel named `model` (one of `GELS`) with the given values of its parameters (flat
+    names, SI units); a parameter not given takes its declared start
+    (`AbstractGel.parameters`), and a value the gel has no parameter for is ignored (a
+    Newtonian gel takes only the viscosity of `shear_modulus=, stiffening=, viscosity=`)."""
     cls = gel_class(model)
-    values = {"shear_modulus": shear_modulus, "stiffening": stiffening, "viscosity": viscosity}
-    values.update(
-        {k: v for k, v in (getattr(cls, "initial", None) or {}).items() if k not in values}
-    )
-    return cls(**{k: values[k] for k in cls.fitted})
+    start = dict(cls.initial)
+    return cls(**{k: values.get(k, start[k]) for k in cls.fitted})

@@ -53,7 +53,7 @@ def preset(
     bubble = Bubble(
         R0=R0,
         medium=Medium(),
-        gel=gel_of(key[1], G, a, mu),
+        gel=gel_of(key[1], shear_modulus=G, stiffening=a, viscosity=mu),
         gas=gas_of(gas, n_points),
         forcing=HistotripsyPulse(),
         wall=wall_of(wall),

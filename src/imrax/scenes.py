@@ -204,6 +204,6 @@ def preset(
     if name not in LASER_PRESETS:
         raise ValueError(f"unknown laser scene {name!r}; valid names: {', '.join(LASER_PRESETS)}.")
     model, G, a, mu, R_max, R_eq = LASER_PRESETS[name]
-    gel = gel_of(model, G, a, mu)
+    gel = gel_of(model, shear_modulus=G, stiffening=a, viscosity=mu)
     bubble = laser_bubble(R_max, R_eq, gel, vapor=vapor, gas=gas, n_points=n_points, wall=wall)
     return with_parameters(bubble, **overrides) if overrides else bubble

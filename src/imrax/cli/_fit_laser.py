@@ -11,10 +11,6 @@ from typing import Any
 
 from ._fit_shared import parse_init, read_record, write_json
 
-#: G (1 kPa per unit) and alpha (0.1 per unit) on linear scales in laser fits: their
-#: intervals may reach 0 (no elasticity; the NH limit) instead of an unbounded log interval.
-_LASER_LINEAR = {"shear_modulus": 1e3, "stiffening": 0.1}
-
 
 def run(args: argparse.Namespace) -> int:
     from ._common import UserError
@@ -53,11 +49,15 @@ def run(args: argparse.Namespace) -> int:
         if args.protocol == "imrax"
         else {"start": "frame", "R_eq": "tail", "initial_gas": "imr"}
     )
-    from ..rheometry.joint import laser_template
-    from ..rheometry.losses import gel_parameters
+    from .._components import gel_class
 
-    fitted = gel_parameters(laser_template(args.model))
-    transforms = {n: AffineTransform(0.0, v) for n, v in _LASER_LINEAR.items() if n in fitted}
+    # the parameters a laser fit puts on a linear scale (G, alpha: their intervals may
+    # reach 0, the NH limit, instead of an unbounded log interval), as the gel declares
+    transforms = {
+        p.name: AffineTransform(0.0, p.linear_scale)
+        for p in gel_class(args.model).parameters
+        if p.linear_scale is not None
+    }
     if args.R_eq is not None:
         protocol["R_eq"] = None if args.R_eq == "fit" else "tail"
         if protocol["R_eq"] is None and protocol["initial_gas"] == "imr":

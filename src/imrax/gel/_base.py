@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+
+from .._declared import Parameter
 
 
 class StressIntegral(NamedTuple):
@@ -40,15 +44,23 @@ class AbstractGel(eqx.Module):
       relaxing) radial deviatoric stress at radius `r`, whose Lagrangian hoop stretch is
       `stretch`.
 
-    A gel declares what a rheometry fit estimates of it: `fitted`, the names of its material
-    parameters (fields), and `initial`, a generic starting value of each (SI units). A gel
-    without `fitted` cannot be fitted (the fit says so, rather than fitting a guess of its
-    parameters).
+    A gel declares what a rheometry fit estimates of it, once: `parameters`, one
+    [`imrax.Parameter`][] per fitted material parameter (a field: its label, unit, aliases,
+    default transform, start, default prior and laser-grid axis). `fitted` (their names) and
+    `initial` (their starts, SI units) are derived from it. A gel without `parameters`
+    cannot be fitted (the fit says so, rather than fitting a guess of its parameters).
     """
 
+    parameters: ClassVar[tuple[Parameter, ...]] = ()
     fitted: ClassVar[tuple[str, ...] | None] = None
-    initial: ClassVar[dict] = {}
+    initial: ClassVar[Mapping[str, float]] = MappingProxyType({})
     n_state: ClassVar[int] = 0
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "parameters" in cls.__dict__:  # derived from the declaration, never written twice
+            cls.fitted = tuple(p.name for p in cls.parameters)
+            cls.initial = MappingProxyType({p.name: p.start for p in cls.parameters})
 
     # ---- state ---------------------------------------------------------------------------
     def initial_state(self, R0):

@@ -8,6 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._checks import check_nonnegative
+from .._declared import VISCOSITY, Parameter
 from ._base import AbstractKelvinVoigt
 
 
@@ -20,8 +21,7 @@ class Newtonian(AbstractKelvinVoigt):
     """
 
     viscosity: jnp.ndarray = eqx.field(default=1e-3, converter=jnp.asarray)
-    fitted: ClassVar[tuple[str, ...]] = ("viscosity",)
-    initial: ClassVar[dict] = {"viscosity": 0.1}
+    parameters: ClassVar[tuple[Parameter, ...]] = (VISCOSITY,)
 
     def __check_init__(self):
         check_nonnegative(self.viscosity, "viscosity", " Pa s")

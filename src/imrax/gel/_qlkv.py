@@ -8,6 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._checks import check_nonnegative
+from .._declared import SHEAR_MODULUS, STIFFENING, VISCOSITY, Parameter
 from ._base import AbstractKelvinVoigt
 
 
@@ -44,8 +45,7 @@ class QuadraticKelvinVoigt(AbstractKelvinVoigt):
     shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
     stiffening: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
-    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "stiffening", "viscosity")
-    initial: ClassVar[dict] = {"shear_modulus": 2e3, "stiffening": 0.02, "viscosity": 0.1}
+    parameters: ClassVar[tuple[Parameter, ...]] = (SHEAR_MODULUS, STIFFENING, VISCOSITY)
 
     def __init__(self, shear_modulus, stiffening, viscosity):
         self.shear_modulus = shear_modulus
@@ -83,8 +83,7 @@ class NeoHookean(AbstractKelvinVoigt):
 
     shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
-    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "viscosity")
-    initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1}
+    parameters: ClassVar[tuple[Parameter, ...]] = (SHEAR_MODULUS, VISCOSITY)
 
     def __init__(self, shear_modulus, viscosity):
         self.shear_modulus = shear_modulus

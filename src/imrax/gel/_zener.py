@@ -23,6 +23,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._checks import check_nonnegative, check_positive
+from .._declared import RELAXATION_TIME, SHEAR_MODULUS, STIFFENING, VISCOSITY, Parameter
 from ._base import AbstractGel
 from ._qlkv import _qlkv_integral, _qlkv_stress
 
@@ -78,18 +79,12 @@ class QuadraticZener(_AbstractZener):
     stiffening: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
-    fitted: ClassVar[tuple[str, ...]] = (
-        "shear_modulus",
-        "stiffening",
-        "viscosity",
-        "relaxation_time",
+    parameters: ClassVar[tuple[Parameter, ...]] = (
+        SHEAR_MODULUS,
+        STIFFENING,
+        VISCOSITY,
+        RELAXATION_TIME,
     )
-    initial: ClassVar[dict] = {
-        "shear_modulus": 2e3,
-        "stiffening": 0.02,
-        "viscosity": 0.1,
-        "relaxation_time": 1e-6,
-    }
 
     def __check_init__(self):
         check_nonnegative(self.shear_modulus, "shear_modulus", " Pa")
@@ -114,8 +109,7 @@ class NeoHookeanZener(_AbstractZener):
     shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
-    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "viscosity", "relaxation_time")
-    initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1, "relaxation_time": 1e-6}
+    parameters: ClassVar[tuple[Parameter, ...]] = (SHEAR_MODULUS, VISCOSITY, RELAXATION_TIME)
 
     def __check_init__(self):
         check_nonnegative(self.shear_modulus, "shear_modulus", " Pa")

@@ -1,4 +1,4 @@
-"""The rheometry-inversion API: measured data, losses, fits and uncertainty."""
+"""The rheometry-inversion API: measured data, the problem, fits and uncertainty."""
 
 from . import posterior as posterior
 from . import profile as profile
@@ -32,16 +32,14 @@ from .fit import fit_multistart as fit_multistart
 from .fit import fit_optax as fit_optax
 from .fit import fit_schedule as fit_schedule
 from .fit import guess_offset as guess_offset
-from .fit import lbfgs as lbfgs
-from .losses import Misfit as Misfit
-from .losses import counts as counts
-from .losses import loss as loss
-from .losses import make_misfit as make_misfit
-from .losses import reset_counts as reset_counts
-from .losses import residuals as residuals
-from .losses import residuals_fwd as residuals_fwd
-from .losses import simulate_record as simulate_record
-from .losses import value_and_jacobian as value_and_jacobian
+from .problem import Misfit as Misfit
+from .problem import counts as counts
+from .problem import loss as loss
+from .problem import make_misfit as make_misfit
+from .problem import reset_counts as reset_counts
+from .problem import residuals as residuals
+from .problem import simulate_record as simulate_record
+from .problem import value_and_jacobian as value_and_jacobian
 from .series import SeriesRecord as SeriesRecord
 from .series import check_amplitudes as check_amplitudes
 from .series import failed_records as failed_records

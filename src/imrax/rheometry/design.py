@@ -39,7 +39,7 @@ from .._cache import cached
 from .._checks import _concrete
 from .._parameters import parameter_names, with_parameters
 from .._solve import simulate
-from .losses import default_parameters, make_misfit, value_and_jacobian
+from .problem import default_parameters, make_misfit, value_and_jacobian
 from .records import from_arrays
 from .transforms import LABELS, LogTransform, canonical_name
 

@@ -25,8 +25,10 @@ Progress (iteration, loss) can be reported to the host after every iteration.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import equinox as eqx
 import jax
@@ -34,24 +36,32 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import optimistix as optx
+from jax.typing import ArrayLike
 
 from .. import _cache
 from .._results import code_of
-from .losses import (
+from .problem import (
+    JointMisfit,
     Misfit,
     _count,
     _raw_residuals,
     counts,
+    reset_counts,
     residuals,
+    unreached_frames,
     value_and_jacobian,
 )
-from .problem import JointMisfit
+from .result import FitResult
+from .transforms import canonical_name
 
 __all__ = [
     "LevenbergMarquardt",
     "Solution",
     "Subspace",
     "as_problem",
+    "fit_joint",
+    "jacobian",
+    "record_residuals",
     "problem_residuals",
     "problem_loss",
     "solve",
@@ -62,7 +72,7 @@ __all__ = [
 # The problem's residuals and Jacobian
 
 
-def as_problem(misfit: Misfit):
+def as_problem(misfit: Misfit) -> JointMisfit:
     """The single-record misfit as a problem with $K = 1$ (every parameter shared)."""
     stacked = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], misfit)
     return JointMisfit(
@@ -83,7 +93,7 @@ def _per_record_residuals(problem, z):
 
 
 @eqx.filter_custom_jvp
-def problem_residuals(z, problem):
+def problem_residuals(z: ArrayLike, problem: JointMisfit) -> jax.Array:
     r"""The stacked residuals of every record, shape `(K n,)` (padded frames are 0). Under
     `jax.jvp` / `jax.linearize` the Jacobian is one forward-mode solve per record with
     $s + l$ tangents ([`imrax.rheometry.value_and_jacobian`][], vmapped over records),
@@ -110,7 +120,14 @@ def _problem_residuals_jvp(primals, tangents):
     return r.reshape(-1), jnp.einsum("knp,kp->kn", Jk, problem.per_record(tz)).reshape(-1)
 
 
-def problem_loss(z, problem):
+@eqx.filter_jit
+def record_residuals(z: ArrayLike, problem: JointMisfit) -> jax.Array:
+    """The residuals of every record of `problem` at `z`, shape `(K, n)` (host or traced;
+    no Jacobian rule: for perturbed problems, e.g. finite differences in a held value)."""
+    return _per_record_residuals(problem, z)
+
+
+def problem_loss(z: ArrayLike, problem: JointMisfit) -> jax.Array:
     r"""$\tfrac12\lVert r(z)\rVert^2$, reverse-mode differentiable (through diffrax)."""
     zk = problem.per_record(z)
     r = jax.vmap(residuals)(zk, problem.stacked)
@@ -139,7 +156,7 @@ class Subspace(eqx.Module):
     curve: Callable[[jax.Array, jax.Array], jax.Array] | None = None
 
     @property
-    def stacked(self):
+    def stacked(self) -> Misfit:
         return self.problem.stacked
 
     @property
@@ -150,7 +167,7 @@ class Subspace(eqx.Module):
     def n_params(self) -> int:
         return int(self.basis.shape[1])
 
-    def full(self, w):
+    def full(self, w: jax.Array) -> jax.Array:
         """The full parameter vector $z_0 + B w$ (moved onto the curve, if any)."""
         z = self.origin + self.basis @ w
         return z if self.curve is None else self.curve(z, self.origin)
@@ -170,7 +187,7 @@ def _loss(z, problem):
 
 
 @eqx.filter_jit
-def _jacobian(z, problem):
+def jacobian(z: jax.Array, problem: JointMisfit | Subspace) -> tuple[jax.Array, jax.Array]:
     """`(r, J)`: the stacked residuals and the Jacobian `(K n, P)` at `z` (`(K n, Q)`, in
     the free coordinates, for a [`imrax.rheometry.engine.Subspace`][])."""
     r, lin = jax.linearize(lambda zz: _residuals(zz, problem), z)
@@ -181,7 +198,9 @@ def _jacobian(z, problem):
 # Levenberg-Marquardt with a statistical stop
 
 
-def identified_decrement(r, J, n_frames, identified_se=1.0):
+def identified_decrement(
+    r: jax.Array, J: jax.Array, n_frames: ArrayLike, identified_se: float = 1.0
+) -> jax.Array:
     """Traceable: the Gauss-Newton step left at the point, in standard errors, over the
     directions whose standard error (in z) is below `identified_se`."""
     p = J.shape[-1]
@@ -193,7 +212,7 @@ def identified_decrement(r, J, n_frames, identified_se=1.0):
     return jnp.sqrt(jnp.sum(jnp.where(ident, proj**2, 0.0)) / jnp.maximum(s2, 1e-300))
 
 
-def gn_decrement(r, J, n_frames, identified_se=1.0) -> float:
+def gn_decrement(r: ArrayLike, J: ArrayLike, n_frames: int, identified_se: float = 1.0) -> float:
     """Host-side [`imrax.rheometry.engine.identified_decrement`][] (inf when the Jacobian
     is not finite)."""
     J = np.asarray(J, dtype=np.float64)
@@ -261,12 +280,12 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
 
     def __init__(
         self,
-        rtol=1e-8,
-        atol=1e-8,
-        decrement_tol=0.1,
-        identified_se=1.0,
-        good_ratio=0.99,
-        marquardt=False,
+        rtol: float = 1e-8,
+        atol: float = 1e-8,
+        decrement_tol: float = 0.1,
+        identified_se: float = 1.0,
+        good_ratio: float = 0.99,
+        marquardt: bool = False,
     ):
         self.rtol = rtol
         self.atol = atol
@@ -291,25 +310,23 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
 # Progress
 
 
-_PROGRESS: list = []
-
-
-def _emit(loss):
-    if _PROGRESS:
-        fn, counter = _PROGRESS[-1]
-        counter[0] += 1
-        loss = np.asarray(loss)
-        fn(
-            f"iteration {counter[0]}: loss {float(np.min(loss)):.6g}"
-            + (f" (best of {loss.size} starts)" if loss.size > 1 else "")
-        )
+def _emit(report, count, loss):
+    """Host side of a progress report: one line per iteration (the lowest loss of a batch
+    of starts)."""
+    loss = np.asarray(loss)
+    report(
+        f"iteration {int(np.max(count))}: loss {float(np.min(loss)):.6g}"
+        + (f" (best of {loss.size} starts)" if loss.size > 1 else "")
+    )
 
 
 class _Reporting(eqx.Module):
-    """Wraps a solver: after each iteration the host hears the loss (dropped from
-    programs traced for the program cache, which cannot hold callbacks)."""
+    """Wraps a solver: after each iteration the host hears the iteration count (carried in
+    the state) and the loss, through `report` (dropped from programs traced for the program
+    cache, which cannot hold callbacks)."""
 
     solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser
+    report: Callable[[str], object] = eqx.field(static=True)
 
     @property
     def rtol(self):
@@ -323,23 +340,25 @@ class _Reporting(eqx.Module):
     def norm(self):
         return self.solver.norm
 
-    def init(self, *a, **k):
-        return self.solver.init(*a, **k)
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        inner = self.solver.init(fn, y, args, options, f_struct, aux_struct, tags)
+        return inner, jnp.zeros((), dtype=jnp.int32)
 
     def step(self, fn, y, args, options, state, tags):
-        out = self.solver.step(fn, y, args, options, state, tags)
-        new_state = out[1]
-        f = getattr(getattr(new_state, "f_info", None), "residual", None)
-        loss = 0.5 * jnp.sum(f**2) if f is not None else getattr(new_state, "f", jnp.nan)
+        inner, count = state
+        y, inner, aux = self.solver.step(fn, y, args, options, inner, tags)
+        count = count + 1
+        f = getattr(getattr(inner, "f_info", None), "residual", None)
+        loss = 0.5 * jnp.sum(f**2) if f is not None else getattr(inner, "f", jnp.nan)
         if not _cache.exporting():
-            jax.debug.callback(_emit, loss)
-        return out
+            jax.debug.callback(functools.partial(_emit, self.report), count, loss)
+        return y, (inner, count), aux
 
-    def terminate(self, *a, **k):
-        return self.solver.terminate(*a, **k)
+    def terminate(self, fn, y, args, options, state, tags):
+        return self.solver.terminate(fn, y, args, options, state[0], tags)
 
-    def postprocess(self, *a, **k):
-        return self.solver.postprocess(*a, **k)
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return self.solver.postprocess(fn, y, aux, args, options, state[0], tags, result)
 
 
 class _ReportingLS(_Reporting, optx.AbstractLeastSquaresSolver):
@@ -369,7 +388,7 @@ def _core(z0, problem, solver, max_iterations, scaled):
         # Marquardt's scaling, fixed at the start: the solver works in u = z * |J_j|, in
         # which every column of the Jacobian has unit norm, so that optimistix's
         # (identity) damping treats well and poorly determined parameters alike
-        _, J0 = _jacobian(z0, problem)
+        _, J0 = jacobian(z0, problem)
         norms = jnp.sqrt(jnp.sum(jnp.where(jnp.isfinite(J0), J0, 0.0) ** 2, axis=0))
         scale = jnp.where(norms > 1e-12 * jnp.max(norms), norms, 1.0)
     else:
@@ -380,7 +399,8 @@ def _core(z0, problem, solver, max_iterations, scaled):
             _scaled_residuals, solver, z0 * scale, args=args, max_steps=max_iterations, throw=False
         )
         z = sol.value / scale
-        f_info = getattr(sol.state, "f_info", None)
+        state = sol.state[0] if isinstance(solver, _Reporting) else sol.state
+        f_info = getattr(state, "f_info", None)
         if f_info is not None and hasattr(f_info, "jac"):
             return (
                 z,
@@ -394,7 +414,7 @@ def _core(z0, problem, solver, max_iterations, scaled):
             _scaled_loss, solver, z0 * scale, args=args, max_steps=max_iterations, throw=False
         )
         z = sol.value / scale
-    r, J = _jacobian(z, problem)
+    r, J = jacobian(z, problem)
     return z, r, J, sol.stats["num_steps"], code_of(sol.result, _OPTX_NAMES, optx.RESULTS)
 
 
@@ -514,12 +534,21 @@ def _prepare_solver(solver, progress):
         wrap = (
             _ReportingLS if isinstance(solver, optx.AbstractLeastSquaresSolver) else _ReportingMin
         )
-        solver = wrap(solver)  # pyright: ignore[reportCallIssue] - equinox AbstractVars given as properties are no __init__ arguments
+        solver = wrap(solver, progress)  # pyright: ignore[reportCallIssue] - equinox AbstractVars given as properties are no __init__ arguments
     return solver
 
 
 def solve(
-    problem, z0, *, solver=None, max_iterations: int = 40, scaled: bool = False, progress=None
+    problem: JointMisfit | Misfit | Subspace,
+    z0: ArrayLike,
+    *,
+    solver: optx.AbstractLeastSquaresSolver
+    | optx.AbstractMinimiser
+    | optax.GradientTransformation
+    | None = None,
+    max_iterations: int = 40,
+    scaled: bool = False,
+    progress: Callable[[str], object] | None = None,
 ) -> Solution:
     r"""Minimise $\tfrac12\lVert r(z)\rVert^2$ of `problem` from `z0`.
 
@@ -571,15 +600,10 @@ def solve(
             f"building the fit program ({problem.n_records} record(s), "
             f"{problem.n_params} parameters" + (f", {z0.shape[0]} starts" if batched else "") + ")"
         )
-        _PROGRESS.append((progress, [0]))
-    try:
-        compile_time = _compile_seconds(fn, *args)
-        if progress is not None:
-            progress(f"program ready ({compile_time:.1f} s); iterating")
-        z, r, J, n, code = jax.block_until_ready(fn(*args))
-    finally:
-        if progress is not None:
-            _PROGRESS.pop()
+    compile_time = _compile_seconds(fn, *args)
+    if progress is not None:
+        progress(f"program ready ({compile_time:.1f} s); iterating")
+    z, r, J, n, code = jax.block_until_ready(fn(*args))
     ev = counts()
     if _cache.stats["served"] > served and ev["jacobians"] == 0:
         # a cached program counts nothing (no host callbacks): each iteration of a
@@ -602,4 +626,131 @@ def solve(
         wall_time=time.perf_counter() - t0,
         compile_time=float(compile_time),
         evaluations=ev,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# A fit of a problem with its default solver (the joint fits' Levenberg-Marquardt) and
+# the one result assembly
+
+
+def fit_joint(
+    jm: JointMisfit,
+    init_shared: dict,
+    init_local: Sequence[dict],
+    *,
+    max_iterations: int = 100,
+    solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser | None = None,
+    decrement_tol: float = 0.05,
+    identified_se: float = 1e4,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+    progress: Callable[[str], object] | None = None,
+) -> FitResult:
+    r"""Fit a [`imrax.rheometry.problem.JointMisfit`][]: the inversion engine
+    ([`imrax.rheometry.engine.solve`][]) on all records at once.
+
+    **Arguments:**
+
+    - `jm`: the joint misfit.
+    - `init_shared`: `{name: value}` of the shared parameters (aliases accepted).
+    - `init_local`: a list (one per record) of `{name: value}` of the local ones; a
+      missing `t_offset` starts at 0 (the frame of $R_\max$ at the simulation's start).
+    - `max_iterations`: the optimiser's iteration budget (each iteration: one vmapped
+      forward-mode Jacobian of every record).
+    - `solver`: an optimistix solver or an optax optimiser (see the engine); default
+      [`imrax.rheometry.LevenbergMarquardt`][] (Marquardt's scaling, the trust region
+      widened after every step that gains half the predicted loss; the start's Jacobian
+      columns normalised) with `rtol`, `atol` and the statistical stop
+      at `decrement_tol` standard errors over the directions whose standard error (in z)
+      is below `identified_se` (default 1e4: every direction but null ones, so that a
+      joint fit follows a poorly identified valley, such as QLKV's G-alpha one, to its
+      lowest loss; a single record's `fit_lm` stops at 1).
+    - `progress`: a callable taking one line of text (e.g. one that writes to stderr),
+      told when the program is built and after each iteration.
+
+    **Returns:** a [`imrax.rheometry.FitResult`][].
+    """
+    t_start = time.perf_counter()
+    init_shared = {canonical_name(k): v for k, v in init_shared.items()}
+    init_local = list(init_local)
+    if len(init_local) != jm.n_records:
+        raise ValueError(
+            f"`init_local` must hold {jm.n_records} dicts (one per record), got {len(init_local)}."
+        )
+    z0 = []
+    for n in jm.shared:
+        if n not in init_shared:
+            raise ValueError(f"`init_shared` lacks {n!r}; shared parameters: {jm.shared}.")
+        tr = jm.transform(n, None)
+        tr.check(init_shared[n], n)
+        z0.append(float(tr.inverse(jnp.asarray(init_shared[n], dtype=float))))
+    for k, d in enumerate(init_local):
+        d = {canonical_name(a): b for a, b in d.items()}
+        for n in jm.local:
+            if n == "t_offset" and n not in d:
+                d[n] = 0.0
+            if n not in d:
+                raise ValueError(f"`init_local[{k}]` lacks {n!r}; local parameters: {jm.local}.")
+            tr = jm.transform(n, k)
+            tr.check(d[n], n)
+            z0.append(float(tr.inverse(jnp.asarray(d[n], dtype=float))))
+    if solver is None:
+        solver = LevenbergMarquardt(
+            rtol, atol, decrement_tol, identified_se, good_ratio=0.5, marquardt=True
+        )
+    # the records' names are static fields, so they would key the compilation cache: the
+    # engine sees an anonymous copy, and fits of records of one shape (e.g. padded to one
+    # length with `pad_to`) share one compiled program
+    jm_c = dataclasses.replace(jm, names=("",) * jm.n_records)
+    reset_counts()
+    sol = solve(
+        jm_c,
+        np.asarray(z0),
+        solver=solver,
+        max_iterations=max_iterations,
+        scaled=True,
+        progress=progress,
+    )
+    K = jm.n_records
+    r = sol.residuals.reshape(K, -1)
+    J = sol.jacobian
+    loss = 0.5 * float(np.sum(r**2))
+    dof = max(jm.n_frames - jm.n_params, 1)
+    dec = gn_decrement(r.ravel(), J, jm.n_frames, identified_se)
+    message = f"{sol.message[0]}; Gauss-Newton step left {dec:.3g} s.e."
+    bad = np.any(unreached_frames(r, jm.stacked.weights, jm.stacked.penalty), axis=1)
+    if np.any(bad):
+        message += "; the solve failed before its window's end at the optimum for " + ", ".join(
+            jm.names[k] for k in np.flatnonzero(bad)
+        )
+    # a fit to solver precision (noise-free synthetic data) has no meaningful decrement
+    exact = np.sqrt(2 * loss / dof) < 1e-6
+    # converged: the Gauss-Newton step left is small (optimistix's Cauchy test alone also
+    # passes when a heavily damped step stalls short of the optimum)
+    converged = bool(
+        (dec < max(decrement_tol, 0.5) or exact) and not np.any(bad) and np.isfinite(loss)
+    )
+    zk = np.asarray(jm.per_record(jnp.asarray(sol.z)))
+    params = {}
+    for k in range(K):
+        x = jm.record(k).space.to_physical(jnp.asarray(zk[k]))
+        params.update({n: float(x[n]) for n in jm.shared})
+        params.update({f"{n}[{jm.names[k]}]": float(x[n]) for n in jm.local})
+    return FitResult(
+        misfit=jm,
+        z=sol.z,
+        params=params,
+        residuals=r,
+        jacobian=J,
+        loss=loss,
+        n_steps=int(sol.n_steps),
+        converged=converged,
+        gn_decrement=dec,
+        method="lm" if isinstance(solver, LevenbergMarquardt) else "engine",
+        wall_time=time.perf_counter() - t_start,
+        compile_time=sol.compile_time,
+        evaluations=sol.evaluations,
+        history=None,
+        message=message,
     )

@@ -16,6 +16,7 @@ from .records import RadiusData, _positive_scalar
 __all__ = [
     "collapse_times",
     "crop_free_oscillation",
+    "data_peak_time",
     "FramePeak",
     "find_collapses",
     "frame_noise",
@@ -24,6 +25,7 @@ __all__ = [
     "pad_record",
     "peak_from_frames",
     "peak_window",
+    "tail_radius",
     "window_label",
 ]
 
@@ -491,3 +493,43 @@ def peak_window(data: RadiusData, n_collapses: int = 3, peak: FramePeak | None =
     t = np.array(out.t, dtype=np.float64)
     t[0] = max(t[0], 0.0)
     return RadiusData(t, out.R, out.weights, name=out.name, source=out.source), pk
+
+
+def data_peak_time(t, R, w) -> float:
+    """Time of the maximum radius of a noisy record: least-squares parabola through the
+    frames above 85 % of the peak around it (falls back to the frame of the maximum)."""
+    t = np.asarray(t, dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    ok = np.asarray(w) > 0
+    idx = np.flatnonzero(ok)
+    i = idx[int(np.argmax(R[idx]))]
+    sel = idx[R[idx] >= 0.85 * R[i]]
+    # the contiguous run of high frames containing i
+    lo = hi = int(np.searchsorted(sel, i))
+    while lo > 0 and sel[lo - 1] == sel[lo] - 1:
+        lo -= 1
+    while hi < sel.size - 1 and sel[hi + 1] == sel[hi] + 1:
+        hi += 1
+    sel = sel[lo : hi + 1]
+    if sel.size >= 5:
+        tc = t[sel] - t[i]
+        a, b, _ = np.polyfit(tc, R[sel], 2)
+        if a < 0:
+            tp = -b / (2 * a)
+            if tc[0] <= tp <= tc[-1]:
+                return float(t[i] + tp)
+    return float(t[i])
+
+
+def tail_radius(data: RadiusData, fraction: float = 0.2) -> tuple[float, float]:
+    r"""$R_{eq}$ from a record's tail [m] and its standard error: the median of the last
+    `fraction` of the frames after $R_\max$ ([`guess_equilibrium_radius`][]), and
+    $1.2533\,s/\sqrt n$ with $s$ the tail's standard deviation (the median's standard
+    error for normal scatter)."""
+    tail = tail_frames(data, fraction)
+    if tail.size == 0:
+        raise ValueError(
+            f"R_eq='tail' needs at least 3 frames after R_max in {data._label()}; pass R_eq=None "
+            "(fitted) or a radius."
+        )
+    return float(np.median(tail)), float(1.2533 * np.std(tail, ddof=1) / np.sqrt(tail.size))

@@ -32,10 +32,12 @@ import optax
 import optimistix as optx
 
 from .. import _cache
+from .._declared import EXPERIMENT
 from . import engine
 from .engine import LevenbergMarquardt, _compile_seconds
 from .engine import gn_decrement as _gn_decrement
-from .losses import Misfit, gel_class, make_misfit, reset_counts, unreached_frames
+from .events import data_peak_time
+from .problem import Misfit, gel_class, make_misfit, reset_counts, unreached_frames
 from .records import RadiusData
 from .result import FitResult
 from .transforms import AffineTransform, ParameterSpace, canonical_name
@@ -45,32 +47,6 @@ if TYPE_CHECKING:
 
 # --------------------------------------------------------------------------------------
 # Initial guesses
-
-
-def _data_peak_time(t, R, w):
-    """Time of the maximum radius of a noisy record: least-squares parabola through the
-    frames above 85 % of the peak around it (falls back to the frame of the maximum)."""
-    t = np.asarray(t, dtype=np.float64)
-    R = np.asarray(R, dtype=np.float64)
-    ok = np.asarray(w) > 0
-    idx = np.flatnonzero(ok)
-    i = idx[int(np.argmax(R[idx]))]
-    sel = idx[R[idx] >= 0.85 * R[i]]
-    # the contiguous run of high frames containing i
-    lo = hi = int(np.searchsorted(sel, i))
-    while lo > 0 and sel[lo - 1] == sel[lo] - 1:
-        lo -= 1
-    while hi < sel.size - 1 and sel[hi + 1] == sel[hi] + 1:
-        hi += 1
-    sel = sel[lo : hi + 1]
-    if sel.size >= 5:
-        tc = t[sel] - t[i]
-        a, b, _ = np.polyfit(tc, R[sel], 2)
-        if a < 0:
-            tp = -b / (2 * a)
-            if tc[0] <= tp <= tc[-1]:
-                return float(t[i] + tp)
-    return float(t[i])
 
 
 @_cache.cached(name="imrax.rheometry.evaluate")
@@ -155,7 +131,7 @@ def guess_offset(misfit: Misfit, params: dict) -> float:
                     if a2 > 0:
                         return float(cand[j] + 0.5 * step * (sse[j - 1] - sse[j + 1]) / a2)
                 return float(cand[j])
-    data_peak = _data_peak_time(t, Rd, valid.astype(float))
+    data_peak = data_peak_time(t, Rd, valid.astype(float))
     if np.isfinite(ev["t_Rmax"]):
         return float(ev["t_Rmax"] - data_peak)
     return t0_eval
@@ -189,7 +165,7 @@ def default_initial(model) -> dict:
     `model` is `"qlkv"`, `"nh"` or an [`imrax.Bubble`][] template. The time offset is then
     set by [`imrax.rheometry.guess_offset`][]."""
 
-    return {**gel_class(model).initial, "R0": 0.5e-6}
+    return {**gel_class(model).initial, "R0": EXPERIMENT["R0"].start}
 
 
 def _prepare(misfit: Misfit, init):
@@ -364,10 +340,9 @@ def _make_result(
     )
 
 
-def lbfgs(memory_size: int = 10):
-    """`optax.lbfgs` (zoom line search): the default optimiser of
-    [`imrax.rheometry.fit_optax`][]."""
-    return optax.lbfgs(memory_size=memory_size)
+#: The default optimiser of [`imrax.rheometry.fit_optax`][]: `optax.lbfgs` (memory 10,
+#: zoom line search). One immutable object, so that every default fit reuses one program.
+DEFAULT_OPTIMIZER = optax.lbfgs(memory_size=10)
 
 
 def fit_optax(
@@ -387,7 +362,7 @@ def fit_optax(
     **Arguments:**
 
     - `misfit`, `init`: as for [`imrax.rheometry.fit_lm`][].
-    - `optimizer`: an optax optimiser; default [`imrax.rheometry.lbfgs`][] (L-BFGS with a
+    - `optimizer`: an optax optimiser; default `DEFAULT_OPTIMIZER` (L-BFGS with a
       zoom line search, which needs loss values as well as gradients). First-order
       optimisers such as `optax.adam(1e-2)` also work, slowly.
     - `max_iterations`: the optimiser's iteration budget.
@@ -416,14 +391,8 @@ def fit_optax(
     )[0]
 
 
-_DEFAULT_OPTAX = {}
-
-
 def _optax_solver(optimizer, rtol, atol):
-    if optimizer is None:
-        if "lbfgs" not in _DEFAULT_OPTAX:
-            _DEFAULT_OPTAX["lbfgs"] = lbfgs()
-        optimizer = _DEFAULT_OPTAX["lbfgs"]
+    optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
     return optx.OptaxMinimiser(optimizer, rtol=float(rtol), atol=float(atol))
 
 

@@ -54,10 +54,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._extras import require_matplotlib
-from ..gel._qlkv import NeoHookean, QuadraticKelvinVoigt, _qlkv_integral
+from ..gel import AbstractGel, QuadraticKelvinVoigt
 from . import engine
 from .engine import LevenbergMarquardt, Subspace
-from .losses import Misfit
+from .problem import Misfit
 from .transforms import LABELS, UNITS, LogTransform, canonical_name
 
 __all__ = [
@@ -101,15 +101,17 @@ class ElasticPressure(eqx.Module):
         if self.radius is not None and not (np.isfinite(self.radius) and self.radius > 0):
             raise ValueError(f"`radius` must be a positive radius in m, got {self.radius!r}.")
 
-    def value(self, params: dict, radius: float | None = None):
-        """$p_E$ [Pa] of physical parameters `params` (`shear_modulus`, `R0` and, for
-        QLKV, `stiffening`; arrays broadcast, e.g. a posterior's draws)."""
+    def value(self, params: dict, radius: float | None = None, gel=None):
+        """$p_E$ [Pa] of physical parameters `params` (`shear_modulus`, `R0` and the gel's
+        other elastic parameters; arrays broadcast, e.g. a posterior's draws), from the
+        gel's own $J_E$ (`gel.elastic_integral`): `gel` is the fit's gel (its values of
+        parameters `params` lacks are used), default the quadratic law (QLKV; neo-Hookean
+        where `stiffening` is not given)."""
         R = self.radius if radius is None else radius
         if R is None:
             raise ValueError("`radius`: give the radius at which p_E is taken [m].")
-        a = params.get("stiffening", 0.0)
-        x = jnp.asarray(params["R0"]) / R
-        return -_qlkv_integral(jnp.asarray(params["shear_modulus"]), a, x)
+        g = _with_values(_QLKV_FORM if gel is None else gel, params)
+        return -g.elastic_integral(jnp.asarray(R), jnp.asarray(params["R0"]))
 
     def resolve(self, fit) -> float:
         """The radius for `fit`: `radius`, or the record's largest radius."""
@@ -136,20 +138,39 @@ class ElasticPressure(eqx.Module):
             return float(np.exp(psi - q * se)), float(np.exp(psi + q * se))
 
 
+#: $J_E$ of the quadratic law at $G = 1$, $\alpha = 0$ (values set per call).
+_QLKV_FORM = QuadraticKelvinVoigt(1.0, 0.0, 0.0)
+
+
+def _with_values(gel, values: dict):
+    """`gel` with the values of `values` it has a parameter for (traceable; no checks)."""
+    names = [n for n in type(gel).fitted or () if n in values]
+    if not names:
+        return gel
+    return eqx.tree_at(
+        lambda g: [getattr(g, n) for n in names], gel, [jnp.asarray(values[n]) for n in names]
+    )
+
+
 class _PressureCurve(eqx.Module):
     r"""$z_k$ ($\ln G$) reset so that $\ln p_E = z_k + g(z)$ keeps its value at the
-    origin: $g = \ln(-J_E/G)$, a function of $\ln\alpha$ and $\ln R_0$."""
+    origin: $g = \ln(-J_E/G)$ from the gel's own $J_E$ (`gel.elastic_integral`, linear in
+    $G$), a function of the gel's other fitted parameters and $\ln R_0$."""
 
     k: int = eqx.field(static=True)
-    i_a: int | None = eqx.field(static=True)
     i_r: int = eqx.field(static=True)
+    others: tuple[tuple[str, int], ...] = eqx.field(static=True)
+    transforms: tuple
+    gel: AbstractGel  # the fit's gel (its held values)
     radius: jnp.ndarray
     g0: jnp.ndarray
-    alpha: jnp.ndarray  # alpha where it is not fitted
 
     def g(self, z):
-        a = self.alpha if self.i_a is None else jnp.exp(z[..., self.i_a])
-        h = -_qlkv_integral(1.0, a, jnp.exp(z[..., self.i_r]) / self.radius)
+        values = {"shear_modulus": 1.0}
+        for (name, i), tr in zip(self.others, self.transforms):
+            values[name] = tr.forward(z[..., i])
+        gel = _with_values(self.gel, values)
+        h = -gel.elastic_integral(self.radius, jnp.exp(z[..., self.i_r]))
         return jnp.log(jnp.maximum(h, 1e-300))
 
     def __call__(self, z, origin):
@@ -157,30 +178,32 @@ class _PressureCurve(eqx.Module):
 
 
 def _not_through_logs(fit) -> list[str]:
-    """The parameters p_E needs (G, R0 and, if fitted, alpha) not fitted through a log."""
+    """The parameters p_E needs (G and R0) not fitted through a log."""
     names = list(fit.names)
     log = {n for n, tr in zip(names, fit.space.transforms) if isinstance(tr, LogTransform)}
-    need = ["shear_modulus", "R0"] + (["stiffening"] if "stiffening" in names else [])
-    return [n for n in need if n not in log]
+    return [n for n in ("shear_modulus", "R0") if n not in log]
+
+
+def _gel(fit):
+    """The gel of `fit`'s model template, or `None` (a fit without one)."""
+    return getattr(getattr(fit.misfit, "bubble", None), "gel", None)
 
 
 def _fixed_params(fit) -> dict | None:
-    """The gel parameters p_E needs that `fit` does not fit, from its model template
-    (`{"stiffening": alpha}`: 0 for a neo-Hookean gel, the template's value for QLKV with
-    alpha held), `{}` when it fits them all; `None` for another gel, whose J_E is not
-    QLKV's, or a fit without a template."""
-    gel = getattr(getattr(fit.misfit, "bubble", None), "gel", None)
-    if isinstance(gel, NeoHookean):
-        return {"stiffening": 0.0}
-    if isinstance(gel, QuadraticKelvinVoigt):
-        return {} if "stiffening" in fit.names else {"stiffening": float(gel.stiffening)}
-    return None
+    """The gel's declared parameters that `fit` does not fit, at the model template's
+    values (`{"stiffening": alpha}` for QLKV with alpha held), `{}` when it fits them all;
+    `None` for a gel without a fitted shear modulus (no elastic pressure) or a fit without a
+    template."""
+    gel = _gel(fit)
+    fitted = getattr(type(gel), "fitted", None) or ()
+    if gel is None or "shear_modulus" not in fitted:
+        return None
+    return {n: float(getattr(gel, n)) for n in fitted if n not in fit.names}
 
 
 def _has_elastic_pressure(fit) -> bool:
-    """Whether `fit` (one record of a QLKV or neo-Hookean gel, G and R0 through logs, alpha
-    held or through a log) has an [`imrax.rheometry.profile.ElasticPressure`][] at its
-    record's largest radius."""
+    """Whether `fit` (one record of a gel with a shear modulus, G and R0 through logs) has
+    an [`imrax.rheometry.profile.ElasticPressure`][] at its record's largest radius."""
     return (
         isinstance(fit.misfit, Misfit)
         and _fixed_params(fit) is not None
@@ -191,10 +214,10 @@ def _has_elastic_pressure(fit) -> bool:
 def _pressure_curve(fit, what: ElasticPressure, z_hat):
     """`(curve, gradient of ln p_E at z_hat, psi_hat, label)` for a fit of one record."""
     names = list(fit.names)
-    fixed = _fixed_params(fit)
-    if fixed is None:
+    if _fixed_params(fit) is None:
         raise ValueError(
-            "`what`=ElasticPressure is defined for a fit of a QLKV or neo-Hookean gel."
+            "`what`=ElasticPressure is defined for a fit of a gel with a shear modulus "
+            "(one whose `parameters` declare `shear_modulus`)."
         )
     missing = _not_through_logs(fit)
     if missing:
@@ -203,13 +226,17 @@ def _pressure_curve(fit, what: ElasticPressure, z_hat):
             f"record with G and R0 free); fitted: {names}."
         )
     radius = what.resolve(fit)
+    gel = _gel(fit)
+    assert gel is not None  # `_fixed_params` found it
+    own = [n for n in type(gel).fitted or () if n in names and n != "shear_modulus"]
     curve = _PressureCurve(
         k=names.index("shear_modulus"),
-        i_a=names.index("stiffening") if "stiffening" in names else None,
         i_r=names.index("R0"),
+        others=tuple((n, names.index(n)) for n in own),
+        transforms=tuple(fit.space.transforms[names.index(n)] for n in own),
+        gel=gel,
         radius=jnp.asarray(radius),
         g0=jnp.asarray(0.0),
-        alpha=jnp.asarray(fixed.get("stiffening", 0.0)),
     )
     zj = jnp.asarray(z_hat)
     g0 = curve.g(zj)

@@ -21,16 +21,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .events import window_label
-from .losses import Misfit, gel_parameters
+from .problem import Misfit, gel_parameters
 from .transforms import LABELS, UNITS, ParameterSpace
 
 if TYPE_CHECKING:
     from .problem import JointMisfit
 
 __all__ = ["FitResult"]
-
-_LABELS = {**LABELS, "start_radius": "R_max", "ambient_pressure": "p_inf"}
-_UNITS = {**UNITS, "start_radius": "m", "ambient_pressure": "Pa"}
 
 
 class FitResult(eqx.Module):
@@ -39,7 +36,7 @@ class FitResult(eqx.Module):
     **Fields:**
 
     - `misfit`: what was minimised: the [`imrax.rheometry.Misfit`][] of one record, or the
-      [`imrax.rheometry.joint.JointMisfit`][] of several.
+      [`imrax.rheometry.problem.JointMisfit`][] of several.
     - `z`: the optimum in unconstrained coordinates, shape `(p,)`.
     - `params`: `{name: value}` at the optimum (physical units; includes `t_offset`); for
       several records the shared names as they are and each record's own suffixed with
@@ -218,7 +215,7 @@ class FitResult(eqx.Module):
                 for n, k in self.misfit.full_names()
             ]
         for i, (name, rec) in enumerate(keys):
-            label = _LABELS.get(name, name)
+            label = LABELS.get(name, name)
             if name == "R0" and not isinstance(self.misfit, Misfit) and "start_radius" in local:
                 label = "R_eq"
             rows.append(
@@ -230,7 +227,7 @@ class FitResult(eqx.Module):
                     "se": float(unc.se[i]),
                     "lower": float(unc.lower[i]),
                     "upper": float(unc.upper[i]),
-                    "unit": _UNITS.get(name, ""),
+                    "unit": UNITS.get(name, ""),
                     "identified": unc.identified(unc.names[i]),
                 }
             )
@@ -297,8 +294,8 @@ class FitResult(eqx.Module):
         return {
             "start": start,
             "records": list(self.misfit.names),
-            "shared": [_LABELS.get(n, n) for n in shared],
-            "local": [_LABELS.get(n, n) for n in local],
+            "shared": [LABELS.get(n, n) for n in shared],
+            "local": [LABELS.get(n, n) for n in local],
             "method": self.method,
             "n_params": len(self.names),
             "parameters": parameters,

@@ -9,7 +9,7 @@ pulse amplitude in Pa (negative: tension). Further columns hold other known meta
 kept with each record.
 
 [`imrax.rheometry.series.fit_series`][] fits the series jointly with the joint engine
-([`imrax.rheometry.joint.fit_joint`][]): the gel's parameters shared ($G$, $\alpha$, $\mu$
+([`imrax.rheometry.engine.fit_joint`][]): the gel's parameters shared ($G$, $\alpha$, $\mu$
 for QLKV; $G$, $\mu$ for neo-Hookean), each record's nucleus $R_0$ and time offset $t_0$ its
 own, each record with its own pulse amplitude. It starts without knowing the truth
 ([`imrax.rheometry.series.series_start`][]): the gel at
@@ -37,7 +37,7 @@ from .._extras import require_matplotlib
 from .._parameters import with_parameters
 from ..presets import preset
 from .data import RadiusData, load_csv
-from .losses import unreached_frames
+from .problem import unreached_frames
 
 __all__ = [
     "R0_SCAN",
@@ -60,7 +60,7 @@ _MODELS = ("qlkv", "nh")
 
 def _gel_names(model) -> tuple[str, ...]:
     """The fitted parameters the model's gel declares (`AbstractGel.fitted`)."""
-    from .losses import gel_class, gel_parameters
+    from .problem import gel_class, gel_parameters
 
     if isinstance(model, Bubble):
         return gel_parameters(model)
@@ -493,7 +493,7 @@ def fit_series(
     each record's $R_\max$). The gel starts at [`imrax.rheometry.default_initial`][]
     (overridden by `init`); each record's $R_0$ and $t_0$ start at
     [`imrax.rheometry.series.series_start`][] (overridden by `local_init`). The fit is
-    [`imrax.rheometry.joint.fit_joint`][].
+    [`imrax.rheometry.engine.fit_joint`][].
 
     **Arguments:**
 
@@ -523,8 +523,9 @@ def fit_series(
     **Raises:** `ValueError` naming the argument for inconsistent inputs, or the record
     whose start scan failed.
     """
-    from . import joint
+    from .engine import fit_joint
     from .fit import default_initial
+    from .problem import make_joint_misfit
     from .transforms import canonical_name
 
     if isinstance(records, (RadiusData, SeriesRecord)):
@@ -625,7 +626,7 @@ def fit_series(
         )
 
     templates = _templates(model, amps, gas, n_points, _pulses(records))
-    jm = joint.make_joint_misfit(
+    jm = make_joint_misfit(
         data,
         templates,
         shared=shared,
@@ -635,7 +636,7 @@ def fit_series(
         max_steps=max_steps,
         pad_to=int(pad_to),
     )
-    res = joint.fit_joint(jm, gel0, local0, max_iterations=max_iterations, progress=progress)
+    res = fit_joint(jm, gel0, local0, max_iterations=max_iterations, progress=progress)
     message = res.message
     if t_start > 0.5:
         message += f" (start scan {t_start:.1f} s)"

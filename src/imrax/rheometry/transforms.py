@@ -15,11 +15,18 @@ The uncertainty of a fit is computed in $z$ and mapped back through the transfor
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
+
+from .. import _components
+from .._declared import EXPERIMENT, Parameter
 
 
 class AbstractTransform(eqx.Module):
@@ -27,19 +34,19 @@ class AbstractTransform(eqx.Module):
     set of one parameter."""
 
     @abc.abstractmethod
-    def forward(self, z) -> jax.Array:
+    def forward(self, z: ArrayLike) -> jax.Array:
         """Physical value $x = f(z)$ of the unconstrained coordinate `z`."""
 
     @abc.abstractmethod
-    def inverse(self, x) -> jax.Array:
+    def inverse(self, x: ArrayLike) -> jax.Array:
         """Unconstrained coordinate $z = f^{-1}(x)$ of the physical value `x`."""
 
-    def derivative(self, z):
+    def derivative(self, z: ArrayLike) -> jax.Array:
         """$dx/dz$ at `z` (by forward-mode AD, so it never disagrees with `forward`)."""
         z = jnp.asarray(z, dtype=float)
         return jax.jvp(self.forward, (z,), (jnp.ones_like(z),))[1]
 
-    def check(self, x, name: str) -> None:
+    def check(self, x: ArrayLike, name: str) -> None:
         """Host-side check that `x` is admissible (raises `ValueError` otherwise)."""
         if not np.all(np.isfinite(np.asarray(x, dtype=float))):
             raise ValueError(f"`{name}` must be finite, got {x!r}.")
@@ -48,13 +55,13 @@ class AbstractTransform(eqx.Module):
 class LogTransform(AbstractTransform):
     r"""$x = e^{z}$ for a strictly positive parameter ($G$, $\mu$, $R_0$, $\alpha$)."""
 
-    def forward(self, z):
+    def forward(self, z: ArrayLike) -> jax.Array:
         return jnp.exp(z)
 
-    def inverse(self, x):
+    def inverse(self, x: ArrayLike) -> jax.Array:
         return jnp.log(x)
 
-    def check(self, x, name: str) -> None:
+    def check(self, x: ArrayLike, name: str) -> None:
         super().check(x, name)
         if not np.all(np.asarray(x, dtype=float) > 0):
             raise ValueError(
@@ -74,15 +81,15 @@ class SoftplusTransform(AbstractTransform):
 
     scale: float = eqx.field(default=0.01, static=True)
 
-    def forward(self, z):
+    def forward(self, z: ArrayLike) -> jax.Array:
         return self.scale * jax.nn.softplus(z)
 
-    def inverse(self, x):
+    def inverse(self, x: ArrayLike) -> jax.Array:
         u = jnp.asarray(x, dtype=float) / self.scale
         # log(expm1(u)), stable for large u.
         return jnp.where(u > 30, u + jnp.log1p(-jnp.exp(-u)), jnp.log(jnp.expm1(u)))
 
-    def check(self, x, name: str) -> None:
+    def check(self, x: ArrayLike, name: str) -> None:
         super().check(x, name)
         if not np.all(np.asarray(x, dtype=float) > 0):
             raise ValueError(
@@ -103,40 +110,47 @@ class AffineTransform(AbstractTransform):
     shift: jnp.ndarray = eqx.field(default=0.0, converter=jnp.asarray)
     scale: jnp.ndarray = eqx.field(default=1.0, converter=jnp.asarray)
 
-    def forward(self, z):
+    def forward(self, z: Any) -> Any:
         return self.shift + self.scale * z
 
-    def inverse(self, x):
+    def inverse(self, x: Any) -> Any:
         return (x - self.shift) / self.scale
 
 
-#: Short labels for the flat parameter names (tables, JSON, CLI).
-LABELS = {
-    "shear_modulus": "G",
-    "stiffening": "alpha",
-    "viscosity": "mu",
-    "relaxation_time": "lambda",
-    "R0": "R0",
-    "t_offset": "t_offset",
-}
+def _declared() -> dict[str, Parameter]:
+    """Every declared parameter by flat name: the gels' of `imrax._components.GELS` (their
+    `parameters`) and the experiment's (`imrax._declared.EXPERIMENT`)."""
+    out: dict[str, Parameter] = {}
+    for model in _components.GELS:
+        for p in _components.gel_class(model).parameters:
+            out.setdefault(p.name, p)
+    out.update(EXPERIMENT)
+    return out
 
-#: Aliases accepted wherever a parameter is named.
-ALIASES = {
-    "G": "shear_modulus",
-    "alpha": "stiffening",
-    "mu": "viscosity",
-    "t0": "t_offset",
-    "lambda": "relaxation_time",
-}
 
-UNITS = {
-    "shear_modulus": "Pa",
-    "stiffening": "-",
-    "viscosity": "Pa s",
-    "R0": "m",
-    "t_offset": "s",
-    "relaxation_time": "s",
-}
+#: The declared parameters by flat name (read-only; a gel declares its own in its file).
+PARAMETERS: Mapping[str, Parameter] = MappingProxyType(_declared())
+
+#: Short labels for the flat parameter names (tables, JSON, CLI), from the declarations.
+LABELS: Mapping[str, str] = MappingProxyType({n: p.label for n, p in PARAMETERS.items()})
+
+#: Aliases accepted wherever a parameter is named, from the declarations.
+ALIASES: Mapping[str, str] = MappingProxyType(
+    {a: n for n, p in PARAMETERS.items() for a in p.aliases}
+)
+
+#: SI units of the flat parameter names, from the declarations.
+UNITS: Mapping[str, str] = MappingProxyType({n: p.unit for n, p in PARAMETERS.items()})
+
+
+def declared(name: str, gel: object = None) -> Parameter | None:
+    """The declaration of parameter `name` (flat name or alias): the gel's own where `gel`
+    (a gel or its class) declares it, else the registry's; `None` when none declares it."""
+    name = canonical_name(name)
+    for p in getattr(gel, "parameters", ()):
+        if p.name == name:
+            return p
+    return PARAMETERS.get(name)
 
 
 def canonical_name(name: str) -> str:
@@ -175,13 +189,13 @@ class ParameterSpace(eqx.Module):
             raise ValueError(f"{name!r} is not a fitted parameter; fitted: {self.names}.")
         return self.names.index(name)
 
-    def to_physical(self, z) -> dict:
+    def to_physical(self, z: ArrayLike) -> dict:
         """`{name: x}` for an unconstrained vector `z` of shape `(..., p)`."""
         return {
             n: tr.forward(z[..., i]) for i, (n, tr) in enumerate(zip(self.names, self.transforms))
         }
 
-    def to_unconstrained(self, values: dict):
+    def to_unconstrained(self, values: dict) -> jax.Array:
         """The vector `z` for a dict of physical values (aliases accepted; every fitted
         name must be present). Broadcasts over batched values."""
         values = {canonical_name(k): v for k, v in values.items()}
@@ -204,7 +218,7 @@ class ParameterSpace(eqx.Module):
         cols = jnp.broadcast_arrays(*cols)
         return jnp.stack(cols, axis=-1)
 
-    def derivative(self, z):
+    def derivative(self, z: ArrayLike) -> jax.Array:
         """$dx_i/dz_i$ for each parameter, shape like `z`."""
         return jnp.stack(
             [tr.derivative(z[..., i]) for i, tr in enumerate(self.transforms)], axis=-1

@@ -34,7 +34,7 @@ from .._parameters import with_parameters
 from .transforms import LABELS, UNITS, LogTransform, ParameterSpace, canonical_name
 
 if TYPE_CHECKING:
-    from .losses import Misfit
+    from .problem import Misfit
 
 
 def student_t_quantile(p: float, dof: float) -> float:
