@@ -241,8 +241,8 @@ def _bordered_inverse(M, head, body):
 class _RodasInterpolation(diffrax.AbstractLocalInterpolation):
     """The fourth-order continuous extension of Rodas5P on one step."""
 
-    t0: jax.Array
-    t1: jax.Array
+    t0: jax.Array  # pyright: ignore[reportIncompatibleVariableOverride] - diffrax's AbstractVar
+    t1: jax.Array  # pyright: ignore[reportIncompatibleVariableOverride] - diffrax's AbstractVar
     y0: jax.Array
     ks: jax.Array  # (8, n): the step's stage increments K_i
 

@@ -408,7 +408,7 @@ def trace_count() -> int:
     """How many times `simulate`'s program has been traced in this process (equinox's trace
     counter, `eqx.debug.get_num_traces`): a recompilation counter for tests and benchmarks.
     A program loaded from the cache adds nothing."""
-    return eqx.debug.get_num_traces(_simulate_arrays.__wrapped__)
+    return eqx.debug.get_num_traces(_simulate_arrays.__wrapped__)  # pyright: ignore[reportFunctionMemberAccess] - set by `_cache.cached`
 
 
 @cached(name="imrax.simulate")

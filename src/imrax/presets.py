@@ -10,6 +10,8 @@ bubble = imrax.preset("agarose-0.3-qlkv", shear_modulus=500.0, amplitude=-30e6)
 
 from __future__ import annotations
 
+from typing import Any
+
 from . import scenes
 from ._bubble import Bubble
 from ._components import gas_of, gel_of, wall_of
@@ -22,7 +24,7 @@ from .forcing import HistotripsyPulse
 
 
 def preset(
-    name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "km", **overrides
+    name: str, *, gas: str = "energy", n_points: int = 25, wall: str = "km", **overrides: Any
 ) -> Bubble:
     """The bubble of a Table I case, e.g. `"agarose-0.3-qlkv"` or `"agarose-1.0-nh"`.
 

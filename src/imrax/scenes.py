@@ -34,6 +34,8 @@ radius is a little above $R_{eq}$ (about $p_v/(3P_0) \approx 1\%$ for a large $R
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -63,15 +65,15 @@ __all__ = [
 
 
 def laser_bubble(
-    R_max,
-    R_eq,
+    R_max: float,
+    R_eq: float,
     gel: AbstractGel,
     *,
     vapor: bool | float | str = False,
     medium: Medium = Medium(),
-    gas="energy",
+    gas: Any = "energy",
     n_points: int = 25,
-    wall="km",
+    wall: Any = "km",
 ) -> Bubble:
     r"""The laser-induced cavitation scene (`model.md` section 9).
 
@@ -188,7 +190,7 @@ def preset(
     n_points: int = 25,
     wall: str = "km",
     vapor: bool | float | str = False,
-    **overrides,
+    **overrides: Any,
 ) -> Bubble:
     """A named laser scene, e.g. `"laser-pa"` (also `imrax.preset("laser-pa")`).
 

@@ -29,6 +29,7 @@ import math
 import sys
 import time
 from collections.abc import Mapping
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -36,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
+from jax.typing import ArrayLike
 
 from ._bubble import Bubble
 from ._parameters import parameter_names, with_parameters
@@ -105,7 +107,7 @@ class SweepResult(eqx.Module):
         return np.reshape(arr, self.shape + np.shape(arr)[1:])
 
 
-def grid(**axes) -> dict:
+def grid(**axes: ArrayLike) -> dict:
     """Cartesian product of 1-D value lists, flattened into a `parameters` mapping for
     [`imrax.sweep.run`][] (the last axis varies fastest).
 
@@ -224,17 +226,17 @@ def _validate_members(bubble, values):
 
 def run(
     bubble: Bubble,
-    t_end,
+    t_end: float,
     *,
     parameters: Mapping[str, np.ndarray] | None = None,
-    nuclei=None,
-    ts=None,
+    nuclei: Any = None,
+    ts: ArrayLike | None = None,
     n_save: int = 201,
     chunk_size: int | None = None,
-    devices=None,
+    devices: Any = None,
     progress: bool | None = None,
     save_temperature: bool = False,
-    **simulate_kwargs,
+    **simulate_kwargs: Any,
 ) -> SweepResult:
     r"""Solve an ensemble of bubbles and return a [`imrax.sweep.SweepResult`][].
 

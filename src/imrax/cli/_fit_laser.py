@@ -1,6 +1,6 @@
 """`imrax fit RECORD.csv --scene laser --model M`: a laser-cavitation record (or several
 records of one material) fitted from its maximum radius through its collapses
-([`imrax.rheometry.joint.fit_laser`][]; docs/real_data.md)."""
+([`imrax.rheometry.laser.fit_laser`][]; docs/real_data.md)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--protocol imr runs with vapour mass transfer: leave --vapor out")
     if args.collapses < 1:
         raise UserError(f"--collapses must be a positive integer, got {args.collapses}")
-    from ..rheometry.joint import fit_laser
+    from ..rheometry.laser import fit_laser
     from ..rheometry.laser_report import first_rebound, format_laser_table, laser_rows
     from ..rheometry.transforms import AffineTransform
     from ..rheometry.transforms import canonical_name as _canon
@@ -85,10 +85,9 @@ def run(args: argparse.Namespace) -> int:
         **protocol,
         **options,
     )
-    recs = records if len(records) > 1 else records[0]
     if args.model == "qlkv" and init is None:
         # QLKV's coarse grid alone can miss the NH valley: start from the NH optimum
-        from ..rheometry.joint import fit_laser_qlkv
+        from ..rheometry.laser import fit_laser_qlkv
 
         if not args.quiet:
             print(
@@ -97,9 +96,9 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-        res = fit_laser_qlkv(recs, **common)
+        res = fit_laser_qlkv(records, **common)
     else:
-        res = fit_laser(recs, args.model, init=init, **common)
+        res = fit_laser(records, args.model, init=init, **common)
     summary = res.summary()
     rows = laser_rows(summary)
     sigma_m = [float(s) * float(res.record(k).R_scale) for k, s in enumerate(res.record_sigma())]

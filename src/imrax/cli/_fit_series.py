@@ -222,7 +222,7 @@ def run(args: argparse.Namespace, files: list[str]) -> int:
         progress=progress,
     )
     shared, records = _series_report(res, recs)
-    local = ", ".join(res.misfit.local) if hasattr(res.misfit, "local") else "R0, t_offset"
+    local = ", ".join(res.records[0])  # the per-record parameters' names
     print(
         f"model           {args.model} (gas={args.gas}); shared "
         f"{', '.join(r['label'] for r in shared)}; per record {local}"

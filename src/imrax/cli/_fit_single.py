@@ -21,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
     """One record: the fit of `imrax.rheometry.fit` (unchanged behaviour)."""
     from ..rheometry import compare as _compare
     from ..rheometry.fit import default_initial, fit
-    from ..rheometry.losses import Misfit, gel_class
+    from ..rheometry.problem import Misfit, gel_class
 
     data = read_record(args.data, args)
     init_over = parse_init(args.init)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import abc
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 
 class AbstractForcing(eqx.Module):
@@ -16,15 +18,15 @@ class AbstractForcing(eqx.Module):
     """
 
     @abc.abstractmethod
-    def pressure(self, t):
+    def pressure(self, t: ArrayLike) -> jax.Array:
         """Acoustic pressure at time `t` [s], in Pa."""
 
     @abc.abstractmethod
-    def breakpoints(self):
+    def breakpoints(self) -> Any:
         """Times [s] the solver must step onto, so that no feature of the waveform is skipped
         (a 1-us pulse in a 100-us run). An empty tuple means none."""
 
-    def pressure_rate(self, t):
+    def pressure_rate(self, t: ArrayLike) -> jax.Array:
         r"""$\dot p_f(t)$ [Pa/s], by forward-mode AD so it can never disagree with `pressure`."""
         t = jnp.asarray(t)
         return jax.jvp(self.pressure, (t,), (jnp.ones_like(t),))[1]

@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import abc
+from typing import TYPE_CHECKING
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
+
+if TYPE_CHECKING:
+    from .._medium import Medium
 
 
 class AbstractGas(eqx.Module):
@@ -43,7 +48,7 @@ class AbstractGas(eqx.Module):
         """
         return None
 
-    def temperature(self, extra, medium):
+    def temperature(self, extra: jax.Array, medium: Medium) -> jax.Array | None:
         """Gas temperature [K] at the grid nodes (centre to wall), or `None` when not resolved."""
         return None
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Mapping
 from types import MappingProxyType
-from typing import TYPE_CHECKING, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
@@ -82,7 +82,7 @@ class AbstractGel(eqx.Module):
 
     # ---- the wall's stress ---------------------------------------------------------------
     @abc.abstractmethod
-    def stress_integral(self, R, Rdot, R0, state):
+    def stress_integral(self, R, Rdot, R0, state) -> jax.Array:
         r"""$J = \int_R^\infty 3\tau_{rr}/r\,dr$ [Pa]."""
 
     def stress_integral_rates(self, R, Rdot, R0, state, state_rate) -> StressIntegral:
@@ -108,7 +108,7 @@ class AbstractGel(eqx.Module):
 
     # ---- fields --------------------------------------------------------------------------
     @abc.abstractmethod
-    def radial_stresses(self, R, Rdot, R0, state, r, stretch):
+    def radial_stresses(self, R, Rdot, R0, state, r, stretch) -> tuple[Any, Any]:
         r"""`(elastic, viscous)` radial deviatoric stresses $\tau_{rr}$ [Pa] at radius `r`
         (hoop stretch `stretch` $= r/r_0$), for the wall state `R`, `Rdot` and gel `state`."""
 
@@ -133,15 +133,15 @@ class AbstractKelvinVoigt(AbstractGel):
         viscosity: eqx.AbstractVar[jnp.ndarray]
 
     @abc.abstractmethod
-    def elastic_integral(self, R, R0):
+    def elastic_integral(self, R, R0) -> jax.Array:
         """$J_E(R)$ [Pa], with `R0` the stress-free radius."""
 
     @abc.abstractmethod
-    def elastic_integral_derivative(self, R, R0):
+    def elastic_integral_derivative(self, R, R0) -> jax.Array:
         """$dJ_E/dR$ [Pa/m], analytic."""
 
     @abc.abstractmethod
-    def elastic_stress(self, stretch):
+    def elastic_stress(self, stretch) -> jax.Array:
         r"""Elastic radial deviatoric stress $\tau^E_{rr}(\lambda)$ [Pa] at hoop stretch
         $\lambda = r/r_0$."""
 

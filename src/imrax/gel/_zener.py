@@ -17,7 +17,7 @@ The state is $S$ [Pa], zero at $t = 0$ (the arm relaxed).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -43,7 +43,7 @@ class _AbstractZener(AbstractGel):
 
     n_state: ClassVar[int] = 1
 
-    def _alpha(self):
+    def _alpha(self) -> Any:
         return 0.0
 
     def elastic_integral(self, R, R0):

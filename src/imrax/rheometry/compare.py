@@ -15,13 +15,18 @@ when the model misses a systematic feature).
 from __future__ import annotations
 
 import math
+import os
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._extras import require_matplotlib
 
+if TYPE_CHECKING:
+    from .result import FitResult
 
-def information_criteria(fit) -> dict:
+
+def information_criteria(fit: FitResult) -> dict:
     """AIC, BIC and residual diagnostics of one [`imrax.rheometry.FitResult`][]."""
     w = np.asarray(fit.misfit.weights)
     mask = w > 0
@@ -102,7 +107,9 @@ def format_comparison(cmp: dict) -> str:
     return "\n".join(lines)
 
 
-def model_curve(fit, *, n: int = 1500, margin: float = 0.05):
+def model_curve(
+    fit: FitResult, *, n: int = 1500, margin: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
     """The fitted model's radius on a dense grid of the record's clock: `(t, R)` [s, m],
     from the record's first frame to shortly after the window's end (one forward solve)."""
     from .._solve import simulate
@@ -129,7 +136,13 @@ def model_curve(fit, *, n: int = 1500, margin: float = 0.05):
     return t_rec, np.asarray(tr.R)
 
 
-def plot_fit(fit, path=None, *, others: dict | None = None, title: str | None = None):
+def plot_fit(
+    fit: FitResult,
+    path: str | os.PathLike | None = None,
+    *,
+    others: dict | None = None,
+    title: str | None = None,
+) -> Any:
     """Draw the record, the fitted model and the residuals (and optionally other fits).
 
     **Arguments:**

@@ -54,7 +54,7 @@ def _parse_value(text: str):
         return text
 
 
-def load_meta(path) -> dict:
+def load_meta(path: str | os.PathLike) -> dict:
     """Read a `name,value,note` metadata file such as `softpa_franck_da/A_E2_002_meta.csv`.
 
     The note (third field) is free text and may contain unquoted commas; it is ignored.
@@ -100,7 +100,7 @@ def load_meta(path) -> dict:
 _COLLAPSE_TABLE_COLUMNS = ("Rmax_m", "stretch_Rmax_over_Req", "t1_first_collapse_s")
 
 
-def load_collapse_table(path) -> dict[str, np.ndarray]:
+def load_collapse_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
     r"""Read a per-experiment collapse table of `pa_pimr_zhu_2025` (no traces).
 
     **Arguments:**
@@ -131,11 +131,11 @@ def load_collapse_table(path) -> dict[str, np.ndarray]:
 
 
 def load_bdt_yang_trial(
-    folder,
+    folder: str | os.PathLike,
     index: int,
     *,
-    p_inf=101325.0,
-    rho=998.0,
+    p_inf: float = 101325.0,
+    rho: float = 998.0,
     nan: NanPolicy = "drop",
     nonpositive: NonpositivePolicy = "drop",
 ) -> RadiusData:
@@ -197,7 +197,7 @@ def load_bdt_yang_trial(
 
 
 def load_record(
-    path,
+    path: str | os.PathLike,
     *,
     time_column: str = "t_s",
     radius_column: str = "R_m",

@@ -30,9 +30,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._bubble import Bubble
 from .._cache import cached
@@ -252,19 +254,19 @@ def _window_end(tr, window, R0) -> tuple[float, str]:
 
 def cramer_rao(
     model: Bubble,
-    amplitudes,
+    amplitudes: ArrayLike,
     *,
     copies: int | Sequence[int] = 1,
     frame_rate: float = 4e6,
     noise: float = 0.015,
     window: str | float = "first_collapse",
-    shared=None,
-    local=LOCAL,
+    shared: Sequence[str] | None = None,
+    local: Sequence[str] = LOCAL,
     t_max: float = 80e-6,
     rtol: float = 1e-7,
     atol: float = 1e-9,
     max_steps: int = 50_000,
-    solver=None,
+    solver: Any = None,
 ) -> DesignReport:
     r"""The Cramer-Rao standard errors of a histotripsy series before it is filmed.
 
@@ -317,6 +319,7 @@ def cramer_rao(
     truth["t_offset"] = 0.0
 
     runs, J = [], []
+    last = None
     for a in amps:
         b = with_parameters(model, amplitude=a)
         dense = simulate(
@@ -355,6 +358,7 @@ def cramer_rao(
         z = np.asarray(m.space.to_unconstrained(truth))
         J.append(np.asarray(_jacobian(jnp.asarray(z), m)))
         runs.append((t.size, sigma, R_max, t_end, rule))
+        last = (m, z)
     s = len(shared)
     info = np.zeros((s, s))
     schur = []
@@ -367,6 +371,8 @@ def cramer_rao(
         info += cp[k] * (A - B @ Dinv @ B.T)
     cov = _inverse(info)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    assert last is not None  # `_amplitudes` gives at least one
+    m, z = last  # the last record's misfit and truth (the transforms are every record's)
     trs = {nm: m.space.transforms[m.space.index(nm)] for nm in names}
     log = tuple(isinstance(trs[nm], LogTransform) for nm in shared)
     # dx/dz at the truth: standard errors in SI units (first order)

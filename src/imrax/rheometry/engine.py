@@ -1,7 +1,7 @@
 r"""The inversion engine: one problem type, one optimisation loop.
 
 A problem is $K \ge 1$ records of one material
-([`imrax.rheometry.joint.JointMisfit`][]): shared parameters (the gel's), per-record ones
+([`imrax.rheometry.problem.JointMisfit`][]): shared parameters (the gel's), per-record ones
 (a nucleus radius, a time offset, ...), and one residual vector, the records' weighted
 residuals stacked. A single record is $K = 1$ with every parameter shared
 ([`imrax.rheometry.engine.as_problem`][]).
@@ -29,6 +29,7 @@ import dataclasses
 import functools
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -147,7 +148,7 @@ class Subspace(eqx.Module):
     $z_k$ of $z_0 + B w$ so that $\ln q$ keeps its value at the origin ($B$ spans the
     complement of $e_k$).
 
-    **Fields:** `problem` (a [`imrax.rheometry.joint.JointMisfit`][]), `origin` `(P,)`
+    **Fields:** `problem` (a [`imrax.rheometry.problem.JointMisfit`][]), `origin` `(P,)`
     or `(B, P)`, `basis` `(P, Q)`, `curve` (`None`, or a module `curve(z, origin)`)."""
 
     problem: JointMisfit
@@ -235,7 +236,7 @@ class MarquardtDescent(optx.DampedNewtonDescent):
 
     damping: float = 1e-2
 
-    def step(self, step_size, state):
+    def step(self, step_size: jax.Array, state: Any) -> tuple[Any, Any]:
         f_info = state.f_info
         J = f_info.jac.as_matrix()
         r = f_info.residual
@@ -271,10 +272,10 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
 
     rtol: float
     atol: float
-    norm: object
-    descent: optx.DampedNewtonDescent | MarquardtDescent
-    search: optx.ClassicalTrustRegion
-    verbose: object
+    norm: object  # pyright: ignore[reportIncompatibleMethodOverride] - optimistix's AbstractVar
+    descent: optx.DampedNewtonDescent | MarquardtDescent  # pyright: ignore[reportIncompatibleVariableOverride]
+    search: optx.ClassicalTrustRegion  # pyright: ignore[reportIncompatibleVariableOverride]
+    verbose: object  # pyright: ignore[reportIncompatibleMethodOverride] - optimistix's AbstractVar
     decrement_tol: float
     identified_se: float
 
@@ -296,7 +297,9 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
         self.decrement_tol = decrement_tol
         self.identified_se = identified_se
 
-    def terminate(self, fn, y, args, options, state, tags):
+    def terminate(
+        self, fn: Any, y: Any, args: Any, options: Any, state: Any, tags: Any
+    ) -> tuple[jax.Array, Any]:
         base, result = super().terminate(fn, y, args, options, state, tags)
         problem, scale = args
         n = jnp.sum(problem.stacked.weights > 0)
@@ -361,11 +364,11 @@ class _Reporting(eqx.Module):
         return self.solver.postprocess(fn, y, aux, args, options, state[0], tags, result)
 
 
-class _ReportingLS(_Reporting, optx.AbstractLeastSquaresSolver):
+class _ReportingLS(_Reporting, optx.AbstractLeastSquaresSolver):  # pyright: ignore[reportIncompatibleVariableOverride] - rtol/atol as properties
     pass
 
 
-class _ReportingMin(_Reporting, optx.AbstractMinimiser):
+class _ReportingMin(_Reporting, optx.AbstractMinimiser):  # pyright: ignore[reportIncompatibleVariableOverride] - rtol/atol as properties
     pass
 
 
@@ -441,37 +444,20 @@ def _solve_subspaces(w0, problem, solver, max_iterations, scaled):
     return jax.vmap(one)(w0, problem.origin)
 
 
-def _compile_seconds(fn, *args):
-    """Trace + compile `fn` for these arguments ahead of time; returns seconds (0 when the
-    executable is already cached in this process). With the program cache on, this is
-    loading (or exporting) the program and compiling it (`imrax.cache`)."""
+def _compile_seconds(fn, *args) -> float:
+    """Trace + compile `fn` for these arguments ahead of time; returns the seconds it took
+    (a fraction of a millisecond when JAX already holds the program: its own trace and
+    compilation caches serve it, and the call that follows reuses the executable). With the
+    program cache on, this is loading (or exporting) the program and compiling it
+    (`imrax.cache`)."""
     if hasattr(fn, "prepare"):  # an `imrax._cache.cached` program
         seconds = fn.prepare(*args)
         if seconds is not None:
             return seconds
         fn = fn.jitted
-    dynamic, static = eqx.partition(args, eqx.is_array)
-    s_leaves, s_def = jax.tree_util.tree_flatten(static)
-    try:
-        hash(tuple(s_leaves))
-    except TypeError:
-        s_leaves = [repr(x) for x in s_leaves]
-    key = (
-        id(fn),
-        s_def,
-        tuple(s_leaves),
-        jax.tree_util.tree_structure(dynamic),
-        tuple((a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(dynamic)),
-    )
-    if key in _COMPILED:
-        return 0.0
     t = time.perf_counter()
     fn.lower(*args).compile()
-    _COMPILED.add(key)
     return time.perf_counter() - t
-
-
-_COMPILED: set = set()
 
 
 #: optimistix's outcomes by name (public attributes of `optx.RESULTS`), in code order.
@@ -554,7 +540,7 @@ def solve(
 
     **Arguments:**
 
-    - `problem`: a [`imrax.rheometry.joint.JointMisfit`][] (or a single
+    - `problem`: a [`imrax.rheometry.problem.JointMisfit`][] (or a single
       [`imrax.rheometry.Misfit`][], made $K = 1$).
     - `z0`: the start in unconstrained coordinates, shape `(P,)`, or `(B, P)` for a batch
       of starts solved at once (`jax.vmap`).
@@ -592,7 +578,7 @@ def solve(
     if progress is not None:
         # iteration reports are host callbacks, which an exported program cannot hold:
         # trace this program (JAX's compilation cache still serves its executable)
-        fn = fn.jitted
+        fn = fn.jitted  # pyright: ignore[reportFunctionMemberAccess] - set by `_cache.cached`
     args = (z0, problem, solver, int(max_iterations), bool(scaled))
     served = _cache.stats["served"]
     if progress is not None:

@@ -7,9 +7,11 @@ zero-weight padding for records stacked in one program).
 """
 
 import dataclasses
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .records import RadiusData, _positive_scalar
 
@@ -30,7 +32,7 @@ __all__ = [
 ]
 
 
-def find_collapses(data: RadiusData, *, depth=0.5, prominence=0.02) -> np.ndarray:
+def find_collapses(data: RadiusData, *, depth: float = 0.5, prominence: float = 0.02) -> np.ndarray:
     r"""Find the collapses (local minima of $R$) after the maximum radius.
 
     Host-side, on the frames with a positive weight. A frame $i$ after the frame of
@@ -99,10 +101,10 @@ def find_collapses(data: RadiusData, *, depth=0.5, prominence=0.02) -> np.ndarra
 def crop_free_oscillation(
     data: RadiusData,
     n_collapses: int | None = None,
-    t_after_max=None,
+    t_after_max: float | None = None,
     *,
-    depth=0.5,
-    prominence=0.02,
+    depth: float = 0.5,
+    prominence: float = 0.02,
 ) -> RadiusData:
     r"""Crop a laser-induced cavitation record to its free oscillation.
 
@@ -220,7 +222,7 @@ def _named_window(data: RadiusData, window: str):
     return t_max, f"up to collapse {k} (t <= {t_max:.6g} s)"
 
 
-def window_label(misfit) -> str:
+def window_label(misfit: Any) -> str:
     """A short description of the misfit's window, e.g. `'t <= 2.53e-05 s (49 frames)'`."""
     return f"t <= {float(misfit.t_window):.6g} s ({misfit.n_frames} frames)"
 
@@ -259,7 +261,7 @@ def _window_weights(data: RadiusData, window):
 
 
 def free_oscillation_record(
-    data: RadiusData, n_collapses: int = 3, *, depth=0.5, prominence=0.02
+    data: RadiusData, n_collapses: int = 3, *, depth: float = 0.5, prominence: float = 0.02
 ) -> RadiusData:
     r"""Crop a LIC record to its free oscillation and put $t = 0$ at the frame of $R_\max$.
 
@@ -474,10 +476,10 @@ def peak_from_frames(data: RadiusData, noise: float | None = None) -> FramePeak:
 
 
 def peak_window(data: RadiusData, n_collapses: int = 3, peak: FramePeak | None = None,
-                *, depth=0.5, prominence=0.02) -> tuple[RadiusData, FramePeak]:  # fmt: skip
+                *, depth: float=0.5, prominence: float=0.02) -> tuple[RadiusData, FramePeak]:  # fmt: skip
     r"""The free-oscillation window with $t = 0$ at the peak from the frames.
 
-    As [`imrax.rheometry.joint.free_oscillation_record`][], but the time origin is the
+    As [`imrax.rheometry.events.free_oscillation_record`][], but the time origin is the
     peak's time `peak.t_peak` ([`peak_from_frames`][]) instead of the frame of largest
     radius, and a frame before the peak (the frame of largest radius, when the peak comes
     after it) is dropped: the model starts at rest at the peak.
@@ -495,7 +497,7 @@ def peak_window(data: RadiusData, n_collapses: int = 3, peak: FramePeak | None =
     return RadiusData(t, out.R, out.weights, name=out.name, source=out.source), pk
 
 
-def data_peak_time(t, R, w) -> float:
+def data_peak_time(t: ArrayLike, R: ArrayLike, w: ArrayLike) -> float:
     """Time of the maximum radius of a noisy record: least-squares parabola through the
     frames above 85 % of the peak around it (falls back to the frame of the maximum)."""
     t = np.asarray(t, dtype=np.float64)

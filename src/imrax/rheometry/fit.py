@@ -23,13 +23,15 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import optax
 import optimistix as optx
+from jax.typing import ArrayLike
 
 from .. import _cache
 from .._declared import EXPERIMENT
@@ -57,7 +59,7 @@ def _evaluate(z, misfit):
     return r, tr.t, tr.R, tr.Rdot, t_max, tr.ok
 
 
-def evaluate(misfit: Misfit, z) -> dict:
+def evaluate(misfit: Misfit, z: ArrayLike) -> dict:
     """Host-side evaluation at `z` (one forward solve): `residuals`, the sample times `ts`
     (simulation clock), the simulated radius `R` and wall speed `Rdot` there, the simulated
     time of the maximum radius `t_Rmax` and whether the solve succeeded (`ok`)."""
@@ -159,7 +161,7 @@ def _recentre_offset(misfit: Misfit, t0: float) -> Misfit:
     return misfit.replace(space=ParameterSpace(space.names, tuple(trs)))
 
 
-def default_initial(model) -> dict:
+def default_initial(model: str | Bubble) -> dict:
     """A generic starting point (SI units) for soft hydrogels: the gel's declared `initial`
     values ($G$ = 2 kPa, $\\alpha$ = 0.02 for QLKV, $\\mu$ = 0.1 Pa s) and $R_0$ = 0.5 um.
     `model` is `"qlkv"`, `"nh"` or an [`imrax.Bubble`][] template. The time offset is then
@@ -220,14 +222,14 @@ def _precompile_evaluate(misfit, init):
 
 def fit_lm(
     misfit: Misfit,
-    init=None,
+    init: dict | None = None,
     *,
     rtol: float = 1e-8,
     atol: float = 1e-8,
     max_iterations: int = 40,
     decrement_tol: float = 0.1,
     identified_se: float = 1.0,
-    progress=None,
+    progress: Callable[[str], object] | None = None,
 ) -> FitResult:
     r"""Levenberg-Marquardt fit of one record: the inversion engine
     ([`imrax.rheometry.engine.solve`][]) with $K = 1$ and
@@ -347,14 +349,14 @@ DEFAULT_OPTIMIZER = optax.lbfgs(memory_size=10)
 
 def fit_optax(
     misfit: Misfit,
-    init=None,
+    init: dict | None = None,
     *,
-    optimizer=None,
+    optimizer: optax.GradientTransformation | None = None,
     max_iterations: int = 100,
     rtol: float = 1e-9,
     atol: float = 1e-12,
     decrement_tol: float = 0.1,
-    progress=None,
+    progress: Callable[[str], object] | None = None,
 ) -> FitResult:
     r"""Gradient-based fit of one record with an optax optimiser and reverse-mode
     gradients: the inversion engine with `optimistix.OptaxMinimiser`.
@@ -404,7 +406,9 @@ def _optax_name(optimizer):
 # Multi-start, schedule, one-call fit
 
 
-def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
+def fit_multistart(
+    misfit: Misfit, inits: Sequence[dict], *, method: str = "lm", **kwargs: Any
+) -> tuple[FitResult, list[FitResult]]:
     """Fit from several initial guesses at once (`jax.vmap` over the batch).
 
     **Arguments:**
@@ -446,14 +450,19 @@ def fit_multistart(misfit: Misfit, inits, *, method: str = "lm", **kwargs):
 
 def fit_schedule(
     misfit: Misfit,
-    init=None,
+    init: dict | None = None,
     *,
-    windows=("max_radius", "first_collapse", "second_collapse", "all"),
+    windows: Sequence[str | float | None] = (
+        "max_radius",
+        "first_collapse",
+        "second_collapse",
+        "all",
+    ),
     method: str = "lm",
     tolerance: float = 1.5,
     floor: float = 1e-3,
-    **kwargs,
-):
+    **kwargs: Any,
+) -> tuple[FitResult, list[tuple]]:
     r"""Fit a short window first, then lengthen it while the model keeps fitting.
 
     Each stage starts from the previous optimum. A stage that adds no frame (e.g. a
@@ -524,14 +533,14 @@ def fit(
     model: str | Bubble = "qlkv",
     *,
     method: str = "lm",
-    init=None,
+    init: dict | None = None,
     window: str | float | tuple[float | None, float | None] | None = "first_collapse",
     gas: str = "energy",
     n_points: int = 25,
     prefit_gas: str | None = None,
     multistart: int = 1,
     seed: int = 0,
-    **options,
+    **options: Any,
 ) -> FitResult:
     r"""Fit a model to a record in one call.
 

@@ -26,6 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._bubble import Bubble
+from .._medium import Medium
+from ..gas import AbstractGas
+from ..wall import AbstractWall
 from . import engine
 from .engine import fit_joint
 from .events import free_oscillation_record, guess_equilibrium_radius, tail_radius
@@ -71,12 +74,12 @@ def grid_losses(
     template: Bubble,
     points: list[dict],
     *,
-    R_eq_guess,
-    R_eq_factors=R_EQ_FACTORS,
-    offsets=None,
+    R_eq_guess: float | Sequence[float],
+    R_eq_factors: Sequence[float] = R_EQ_FACTORS,
+    offsets: Sequence[float] | np.ndarray | None = None,
     rtol: float = 1e-6,
     atol: float = 1e-8,
-):
+) -> tuple[np.ndarray, np.ndarray]:
     r"""The misfit of each grid point, each record, each $R_{eq}$ factor, best offset.
 
     For every gel point `points[i]` and every $R_{eq}$ = `R_eq_guess[k]` $\times$
@@ -133,43 +136,43 @@ def grid_losses(
 
 @overload
 def grid_start(
-    records,
+    records: Sequence[RadiusData],
     template: Bubble,
-    shared,
+    shared: Sequence[str],
     *,
-    R_eq_guess,
-    grid=...,
-    R_eq_factors=...,
+    R_eq_guess: float | Sequence[float],
+    grid: dict | None = ...,
+    R_eq_factors: Sequence[float] = ...,
     rank: int = ...,
-    **kwargs,
+    **kwargs: Any,
 ) -> tuple[dict, list[dict], tuple[list[dict], np.ndarray]]: ...
 
 
 @overload
 def grid_start(
-    records,
+    records: Sequence[RadiusData],
     template: Bubble,
-    shared,
+    shared: Sequence[str],
     *,
-    R_eq_guess,
-    grid=...,
-    R_eq_factors=...,
+    R_eq_guess: float | Sequence[float],
+    grid: dict | None = ...,
+    R_eq_factors: Sequence[float] = ...,
     rank: Sequence[int],
-    **kwargs,
+    **kwargs: Any,
 ) -> tuple[list[tuple[dict, list[dict]]], tuple[list[dict], np.ndarray]]: ...
 
 
 def grid_start(
-    records,
+    records: Sequence[RadiusData],
     template: Bubble,
-    shared,
+    shared: Sequence[str],
     *,
-    R_eq_guess,
-    grid=None,
-    R_eq_factors=R_EQ_FACTORS,
+    R_eq_guess: float | Sequence[float],
+    grid: dict | None = None,
+    R_eq_factors: Sequence[float] = R_EQ_FACTORS,
     rank: Any = 0,
-    **kwargs,
-):
+    **kwargs: Any,
+) -> Any:
     r"""The best starting point on a coarse grid, for a single or a joint fit.
 
     The shared gel parameters are chosen to minimise the sum over records of each
@@ -233,13 +236,13 @@ def grid_start(
 # One call: laser records in, joint (or single) fit out
 
 
-def laser_start(gel) -> dict[str, float]:
+def laser_start(gel: object) -> dict[str, float]:
     """The start of a laser fit given no grid: each declared parameter of `gel` (a gel or
     its class) at its `laser_start`, or its `start` (SI units)."""
     return {p.name: p.start if p.laser_start is None else p.laser_start for p in gel.parameters}
 
 
-def grid_axes(gel) -> dict[str, tuple[float, ...]]:
+def grid_axes(gel: object) -> dict[str, tuple[float, ...]]:
     """The coarse grid of a laser fit: the axis each declared parameter of `gel` (a gel
     or its class) declares (`imrax.Parameter.grid`)."""
     return {p.name: tuple(p.grid) for p in gel.parameters if p.grid}
@@ -248,11 +251,11 @@ def grid_axes(gel) -> dict[str, tuple[float, ...]]:
 def laser_template(
     model: str = "nh",
     *,
-    gas="energy",
+    gas: str | AbstractGas = "energy",
     n_points: int = 12,
     vapor: bool | float | str = False,
-    medium=None,
-    wall="km",
+    medium: Medium | None = None,
+    wall: str | AbstractWall = "km",
 ) -> Bubble:
     r"""The laser-scene template of a fit: `model` is a gel name of `imrax._components.GELS`
     (`"nh"`, `"qlkv"`, `"zener"`, `"nh-zener"`, `"newtonian"`; the values in it are
@@ -327,32 +330,32 @@ def _best_start(jm, starts, lm_options):
 
 
 def fit_laser(
-    records,
+    records: RadiusData | Sequence[RadiusData],
     model: str = "nh",
     *,
     n_collapses: int = 3,
-    gas="energy",
+    gas: str | AbstractGas = "energy",
     n_points: int = 12,
     vapor: bool | float | str = False,
-    medium=None,
-    wall="km",
-    init=None,
-    R_eq_init=None,
-    noise=None,
-    transforms=None,
+    medium: Medium | None = None,
+    wall: str | AbstractWall = "km",
+    init: dict | None = None,
+    R_eq_init: float | Sequence[float] | None = None,
+    noise: float | Sequence[float] | None = None,
+    transforms: dict | None = None,
     rtol: float = 1e-6,
     atol: float = 1e-8,
     max_steps: int = 20_000,
-    windowed=False,
-    grid=None,
-    R_eq_factors=R_EQ_FACTORS,
+    windowed: bool = False,
+    grid: dict | bool | None = None,
+    R_eq_factors: Sequence[float] = R_EQ_FACTORS,
     n_starts: int = 3,
-    local_init=None,
-    pad_to=None,
+    local_init: Sequence[dict] | None = None,
+    pad_to: int | None = None,
     start: str = "free",
-    R_eq=None,
+    R_eq: str | float | Sequence[float] | None = None,
     initial_gas: str = "imrax",
-    **lm_options,
+    **lm_options: Any,
 ) -> FitResult:
     r"""Fit the laser scene to one or several LIC records of one material.
 
@@ -489,7 +492,14 @@ def fit_laser(
     )
 
 
-def fit_laser_qlkv(records, *, nh: FitResult | None = None, transforms=None, grid_G=None, **kwargs):
+def fit_laser_qlkv(
+    records: RadiusData | Sequence[RadiusData],
+    *,
+    nh: FitResult | None = None,
+    transforms: dict | None = None,
+    grid_G: Sequence[float] | None = None,
+    **kwargs: Any,
+) -> FitResult:
     r"""A QLKV laser fit started from the neo-Hookean optimum: the better (lower loss) of a
     fit from the NH optimum itself ($\alpha = 0$, or $10^{-4}$ where $\alpha$ is fitted
     through a log: NH is nested in QLKV, so the QLKV loss can

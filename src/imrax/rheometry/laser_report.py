@@ -10,10 +10,16 @@ command and the real-record studies of `inference/`).
 
 from __future__ import annotations
 
+import os
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from .events import find_collapses
 from .records import RadiusData
+
+if TYPE_CHECKING:
+    from .result import FitResult
 
 #: Display units of the table.
 SCALE = {
@@ -81,7 +87,7 @@ def _first_rebound(t, R, depth=0.5):
     return float(np.asarray(R)[j]), float(np.asarray(t)[j])
 
 
-def first_rebound(res, k: int = 0) -> dict:
+def first_rebound(res: FitResult, k: int = 0) -> dict:
     """The first rebound's height [m] (the largest radius between the first and second
     collapses) in record `k`'s frames and in the fitted model, on the record's clock."""
     m = res.record(k)
@@ -92,7 +98,9 @@ def first_rebound(res, k: int = 0) -> dict:
     return {"data_m": R_d, "model_m": R_m, "data_t_s": t_d, "model_t_s": t_m}
 
 
-def plot_laser_fit(res, path, *, title: str = "", noise=None):
+def plot_laser_fit(
+    res: FitResult, path: str | os.PathLike | None, *, title: str = "", noise: Any = None
+) -> Any:
     """Data (dots) and fitted model (line) per record, with the residuals below; writes
     `path` and returns it."""
     from .._extras import require_matplotlib

@@ -155,7 +155,7 @@ def unreached_frames(residuals: ArrayLike, weights: ArrayLike, penalty: float) -
 
 def default_parameters(bubble: Bubble) -> tuple[str, ...]:
     """The parameters fitted by default: the gel's declared ones
-    ([`imrax.rheometry.losses.gel_parameters`][]), $R_0$ and the time offset."""
+    ([`imrax.rheometry.problem.gel_parameters`][]), $R_0$ and the time offset."""
     return gel_parameters(bubble) + ("R0", "t_offset")
 
 
@@ -473,7 +473,7 @@ def simulate_record(
 class JointMisfit(eqx.Module):
     """Several records, one model: the stacked per-record misfits and the parameter split.
 
-    Build one with [`imrax.rheometry.joint.make_joint_misfit`][].
+    Build one with [`imrax.rheometry.problem.make_joint_misfit`][].
 
     **Fields:**
 

@@ -48,6 +48,10 @@ print(prof.lower, prof.upper); prof.plot("profile.png")
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -59,6 +63,9 @@ from . import engine
 from .engine import LevenbergMarquardt, Subspace
 from .problem import Misfit
 from .transforms import LABELS, UNITS, LogTransform, canonical_name
+
+if TYPE_CHECKING:
+    from .result import FitResult
 
 __all__ = [
     "ElasticPressure",
@@ -101,7 +108,9 @@ class ElasticPressure(eqx.Module):
         if self.radius is not None and not (np.isfinite(self.radius) and self.radius > 0):
             raise ValueError(f"`radius` must be a positive radius in m, got {self.radius!r}.")
 
-    def value(self, params: dict, radius: float | None = None, gel=None):
+    def value(
+        self, params: dict, radius: float | None = None, gel: AbstractGel | None = None
+    ) -> jax.Array:
         """$p_E$ [Pa] of physical parameters `params` (`shear_modulus`, `R0` and the gel's
         other elastic parameters; arrays broadcast, e.g. a posterior's draws), from the
         gel's own $J_E$ (`gel.elastic_integral`): `gel` is the fit's gel (its values of
@@ -113,7 +122,7 @@ class ElasticPressure(eqx.Module):
         g = _with_values(_QLKV_FORM if gel is None else gel, params)
         return -g.elastic_integral(jnp.asarray(R), jnp.asarray(params["R0"]))
 
-    def resolve(self, fit) -> float:
+    def resolve(self, fit: FitResult) -> float:
         """The radius for `fit`: `radius`, or the record's largest radius."""
         if self.radius is not None:
             return float(self.radius)
@@ -127,7 +136,7 @@ class ElasticPressure(eqx.Module):
     def label(self, radius: float) -> str:
         return f"p_E(R={radius * 1e6:.4g} um)"
 
-    def laplace(self, fit, level: float = 0.95) -> tuple[float, float]:
+    def laplace(self, fit: FitResult, level: float = 0.95) -> tuple[float, float]:
         r"""The Laplace interval of $p_E$ [Pa]: $\ln p_E$ linearised at the optimum (its
         gradient in $z$ against the fit's covariance), at `level`."""
         unc = fit.uncertainty(level)
@@ -309,7 +318,7 @@ class Profile(eqx.Module):
     def contains(self, value: float) -> bool:
         return bool(self.lower <= value <= self.upper)
 
-    def plot(self, path=None, ax=None):
+    def plot(self, path: str | os.PathLike | None = None, ax: Any = None) -> Any:
         """The signed root of the deviance against the value, the threshold and both
         intervals; written to `path` if given. Returns the matplotlib figure."""
         matplotlib = require_matplotlib("a profile plot")
@@ -463,8 +472,8 @@ def _crossing(s, root, inside, outside, q):
 
 
 def profile(
-    fit,
-    what,
+    fit: FitResult,
+    what: str | dict | ElasticPressure,
     *,
     level: float = 0.95,
     n: int = 13,
@@ -473,7 +482,7 @@ def profile(
     max_z: float = 6.9,
     max_iterations: int = 30,
     batch: int | None = None,
-    starts=None,
+    starts: Any = None,
 ) -> Profile:
     r"""The profile likelihood of one parameter or combination of a fit, and its interval.
 
@@ -558,8 +567,6 @@ def profile(
     solver = LevenbergMarquardt(rtol=1e-8, atol=1e-8, decrement_tol=0.05, identified_se=1.0)
 
     if batch is None:
-        import jax
-
         batch = 1 if jax.default_backend() == "cpu" else int(n) - 1
     if not isinstance(batch, (int, np.integer)) or batch < 1:
         raise ValueError(f"`batch` must be a positive integer, got {batch!r}.")
@@ -757,7 +764,7 @@ def profile(
     )
 
 
-def valley_starts(profiles, k: int = 5) -> np.ndarray:
+def valley_starts(profiles: dict, k: int = 5) -> np.ndarray:
     """Up to `k` parameter vectors (z, `(k, p)`) inside the confidence set of `profiles`
     (an iterable of [`imrax.rheometry.profile.Profile`][]), spread along it: for the
     `starts` of another profile. Of the re-fitted points whose deviance is below the
@@ -782,7 +789,7 @@ def valley_starts(profiles, k: int = 5) -> np.ndarray:
     return z[sorted(pick)][: int(k)]
 
 
-def valley_profile(fit, *, max_z: float = 13.8) -> Profile:
+def valley_profile(fit: FitResult, *, max_z: float = 13.8) -> Profile:
     """The profile of a fit's least identified parameter (the largest Laplace standard
     error in z) along its valley: `profile(fit, name, max_z=max_z, extend=3)`."""
     unc = fit.uncertainty()
@@ -792,7 +799,11 @@ def valley_profile(fit, *, max_z: float = 13.8) -> Profile:
 
 
 def valley_points(
-    fit, *, max_z: float = 13.8, max_deviance: float = 30.0, valley: Profile | None = None
+    fit: FitResult,
+    *,
+    max_z: float = 13.8,
+    max_deviance: float = 30.0,
+    valley: Profile | None = None,
 ) -> np.ndarray:
     """Points along the valley of a fit's least identified parameter (`(k, p)` in z): the
     re-fitted points of its profile ([`imrax.rheometry.profile.valley_profile`][], or
@@ -807,13 +818,13 @@ def valley_points(
 
 
 def profile_all(
-    fit,
+    fit: FitResult,
     *,
-    names=None,
+    names: Sequence[str] | None = None,
     level: float = 0.95,
-    combinations=("elastic", "elastic_pressure"),
+    combinations: Sequence[str] = ("elastic", "elastic_pressure"),
     share_starts: bool = True,
-    **kwargs,
+    **kwargs: Any,
 ) -> dict:
     r"""Profiles of the fitted parameters `names` (default: every one of a single record,
     the shared ones of several) and of the named combinations that apply to the fit
@@ -854,7 +865,9 @@ def profile_all(
     return out
 
 
-def plot_profiles(profiles: dict, path=None, title: str | None = None):
+def plot_profiles(
+    profiles: dict, path: str | os.PathLike | None = None, title: str | None = None
+) -> Any:
     """Every profile of [`imrax.rheometry.profile.profile_all`][] in one figure (a panel
     each); written to `path` if given. Returns the figure."""
     matplotlib = require_matplotlib("a profile plot")

@@ -6,6 +6,7 @@ Every reader validates what it reads (see `imrax.rheometry.records`) and raises 
 
 import csv
 import math
+import os
 import pathlib
 
 import numpy as np
@@ -164,13 +165,13 @@ def _read_radius(header, rows, radius_column, combine, path) -> tuple[np.ndarray
 
 
 def load_csv(
-    path,
+    path: str | os.PathLike,
     *,
     time_column: str = "t_s",
     radius_column: str | tuple[str, str] = "R_m",
     time_unit: str = "s",
     radius_unit: str = "m",
-    pixel_size=None,
+    pixel_size: float | None = None,
     combine: CombinePolicy = "mean",
     weights_column: str | None = None,
     nan: NanPolicy = "drop",
@@ -240,11 +241,11 @@ def load_csv(
 
 
 def load_nondimensional(
-    path,
+    path: str | os.PathLike,
     *,
-    R_max,
-    p_inf=101325.0,
-    rho=998.2,
+    R_max: float,
+    p_inf: float = 101325.0,
+    rho: float = 998.2,
     time_column: str = "t_nondim",
     radius_column: str = "R_nondim",
     nan: NanPolicy = "drop",

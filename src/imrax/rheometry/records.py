@@ -30,6 +30,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 from jaxtyping import Array, Float
 
 __all__ = ["RadiusData", "from_arrays"]
@@ -83,7 +84,15 @@ class RadiusData(eqx.Module):
     name: str = eqx.field(static=True)
     source: str = eqx.field(static=True)
 
-    def __init__(self, t, R, weights=None, *, name: str = "", source: str = ""):
+    def __init__(
+        self,
+        t: ArrayLike,
+        R: ArrayLike,
+        weights: ArrayLike | None = None,
+        *,
+        name: str = "",
+        source: str = "",
+    ):
         self.t = _as_float_array(t)
         self.R = _as_float_array(R)
         self.weights = jnp.ones_like(self.R) if weights is None else _as_float_array(weights)
@@ -124,7 +133,7 @@ class RadiusData(eqx.Module):
         """The time [s] of the (first) frame where `R_max` is reached."""
         return self.t[jnp.argmax(self._masked_R())]
 
-    def shift(self, dt) -> "RadiusData":
+    def shift(self, dt: float) -> "RadiusData":
         """Shift the time axis.
 
         **Arguments:**
@@ -138,7 +147,7 @@ class RadiusData(eqx.Module):
         """
         return RadiusData(self.t + dt, self.R, self.weights, name=self.name, source=self.source)
 
-    def window(self, t_min=None, t_max=None) -> "RadiusData":
+    def window(self, t_min: float | None = None, t_max: float | None = None) -> "RadiusData":
         """Keep only the frames with `t_min <= t <= t_max` (host-side cropping).
 
         **Arguments:**
@@ -328,10 +337,10 @@ def _validate(
 
 
 def from_arrays(
-    t,
-    R,
+    t: ArrayLike,
+    R: ArrayLike,
     *,
-    weights=None,
+    weights: ArrayLike | None = None,
     name: str = "",
     source: str = "",
     nan: NanPolicy = "drop",

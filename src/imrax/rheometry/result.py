@@ -19,10 +19,15 @@ from typing import TYPE_CHECKING
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .events import window_label
 from .problem import Misfit, gel_parameters
 from .transforms import LABELS, UNITS, ParameterSpace
+
+if TYPE_CHECKING:
+    from .._bubble import Bubble
+    from .uncertainty import Uncertainty
 
 if TYPE_CHECKING:
     from .problem import JointMisfit
@@ -189,7 +194,7 @@ class FitResult(eqx.Module):
     # ----------------------------------------------------------------------------------
     # Uncertainty
 
-    def uncertainty(self, level: float = 0.95):
+    def uncertainty(self, level: float = 0.95) -> Uncertainty:
         """The Laplace / Gauss-Newton [`imrax.rheometry.Uncertainty`][] of every fitted
         parameter at the optimum ([`imrax.rheometry.laplace`][])."""
         from .uncertainty import laplace
@@ -236,7 +241,7 @@ class FitResult(eqx.Module):
     # ----------------------------------------------------------------------------------
     # Output
 
-    def bubble(self, k: int = 0):
+    def bubble(self, k: int = 0) -> Bubble:
         """The fitted [`imrax.Bubble`][] of record `k`."""
         return self.record(k).bubble_and_offset(jnp.asarray(self.record_z(k)))[0]
 
@@ -305,7 +310,9 @@ class FitResult(eqx.Module):
             **common,
         }
 
-    def simulated(self, k: int = 0, t=None, n: int = 1201):
+    def simulated(
+        self, k: int = 0, t: ArrayLike | None = None, n: int = 1201
+    ) -> tuple[np.ndarray, np.ndarray]:
         """`(t_record, R)` of the fitted model for record `k` on the record's clock, at
         `t` [s] (default `n` points over the window), for plots."""
         from .._solve import simulate

@@ -26,10 +26,12 @@ import os
 import pathlib
 import re
 import time
-from typing import cast
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, cast
 
 import equinox as eqx
 import numpy as np
+from jax.typing import ArrayLike
 
 from .. import sweep
 from .._bubble import Bubble
@@ -38,6 +40,9 @@ from .._parameters import with_parameters
 from ..presets import preset
 from .data import RadiusData, load_csv
 from .problem import unreached_frames
+
+if TYPE_CHECKING:
+    from .result import FitResult
 
 __all__ = [
     "R0_SCAN",
@@ -115,7 +120,7 @@ def _header(path: pathlib.Path) -> list[str]:
     return []
 
 
-def is_manifest(path) -> bool:
+def is_manifest(path: str | os.PathLike) -> bool:
     """Whether the CSV file at `path` is a series manifest: its header has a `file` column
     (a record has none). [`imrax.rheometry.series.load_manifest`][] then also requires the
     `amplitude_Pa` column, and says so when it is missing or in another unit."""
@@ -135,7 +140,7 @@ def _metadata_value(text: str):
         return text
 
 
-def check_amplitudes(amplitudes, labels=None) -> np.ndarray:
+def check_amplitudes(amplitudes: ArrayLike, labels: Sequence[str] | None = None) -> np.ndarray:
     """Validate pulse amplitudes [Pa]: finite, nonzero, and in one unit.
 
     A value 10^4 or more times smaller in magnitude than the largest of the series is taken
@@ -183,10 +188,10 @@ def check_amplitudes(amplitudes, labels=None) -> np.ndarray:
 
 
 def load_manifest(
-    path,
+    path: str | os.PathLike,
     *,
     time_column: str = "t_s",
-    radius_column="R_m",
+    radius_column: str | tuple[str, str] = "R_m",
     time_unit: str = "s",
     radius_unit: str = "m",
 ) -> list[SeriesRecord]:
@@ -357,12 +362,12 @@ def _pulses(records) -> list[dict]:
 
 
 def series_start(
-    records,
-    amplitudes,
+    records: Sequence,
+    amplitudes: ArrayLike,
     model: str = "qlkv",
     *,
-    gel=None,
-    R0_grid=R0_SCAN,
+    gel: dict | None = None,
+    R0_grid: Sequence[float] = R0_SCAN,
     rtol: float = 1e-5,
     atol: float = 1e-7,
 ) -> list[dict]:
@@ -455,7 +460,7 @@ def series_start(
 # The fit
 
 
-def failed_records(result) -> list[str]:
+def failed_records(result: FitResult) -> list[str]:
     """The names of the records whose solve failed at `result`'s optimum (a frame of the
     window left unreached: its residual is the misfit's penalty)."""
     r = np.asarray(result.residuals)
@@ -468,21 +473,21 @@ def failed_records(result) -> list[str]:
 
 
 def fit_series(
-    records,
-    amplitudes=None,
+    records: Sequence,
+    amplitudes: ArrayLike | None = None,
     model: str = "qlkv",
     *,
     gas: str = "energy",
     n_points: int = 25,
-    init=None,
-    local_init=None,
+    init: dict | None = None,
+    local_init: Sequence[dict] | None = None,
     rtol: float = 1e-5,
     atol: float = 1e-7,
     max_iterations: int = 60,
     max_steps: int = 20_000,
     pad_to: int | None = None,
-    progress=None,
-):
+    progress: Callable[[str], object] | None = None,
+) -> FitResult:
     r"""Fit a histotripsy pressure series jointly, starting without the truth.
 
     Each record $k$ gets the template `imrax.preset("agarose-0.3-<model>", gas=gas,
@@ -654,7 +659,7 @@ def fit_series(
 # Curves and the figure
 
 
-def series_curves(result, n: int = 2001):
+def series_curves(result: FitResult, n: int = 2001) -> list:
     r"""The fitted model of every record of a series fit, on the records' clocks.
 
     One batched solve of all records ([`imrax.sweep.run`][]: each record's template with
@@ -703,8 +708,13 @@ def series_curves(result, n: int = 2001):
 
 
 def plot_series(
-    result, path=None, *, amplitudes=None, title: str | None = None, ncols: int | None = None
-):
+    result: FitResult,
+    path: str | os.PathLike | None = None,
+    *,
+    amplitudes: ArrayLike | None = None,
+    title: str | None = None,
+    ncols: int | None = None,
+) -> Any:
     """Draw every record of a series fit: data, fitted curve and residuals, one panel each.
 
     **Arguments:**

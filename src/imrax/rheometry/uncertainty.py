@@ -22,7 +22,8 @@ $x_a \prod_b x_b^{e_b}$ with the smallest variance, e.g. $G\alpha/R_0$.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, cast
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, cast
 
 import equinox as eqx
 import jax
@@ -32,6 +33,9 @@ import numpy as np
 
 from .._parameters import with_parameters
 from .transforms import LABELS, UNITS, LogTransform, ParameterSpace, canonical_name
+
+if TYPE_CHECKING:
+    from .result import FitResult
 
 if TYPE_CHECKING:
     from .problem import Misfit
@@ -158,7 +162,7 @@ class Uncertainty(eqx.Module):
             "upper": float(upper),
         }
 
-    def derived(self, fn, label: str = "derived") -> dict:
+    def derived(self, fn: Callable[[dict], Any], label: str = "derived") -> dict:
         r"""Delta-method estimate of a derived quantity $q = f(x)$.
 
         **Arguments:**
@@ -187,7 +191,7 @@ class Uncertainty(eqx.Module):
             "upper": val + self.quantile * se,
         }
 
-    def elastic_pressure_at_max(self, R_max=None) -> dict | None:
+    def elastic_pressure_at_max(self, R_max: float | None = None) -> dict | None:
         r"""The elastic pressure at the maximum radius, $p_E = -J_E(R_\max)$ [Pa]: the
         gel's elastic resistance at maximum stretch, the elastic quantity a growth and
         collapse record determines best. For QLKV at large stretch
@@ -215,7 +219,7 @@ class Uncertainty(eqx.Module):
 
         return self.derived(fn, "p_E = -J_E(R_max) [Pa]")
 
-    def best_combination(self, target: str, among) -> dict:
+    def best_combination(self, target: str, among: Sequence[str]) -> dict:
         r"""The best-identified combination $x_\text{target}\prod_b x_b^{e_b}$ over `among`.
 
         The exponents minimise the variance of $\ln x_\text{target} + \sum_b e_b \ln x_b$:
@@ -292,7 +296,7 @@ class Uncertainty(eqx.Module):
         return "\n".join(lines)
 
 
-def laplace(fit, *, level: float = 0.95, sigma: float | None = None) -> Uncertainty:
+def laplace(fit: FitResult, *, level: float = 0.95, sigma: float | None = None) -> Uncertainty:
     r"""Gauss-Newton / Laplace uncertainty at a fit's optimum.
 
     **Arguments:**
