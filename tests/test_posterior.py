@@ -336,7 +336,7 @@ def test_bad_device_counts_name_the_argument():
 
 
 def test_smc_linear_model_posterior_is_exact(tmp_path):
-    """`sampler="smc"` on the linear model with the noise marginalised: the draws of 2 runs
+    """`sampler=SMC(...)` on the linear model with the noise marginalised: the draws of 2 runs
     of 1000 particles follow the multivariate t (whitened mean 0, covariance I within
     Monte-Carlo error), the runs agree (R-hat < 1.01) and nothing needs a gradient."""
     fn, A, b, z_ls, space = _linear_problem()
@@ -511,6 +511,14 @@ def test_default_priors_and_overrides():
     assert isinstance(pri["viscosity"], post.Flat)
     assert pri["stiffening"] == post.Uniform(0.0, 1.0)
     assert pri["R0"] == post.LogUniform(2e-9, 5e-6)
+    # a gel's own parameter gets the prior its declaration gives (Zener's relaxation time)
+    from imrax.gel import NeoHookeanZener as Zener
+
+    (tau,) = [p for p in Zener.parameters if p.name == "relaxation_time"]
+    assert tau.prior is not None and tau.prior[0] == "LogUniform"
+    pri = post.default_priors(("relaxation_time", "shear_modulus"), gel=Zener)
+    assert pri["relaxation_time"] == post.LogUniform(*tau.prior[1:])
+    assert dict(post.DEFAULT_PRIORS)["relaxation_time"] == pri["relaxation_time"]
     # a laser scene: R0 is R_eq (tens of um); several records: a base key applies to all,
     # a record's own key wins
     pri = post.resolve_priors(

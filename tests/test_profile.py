@@ -190,7 +190,7 @@ def test_an_unidentified_parameter_is_reported_unbounded():
 def test_the_smc_reference_follows_the_valley():
     """The same unidentified QLKV record: `valley_points` spans the least identified
     parameter's valley (more than 3 log-units of it, every point within its deviance
-    cut), and the SMC posterior started from it (default `reference_points="valley"`)
+    cut), and the SMC posterior started from it (default `SMC(reference_points="valley")`)
     holds the truth of G, alpha and mu, its two runs agreeing (R-hat < 1.1)."""
     from imrax.rheometry import posterior as post
     from imrax.rheometry.profile import valley_points
@@ -206,9 +206,7 @@ def test_the_smc_reference_follows_the_valley():
     assert pts.shape[0] >= 5 and np.ptp(pts[:, k]) > 3.0
     pr = post.sample(
         res,
-        sampler="smc",
-        chains=2,
-        draws=256,
+        sampler=post.SMC(runs=2, particles=256),
         priors={"stiffening": post.LogUniform(1e-4, 1.0)},
     )
     assert pr.settings["reference_centres"] > 1

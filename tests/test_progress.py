@@ -74,7 +74,10 @@ def _linear():
     return (lambda u: Aj @ u - bj), z, space, {k: post.Flat() for k in space.names}
 
 
-_LINE = re.compile(r"^imrax: posterior: (.*); (\d+) s elapsed, (about .* left|done|time left .*)$")
+_TIME = r"(\d+ h \d\d min|\d+ min \d\d s|\d+ s)"
+_LINE = re.compile(
+    rf"^imrax: posterior: (.*); {_TIME} elapsed, (about {_TIME} left|done|time left not yet known)$"
+)
 
 
 def test_nuts_reports_warmup_and_draws_without_changing_them():

@@ -91,7 +91,9 @@ def profiles(res, args: argparse.Namespace) -> dict:
             file=sys.stderr,
             flush=True,
         )
-    profs = profile_all(res)
+    from ._fit_posterior import progress
+
+    profs = profile_all(res, progress=progress(args, "profile"))
     print(format_profiles(profs))
     return profs
 

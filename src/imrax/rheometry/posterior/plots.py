@@ -5,16 +5,36 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..._extras import require_matplotlib
 from .priors import _LABELS, _UNITS, _base_name
-from .result import Posterior
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
+
+
+class _Draws(Protocol):
+    """What the plot reads of a [`imrax.rheometry.posterior.Posterior`][] (which imports
+    this module for its `plot_corner` method)."""
+
+    @property
+    def names(self) -> tuple: ...
+    @property
+    def draws(self) -> dict: ...
+    @property
+    def laplace(self) -> dict: ...
+    @property
+    def level(self) -> float: ...
+    @property
+    def n_chains(self) -> int: ...
+    @property
+    def n_draws(self) -> int: ...
+    def interval(self, name: str, level: float | None = None) -> tuple[float, float]: ...
+    def _name(self, name: str) -> str: ...
+
 
 __all__ = ["plot_corner"]
 
@@ -24,7 +44,7 @@ _DISPLAY: Mapping[str, tuple[float, str]] = MappingProxyType({"m": (1e6, "um"), 
 
 
 def plot_corner(
-    posterior: Posterior,
+    posterior: _Draws,
     path: str | os.PathLike | None = None,
     *,
     names: Sequence[str] | None = None,

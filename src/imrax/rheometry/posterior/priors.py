@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from ..transforms import LABELS, UNITS, canonical_name
+from ..transforms import LABELS, PARAMETERS, UNITS, canonical_name, declared
 
 __all__ = [
     "DEFAULT_PRIORS",
@@ -261,23 +261,21 @@ class LogNormal(AbstractPrior):
 
 
 #: The default priors (physical units), by flat parameter name. See `default_priors`.
+def _declared_prior(name: str, gel: object = None) -> AbstractPrior | None:
+    """The default prior the parameter's declaration gives (`imrax._declared.Parameter`:
+    the gel's own where `gel` declares `name`, else the registry's), or `None`."""
+    p = declared(name, gel)
+    if p is None or p.prior is None:
+        return None
+    kind, lo, hi = p.prior
+    return {"LogUniform": LogUniform, "Uniform": Uniform}[kind](lo, hi)
+
+
+#: The default priors (physical units), by flat parameter name, as the gels and the
+#: experiment's registry declare them (`imrax.rheometry.transforms.PARAMETERS`).
+#: See `default_priors`.
 DEFAULT_PRIORS: Mapping[str, AbstractPrior] = MappingProxyType(
-    {
-        # soft solids, from a very soft hydrogel (~1 Pa) to a stiff elastomer (~1 MPa)
-        "shear_modulus": LogUniform(1.0, 1e6),
-        # QLKV stiffening: Table I has 0.015-0.028 and published gel fits 0.01-0.5; at
-        # alpha = 1 the quadratic term equals the neo-Hookean one at unit strain already
-        "stiffening": Uniform(0.0, 1.0),
-        # from below water (0.9 mPa s) to a very viscous gel
-        "viscosity": LogUniform(1e-4, 10.0),
-        # a cavitation nucleus: a few nm (the smallest stable gas pocket) to a few um
-        "R0": LogUniform(2e-9, 5e-6),
-        # laser-nucleated bubble: R_max between 1 um and 1 cm
-        "start_radius": LogUniform(1e-6, 1e-2),
-        # the time offset: +-1 ms, far longer than any record's first cycle (tens of us),
-        # so the data alone set it
-        "t_offset": Uniform(-1e-3, 1e-3),
-    }
+    {n: pr for n in PARAMETERS if (pr := _declared_prior(n)) is not None}
 )
 
 #: For a laser scene (a fit with `start_radius`), `R0` is the equilibrium radius of the
@@ -296,8 +294,10 @@ def _base_name(name: str) -> str:
     return canonical_name(base)
 
 
-def default_priors(names: Iterable[str]) -> dict[str, AbstractPrior]:
-    r"""The default prior of each parameter in `names` (physical units).
+def default_priors(names: Iterable[str], gel: object = None) -> dict[str, AbstractPrior]:
+    r"""The default prior of each parameter in `names` (physical units), as the parameter's
+    declaration gives it (each gel declares its own parameters' priors; the experiment's,
+    $R_0$, $t_0$, $R_\max$, are in `imrax._declared.EXPERIMENT`):
 
     | parameter | default | why |
     |---|---|---|
@@ -308,6 +308,7 @@ def default_priors(names: Iterable[str]) -> dict[str, AbstractPrior]:
     | $R_0$ of a laser scene | `LogUniform(1e-7, 1e-3)` m | $R_{eq}$ (`start_radius` fitted) |
     | $R_\max$ `start_radius` | `LogUniform(1e-6, 1e-2)` m | laser bubbles |
     | $t_0$ `t_offset` | `Uniform(-1e-3, 1e-3)` s | flat; far wider than any record's cycle |
+    | $\tau$ `relaxation_time` (Zener gels) | `LogUniform(1e-9, 1e-3)` s | ns to ms |
 
     $\alpha$: Table I has 0.015-0.028 and gel fits reach ~0.5; uniform rather than
     log-uniform because $\alpha = 0$, the neo-Hookean limit, is a physical value, and a
@@ -319,6 +320,8 @@ def default_priors(names: Iterable[str]) -> dict[str, AbstractPrior]:
     **Arguments:**
 
     - `names`: fitted parameter names (flat names, aliases, or suffixed with a record).
+    - `gel`: the fit's gel (or its class), whose own declarations come first (default:
+      the registry's, `imrax.rheometry.transforms.PARAMETERS`).
 
     **Returns:** `{name: prior}` in the order of `names`.
 
@@ -333,8 +336,8 @@ def default_priors(names: Iterable[str]) -> dict[str, AbstractPrior]:
         base = _base_name(n)
         if base == "R0" and laser:
             out[n] = LASER_R0_PRIOR
-        elif base in DEFAULT_PRIORS:
-            out[n] = DEFAULT_PRIORS[base]
+        elif (declared_prior := _declared_prior(base, gel)) is not None:
+            out[n] = declared_prior
         else:
             raise ValueError(
                 f"no default prior for {n!r}; give one, e.g. "
@@ -345,7 +348,7 @@ def default_priors(names: Iterable[str]) -> dict[str, AbstractPrior]:
 
 
 def resolve_priors(
-    names: Iterable[str], priors: Mapping[str, AbstractPrior] | None = None
+    names: Iterable[str], priors: Mapping[str, AbstractPrior] | None = None, gel: object = None
 ) -> dict[str, AbstractPrior]:
     """The prior of every name in `names`: `priors` overriding
     [`imrax.rheometry.posterior.default_priors`][].
@@ -356,6 +359,7 @@ def resolve_priors(
     - `priors`: `{name: prior}`; a key may be a flat name, an alias or label (`G`, `alpha`,
       `mu`, `t0`, `R_max`), a record's parameter (`"R0[trial_01]"`), or a base name that
       applies to every record (`"R0"`). A record's own key wins over its base name.
+    - `gel`: the fit's gel, whose declared priors come first (`default_priors`).
 
     **Returns:** `{name: prior}` in the order of `names`.
     """
@@ -388,7 +392,7 @@ def resolve_priors(
             raise ValueError(f"`priors` names {k!r}, which is not fitted; fitted: {names}.")
         by_base[base] = v
     need = [n for n in names if n not in exact and _base_name(n) not in by_base]
-    defaults = default_priors(need) if need else {}
+    defaults = default_priors(need, gel) if need else {}
     if need and any(_base_name(n) == "start_radius" for n in names):
         defaults = {n: (LASER_R0_PRIOR if _base_name(n) == "R0" else defaults[n]) for n in need}
     return {n: exact.get(n, by_base.get(_base_name(n), defaults.get(n))) for n in names}

@@ -94,7 +94,7 @@ class Posterior(eqx.Module):
       evidence (`{"temperatures": [[...], ...], "acceptance": ..., "jump_acceptance":
       ..., "log_evidence": [...]}`); empty for NUTS.
 
-    For `sampler="smc"` a "chain" is one independent SMC run and its "draws" are its
+    For `sampler=SMC(...)` a "chain" is one independent SMC run and its "draws" are its
     equal-weight particles; `sample_stats` has `lp` and `diverging` (all false) only.
     """
 

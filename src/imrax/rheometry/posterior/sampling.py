@@ -17,8 +17,8 @@ from jax.typing import ArrayLike
 
 from ..._extras import require_sampler
 from ..._progress import Progress
-from ..engine import Subspace, as_problem, solve
-from ..losses import Misfit
+from ..engine import Subspace, solve
+from ..profile import _problem
 from ..transforms import ParameterSpace
 from .density import LogPosterior, _BoundMap, _InSamplerCoordinates, _InSupport, _ProblemResiduals
 from .nuts import NUTS
@@ -361,62 +361,16 @@ def start_inside_priors(
     return z + B @ np.asarray(sol.z), moved
 
 
-def _problem(fit: Any) -> Any:
-    """The fit's problem (one record or several) for `problem_residuals`."""
-    return as_problem(fit.misfit) if isinstance(fit.misfit, Misfit) else fit.misfit
-
-
-_NUTS_KEYS = (
-    "chains",
-    "draws",
-    "warmup",
-    "max_tree_depth",
-    "target_accept",
-    "adapt_metric",
-    "init_scale",
-    "chain_method",
-    "devices",
-)
-_SMC_KEYS = ("mcmc_steps", "target_ess", "reference_scale", "reference_points")
-
-
-def _legacy_sampler(sampler: Any, legacy: dict[str, Any]) -> NUTS | SMC:
-    """The sampler object of the former keywords (`sampler="smc", chains=2, draws=256`)."""
-    if not legacy and isinstance(sampler, (NUTS, SMC)):
-        return sampler
-    unknown = sorted(set(legacy) - set(_NUTS_KEYS) - set(_SMC_KEYS))
-    if unknown:
-        raise TypeError(f"sample() got unexpected keyword arguments {unknown}.")
-    if isinstance(sampler, (NUTS, SMC)):
-        raise ValueError(
-            f"give the sampler's settings in `sampler=` ({type(sampler).__name__}(...)), "
-            f"not as keywords: {sorted(legacy)}."
-        )
-    if sampler == "smc":
-        kw = {k: legacy[k] for k in _SMC_KEYS if k in legacy}
-        if "chains" in legacy:
-            kw["runs"] = legacy["chains"]
-        if "draws" in legacy:
-            kw["particles"] = legacy["draws"]
-        return SMC(**kw)
-    if sampler == "nuts":
-        return NUTS(**{k: legacy[k] for k in _NUTS_KEYS if k in legacy})
-    raise ValueError(
-        f"`sampler` must be imrax.rheometry.posterior.NUTS(...) or SMC(...), got {sampler!r}."
-    )
-
-
 def sample(
     fit: Any,
     *,
-    sampler: NUTS | SMC | str = NUTS(),
+    sampler: NUTS | SMC = NUTS(),
     priors: Mapping[str, AbstractPrior] | None = None,
     sigma: float | None = None,
     level: float = 0.95,
     seed: int = 0,
     start: Literal["optimum", "inside"] = "optimum",
     progress: Progress | None = None,
-    **legacy: Any,
 ) -> Posterior:
     r"""Sample the posterior of a fit's parameters with NUTS or tempered SMC.
 
@@ -456,15 +410,16 @@ def sample(
     - `progress`: an `imrax._progress.Progress` (the CLI's, unless `--quiet`) told of
       the valley's profile (SMC) and the sampler's progress.
 
-    The settings of the former signature (`sampler="nuts"` or `"smc"` with `chains=`,
-    `draws=`, `warmup=`, ...) are still read, for the callers that have not moved yet;
-    they will go.
-
     **Returns:** a [`imrax.rheometry.posterior.Posterior`][], with the elastic pressure
     at the record's maximum radius among its derived quantities where the gel has one.
     """
     require_sampler("posterior sampling")
-    chosen = _legacy_sampler(sampler, legacy)
+    if not isinstance(sampler, (NUTS, SMC)):
+        raise ValueError(
+            "`sampler` must be imrax.rheometry.posterior.NUTS(...) or SMC(...), got "
+            f"{sampler!r} (the settings are the object's: SMC(runs=4, particles=500))."
+        )
+    chosen = sampler
     for attr in ("misfit", "z", "jacobian", "residuals"):
         if not hasattr(fit, attr):
             raise ValueError(f"`fit` must be an imrax.rheometry.FitResult, got {fit!r}.")
@@ -477,6 +432,10 @@ def sample(
     problem = _problem(fit)
     r = np.asarray(fit.residuals, dtype=np.float64).ravel()
     J = np.asarray(fit.jacobian, dtype=np.float64).reshape(r.size, -1)
+    from ..profile import ElasticPressure, _fixed_params, _gel, _has_elastic_pressure
+
+    gel = _gel(fit)
+    priors = resolve_priors(fit.space.names, priors, gel)
     z, moved = (np.asarray(fit.z), {}) if start == "optimum" else start_inside_priors(fit, priors)
     unc = fit.uncertainty(level) if sigma is None else None
     if unc is not None:
@@ -505,12 +464,10 @@ def sample(
     if moved:
         settings = {**post.settings, "start_moved_inside_priors": moved}
         post = eqx.tree_at(lambda p: p.settings, post, settings)
-    from ..profile import ElasticPressure, _fixed_params, _has_elastic_pressure
-
     if _has_elastic_pressure(fit):  # the elastic quantity the record identifies
         pe = ElasticPressure()
         R = pe.resolve(fit)
         at = {n: np.asarray(v) for n, v in post.draws.items()}
-        values = pe.value({**at, **(_fixed_params(fit) or {})}, R)
+        values = pe.value({**at, **(_fixed_params(fit) or {})}, R, gel=gel)
         post = post.with_derived(f"elastic pressure at R_max, {pe.label(R)}", values, "Pa")
     return post
