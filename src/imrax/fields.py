@@ -29,21 +29,15 @@ parameters whose gradient is that of the sample that attains the maximum.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.typing import ArrayLike
 
 from ._checks import _concrete
 from ._medium import PAPER_RAYLEIGH_CONSTANT
 from ._medium import rayleigh_collapse_time as rayleigh_collapse_time
-
-if TYPE_CHECKING:
-    from ._trajectory import Trajectory
-    from .gel import AbstractGel
 
 __all__ = [
     "PAPER_DISTANCES",
@@ -79,7 +73,7 @@ PAPER_DISTANCES = (8e-6, 10e-6, 20e-6, 50e-6, 100e-6)
 # ---------------------------------------------------------------------------------------
 # Kinematics: the incompressible mapping between r and r0
 # ---------------------------------------------------------------------------------------
-def reference_radius(r: ArrayLike, R: ArrayLike, R0: ArrayLike) -> jax.Array:
+def reference_radius(r: Any, R: Any, R0: Any) -> Any:
     r"""Reference (Lagrangian) radius $r_0 = (r^3 - R^3 + R_0^3)^{1/3}$ [m] of the material
     point now at `r` >= `R`.
 
@@ -93,7 +87,7 @@ def reference_radius(r: ArrayLike, R: ArrayLike, R0: ArrayLike) -> jax.Array:
     return R0 * jnp.cbrt(1.0 + (r - R) * (r * r + r * R + R * R) / R0**3)
 
 
-def current_radius(r0: ArrayLike, R: ArrayLike, R0: ArrayLike) -> jax.Array:
+def current_radius(r0: Any, R: Any, R0: Any) -> Any:
     r"""Current (Eulerian) radius $r = (r_0^3 + R^3 - R_0^3)^{1/3}$ [m] of the material point
     that started at `r0` >= `R0`: the inverse of [`imrax.fields.reference_radius`][].
 
@@ -110,39 +104,35 @@ def current_radius(r0: ArrayLike, R: ArrayLike, R0: ArrayLike) -> jax.Array:
 # ---------------------------------------------------------------------------------------
 # Pointwise fields
 # ---------------------------------------------------------------------------------------
-def elastic_stress(gel: AbstractGel, R0: ArrayLike, R: ArrayLike, r: ArrayLike) -> jax.Array:
+def elastic_stress(gel: Any, R0: Any, R: Any, r: Any) -> Any:
     r"""Elastic radial deviatoric stress $\tau^E_{rr}(\lambda)$ [Pa] at `r` >= `R`, with
     $\lambda = r/r_0(r)$ and the gel's own `elastic_stress`."""
     return gel.elastic_stress(r / reference_radius(r, R, R0))
 
 
-def viscous_stress(gel: AbstractGel, R: ArrayLike, Rdot: ArrayLike, r: ArrayLike) -> jax.Array:
+def viscous_stress(gel: Any, R: Any, Rdot: Any, r: Any) -> Any:
     r"""Viscous radial deviatoric stress $\tau^V_{rr} = -4\mu R^2\dot R/r^3$ [Pa]."""
     return gel.viscous_stress(R, Rdot, r)
 
 
-def radial_stress(
-    gel: AbstractGel, R0: ArrayLike, R: ArrayLike, Rdot: ArrayLike, r: ArrayLike
-) -> jax.Array:
+def radial_stress(gel: Any, R0: Any, R: Any, Rdot: Any, r: Any) -> Any:
     r"""Total radial deviatoric stress $\tau_{rr} = \tau^E_{rr} + \tau^V_{rr}$ [Pa]."""
     return elastic_stress(gel, R0, R, r) + viscous_stress(gel, R, Rdot, r)
 
 
-def hoop_stress(
-    gel: AbstractGel, R0: ArrayLike, R: ArrayLike, Rdot: ArrayLike, r: ArrayLike
-) -> jax.Array:
+def hoop_stress(gel: Any, R0: Any, R: Any, Rdot: Any, r: Any) -> Any:
     r"""Hoop deviatoric stress $\tau_{\theta\theta} = \tau_{\phi\phi} = -\tau_{rr}/2$ [Pa]
     (the deviator is traceless)."""
     return -0.5 * radial_stress(gel, R0, R, Rdot, r)
 
 
-def radial_strain(R0: ArrayLike, R: ArrayLike, r: ArrayLike) -> jax.Array:
+def radial_strain(R0: Any, R: Any, r: Any) -> Any:
     r"""Hencky (logarithmic) radial strain $E_{rr} = -2\ln(r/r_0)$ [-]: negative (radial
     compression) while the bubble is larger than $R_0$."""
     return -2.0 * jnp.log(r / reference_radius(r, R, R0))
 
 
-def radial_strain_rate(R: ArrayLike, Rdot: ArrayLike, r: ArrayLike) -> jax.Array:
+def radial_strain_rate(R: Any, Rdot: Any, r: Any) -> Any:
     r"""Radial strain rate $\dot E_{rr} = -2R^2\dot R/r^3$ [1/s]."""
     return -2.0 * R**2 * Rdot / r**3
 
@@ -226,7 +216,7 @@ def _broadcast(trajectory, x):
     return R, Rdot, x[None, :]
 
 
-def eulerian(trajectory: Trajectory, r: ArrayLike, *, from_wall: bool = False) -> Fields:
+def eulerian(trajectory: Any, r: Any, *, from_wall: bool = False) -> Fields:
     r"""Fields on an Eulerian grid.
 
     **Arguments:**
@@ -261,7 +251,7 @@ def eulerian(trajectory: Trajectory, r: ArrayLike, *, from_wall: bool = False) -
     )
 
 
-def path(trajectory: Trajectory, r0: ArrayLike) -> jax.Array:
+def path(trajectory: Any, r0: Any) -> Any:
     r"""Lagrangian paths $r(t) = (r_0^3 + R(t)^3 - R_0^3)^{1/3}$ [m], shape `(n_t, len(r0))`,
     of the particles that start at `r0` [m] (each >= $R_0$)."""
     bubble = trajectory.bubble
@@ -279,7 +269,7 @@ def _check_r0(r0, R0):
         )
 
 
-def lagrangian(trajectory: Trajectory, r0: ArrayLike) -> Fields:
+def lagrangian(trajectory: Any, r0: Any) -> Fields:
     r"""Fields along the Lagrangian paths of the particles that start at `r0`.
 
     **Arguments:**
@@ -329,9 +319,7 @@ def _masked(x, fill):
     return jnp.where(jnp.isfinite(x), x, fill)
 
 
-def max_compressive_stress(
-    trajectory: Trajectory, r0: ArrayLike, *, component: str = "total"
-) -> jax.Array:
+def max_compressive_stress(trajectory: Any, r0: Any, *, component: str = "total") -> Any:
     r"""Largest compressive stress over the run felt by the particles starting at `r0`.
 
     $\sigma_c(r_0) = \max_k \max(-\tau(r(t_k; r_0), t_k), 0)$ over the saved samples $t_k$,
@@ -346,33 +334,27 @@ def max_compressive_stress(
     return jnp.maximum(jnp.max(_masked(-tau, -jnp.inf), axis=0), 0.0)
 
 
-def max_tensile_stress(
-    trajectory: Trajectory, r0: ArrayLike, *, component: str = "total"
-) -> jax.Array:
+def max_tensile_stress(trajectory: Any, r0: Any, *, component: str = "total") -> Any:
     r"""Largest tensile stress over the run, $\max_k \max(\tau(t_k), 0)$ [Pa], along the
     paths starting at `r0` (see [`imrax.fields.max_compressive_stress`][])."""
     tau = _component(lagrangian(trajectory, r0), component)
     return jnp.maximum(jnp.max(_masked(tau, -jnp.inf), axis=0), 0.0)
 
 
-def time_of_max_compressive_stress(
-    trajectory: Trajectory, r0: ArrayLike, *, component: str = "total"
-) -> jax.Array:
+def time_of_max_compressive_stress(trajectory: Any, r0: Any, *, component: str = "total") -> Any:
     """Saved time [s] at which [`imrax.fields.max_compressive_stress`][] is attained,
     shape `(len(r0),)`."""
     tau = _component(lagrangian(trajectory, r0), component)
     return trajectory.t[jnp.argmax(_masked(-tau, -jnp.inf), axis=0)]
 
 
-def time_of_max_tensile_stress(
-    trajectory: Trajectory, r0: ArrayLike, *, component: str = "total"
-) -> jax.Array:
+def time_of_max_tensile_stress(trajectory: Any, r0: Any, *, component: str = "total") -> Any:
     """Saved time [s] at which [`imrax.fields.max_tensile_stress`][] is attained."""
     tau = _component(lagrangian(trajectory, r0), component)
     return trajectory.t[jnp.argmax(_masked(tau, -jnp.inf), axis=0)]
 
 
-def max_compressive_stress_by_origin(trajectory: Trajectory, r0: ArrayLike) -> jax.Array:
+def max_compressive_stress_by_origin(trajectory: Any, r0: Any) -> Any:
     r"""Maximum compressive stress split by its origin: `(elastic, viscous)` [Pa].
 
     **Definition.** The elastic-origin maximum is the largest compressive *elastic* stress over
@@ -400,9 +382,9 @@ def max_compressive_stress_by_origin(trajectory: Trajectory, r0: ArrayLike) -> j
 
 
 def transition_distance(
-    trajectory: Trajectory,
+    trajectory: Any,
     *,
-    r0_min: float = None,
+    r0_min: float | None = None,
     r0_max: float = 1e-3,
     n_grid: int = 128,
     n_sub: int = 32,
@@ -486,7 +468,7 @@ class PhaseDurations(eqx.Module):
     collapse_scaled: jnp.ndarray
 
 
-def growth_onset(trajectory: Trajectory, *, onset_factor: float = 2.0) -> Any:
+def growth_onset(trajectory: Any, *, onset_factor: float = 2.0) -> Any:
     r"""Growth-onset time [s]: the first time $R$ reaches `onset_factor` $\times R_0$,
     interpolated linearly in $\ln R$ between the saved samples (NaN if never reached)."""
     R0 = trajectory.bubble.R0
@@ -502,7 +484,7 @@ def growth_onset(trajectory: Trajectory, *, onset_factor: float = 2.0) -> Any:
     return jnp.where(jnp.any(above), tj, jnp.nan)
 
 
-def phase_durations(trajectory: Trajectory, *, onset_factor: float = 2.0) -> PhaseDurations:
+def phase_durations(trajectory: Any, *, onset_factor: float = 2.0) -> PhaseDurations:
     r"""Growth and collapse durations of the first cycle and their ratio.
 
     **Definitions.** $t_{max}$, $R_{max}$: the maximum radius (`Trajectory.max_radius`,
@@ -535,8 +517,8 @@ def phase_durations(trajectory: Trajectory, *, onset_factor: float = 2.0) -> Pha
 
 
 def stress_asymmetry(
-    trajectory: Trajectory,
-    r0: ArrayLike = 10e-6,
+    trajectory: Any,
+    r0: Any = 10e-6,
     *,
     component: str = "total",
     n: int = 2001,

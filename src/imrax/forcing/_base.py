@@ -8,7 +8,6 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jax.typing import ArrayLike
 
 
 class AbstractForcing(eqx.Module):
@@ -18,7 +17,7 @@ class AbstractForcing(eqx.Module):
     """
 
     @abc.abstractmethod
-    def pressure(self, t: ArrayLike) -> jax.Array:
+    def pressure(self, t: Any) -> jax.Array:
         """Acoustic pressure at time `t` [s], in Pa."""
 
     @abc.abstractmethod
@@ -26,7 +25,7 @@ class AbstractForcing(eqx.Module):
         """Times [s] the solver must step onto, so that no feature of the waveform is skipped
         (a 1-us pulse in a 100-us run). An empty tuple means none."""
 
-    def pressure_rate(self, t: ArrayLike) -> jax.Array:
+    def pressure_rate(self, t: Any) -> jax.Array:
         r"""$\dot p_f(t)$ [Pa/s], by forward-mode AD so it can never disagree with `pressure`."""
         t = jnp.asarray(t)
         return jax.jvp(self.pressure, (t,), (jnp.ones_like(t),))[1]

@@ -16,17 +16,14 @@ from __future__ import annotations
 
 import math
 import os
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .._extras import require_matplotlib
 
-if TYPE_CHECKING:
-    from .result import FitResult
 
-
-def information_criteria(fit: FitResult) -> dict:
+def information_criteria(fit: Any) -> dict:
     """AIC, BIC and residual diagnostics of one [`imrax.rheometry.FitResult`][]."""
     w = np.asarray(fit.misfit.weights)
     mask = w > 0
@@ -107,9 +104,7 @@ def format_comparison(cmp: dict) -> str:
     return "\n".join(lines)
 
 
-def model_curve(
-    fit: FitResult, *, n: int = 1500, margin: float = 0.05
-) -> tuple[np.ndarray, np.ndarray]:
+def model_curve(fit: Any, *, n: int = 1500, margin: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """The fitted model's radius on a dense grid of the record's clock: `(t, R)` [s, m],
     from the record's first frame to shortly after the window's end (one forward solve)."""
     from .._solve import simulate
@@ -137,7 +132,7 @@ def model_curve(
 
 
 def plot_fit(
-    fit: FitResult,
+    fit: Any,
     path: str | os.PathLike | None = None,
     *,
     others: dict | None = None,

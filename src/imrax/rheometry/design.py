@@ -34,7 +34,6 @@ from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
-from jax.typing import ArrayLike
 
 from .._bubble import Bubble
 from .._cache import cached
@@ -254,7 +253,7 @@ def _window_end(tr, window, R0) -> tuple[float, str]:
 
 def cramer_rao(
     model: Bubble,
-    amplitudes: ArrayLike,
+    amplitudes: Any,
     *,
     copies: int | Sequence[int] = 1,
     frame_rate: float = 4e6,

@@ -122,13 +122,13 @@ def _problem_residuals_jvp(primals, tangents):
 
 
 @eqx.filter_jit
-def record_residuals(z: ArrayLike, problem: JointMisfit) -> jax.Array:
+def record_residuals(z: jax.Array, problem: JointMisfit) -> jax.Array:
     """The residuals of every record of `problem` at `z`, shape `(K, n)` (host or traced;
     no Jacobian rule: for perturbed problems, e.g. finite differences in a held value)."""
     return _per_record_residuals(problem, z)
 
 
-def problem_loss(z: ArrayLike, problem: JointMisfit) -> jax.Array:
+def problem_loss(z: jax.Array, problem: JointMisfit) -> jax.Array:
     r"""$\tfrac12\lVert r(z)\rVert^2$, reverse-mode differentiable (through diffrax)."""
     zk = problem.per_record(z)
     r = jax.vmap(residuals)(zk, problem.stacked)
@@ -268,6 +268,11 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
       default 0.99 widens it only after near-perfect steps; the joint fits use 0.5).
     - `marquardt`: damp with Marquardt's scaling ([`imrax.rheometry.engine.MarquardtDescent`][],
       the joint fits' choice) instead of optimistix's $\lambda I$.
+    - `scaled`: work in coordinates in which every column of the start's Jacobian has unit
+      norm (one more Jacobian; [`imrax.rheometry.engine.solve`][]'s `scaled`).
+
+    The damping and the scaling are the solver's, chosen by the strategy: a single record's
+    `fit_lm` uses the defaults, the joint fits `LevenbergMarquardt.joint(...)`.
     """
 
     rtol: float
@@ -278,6 +283,7 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
     verbose: object  # pyright: ignore[reportIncompatibleMethodOverride] - optimistix's AbstractVar
     decrement_tol: float
     identified_se: float
+    scaled: bool = eqx.field(static=True)
 
     def __init__(
         self,
@@ -287,15 +293,32 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
         identified_se: float = 1.0,
         good_ratio: float = 0.99,
         marquardt: bool = False,
+        scaled: bool = False,
     ):
         self.rtol = rtol
         self.atol = atol
-        self.norm = optx.max_norm
-        self.descent = MarquardtDescent() if marquardt else optx.DampedNewtonDescent()
-        self.search = optx.ClassicalTrustRegion(high_cutoff=good_ratio)
-        self.verbose = _quiet
+        self.norm = optx.max_norm  # pyright: ignore[reportIncompatibleMethodOverride]
+        self.descent = MarquardtDescent() if marquardt else optx.DampedNewtonDescent()  # pyright: ignore[reportIncompatibleVariableOverride]
+        self.search = optx.ClassicalTrustRegion(high_cutoff=good_ratio)  # pyright: ignore[reportIncompatibleVariableOverride]
+        self.verbose = _quiet  # pyright: ignore[reportIncompatibleMethodOverride]
         self.decrement_tol = decrement_tol
         self.identified_se = identified_se
+        self.scaled = scaled
+
+    @classmethod
+    def joint(
+        cls,
+        rtol: float = 1e-8,
+        atol: float = 1e-8,
+        decrement_tol: float = 0.05,
+        identified_se: float = 1e4,
+    ) -> LevenbergMarquardt:
+        """The joint fits' solver: Marquardt's damping, the trust region widened after
+        every step that gains half the predicted loss, the start's Jacobian columns
+        normalised, and the statistical stop over every direction but null ones."""
+        return cls(
+            rtol, atol, decrement_tol, identified_se, good_ratio=0.5, marquardt=True, scaled=True
+        )
 
     def terminate(
         self, fn: Any, y: Any, args: Any, options: Any, state: Any, tags: Any
@@ -533,7 +556,7 @@ def solve(
     | optax.GradientTransformation
     | None = None,
     max_iterations: int = 40,
-    scaled: bool = False,
+    scaled: bool | None = None,
     progress: Callable[[str], object] | None = None,
 ) -> Solution:
     r"""Minimise $\tfrac12\lVert r(z)\rVert^2$ of `problem` from `z0`.
@@ -551,7 +574,8 @@ def solve(
     - `scaled`: Marquardt's scaling, fixed at the start (one more Jacobian): the solver
       works in coordinates in which every column of the start's Jacobian has unit norm,
       which speeds a Levenberg-Marquardt fit whose parameters differ widely in how well
-      the data determine them (the joint fits use it).
+      the data determine them. Default: the solver's own `scaled` (False for a solver
+      without one).
     - `progress`: a callable taking one line of text, told when the program is built and
       after every iteration. The iteration reports are host callbacks, which a program
       in imrax's program cache cannot hold, so with `progress` the program is traced
@@ -563,6 +587,8 @@ def solve(
     if isinstance(problem, Misfit):
         problem = as_problem(problem)
     t0 = time.perf_counter()
+    if scaled is None:
+        scaled = bool(getattr(solver, "scaled", False))
     solver = _prepare_solver(solver, progress)
     z0 = jnp.asarray(z0, dtype=float)
     batched = z0.ndim == 2
@@ -682,9 +708,7 @@ def fit_joint(
             tr.check(d[n], n)
             z0.append(float(tr.inverse(jnp.asarray(d[n], dtype=float))))
     if solver is None:
-        solver = LevenbergMarquardt(
-            rtol, atol, decrement_tol, identified_se, good_ratio=0.5, marquardt=True
-        )
+        solver = LevenbergMarquardt.joint(rtol, atol, decrement_tol, identified_se)
     # the records' names are static fields, so they would key the compilation cache: the
     # engine sees an anonymous copy, and fits of records of one shape (e.g. padded to one
     # length with `pad_to`) share one compiled program
@@ -695,7 +719,7 @@ def fit_joint(
         np.asarray(z0),
         solver=solver,
         max_iterations=max_iterations,
-        scaled=True,
+        scaled=getattr(solver, "scaled", True),
         progress=progress,
     )
     K = jm.n_records

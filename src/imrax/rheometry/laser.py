@@ -74,7 +74,7 @@ def grid_losses(
     template: Bubble,
     points: list[dict],
     *,
-    R_eq_guess: float | Sequence[float],
+    R_eq_guess: Any,
     R_eq_factors: Sequence[float] = R_EQ_FACTORS,
     offsets: Sequence[float] | np.ndarray | None = None,
     rtol: float = 1e-6,
@@ -140,7 +140,7 @@ def grid_start(
     template: Bubble,
     shared: Sequence[str],
     *,
-    R_eq_guess: float | Sequence[float],
+    R_eq_guess: Any,
     grid: dict | None = ...,
     R_eq_factors: Sequence[float] = ...,
     rank: int = ...,
@@ -154,7 +154,7 @@ def grid_start(
     template: Bubble,
     shared: Sequence[str],
     *,
-    R_eq_guess: float | Sequence[float],
+    R_eq_guess: Any,
     grid: dict | None = ...,
     R_eq_factors: Sequence[float] = ...,
     rank: Sequence[int],
@@ -167,7 +167,7 @@ def grid_start(
     template: Bubble,
     shared: Sequence[str],
     *,
-    R_eq_guess: float | Sequence[float],
+    R_eq_guess: Any,
     grid: dict | None = None,
     R_eq_factors: Sequence[float] = R_EQ_FACTORS,
     rank: Any = 0,
@@ -236,13 +236,13 @@ def grid_start(
 # One call: laser records in, joint (or single) fit out
 
 
-def laser_start(gel: object) -> dict[str, float]:
+def laser_start(gel: Any) -> dict[str, float]:
     """The start of a laser fit given no grid: each declared parameter of `gel` (a gel or
     its class) at its `laser_start`, or its `start` (SI units)."""
     return {p.name: p.start if p.laser_start is None else p.laser_start for p in gel.parameters}
 
 
-def grid_axes(gel: object) -> dict[str, tuple[float, ...]]:
+def grid_axes(gel: Any) -> dict[str, tuple[float, ...]]:
     """The coarse grid of a laser fit: the axis each declared parameter of `gel` (a gel
     or its class) declares (`imrax.Parameter.grid`)."""
     return {p.name: tuple(p.grid) for p in gel.parameters if p.grid}

@@ -10,7 +10,6 @@ command and the real-record studies of `inference/`).
 
 from __future__ import annotations
 
-import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -98,9 +97,7 @@ def first_rebound(res: FitResult, k: int = 0) -> dict:
     return {"data_m": R_d, "model_m": R_m, "data_t_s": t_d, "model_t_s": t_m}
 
 
-def plot_laser_fit(
-    res: FitResult, path: str | os.PathLike | None, *, title: str = "", noise: Any = None
-) -> Any:
+def plot_laser_fit(res: FitResult, path: Any, *, title: str = "", noise: Any = None) -> Any:
     """Data (dots) and fitted model (line) per record, with the residuals below; writes
     `path` and returns it."""
     from .._extras import require_matplotlib

@@ -538,7 +538,7 @@ def make_joint_misfit(
     *,
     shared: Sequence[str] = ("shear_modulus", "viscosity"),
     local: Sequence[str] = LOCAL_DEFAULT,
-    noise: float | Sequence[float] | None = None,
+    noise: Any = None,
     transforms: dict | None = None,
     rtol: float = 1e-6,
     atol: float = 1e-8,

@@ -31,7 +31,6 @@ from typing import TYPE_CHECKING, Any, cast
 
 import equinox as eqx
 import numpy as np
-from jax.typing import ArrayLike
 
 from .. import sweep
 from .._bubble import Bubble
@@ -140,7 +139,7 @@ def _metadata_value(text: str):
         return text
 
 
-def check_amplitudes(amplitudes: ArrayLike, labels: Sequence[str] | None = None) -> np.ndarray:
+def check_amplitudes(amplitudes: Any, labels: Sequence[str] | None = None) -> np.ndarray:
     """Validate pulse amplitudes [Pa]: finite, nonzero, and in one unit.
 
     A value 10^4 or more times smaller in magnitude than the largest of the series is taken
@@ -363,7 +362,7 @@ def _pulses(records) -> list[dict]:
 
 def series_start(
     records: Sequence,
-    amplitudes: ArrayLike,
+    amplitudes: Any,
     model: str = "qlkv",
     *,
     gel: dict | None = None,
@@ -460,7 +459,7 @@ def series_start(
 # The fit
 
 
-def failed_records(result: FitResult) -> list[str]:
+def failed_records(result: Any) -> list[str]:
     """The names of the records whose solve failed at `result`'s optimum (a frame of the
     window left unreached: its residual is the misfit's penalty)."""
     r = np.asarray(result.residuals)
@@ -474,7 +473,7 @@ def failed_records(result: FitResult) -> list[str]:
 
 def fit_series(
     records: Sequence,
-    amplitudes: ArrayLike | None = None,
+    amplitudes: Any = None,
     model: str = "qlkv",
     *,
     gas: str = "energy",
@@ -659,7 +658,7 @@ def fit_series(
 # Curves and the figure
 
 
-def series_curves(result: FitResult, n: int = 2001) -> list:
+def series_curves(result: Any, n: int = 2001) -> list:
     r"""The fitted model of every record of a series fit, on the records' clocks.
 
     One batched solve of all records ([`imrax.sweep.run`][]: each record's template with
@@ -708,10 +707,10 @@ def series_curves(result: FitResult, n: int = 2001) -> list:
 
 
 def plot_series(
-    result: FitResult,
+    result: Any,
     path: str | os.PathLike | None = None,
     *,
-    amplitudes: ArrayLike | None = None,
+    amplitudes: Any = None,
     title: str | None = None,
     ncols: int | None = None,
 ) -> Any:

@@ -41,7 +41,7 @@ class AbstractTransform(eqx.Module):
     def inverse(self, x: ArrayLike) -> jax.Array:
         """Unconstrained coordinate $z = f^{-1}(x)$ of the physical value `x`."""
 
-    def derivative(self, z: ArrayLike) -> jax.Array:
+    def derivative(self, z: Any) -> jax.Array:
         """$dx/dz$ at `z` (by forward-mode AD, so it never disagrees with `forward`)."""
         z = jnp.asarray(z, dtype=float)
         return jax.jvp(self.forward, (z,), (jnp.ones_like(z),))[1]
@@ -189,7 +189,7 @@ class ParameterSpace(eqx.Module):
             raise ValueError(f"{name!r} is not a fitted parameter; fitted: {self.names}.")
         return self.names.index(name)
 
-    def to_physical(self, z: ArrayLike) -> dict:
+    def to_physical(self, z: Any) -> dict:
         """`{name: x}` for an unconstrained vector `z` of shape `(..., p)`."""
         return {
             n: tr.forward(z[..., i]) for i, (n, tr) in enumerate(zip(self.names, self.transforms))
@@ -218,7 +218,7 @@ class ParameterSpace(eqx.Module):
         cols = jnp.broadcast_arrays(*cols)
         return jnp.stack(cols, axis=-1)
 
-    def derivative(self, z: ArrayLike) -> jax.Array:
+    def derivative(self, z: Any) -> jax.Array:
         """$dx_i/dz_i$ for each parameter, shape like `z`."""
         return jnp.stack(
             [tr.derivative(z[..., i]) for i, tr in enumerate(self.transforms)], axis=-1

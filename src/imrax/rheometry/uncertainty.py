@@ -35,9 +35,6 @@ from .._parameters import with_parameters
 from .transforms import LABELS, UNITS, LogTransform, ParameterSpace, canonical_name
 
 if TYPE_CHECKING:
-    from .result import FitResult
-
-if TYPE_CHECKING:
     from .problem import Misfit
 
 
@@ -296,7 +293,7 @@ class Uncertainty(eqx.Module):
         return "\n".join(lines)
 
 
-def laplace(fit: FitResult, *, level: float = 0.95, sigma: float | None = None) -> Uncertainty:
+def laplace(fit: Any, *, level: float = 0.95, sigma: float | None = None) -> Uncertainty:
     r"""Gauss-Newton / Laplace uncertainty at a fit's optimum.
 
     **Arguments:**
