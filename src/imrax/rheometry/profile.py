@@ -58,6 +58,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._extras import require_matplotlib
+from .._progress import ProfileProgress, Progress
 from ..gel import AbstractGel, QuadraticKelvinVoigt
 from . import engine
 from .engine import LevenbergMarquardt, Subspace
@@ -483,6 +484,7 @@ def profile(
     max_iterations: int = 30,
     batch: int | None = None,
     starts: Any = None,
+    progress: ProfileProgress | None = None,
 ) -> Profile:
     r"""The profile likelihood of one parameter or combination of a fit, and its interval.
 
@@ -516,6 +518,7 @@ def profile(
       elsewhere along it is missed, which narrows the interval
       ([`imrax.rheometry.profile.valley_starts`][] picks them from other profiles); an
       empty array is none.
+    - `progress`: told of every re-fitted grid point (`profile_all` passes its own).
 
     **Returns:** a [`imrax.rheometry.profile.Profile`][].
     """
@@ -615,6 +618,8 @@ def profile(
             rss.append(np.sum(r**2, axis=1))
             ws.append(np.asarray(sol.z))
             ok.append(np.asarray(sol.ok))
+            if progress is not None:
+                progress.point(max(0, min(batch, m - i)))
         rss = np.concatenate(rss)[:m]
         rss = np.where(np.isfinite(rss), rss, np.inf)
         return rss, np.concatenate(ws)[:m], np.concatenate(ok)[:m]
@@ -809,7 +814,7 @@ def valley_points(
     re-fitted points of its profile ([`imrax.rheometry.profile.valley_profile`][], or
     `valley` if already computed) whose re-fit converged with a deviance below
     `max_deviance`. For the reference of the SMC posterior
-    ([`imrax.rheometry.posterior.sample`][] `sampler="smc"`), which must cover the
+    ([`imrax.rheometry.posterior.sample`][] `sampler=SMC(...)`), which must cover the
     valley's length, not only the optimum's stretch of it. The default follows the
     valley to a factor $e^{13.8} = 10^6$ either side and keeps points up to 15 log-units
     of likelihood below the optimum (a prior can favour them that much)."""
@@ -824,6 +829,7 @@ def profile_all(
     level: float = 0.95,
     combinations: Sequence[str] = ("elastic", "elastic_pressure"),
     share_starts: bool = True,
+    progress: Progress | None = None,
     **kwargs: Any,
 ) -> dict:
     r"""Profiles of the fitted parameters `names` (default: every one of a single record,
@@ -838,17 +844,21 @@ def profile_all(
     its re-fits from points of the earlier ones' confidence sets
     ([`imrax.rheometry.profile.valley_starts`][]): the profile of an unidentified $G$
     traces the $G$-$\alpha$ valley, and from its points the profile of $\mu$ finds the
-    constrained optima along all of it, not only near the fit's optimum."""
+    constrained optima along all of it, not only near the fit's optimum. `progress`: told
+    of each profile and grid point, with the time left (`imrax._progress.ProfileProgress`)."""
     if names is None:
         names = fit.names if fit.n_records == 1 else tuple(fit.shared)
     unc = fit.uncertainty(level)
     order = list(names)
     if share_starts:
         order.sort(key=lambda n: -float(unc.se_z[unc.index(n)]))
+    pp = None if progress is None else ProfileProgress(progress, len(order) + len(combinations))
     done = {}
     for name in order:
         starts = valley_starts(done.values()) if share_starts else None
-        done[name] = profile(fit, name, level=level, starts=starts, **kwargs)
+        if pp is not None:
+            pp.begin(LABELS.get(name, name))
+        done[name] = profile(fit, name, level=level, starts=starts, progress=pp, **kwargs)
     out = {name: done[name] for name in names}
     for comb in combinations:
         if comb == "elastic" and unc.best_elastic_combination() is None:
@@ -860,8 +870,12 @@ def profile_all(
                 continue
             comb = ElasticPressure()
         starts = valley_starts(done.values()) if share_starts else None
-        prof = profile(fit, comb, level=level, starts=starts, **kwargs)
+        if pp is not None:
+            pp.begin(comb if isinstance(comb, str) else "elastic pressure")
+        prof = profile(fit, comb, level=level, starts=starts, progress=pp, **kwargs)
         out[prof.label] = prof
+    if pp is not None:
+        pp.end()
     return out
 
 
