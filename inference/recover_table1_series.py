@@ -1,6 +1,6 @@
 """Recover the Table I properties from the synthetic pressure series (data/series/): one
 joint fit per gel of its 10 records, G, alpha, mu shared, each record's R0 and time offset
-its own (`imrax.rheometry.joint`, each record with its own known pulse amplitude).
+its own (`imrax.rheometry.engine.fit_joint`, each record with its own known pulse amplitude).
 
     python inference/recover_table1_series.py [agarose-1.0-qlkv ...] [--gas energy]
         [--json out/recover_series.json]

@@ -1,5 +1,5 @@
 """The laser-induced cavitation scene (`model.md` section 9), `imrax.scenes`, and the joint
-fit of `imrax.rheometry.joint` on synthetic laser records made by imrax.
+fit of `imrax.rheometry.laser` on synthetic laser records made by imrax.
 
 Physics checked: the initial state of section 9; the rest radius is R_eq (isothermal gas)
 or the root of the static balance with vapour; Rayleigh's collapse time of an empty cavity
