@@ -4,6 +4,8 @@
   corner and profile plots.
 - `posterior` (`pip install 'imrax[posterior]'`): blackjax and ArviZ, for
   `imrax.rheometry.posterior.sample` and `imrax fit --uncertainty posterior`.
+- `mat` (`pip install 'imrax[mat]'`): SciPy and h5py, for MATLAB records
+  (`imrax.rheometry.matfiles`; v7.3 files are HDF5).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 
 from .._components import GASES, GELS
-from . import _fit_posterior
+from . import _fit_posterior, _inputs
 from ._common import check_outputs
 
 
@@ -47,11 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--scene",
-        default="histotripsy",
+        default=None,
         choices=["histotripsy", "laser"],
-        help="histotripsy (a nucleus driven by the pulse; default) or laser (a laser-"
-        "nucleated bubble oscillating freely from its maximum radius: the fit of "
-        "docs/real_data.md, window from the peak through --collapses collapses)",
+        help="histotripsy (a nucleus driven by the pulse; the default for CSV records) or "
+        "laser (a laser-nucleated bubble oscillating freely from its maximum radius: the "
+        "fit of docs/real_data.md, window from the peak through --collapses collapses; the "
+        "default for the IMR codes' MATLAB records)",
     )
     parser.add_argument(
         "--protocol",
@@ -155,6 +156,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--radius-column", default="R_m", help="radius column (default R_m)")
     parser.add_argument("--time-unit", default="s", help="unit of the time column: s, ms, us")
     parser.add_argument("--radius-unit", default="m", help="unit of the radius column: m, mm, um")
+    _inputs.add_arguments(parser)  # the MATLAB formats' options, --trust-units
     parser.add_argument(
         "--uncertainty",
         default="laplace",
@@ -197,6 +199,10 @@ def run(args: argparse.Namespace) -> int:
         from .._extras import require_matplotlib
 
         require_matplotlib("--plot" if args.plot else "--uncertainty-plot")
+    _inputs.prepare(args)  # folders, glob patterns, the scene a MATLAB record implies
+    from ._fit_shared import parse_init
+
+    _inputs.check_init(parse_init(args.init), args)
     if args.scene == "laser":
         from . import _fit_laser
 

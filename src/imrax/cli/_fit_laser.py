@@ -9,7 +9,7 @@ import os
 import sys
 from typing import Any
 
-from ._fit_shared import parse_init, read_record, write_json
+from ._fit_shared import parse_init, write_json
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,8 +38,10 @@ def run(args: argparse.Namespace) -> int:
     from ..rheometry.laser_report import first_rebound, format_laser_table, laser_rows
     from ..rheometry.transforms import AffineTransform
     from ..rheometry.transforms import canonical_name as _canon
+    from ..rheometry.verdict import convergence_verdict
+    from ._inputs import read_records
 
-    records = [read_record(f, args) for f in args.data]
+    records = [r for f in args.data for r in read_records(f, args)]  # an ensemble: K
     points = 12 if args.points is None else args.points
     vapor = {"diffusion": "diffusion", "saturated": True, "frozen": "frozen", "none": False}[
         args.vapor
@@ -103,8 +105,8 @@ def run(args: argparse.Namespace) -> int:
     rows = laser_rows(summary)
     sigma_m = [float(s) * float(res.record(k).R_scale) for k, s in enumerate(res.record_sigma())]
     rebounds = [first_rebound(res, k) for k in range(res.n_records)]
-    for k, f in enumerate(args.data):
-        print(f"record          {f} ({len(records[k])} frames)")
+    for rec in records:
+        print(f"record          {rec.source or rec.name} {rec.name} ({len(rec)} frames)")
     print(
         f"model           {args.model}, laser scene, protocol {args.protocol} "
         f"(start: {summary['start']['rule'] if summary['start'] else 'free'}; R_eq "
@@ -112,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
         f"{points} gas points"
     )
     print(
-        f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
+        f"converged       {convergence_verdict(res.converged, res.message)}; "
+        f"{res.n_steps} iterations, "
         f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)"
     )
     for k, s in enumerate(sigma_m):

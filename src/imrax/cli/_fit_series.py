@@ -43,7 +43,12 @@ def series_records(args: argparse.Namespace, files: list[str]) -> tuple[list, st
                 f"--amplitudes: {files[0]} is a manifest, which lists each "
                 "record's amplitude (column amplitude_Pa); drop --amplitudes"
             )
-        return load_manifest(files[0], **columns(args)), files[0]
+        from ._inputs import check_units
+
+        recs = load_manifest(files[0], **columns(args))
+        for rec in recs:
+            check_units(rec.data, args)
+        return recs, files[0]
     if args.amplitudes is None:
         raise UserError(
             f"{len(files)} record files: give each one's pulse amplitude in Pa "
@@ -198,6 +203,7 @@ def run(args: argparse.Namespace, files: list[str]) -> int:
     recs, where = series_records(args, files)
     init = parse_init(args.init)
     from ..rheometry.series import failed_records, fit_series, plot_series
+    from ..rheometry.verdict import convergence_verdict
 
     progress = (
         None
@@ -228,7 +234,8 @@ def run(args: argparse.Namespace, files: list[str]) -> int:
         f"{', '.join(r['label'] for r in shared)}; per record {local}"
     )
     print(
-        f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
+        f"converged       {convergence_verdict(res.converged, res.message)}; "
+        f"{res.n_steps} iterations, "
         f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)"
     )
     print(f"residual        {100 * res.sigma:.3f} % of each record's R_max (rms, all records)")

@@ -23,16 +23,18 @@ def read_record(path, args: argparse.Namespace, name: str | None = None):
 
     - `path`: the record file.
     - `args`: the parsed options (`--time-column`, `--radius-column`, `--time-unit`,
-        `--radius-unit`).
+        `--radius-unit`, and the MATLAB formats' `--pixel-size`, `--frame-rate`, `--rmax`,
+        `--rho`, `--p-inf`); the record's units are checked unless `--trust-units`
+        (`_inputs.read_records`, which reads the several records of an ensemble).
     - `name`: the record's label (default: the file stem).
 
     **Returns:**
 
     An [`imrax.rheometry.RadiusData`][] in SI units.
     """
-    from ..rheometry.data import load_record
+    from ._inputs import read_one
 
-    return load_record(path, name=name, **columns(args))
+    return read_one(path, args, name=name)
 
 
 def columns(args: argparse.Namespace) -> dict[str, str]:

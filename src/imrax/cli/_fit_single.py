@@ -22,6 +22,7 @@ def run(args: argparse.Namespace) -> int:
     from ..rheometry import compare as _compare
     from ..rheometry.fit import default_initial, fit
     from ..rheometry.problem import Misfit, gel_class
+    from ..rheometry.verdict import convergence_verdict
 
     data = read_record(args.data, args)
     init_over = parse_init(args.init)
@@ -59,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
         )
         print(f"model           {model} (gas={args.gas}), method {res.method}")
         print(
-            f"converged       {res.converged} ({res.message}); {res.n_steps} iterations, "
+            f"converged       {convergence_verdict(res.converged, res.message)}; "
+            f"{res.n_steps} iterations, "
             f"{res.wall_time:.1f} s ({res.compile_time:.1f} s compiling)"
         )
         print(f"evaluations     {res.evaluations}")

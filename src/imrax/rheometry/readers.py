@@ -39,6 +39,16 @@ def _check_file(path) -> pathlib.Path:
 
 def _read_table(path: pathlib.Path) -> tuple[list[str], list[list[str]]]:
     """Read a CSV with one header line; returns `(header, rows)` of stripped strings."""
+    try:
+        return _read_rows(path)
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise ValueError(
+            f"file '{path}' is not a text CSV ({e}): give a CSV with the header t_s,R_m, or a "
+            "MATLAB .mat record (read by the `mat` extra: pip install 'imrax[mat]')."
+        ) from None
+
+
+def _read_rows(path: pathlib.Path) -> tuple[list[str], list[list[str]]]:
     with open(path, newline="", encoding="utf-8-sig") as f:
         reader = csv.reader(f)
         header = None
