@@ -158,3 +158,20 @@ def test_convergence_verdict_says_one_thing(converged, message, expected):
     assert v.startswith("yes: ") == converged
     if not converged:
         assert "successful" not in v and "passed" not in v
+
+
+def test_the_one_record_entry_point_reads_matlab(tmp_path):
+    """`rheometry.load_record` (the CLI's and the manifest's entry point) reads a MATLAB
+    record, and refuses an ensemble by name."""
+    from imrax.rheometry.datasets import load_record
+
+    rec = load_record(_mat(tmp_path / "one.mat"), name="x")
+    assert rec.name == "x" and len(rec) == 20
+    cells = np.empty((1, 2), dtype=object)
+    cells[0, 0] = cells[0, 1] = np.linspace(1.0, 0.2, 30)[:, None]
+    tcells = np.empty((1, 2), dtype=object)
+    tcells[0, 0] = tcells[0, 1] = np.linspace(0.0, 2.0, 30)[:, None]
+    path = tmp_path / "ens.mat"
+    sio.savemat(path, {"R_nondim_All": cells, "t_nondim_All": tcells, "RmaxList": [[2e-4, 3e-4]]})
+    with pytest.raises(ValueError, match=r"ens\.mat' holds 2 records \(an ensemble\)"):
+        load_record(path)
