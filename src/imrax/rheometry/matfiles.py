@@ -209,7 +209,8 @@ def _pick(variables: dict, name: str | None, defaults: Sequence[str], what: str,
         if name not in variables:
             raise ValueError(
                 f"file '{path}' has no variable {name!r} ({option}); its variables: "
-                f"{_describe(variables)}: pass {option}= one of them."
+                f"{_describe(variables)}: pass {option}= one of them (imrax fit "
+                f"--{what}-column NAME)."
             )
         found = name
     else:
@@ -221,7 +222,7 @@ def _pick(variables: dict, name: str | None, defaults: Sequence[str], what: str,
         raise ValueError(
             f"file '{path}': the {what} variable {found!r} is not a numeric vector "
             f"({_describe({found: variables[found]})}): pass {option}= the {what} vector's "
-            "name."
+            f"name (imrax fit --{what}-column NAME)."
         )
     return v, found
 
