@@ -27,7 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--time-unit / --radius-unit say otherwise); or a series manifest "
         "(header file,amplitude_Pa: each record's CSV, relative to the "
         "manifest, and its pulse amplitude in Pa; further columns are kept); "
-        "or several records with --amplitudes",
+        "or several records with --amplitudes; or a MATLAB record or ensemble of the "
+        "IMR codes (.mat, v5 or v7.3: the mat extra; docs/formats.md); a folder or a "
+        "quoted glob pattern stands for its records",
     )
     parser.add_argument(
         "--amplitudes",
