@@ -135,8 +135,8 @@ def test_cli_refuses_a_pixel_record_without_its_pixel_size(tmp_path, capsys):
         ),
         (
             False,
-            "max_steps_reached",
-            "no: the iteration budget ran out (raise --max-iterations)",
+            "nonlinear_max_steps_reached; Gauss-Newton step left 0.74 s.e. (grid start 23.7 s)",
+            "no: the iteration budget ran out (raise --max-iterations); Gauss-Newton step",
         ),
         (
             False,

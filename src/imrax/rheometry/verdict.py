@@ -14,8 +14,9 @@ __all__ = ["convergence_verdict"]
 #: optimistix's outcomes (`imrax.rheometry.engine`), in words.
 _OUTCOMES = {
     "successful": "the optimiser's stopping test passed",
-    "max_steps_reached": "the iteration budget ran out (raise --max-iterations)",
-    "nonlinear_max_steps_reached": "an inner solve ran out of steps",
+    # optimistix's name for its own step budget (the fit's iterations) running out
+    "nonlinear_max_steps_reached": "the iteration budget ran out (raise --max-iterations)",
+    "max_steps_reached": "a linear solve ran out of steps",  # lineax's
     "nonlinear_divergence": "the optimiser diverged",
     "singular": "a linear solve was singular",
     "breakdown": "the optimiser broke down",
