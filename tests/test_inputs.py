@@ -150,6 +150,11 @@ def test_cli_refuses_a_pixel_record_without_its_pixel_size(tmp_path, capsys):
             "yes: the optimiser's stopping test passed; Gauss-Newton step left 0.01 s.e.",
         ),
         (False, "successful after 40 iterations", "no: the optimiser stopped short"),
+        (
+            True,
+            "nonlinear_max_steps_reached; Gauss-Newton step left 0.0521 s.e.",
+            "yes: Gauss-Newton step left 0.0521 s.e.; the iteration budget ran out there",
+        ),
     ],
 )
 def test_convergence_verdict_says_one_thing(converged, message, expected):

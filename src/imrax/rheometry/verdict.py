@@ -50,7 +50,10 @@ def convergence_verdict(converged: bool, message: str) -> str:
     failures = [p for p in parts[1:] if "failed" in p]
     notes = [p for p in parts[1:] if p not in failures]
     if converged:
-        return "yes: " + "; ".join([outcome, *notes])
+        if code.strip() == "successful" or not notes:
+            return "yes: " + "; ".join([outcome, *notes])
+        # converged by the Gauss-Newton step left, the optimiser's own test not reached
+        return "yes: " + "; ".join([*notes, f"{outcome.split(' (')[0]} there"])
     if failures:
         reasons = failures
     elif code.strip() != "successful":
