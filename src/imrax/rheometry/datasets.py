@@ -211,7 +211,7 @@ def load_record(
     A nondimensional `bdt_yang` trial (`trial_NN.csv` with the columns `t_nondim,R_nondim`
     beside a `trials_Rmax.csv`) is read with [`imrax.rheometry.load_bdt_yang_trial`][]; a
     MATLAB file with [`imrax.rheometry.matfiles.load_mat_records`][] (one record: an
-    ensemble's several are read with [`imrax.rheometry.inputs.load_records`][]); any other
+    ensemble's several are read with `imrax.rheometry.inputs.load_records`); any other
     file is a CSV read with [`imrax.rheometry.load_csv`][].
 
     **Arguments:**
@@ -227,23 +227,21 @@ def load_record(
     A [`imrax.rheometry.RadiusData`][] in SI units.
     """
     p = pathlib.Path(path)
-    from .matfiles import is_mat_file
+    from .matfiles import is_mat_file  # imports no reader: SciPy / h5py load when used
 
     if is_mat_file(p):
-        from .inputs import load_records
+        from .matfiles import from_columns, load_mat_records
 
-        recs = load_records(
+        recs = load_mat_records(
             p,
-            time_column=time_column,
-            radius_column=radius_column,
+            **from_columns(time_column, radius_column, radius_unit),
             time_unit=time_unit,
-            radius_unit=radius_unit,
             name=name,
         )
         if len(recs) != 1:
             raise ValueError(
                 f"file '{p}' holds {len(recs)} records (an ensemble): read them with "
-                "imrax.rheometry.inputs.load_records, or list them one by one."
+                "imrax.rheometry.matfiles.load_mat_records, or list them one by one."
             )
         return recs[0]
     m = re.fullmatch(r"trial_(\d+)\.csv", p.name)

@@ -61,15 +61,11 @@ OPTIONS = {
 
 
 def _read_mat(path, o: dict) -> list[RadiusData]:
-    from .matfiles import load_mat_records
+    from .matfiles import from_columns, load_mat_records
 
     return load_mat_records(
         path,
-        # the CSV defaults name no MATLAB variable: the reader's rule chooses then
-        radius_variable=None if o["radius_column"] == "R_m" else o["radius_column"],
-        time_variable=None if o["time_column"] == "t_s" else o["time_column"],
-        # the CLI's default unit (m) leaves the layout's own: pixels for image analysis
-        radius_unit=None if o["radius_unit"] == "m" else o["radius_unit"],
+        **from_columns(o["time_column"], o["radius_column"], o["radius_unit"]),
         time_unit=o["time_unit"],
         pixel_size=o["pixel_size"],
         frame_rate=o["frame_rate"],

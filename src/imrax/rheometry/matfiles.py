@@ -39,7 +39,7 @@ import numpy as np
 from .readers import _check_file
 from .records import NanPolicy, NonpositivePolicy, RadiusData, _positive_scalar, _validate
 
-__all__ = ["is_mat_file", "load_mat", "load_mat_records", "mat_layout", "read_mat"]
+__all__ = ["from_columns", "is_mat_file", "load_mat", "load_mat_records", "mat_layout", "read_mat"]
 
 #: The radius and time variables looked for, in order, when none is named.
 RADIUS_VARIABLES = ("Rnew", "R")
@@ -488,6 +488,21 @@ def _ensemble(
     if not out:
         raise ValueError(f"file '{path}': every cell of R_nondim_All is empty: no record to fit.")
     return out
+
+
+def from_columns(time_column: str, radius_column: str, radius_unit: str) -> dict:
+    """The MATLAB reader's options for the CSV reader's (`imrax fit`'s) column options: its
+    defaults (`t_s`, `R_m`, radius in m) name no variable and no unit, so that the layout's
+    rule chooses (the image layout's radii are pixels); other names are the variables.
+
+    **Returns:** `{"time_variable", "radius_variable", "radius_unit"}` for
+    [`imrax.rheometry.matfiles.load_mat_records`][].
+    """
+    return {
+        "time_variable": None if time_column == "t_s" else time_column,
+        "radius_variable": None if radius_column == "R_m" else radius_column,
+        "radius_unit": None if radius_unit == "m" else radius_unit,
+    }
 
 
 def load_mat_records(
