@@ -9,15 +9,20 @@ itself ([`imrax.rheometry.inputs`][]) runs when the command does.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from typing import TYPE_CHECKING
 
 from ._common import UserError
+
+if TYPE_CHECKING:  # the readers are imported when the command runs
+    from ..rheometry.records import RadiusData
 
 #: How `--trust-units` is named in the plausibility messages.
 _INSIST = "--trust-units"
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the reading options of the formats beyond CSV, and `--trust-units`."""
     parser.add_argument(
         "--pixel-size",
@@ -83,7 +88,7 @@ def _reading(args: argparse.Namespace) -> dict:
     }
 
 
-def check_units(data, args: argparse.Namespace) -> None:
+def check_units(data: RadiusData, args: argparse.Namespace) -> None:
     """The unit plausibility check of one record (skipped with `--trust-units`)."""
     if getattr(args, "trust_units", False):
         return
@@ -107,7 +112,9 @@ def check_init(init: dict, args: argparse.Namespace) -> None:
     check_initial_values(init, cli=True, insist=_INSIST)
 
 
-def read_records(path, args: argparse.Namespace, name: str | None = None) -> list:
+def read_records(
+    path: str | os.PathLike, args: argparse.Namespace, name: str | None = None
+) -> list[RadiusData]:
     """The records of one input file (one, or K for an ensemble), read as the options say
     and checked for plausible units."""
     from ..rheometry.inputs import load_records
@@ -118,7 +125,9 @@ def read_records(path, args: argparse.Namespace, name: str | None = None) -> lis
     return recs
 
 
-def read_one(path, args: argparse.Namespace, name: str | None = None):
+def read_one(
+    path: str | os.PathLike, args: argparse.Namespace, name: str | None = None
+) -> RadiusData:
     """The one record of an input file; a `UserError` for a file of several."""
     recs = read_records(path, args, name=name)
     if len(recs) != 1:

@@ -106,13 +106,13 @@ READERS: tuple[Reader, ...] = (
 )
 
 
-def reader_for(path) -> Reader:
+def reader_for(path: str | os.PathLike) -> Reader:
     """The first reader of `READERS` that takes the file at `path`."""
     p = pathlib.Path(path)
     return next(r for r in READERS if r.takes(p))
 
 
-def load_records(path, **options) -> list[RadiusData]:
+def load_records(path: str | os.PathLike, **options) -> list[RadiusData]:
     """Read the records of one file, with the reader of its format.
 
     **Arguments:**

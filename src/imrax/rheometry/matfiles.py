@@ -31,6 +31,7 @@ time axis.
 from __future__ import annotations
 
 import math
+import os
 import pathlib
 from collections.abc import Sequence
 
@@ -58,7 +59,7 @@ def _header(path: pathlib.Path) -> bytes:
         return f.read(520)
 
 
-def is_mat_file(path) -> bool:
+def is_mat_file(path: str | os.PathLike) -> bool:
     """Whether `path` is a MATLAB file: a `.mat` name, or the header of a v5/v7/v7.3 file."""
     p = pathlib.Path(path)
     if p.suffix.lower() == ".mat":
@@ -121,7 +122,7 @@ def _from_hdf5(h5, obj):
     return _numeric(obj[()])
 
 
-def read_mat(path) -> dict:
+def read_mat(path: str | os.PathLike) -> dict:
     """The variables of a MATLAB file.
 
     **Arguments:**
@@ -266,7 +267,7 @@ def _record(t, R, *, path, name, nan, nonpositive, t_label, R_label) -> RadiusDa
 
 
 def load_mat(
-    path,
+    path: str | os.PathLike,
     *,
     radius_variable: str | None = None,
     time_variable: str | None = None,
@@ -506,7 +507,7 @@ def from_columns(time_column: str, radius_column: str, radius_unit: str) -> dict
 
 
 def load_mat_records(
-    path,
+    path: str | os.PathLike,
     *,
     radius_variable: str | None = None,
     time_variable: str | None = None,
