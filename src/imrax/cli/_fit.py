@@ -27,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--time-unit / --radius-unit say otherwise); or a series manifest "
         "(header file,amplitude_Pa: each record's CSV, relative to the "
         "manifest, and its pulse amplitude in Pa; further columns are kept); "
-        "or several records with --amplitudes",
+        "or several records with --amplitudes; or a lab ensemble file (no header, "
+        "traces in us and um separated by -1000 rows; docs/real_data.md)",
     )
     parser.add_argument(
         "--amplitudes",
@@ -203,10 +204,16 @@ def run(args: argparse.Namespace) -> int:
         return _fit_laser.run(args)
     if args.points is None:
         args.points = 25
+    from ..rheometry.lab_ensembles import is_lab_ensemble
     from ..rheometry.series import is_manifest
 
     files = list(args.data)
-    if len(files) > 1 or args.amplitudes is not None or is_manifest(files[0]):
+    if (
+        len(files) > 1
+        or args.amplitudes is not None
+        or is_manifest(files[0])
+        or is_lab_ensemble(files[0])
+    ):
         from . import _fit_series
 
         return _fit_series.run(args, files)

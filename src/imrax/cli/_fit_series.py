@@ -22,6 +22,7 @@ from ._fit_shared import (
 
 def series_records(args: argparse.Namespace, files: list[str]) -> tuple[list, str]:
     """The series' `SeriesRecord`s and a label of where they came from."""
+    from ..rheometry.lab_ensembles import is_lab_ensemble
     from ..rheometry.series import (
         SeriesRecord,
         check_amplitudes,
@@ -30,6 +31,11 @@ def series_records(args: argparse.Namespace, files: list[str]) -> tuple[list, st
     )
     from ._common import UserError
     from ._design import _numbers
+
+    if any(is_lab_ensemble(f) for f in files):
+        from ._ensemble import ensemble_records
+
+        return ensemble_records(args, files)
 
     manifests = [f for f in files if is_manifest(f)]
     if manifests:
