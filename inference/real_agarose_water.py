@@ -392,8 +392,9 @@ def calibrate(recs, *, shared, local, init_shared, init_local, template, max_ite
     from imrax.rheometry import AffineTransform, joint
 
     data = [r.data for r in recs]
-    tr = {"amplitude": AffineTransform(0.0, 1e6)}
-    if "frequency" in shared + local:
+    fitted = shared + local
+    tr = {"amplitude": AffineTransform(0.0, 1e6)} if "amplitude" in fitted else {}
+    if "frequency" in fitted:
         tr["frequency"] = AffineTransform(0.0, 1e5)
     jm = joint.make_joint_misfit(
         data,
@@ -669,6 +670,82 @@ def cmd_nuclei(args):
     print(f"wrote {path}")
 
 
+def cmd_frames(args):
+    """The residuals of a calibration fit frame by frame: the traces share the camera's
+    frame delays, so a frame whose time is off shows the same residual in every trace.
+    Per frame time (10 ns bins): the mean residual over the traces, its standard error, the
+    time error it means (mean residual x R_max / the model's dR/dt), and the rms left when
+    the per-frame means are removed."""
+    from imrax import rheometry as rh
+
+    d = json.loads(pathlib.Path(args.json).read_text())
+    res = d["results"][args.result]
+    ens = load(WATER)
+    byname = {r.name: r for r in ens.records}
+    per_frame: dict = {}
+    rows_all = []
+    for k, name in enumerate(d["traces"]):
+        rec = trimmed(byname[name], d.get("trim", 0.0))
+        t, R = np.asarray(rec.data.t), np.asarray(rec.data.R)
+        values = {n: res["local"][n][k] for n in res["local"]}
+        values.update({n: v["value"] for n, v in res["shared"].items()})
+        t0 = values.pop("t_offset")
+        b = water_bubble(R0=d["R0"], wall=d["wall"], gas=d.get("gas", "polytropic"))
+        import imrax
+
+        b = imrax.with_parameters(b, **values)
+        model = rh.simulate_record(b, t, offset=t0, rtol=1e-7, atol=1e-9, max_steps=200_000)
+        h = 5e-9
+        slope = (
+            rh.simulate_record(b, t + h, offset=t0, rtol=1e-7, atol=1e-9, max_steps=200_000)
+            - rh.simulate_record(b, t - h, offset=t0, rtol=1e-7, atol=1e-9, max_steps=200_000)
+        ) / (2 * h)
+        r = (model - R) / R.max()
+        for ti, ri, si, Ri in zip(t, r, slope, R):
+            per_frame.setdefault(round(ti * 1e8), []).append((ri, si / R.max(), Ri / R.max()))
+            rows_all.append((round(ti * 1e8), ri))
+    table = []
+    means = {}
+    for key in sorted(per_frame):
+        v = np.array(per_frame[key])
+        if v.shape[0] < 3:
+            continue
+        m, se = float(v[:, 0].mean()), float(v[:, 0].std(ddof=1) / math.sqrt(v.shape[0]))
+        means[key] = m
+        table.append(
+            {
+                "t_us": key / 100,
+                "n": int(v.shape[0]),
+                "mean_rel": m,
+                "se_rel": se,
+                "time_error_ns": float(np.mean(v[:, 0] / v[:, 1]) * 1e9),
+                "R_over_Rmax": float(v[:, 2].mean()),
+            }
+        )
+        print(
+            f"  t {key / 100:6.2f} us ({v.shape[0]:2d} traces, R/R_max {v[:, 2].mean():.2f}): "
+            f"mean residual {100 * m:+5.2f} +- {100 * se:4.2f} %, i.e. a frame-time error "
+            f"{table[-1]['time_error_ns']:+6.0f} ns",
+            flush=True,
+        )
+    r_all = np.array([r for _, r in rows_all])
+    left = np.array([r - means.get(key, 0.0) for key, r in rows_all])
+    out = {
+        "source": args.json,
+        "result": args.result,
+        "rms_rel": float(np.sqrt(np.mean(r_all**2))),
+        "rms_rel_per_frame_means_removed": float(np.sqrt(np.mean(left**2))),
+        "frames": table,
+    }
+    print(
+        f"  rms {100 * out['rms_rel']:.2f} %; with each frame time's mean removed "
+        f"{100 * out['rms_rel_per_frame_means_removed']:.2f} %"
+    )
+    path = _report.out_dir() / f"agarose_water_frames_{pathlib.Path(args.json).stem}.json"
+    path.write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -699,6 +776,9 @@ def main():
     n.add_argument("--smallest", type=float, default=2e-9)
     n.add_argument("--largest", type=float, default=50e-9)
     n.add_argument("--n", type=int, default=15)
+    fr = sub.add_parser("frames")
+    fr.add_argument("json", help="a calibrate JSON (out/agarose_water_calibrate_*.json)")
+    fr.add_argument("--result", default="per-bubble-both")
     g = sub.add_parser("gel03")
     g.add_argument("--amplitude", type=float, required=True, help="calibrated p_A [Pa]")
     g.add_argument("--frequency", type=float, default=1e6, help="calibrated f [Hz]")
@@ -714,6 +794,7 @@ def main():
         "gel03": cmd_gel03,
         "duration": cmd_duration,
         "nuclei": cmd_nuclei,
+        "frames": cmd_frames,
     }[args.cmd](args)
 
 
