@@ -236,3 +236,12 @@ def test_cli_fits_an_ensemble_file_end_to_end(tmp_path, capsys):
     shared = {r["name"]: r["value"] for r in js["parameters"]}
     assert shared["viscosity"] == pytest.approx(0.12, rel=5e-3)
     assert [r["name"] for r in js["records"]] == ["ens-01", "ens-02", "ens-03"]
+
+
+def test_the_one_record_reader_refuses_an_ensemble_naming_its_reader(tmp_path, capsys):
+    path = tmp_path / "ens.csv"
+    path.write_text(_trace(6) + SEP + _trace(6))
+    with pytest.raises(ValueError, match="lab ensemble file.*load_lab_ensemble"):
+        rh.load_record(path)
+    assert main(["fit", str(path), "--scene", "laser"]) == 2
+    assert "is a lab ensemble file" in capsys.readouterr().err

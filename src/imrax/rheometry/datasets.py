@@ -210,7 +210,8 @@ def load_record(
 
     A nondimensional `bdt_yang` trial (`trial_NN.csv` with the columns `t_nondim,R_nondim`
     beside a `trials_Rmax.csv`) is read with [`imrax.rheometry.load_bdt_yang_trial`][];
-    any other file is a CSV read with [`imrax.rheometry.load_csv`][].
+    a lab ensemble file (several traces, [`imrax.rheometry.lab_ensembles`][]) is refused,
+    naming its reader; any other file is a CSV read with [`imrax.rheometry.load_csv`][].
 
     **Arguments:**
 
@@ -231,6 +232,14 @@ def load_record(
             header = f.readline().strip().split(",")
         if header[:2] == ["t_nondim", "R_nondim"]:
             return load_bdt_yang_trial(p.parent, int(m.group(1)))
+    from .lab_ensembles import is_lab_ensemble
+
+    if is_lab_ensemble(p):
+        raise ValueError(
+            f"'{path}' is a lab ensemble file (no header; traces separated by -1000 rows), "
+            "not one record: fit it alone as a series (imrax fit FILE), or read its traces "
+            "with imrax.rheometry.lab_ensembles.load_lab_ensemble."
+        )
     return load_csv(
         path,
         time_column=time_column,
