@@ -8,6 +8,7 @@ import re
 
 import numpy as np
 
+from ._formats import is_lab_ensemble
 from .readers import _check_file, _column, _read_table, load_csv, load_nondimensional
 from .records import NanPolicy, NonpositivePolicy, RadiusData
 
@@ -232,8 +233,6 @@ def load_record(
             header = f.readline().strip().split(",")
         if header[:2] == ["t_nondim", "R_nondim"]:
             return load_bdt_yang_trial(p.parent, int(m.group(1)))
-    from .lab_ensembles import is_lab_ensemble
-
     if is_lab_ensemble(p):
         raise ValueError(
             f"'{path}' is a lab ensemble file (no header; traces separated by -1000 rows), "

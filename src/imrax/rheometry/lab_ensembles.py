@@ -49,6 +49,8 @@ import pathlib
 
 import numpy as np
 
+from ._formats import _numbers
+from ._formats import is_lab_ensemble as is_lab_ensemble
 from .records import _MIN_VALID_FRAMES, _RADIUS_UNITS, _TIME_UNITS, from_arrays
 from .series import SeriesRecord, check_amplitudes
 
@@ -104,43 +106,6 @@ def _rows(path: pathlib.Path) -> list[tuple[int, list[str]]]:
             for n, line in enumerate(f, start=1)
             if line.strip()
         ]
-
-
-def _numbers(fields: list[str]) -> list[float] | None:
-    try:
-        return [float(s) for s in fields]
-    except ValueError:
-        return None
-
-
-def is_lab_ensemble(path) -> bool:
-    """Whether the file at `path` is in the lab's ensemble format: no header, every line
-    of the first ones 2 or 3 numbers (a record with a header line, or a manifest, is not).
-
-    **Arguments:**
-
-    - `path`: a CSV file.
-
-    **Returns:** `True` for a headerless numeric file of 2 or 3 columns.
-    """
-    path = pathlib.Path(path)
-    try:
-        with open(path, encoding="utf-8-sig") as f:
-            lines = []
-            for line in f:
-                if line.strip():
-                    lines.append(line)
-                if len(lines) >= 3:
-                    break
-    except (OSError, UnicodeDecodeError):
-        return False
-    if not lines:
-        return False
-    for line in lines:
-        values = _numbers([s.strip() for s in line.split(",")])
-        if values is None or len(values) not in (2, 3):
-            return False
-    return True
 
 
 def _unit(given, value: float, *, kind: str, units: dict, big: str, small: str) -> str:
