@@ -491,9 +491,13 @@ def cmd_calibrate(args):
             "exponent": 3.7,
         }
         init_s = {k: v for k, v in init_s.items() if k in shared}
+        starts = {}
+        if args.local_init:  # per-trace starts {name: {R0, t_offset}} (e.g. from `nuclei`)
+            rows = json.loads(pathlib.Path(args.local_init).read_text())
+            starts = next(r["per_trace"] for r in rows if "per_trace" in r)
         init_l = [
             {
-                k: v
+                k: starts.get(rec.name, {}).get(k, v) if k in ("R0", "t_offset") else v
                 for k, v in (
                     ("amplitude", args.amplitude),
                     ("t_offset", args.offset),
@@ -501,7 +505,7 @@ def cmd_calibrate(args):
                 )
                 if k in local
             }
-            for _ in recs
+            for rec in recs
         ]
         template = water_bubble(amplitude=args.amplitude, R0=args.R0, wall=args.wall, gas=args.gas)
         label = proto + ("+" + "+".join(extra) if extra else "")
@@ -577,7 +581,8 @@ def cmd_gel03(args):
                 flush=True,
             )
     out = {"measured": meas, "args": vars(args), "rows": rows}
-    path = _report.out_dir() / "agarose_gel03_pulse.json"
+    tag = f"{-args.amplitude / 1e6:g}MPa_{args.frequency / 1e6:g}MHz"
+    path = _report.out_dir() / f"agarose_gel03_pulse_{tag}.json"
     path.write_text(json.dumps(out, indent=2))
     print(f"wrote {path}")
 
@@ -628,7 +633,8 @@ def cmd_nuclei(args):
     comparable with the tension grows late and less (Blake's threshold). For each R0 of the
     grid: R_max, t(R_max), the ensemble rms; and every trace against its best R0 (its own
     offset)."""
-    traces = frames(load(WATER))
+    ens = load(WATER)
+    traces = frames(ens)
     nuclei = np.geomspace(args.smallest, args.largest, args.n)
     rows = []
     for a in args.amplitudes:
@@ -656,6 +662,10 @@ def cmd_nuclei(args):
             "grid_edge_hits": int(np.sum((ch == nuclei[good[0]]) | (ch == nuclei[good[-1]]))),
             "offset_mean_us": float(np.mean(offs) * 1e6),
             "offset_sd_us": float(np.std(offs) * 1e6),
+            "per_trace": {
+                r.name: {"R0": float(r0), "t_offset": float(o)}
+                for r, r0, o in zip(ens.records, ch, offs)
+            },
         }
         rows.append(row)
         print(
@@ -769,6 +779,7 @@ def main():
         "--trim", type=float, default=0.0, help="drop frames after R_max below this x R_max"
     )
     c.add_argument("--gas", default="polytropic")
+    c.add_argument("--local-init", help="a nuclei JSON: per-trace starts of R0, t_offset")
     d = sub.add_parser("duration")
     d.add_argument("--frequencies", type=float, nargs="+", default=[0.5e6, 1e6, 2e6, 4e6])
     n = sub.add_parser("nuclei")
