@@ -389,14 +389,14 @@ def subset(ens, n: int | None):
 
 def calibrate(recs, *, shared, local, init_shared, init_local, template, max_iterations=40):
     """The engine's joint fit of `recs` (RadiusData via SeriesRecord) with `template`."""
-    from imrax.rheometry import AffineTransform, joint
+    from imrax.rheometry import AffineTransform, engine, problem
 
     data = [r.data for r in recs]
     fitted = shared + local
     tr = {"amplitude": AffineTransform(0.0, 1e6)} if "amplitude" in fitted else {}
     if "frequency" in fitted:
         tr["frequency"] = AffineTransform(0.0, 1e5)
-    jm = joint.make_joint_misfit(
+    jm = problem.make_joint_misfit(
         data,
         template,
         shared=shared,
@@ -408,7 +408,9 @@ def calibrate(recs, *, shared, local, init_shared, init_local, template, max_ite
         pad_to=32,
     )
     say = lambda line: print(f"  {line}", file=sys.stderr, flush=True)  # noqa: E731
-    return joint.fit_joint(jm, init_shared, init_local, max_iterations=max_iterations, progress=say)
+    return engine.fit_joint(
+        jm, init_shared, init_local, max_iterations=max_iterations, progress=say
+    )
 
 
 def _summary(res, noise_rel):

@@ -10,12 +10,13 @@ on (the lab's files are in us and um and carry no header).
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from ._common import UserError
 
 
-def ensemble_records(args, files):
+def ensemble_records(args: argparse.Namespace, files: list[str]) -> tuple[list, str]:
     """The series' `SeriesRecord`s of one lab ensemble file, and a label of it."""
     from ..rheometry.lab_ensembles import NOMINAL_AMPLITUDE, load_lab_ensemble
     from ._design import _numbers

@@ -4,6 +4,7 @@ of several traces without importing the series layer)."""
 
 from __future__ import annotations
 
+import os
 import pathlib
 
 __all__ = ["is_lab_ensemble"]
@@ -16,7 +17,7 @@ def _numbers(fields: list[str]) -> list[float] | None:
         return None
 
 
-def is_lab_ensemble(path) -> bool:
+def is_lab_ensemble(path: str | os.PathLike) -> bool:
     """Whether the file at `path` is in the lab's ensemble format: no header, every line
     of the first ones 2 or 3 numbers (a record with a header line, or a manifest, is not).
 

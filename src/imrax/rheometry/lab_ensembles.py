@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import pathlib
 
 import numpy as np
@@ -108,7 +109,7 @@ def _rows(path: pathlib.Path) -> list[tuple[int, list[str]]]:
         ]
 
 
-def _unit(given, value: float, *, kind: str, units: dict, big: str, small: str) -> str:
+def _unit(given: str | None, value: float, *, kind: str, units: dict, big: str, small: str) -> str:
     """The unit of a column: `given`, or the unit rule's choice from `value` (the time
     span, or the largest radius, in the file's unit)."""
     arg = f"{kind}_unit"
@@ -141,7 +142,7 @@ def _unit(given, value: float, *, kind: str, units: dict, big: str, small: str) 
 
 
 def load_lab_ensemble(
-    path,
+    path: str | os.PathLike,
     *,
     amplitude: float = NOMINAL_AMPLITUDE,
     time_unit: str | None = None,
@@ -177,7 +178,7 @@ def load_lab_ensemble(
             f"`min_frames` must be an integer of at least {_MIN_VALID_FRAMES} (a record's "
             f"minimum), got {min_frames!r}."
         )
-    check_amplitudes([amplitude], ["`amplitude`"])
+    check_amplitudes(np.asarray([amplitude], dtype=np.float64), ["`amplitude`"])
     where = f"ensemble file '{path}'"
     rows = _rows(path)
     if not rows:
