@@ -28,8 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(header file,amplitude_Pa: each record's CSV, relative to the "
         "manifest, and its pulse amplitude in Pa; further columns are kept); "
         "or several records with --amplitudes; or a MATLAB record or ensemble of the "
-        "IMR codes (.mat, v5 or v7.3: the mat extra; docs/formats.md); a folder or a "
-        "quoted glob pattern stands for its records",
+        "IMR codes (.mat, v5 or v7.3: the mat extra; docs/formats.md); or a lab ensemble "
+        "file (no header, traces in us and um separated by -1000 rows; docs/real_data.md); "
+        "a folder or a quoted glob pattern stands for its records",
     )
     parser.add_argument(
         "--amplitudes",
@@ -211,10 +212,16 @@ def run(args: argparse.Namespace) -> int:
         return _fit_laser.run(args)
     if args.points is None:
         args.points = 25
+    from ..rheometry.lab_ensembles import is_lab_ensemble
     from ..rheometry.series import is_manifest
 
     files = list(args.data)
-    if len(files) > 1 or args.amplitudes is not None or is_manifest(files[0]):
+    if (
+        len(files) > 1
+        or args.amplitudes is not None
+        or is_manifest(files[0])
+        or is_lab_ensemble(files[0])
+    ):
         from . import _fit_series
 
         return _fit_series.run(args, files)

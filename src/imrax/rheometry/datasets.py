@@ -8,6 +8,7 @@ import re
 
 import numpy as np
 
+from ._formats import is_lab_ensemble
 from .readers import _check_file, _column, _read_table, load_csv, load_nondimensional
 from .records import NanPolicy, NonpositivePolicy, RadiusData
 
@@ -211,8 +212,9 @@ def load_record(
     A nondimensional `bdt_yang` trial (`trial_NN.csv` with the columns `t_nondim,R_nondim`
     beside a `trials_Rmax.csv`) is read with [`imrax.rheometry.load_bdt_yang_trial`][]; a
     MATLAB file with [`imrax.rheometry.matfiles.load_mat_records`][] (one record: an
-    ensemble's several are read with `imrax.rheometry.inputs.load_records`); any other
-    file is a CSV read with [`imrax.rheometry.load_csv`][].
+    ensemble's several are read with `imrax.rheometry.inputs.load_records`); a lab ensemble
+    file (several traces, [`imrax.rheometry.lab_ensembles`][]) is refused, naming its
+    reader; any other file is a CSV read with [`imrax.rheometry.load_csv`][].
 
     **Arguments:**
 
@@ -250,6 +252,12 @@ def load_record(
             header = f.readline().strip().split(",")
         if header[:2] == ["t_nondim", "R_nondim"]:
             return load_bdt_yang_trial(p.parent, int(m.group(1)))
+    if is_lab_ensemble(p):
+        raise ValueError(
+            f"'{path}' is a lab ensemble file (no header; traces separated by -1000 rows), "
+            "not one record: fit it alone as a series (imrax fit FILE), or read its traces "
+            "with imrax.rheometry.lab_ensembles.load_lab_ensemble."
+        )
     return load_csv(
         path,
         time_column=time_column,
