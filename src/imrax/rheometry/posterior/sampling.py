@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import equinox as eqx
 import jax
@@ -25,6 +25,9 @@ from .nuts import NUTS
 from .priors import AbstractPrior, _ndtri, _z_precision, _z_support, resolve_priors
 from .result import Posterior, _diagnostics
 from .smc import SMC, _batched_jacobian
+
+if TYPE_CHECKING:
+    from ..result import FitResult
 
 __all__ = ["sample", "sample_least_squares", "start_inside_priors"]
 
@@ -318,7 +321,7 @@ def _laplace_from_jacobian(z, r, J, N, space, level, sigma):
 
 
 def start_inside_priors(
-    fit: Any, priors: Mapping[str, AbstractPrior] | None = None, *, max_iterations: int = 100
+    fit: FitResult, priors: Mapping[str, AbstractPrior] | None = None, *, max_iterations: int = 100
 ) -> tuple[np.ndarray, dict[str, float]]:
     r"""A start inside every prior's support for a fit whose optimum lies outside one.
 
@@ -362,7 +365,7 @@ def start_inside_priors(
 
 
 def sample(
-    fit: Any,
+    fit: FitResult,
     *,
     sampler: NUTS | SMC = NUTS(),
     priors: Mapping[str, AbstractPrior] | None = None,
