@@ -1,9 +1,12 @@
 r"""Independent NumPy/SciPy reference solver for the imrax bubble model.
 
-This module re-implements the equations of `docs/model.md` (Keller-Miksis or
-Rayleigh-Plesset bubble wall, quadratic-law Kelvin-Voigt gel or a Zener gel of the same
-spring with a Maxwell arm (`lam`; the stress integral of the arm, S, is one more state
-variable, scaled by P0, last in the state vector), homobaric gas with
+This module re-implements the equations of `docs/model.md` (Keller-Miksis,
+Rayleigh-Plesset, Keller-Miksis in a Tait liquid's enthalpy or Gilmore bubble wall;
+quadratic-law Kelvin-Voigt gel, or a memory gel: the same spring beside a Maxwell arm
+(`gel="maxwell-arm"`, `lam`; the arm's stress integral S is one more state variable,
+scaled by P0, last in the state vector), the IMR codes' standard linear solid
+(`gel="sls"`) or Oldroyd-B liquid (`gel="oldroyd-b"`), whose R^3-weighted integrals Z
+(scaled by P0 R0^3) are integrated as IMRv2 writes them; homobaric gas with
 heat conduction or a polytropic gas, histotripsy pulse) with plain NumPy and
 `scipy.integrate.solve_ivp`. It deliberately does **not** import `imrax`: it is
 the cross-check that the JAX implementation is tested against, and the SciPy
@@ -72,14 +75,24 @@ DEFAULTS = dict(
     Ra=8.3144598 / 28.966e-3,
     pv=0.0,  # saturated vapour pressure at the (cold) wall [Pa]; added to the initial p_b
     beta=0.0,  # grid stretching, y_j = tanh(beta j/N)/tanh(beta) (0: uniform)
-    lam=0.0,  # relaxation time of a Zener (standard linear solid) gel's Maxwell arm [s];
-    #           0 -> Kelvin-Voigt. With lam > 0, mu is the arm's viscosity, (G, alpha) the
+    lam=0.0,  # relaxation time of a memory gel [s]; 0 -> Kelvin-Voigt. gel="maxwell-arm"
+    #           (the default with lam > 0): mu is the arm's viscosity, (G, alpha) the
     #           spring's, and the arm's stress integral S obeys lam dS/dt = -S - 4 mu Rdot/R.
+    #           gel="sls": lam dZ/dt = -(Z - R^3 J_E) - 4 mu (1 - LAM) R^2 Rdot,
+    #           J = Z/R^3 - 4 LAM mu Rdot/R. gel="oldroyd-b" (G = 0):
+    #           dZ1/dt = -(1/lam - 2 Rdot/R) Z1 - 2 (1 - LAM) (mu/lam) R^2 Rdot,
+    #           dZ2/dt = -(1/lam + Rdot/R) Z2 - 2 (1 - LAM) (mu/lam) R^2 Rdot,
+    #           J = (Z1 + Z2)/R^3 - 4 LAM mu Rdot/R (IMRv2's f_stress, models 3-5).
+    LAM=0.0,  # solvent fraction of the SLS and Oldroyd-B gels (IMRv2's lambda2/lambda1)
+    n_tait=7.15,  # Tait exponent (walls "km-enthalpy", "gilmore")
+    B_tait=None,  # Tait pressure [Pa]; None -> rho c^2/n_tait - P0
 )
 
 _GASES = ("energy", "polytropic", "isothermal", "vapor-diffusion")
 _PRESSURE_RATES = ("air-mass", "wall-flux")
-_WALLS = ("km", "rp")
+_WALLS = ("km", "rp", "km-enthalpy", "gilmore")
+_GELS = ("kv", "maxwell-arm", "sls", "oldroyd-b")
+_N_ARM = {"kv": 0, "maxwell-arm": 1, "sls": 1, "oldroyd-b": 2}
 _CONVENTIONS = ("advanced", "imr")
 _FORCINGS = ("histotripsy", "none")
 
@@ -181,16 +194,23 @@ class _Model:
     Jacobian). Not part of the public API: build it through [`solve_reference`][].
     """
 
-    def __init__(self, gas, n_points, wall, convention, forcing, p, pressure_rate="air-mass"):
+    def __init__(
+        self, gas, n_points, wall, convention, forcing, p, pressure_rate="air-mass", gel="kv"
+    ):
         self.gas = gas
+        self.gel = gel
+        self.n_arm = _N_ARM[gel]
         self.pressure_rate = pressure_rate
         self.N = int(n_points)
         self.wall = wall
         self.convention = convention
         self.forcing = forcing
         for key, val in p.items():
-            if key != "delay":
+            if key not in ("delay", "B_tait"):
                 setattr(self, key, float(val))
+        self.B_tait = (
+            self.rho * self.c**2 / self.n_tait - self.P0 if p["B_tait"] is None else p["B_tait"]
+        )
         self.omega = 2.0 * math.pi * self.f
         self.delay = math.pi / self.omega if p["delay"] is None else float(p["delay"])
         self.pulse_end = self.delay + math.pi / self.omega if forcing == "histotripsy" else 0.0
@@ -212,9 +232,10 @@ class _Model:
         if self.forcing == "none":
             return 0.0, 0.0
         args = (self.p_A, self.omega, self.delay, self.n)
-        if self.wall == "km" and self.convention == "advanced":
+        km = self.wall in ("km", "km-enthalpy")
+        if km and self.convention == "advanced":
             return pulse(t + R / self.c, *args), 0.0
-        if self.wall == "km":
+        if km or self.wall == "gilmore":
             return pulse(t, *args), pulse_rate(t, *args)
         return pulse(t, *args), 0.0
 
@@ -394,42 +415,94 @@ class _Model:
         return self.p_b0 * (self.R0 / R) ** (3.0 * self.k_poly)
 
     # -- wall ---------------------------------------------------------------------------
-    def zener_rate(self, R, Rd, S_arm):
-        r"""$\dot S = -(S + 4\mu\dot R/R)/\lambda$, the Zener arm's stress integral rate."""
-        return -(S_arm + 4.0 * self.mu * Rd / R) / self.lam
+    def arm_rates(self, R, Rd, arm):
+        r"""Rates of the memory gel's state `arm` (`(n_arm, ...)`, SI): the Maxwell arm's
+        $\dot S = -(S + 4\mu\dot R/R)/\lambda$, or IMRv2's $\dot Z$ of the SLS and
+        Oldroyd-B gels (see `DEFAULTS`)."""
+        lam, mu, LAM = self.lam, self.mu, self.LAM
+        if self.gel == "maxwell-arm":
+            return -(arm + 4.0 * mu * Rd / R) / lam
+        load = (1.0 - LAM) * mu / lam * R * R * Rd
+        if self.gel == "sls":
+            J_E = elastic_stress_integral(R, self.R0, self.G, self.alpha)[0]
+            return (-(arm[0] - R**3 * J_E) / lam - 4.0 * load)[None]
+        Z1, Z2 = arm
+        return np.stack(
+            [-(1.0 / lam - 2.0 * Rd / R) * Z1 - 2.0 * load, -(1.0 / lam + Rd / R) * Z2 - 2.0 * load]
+        )
 
-    def wall_acceleration(self, t, R, Rd, p, pdot, S_arm=None):
-        r"""Wall acceleration $\ddot R$ from Keller-Miksis (explicit form, sec. 3) or
-        Rayleigh-Plesset. With a Zener gel (`S_arm`, the arm's stress integral) the viscous
-        terms are replaced: $S$ in $p_w$, $\dot S$ in its rate, nothing in the denominator."""
+    def stress_terms(self, R, Rd, arm):
+        r"""`(J, dJ/dt at Rddot = 0, eta)`: the gel's stress integral [Pa], its rate and
+        $\eta = -R\,\partial\dot J/\partial\ddot R$ [Pa s]."""
         J_E, dJ_dR = elastic_stress_integral(R, self.R0, self.G, self.alpha)
         R2 = R * R
-        if S_arm is None:
-            visc, visc_rate, eta = (
-                -4.0 * self.mu * Rd / R,
-                4.0 * self.mu * Rd * Rd / R2,
-                4.0 * self.mu,
-            )
-        else:
-            visc, visc_rate, eta = S_arm, self.zener_rate(R, Rd, S_arm), 0.0
-        p_w = p - 2.0 * self.S / R + J_E + visc
+        mu = self.mu
+        if self.gel == "kv":
+            return J_E - 4.0 * mu * Rd / R, dJ_dR * Rd + 4.0 * mu * Rd * Rd / R2, 4.0 * mu
+        if self.gel == "maxwell-arm":
+            return J_E + arm[0], dJ_dR * Rd + self.arm_rates(R, Rd, arm)[0], 0.0
+        Z, Zdot = np.sum(arm, axis=0), np.sum(self.arm_rates(R, Rd, arm), axis=0)
+        s = self.LAM * mu
+        J = Z / R**3 - 4.0 * s * Rd / R
+        return J, Zdot / R**3 - 3.0 * Rd * Z / R**4 + 4.0 * s * Rd * Rd / R2, 4.0 * s
+
+    def tait(self, p):
+        r"""Tait liquid at pressure `p`: `(h, rho, C)`, the enthalpy $\int_{P_0}^p dp/\rho$,
+        the density and the sound speed."""
+        n, B, P0 = self.n_tait, self.B_tait, self.P0
+        ratio = (p + B) / (P0 + B)
+        h = n / (n - 1.0) * (P0 + B) / self.rho * (ratio ** ((n - 1.0) / n) - 1.0)
+        rho = self.rho * ratio ** (1.0 / n)
+        return h, rho, np.sqrt(n * (p + B) / rho)
+
+    def wall_acceleration(self, t, R, Rd, p, pdot, arm=None):
+        r"""Wall acceleration $\ddot R$ from Keller-Miksis (explicit form, sec. 3),
+        Rayleigh-Plesset, Keller-Miksis in the Tait enthalpy, or Gilmore (1952); the gel's
+        $J$, its rate and instantaneous viscosity from `stress_terms`."""
+        J, J_rate, eta = self.stress_terms(R, Rd, arm)
+        R2 = R * R
+        p_w = p - 2.0 * self.S / R + J
+        p_w_rate = pdot + 2.0 * self.S * Rd / R2 + J_rate  # at Rddot = 0
         p_f, dp_f = self.far_field(t, R)
         p_inf = self.P0 + p_f
         rho = self.rho
         if self.wall == "rp":
             return ((p_w - p_inf) / rho - 1.5 * Rd * Rd) / R
         c = self.c
+        if self.wall == "km":
+            num = (
+                (1.0 + Rd / c) * (p_w - p_inf) / rho
+                + R / (rho * c) * (p_w_rate - dp_f)
+                - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd
+            )
+            return num / ((1.0 - Rd / c) * R + eta / (rho * c))
+        h_w, rho_w, C_w = self.tait(p_w)
+        imr = self.convention == "imr"
+        if imr:  # IMRv2: the far field's enthalpy linearised
+            H, H_far_rate = h_w - p_f / rho, dp_f / rho
+        else:
+            h_inf, rho_inf, _ = self.tait(p_inf)
+            H, H_far_rate = h_w - h_inf, dp_f / rho_inf
+        if self.wall == "km-enthalpy":
+            num = (
+                (1.0 + Rd / c) * H
+                + R / c * (p_w_rate / rho_w - H_far_rate)
+                - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd
+            )
+            return num / ((1.0 - Rd / c) * R + eta / (rho_w * c))
+        # Gilmore: (1 - Rd/C) R Rdd + 1.5 (1 - Rd/3C) Rd^2 = (1 + Rd/C) H + (1 - Rd/C) R/C dH/dt
+        g = 1.0 if imr else (1.0 - Rd / C_w)  # IMRv2 drops the (1 - Rd/C) on R/C dH/dt
         num = (
-            (1.0 + Rd / c) * (p_w - p_inf) / rho
-            + R / (rho * c) * (pdot + 2.0 * self.S * Rd / R2 + dJ_dR * Rd + visc_rate - dp_f)
-            - 1.5 * (1.0 - Rd / (3.0 * c)) * Rd * Rd
+            (1.0 + Rd / C_w) * H
+            + g * R / C_w * (p_w_rate / rho_w - H_far_rate)
+            - 1.5 * (1.0 - Rd / (3.0 * C_w)) * Rd * Rd
         )
-        den = (1.0 - Rd / c) * R + eta / (rho * c)
-        return num / den
+        return num / ((1.0 - Rd / C_w) * R + g * eta / (rho_w * C_w))
 
     # -- full SI right-hand side ----------------------------------------------------------
     def rhs_si(self, t, R, Rd, p, tau, S_arm=None):
-        """SI rates `(Rdot, Rddot, pdot, taudot)` (and the Zener arm's `Sdot` with `S_arm`).
+        """SI rates `(Rdot, Rddot, pdot, taudot)` (and the memory gel's state rates, with its
+        state `S_arm`, `(n_arm, ...)`).
 
         For the polytropic gases `p`/`tau` are ignored and `taudot` is `None`.
         """
@@ -444,7 +517,7 @@ class _Model:
         Rdd = self.wall_acceleration(t, R, Rd, p, pdot, S_arm)
         if S_arm is None:
             return Rd, Rdd, pdot, dtau
-        return Rd, Rdd, pdot, dtau, self.zener_rate(R, Rd, S_arm)
+        return Rd, Rdd, pdot, dtau, self.arm_rates(R, Rd, S_arm)
 
 
 class _Scaling:
@@ -466,21 +539,25 @@ class _Scaling:
         self.extra_unit = np.concatenate([np.full(model.N, self.tau_unit), np.ones(model.N)])[
             : n_fields * model.N
         ]
-        self.zener = model.lam > 0.0
-        n = (3 + n_fields * model.N if self.energy else 2) + int(self.zener)
+        self.n_arm = model.n_arm
+        self.zener = self.n_arm > 0
+        # the Maxwell arm's S [Pa] in units of P0; IMRv2's Z [Pa m^3] in units of P0 R0^3
+        self.arm_unit = model.P0 * (1.0 if model.gel == "maxwell-arm" else model.R0**3)
+        n = (3 + n_fields * model.N if self.energy else 2) + self.n_arm
         # Typical magnitude of each integration variable (sets finite-difference increments).
         if scaled:
             self.typical = np.ones(n)
         else:
             typical = [model.R0, self.U, model.P0] + list(self.extra_unit)
             typical = typical if self.energy else typical[:2]
-            self.typical = np.array(typical + [model.P0] * int(self.zener))
+            self.typical = np.array(typical + [self.arm_unit] * self.n_arm)
 
     def to_state(self, R, Rd, p, tau, S_arm=0.0):
-        """SI quantities -> integration state vector (the Zener arm's `S_arm` last)."""
+        """SI quantities -> integration state vector (the memory gel's state `S_arm` last)."""
         s = self._to_state(R, Rd, p, tau)
         if self.zener:
-            s = np.concatenate([s, [S_arm / (self.m.P0 if self.scaled else 1.0)]])
+            unit = self.arm_unit if self.scaled else 1.0
+            s = np.concatenate([s, np.broadcast_to(S_arm, (self.n_arm,)) / unit])
         return s
 
     def _to_state(self, R, Rd, p, tau):
@@ -497,16 +574,17 @@ class _Scaling:
         return np.array([R, Rd])
 
     def arm(self, s):
-        """The Zener arm's stress integral [Pa] of an integration state (None: Kelvin-Voigt)."""
+        """The memory gel's state `(n_arm, ...)` in SI of an integration state (None:
+        Kelvin-Voigt): the Maxwell arm's S [Pa], or IMRv2's Z [Pa m^3]."""
         if not self.zener:
             return None
-        return s[-1] * (self.m.P0 if self.scaled else 1.0)
+        return s[-self.n_arm :] * (self.arm_unit if self.scaled else 1.0)
 
     def from_state(self, s):
         """Integration state (`(n,)` or `(n, m)`) -> `(R, Rd, p, tau)` in SI (`p, tau` None if
-        polytropic; the Zener arm: `arm`)."""
+        polytropic; the memory gel's state: `arm`)."""
         if self.zener:
-            s = s[:-1]
+            s = s[: -self.n_arm]
         m = self.m
         if self.scaled:
             R, Rd = m.R0 * np.exp(s[0]), self.U * s[1]
@@ -532,7 +610,7 @@ class _Scaling:
         else:
             rates = [Rd, Rdd] + ([pdot, dtau] if self.energy else [])
         if self.zener:
-            rates.append(out[4] * (tu / self.m.P0 if self.scaled else 1.0))
+            rates.append(out[4] * (tu / self.arm_unit if self.scaled else 1.0))
         return np.concatenate([np.reshape(r, (-1,) + np.shape(s)[1:]) for r in rates], axis=0)
 
     def jac(self, t_hat, s):
@@ -575,6 +653,7 @@ def solve_reference(
     R_init=None,
     jac="internal",
     pressure_rate="air-mass",
+    gel=None,
     **params,
 ):
     r"""Integrate the single-bubble model of `docs/model.md` with `scipy.integrate.solve_ivp`.
@@ -592,9 +671,17 @@ def solve_reference(
       saturated vapour `pv` at the wall; `docs/mass_transfer.md`; its state holds
       $\tau_j$ then $k_j$, and the result's `k` the vapour mass fractions).
     - `n_points`: number of unknown gas-temperature nodes $N$ (energy gas only, $\ge 3$).
-    - `wall`: `"km"` (Keller-Miksis) or `"rp"` (Rayleigh-Plesset, forcing at time $t$).
+    - `wall`: `"km"` (Keller-Miksis), `"rp"` (Rayleigh-Plesset, forcing at time $t$),
+      `"km-enthalpy"` (Keller-Miksis in the Tait liquid's enthalpy $H$, constant $c$) or
+      `"gilmore"` (Gilmore 1952: $C$ the Tait sound speed at the wall, forcing at $t$);
+      the Tait constants `n_tait`, `B_tait`.
     - `convention`: Keller-Miksis forcing convention, `"advanced"` ($p_f(t + R/c)$) or
-      `"imr"` ($p_f(t)$ plus the $-(R/\rho c)\,\dot p_f$ term). Ignored for `"rp"`.
+      `"imr"` ($p_f(t)$ plus the $-(R/\rho c)\,\dot p_f$ term). Ignored for `"rp"`. For
+      the enthalpy walls `"imr"` is IMRv2's form: the far field's enthalpy $p_f/\rho$, and
+      Gilmore without the $(1 - \dot R/C)$ on $(R/C)\dot H$.
+    - `gel`: `None` (default: `"maxwell-arm"` when `lam > 0`, else `"kv"`), `"kv"`,
+      `"maxwell-arm"`, `"sls"` or `"oldroyd-b"` (the laws in `DEFAULTS`; their state
+      starts at zero).
     - `forcing`: `"histotripsy"` or `"none"`.
     - `method`: any implicit `solve_ivp` method (`"Radau"`, `"BDF"`, `"LSODA"`).
     - `rtol`, `atol`: tolerances, applied to the integration variables (scaled
@@ -614,7 +701,8 @@ def solve_reference(
 
     **Returns:** a dict with arrays `t, R, Rdot, p_b` (at `t_eval`), `T`
     (`(n_t, n_points)` node temperatures, or `None` for the polytropic gases), `S_arm` (the
-    Zener arm's stress integral [Pa], or `None`), the
+    Maxwell arm's stress integral [Pa]; for the SLS its $Z$ [Pa m^3]; `None` otherwise),
+    `arm` (`(n_t, n_arm)`: the memory gel's state in SI, or `None`), the
     scalars `R_max, t_Rmax, t_collapse` (first local minimum of R after `R_max`, NaN if
     none), and the solver statistics `nfev, njev, nsteps, wall_time, success, message`
     (plus `cpu_time`, the process time of the integration, less sensitive to machine
@@ -631,6 +719,7 @@ def solve_reference(
         ("convention", convention, _CONVENTIONS),
         ("forcing", forcing, _FORCINGS),
         ("pressure_rate", pressure_rate, _PRESSURE_RATES),
+        ("gel", gel, _GELS + (None,)),
     ):
         if val not in allowed:
             raise ValueError(f"{name} must be one of {allowed}, got {val!r}")
@@ -641,7 +730,11 @@ def solve_reference(
 
     p = dict(DEFAULTS)
     p.update(params)
-    model = _Model(gas, n_points, wall, convention, forcing, p, pressure_rate)
+    if gel is None:
+        gel = "maxwell-arm" if p["lam"] > 0 else "kv"
+    if gel != "kv" and not p["lam"] > 0:
+        raise ValueError(f"gel={gel!r} needs a relaxation time lam > 0")
+    model = _Model(gas, n_points, wall, convention, forcing, p, pressure_rate, gel)
     sc = _Scaling(model, scaled)
 
     R_start = model.R0 if R_init is None else float(R_init)
@@ -749,7 +842,8 @@ def solve_reference(
         p_b=np.asarray(p_b),
         T=T,
         k=k,
-        S_arm=None if S_arm is None else np.asarray(S_arm),
+        S_arm=None if S_arm is None or sc.n_arm != 1 else np.asarray(S_arm[0]),
+        arm=None if S_arm is None else np.asarray(S_arm).T,
         R_max=R_max,
         t_Rmax=t_Rmax,
         t_collapse=t_collapse,

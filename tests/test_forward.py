@@ -18,6 +18,11 @@ GELS = {
     "nh": imrax.NeoHookean(5e3, 0.05),
     "qlkv": imrax.QuadraticKelvinVoigt(5e3, 0.02, 0.05),
 }
+MEMORY_GELS = {
+    "maxwell-arm": imrax.QuadraticMaxwellArm(5e3, 0.02, 0.05, 1e-7),
+    "sls": imrax.QuadraticStandardLinearSolid(5e3, 0.02, 0.05, 1e-7, 0.2),
+    "oldroyd-b": imrax.OldroydB(0.05, 1e-7, 0.2),
+}
 GASES = {
     "energy": imrax.EnergyEquation(n_points=8),
     "polytropic": imrax.Polytropic(),
@@ -26,11 +31,11 @@ GASES = {
 
 
 @pytest.mark.parametrize("gas", list(GASES))
-@pytest.mark.parametrize("gel", list(GELS) + ["zener"])
+@pytest.mark.parametrize("gel", list(GELS) + list(MEMORY_GELS))
 def test_equilibrium_is_a_fixed_point(gel, gas):
     """No forcing, at rest at R0 with p_b = P0 + 2S/R0 (and the gel relaxed): every rate of
-    the model vanishes, for every gel and gas (a Zener gel's Maxwell arm included)."""
-    g = imrax.QuadraticZener(5e3, 0.02, 0.05, 1e-7) if gel == "zener" else GELS[gel]
+    the model vanishes, for every gel and gas (the memory gels' state included)."""
+    g = MEMORY_GELS[gel] if gel in MEMORY_GELS else GELS[gel]
     b = imrax.Bubble(R0=2e-6, gel=g, gas=GASES[gas], forcing=imrax.NoForcing())
     y0 = b.initial_state()
     f = np.asarray(jax.jit(lambda b, y: b.vector_field(0.3, y, None))(b, y0))

@@ -49,9 +49,16 @@ _LAZY = {
     "NeoHookean": (".gel", "NeoHookean"),
     "Newtonian": (".gel", "Newtonian"),
     "QuadraticKelvinVoigt": (".gel", "QuadraticKelvinVoigt"),
-    "NeoHookeanZener": (".gel", "NeoHookeanZener"),
-    "QuadraticZener": (".gel", "QuadraticZener"),
+    "NeoHookeanMaxwellArm": (".gel", "NeoHookeanMaxwellArm"),
+    "QuadraticMaxwellArm": (".gel", "QuadraticMaxwellArm"),
+    "NeoHookeanZener": (".gel", "NeoHookeanZener"),  # deprecated: NeoHookeanMaxwellArm
+    "QuadraticZener": (".gel", "QuadraticZener"),  # deprecated: QuadraticMaxwellArm
+    "StandardLinearSolid": (".gel", "StandardLinearSolid"),
+    "QuadraticStandardLinearSolid": (".gel", "QuadraticStandardLinearSolid"),
+    "OldroydB": (".gel", "OldroydB"),
     "KellerMiksis": (".wall", "KellerMiksis"),
+    "KellerMiksisEnthalpy": (".wall", "KellerMiksisEnthalpy"),
+    "Gilmore": (".wall", "Gilmore"),
     "RayleighPlesset": (".wall", "RayleighPlesset"),
     "parameter_names": ("._parameters", "parameter_names"),
     "preset": (".presets", "preset"),

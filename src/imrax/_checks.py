@@ -53,3 +53,11 @@ def _fmt(arr) -> str:
         x = float(arr)
         return f"{x:g}" if math.isfinite(x) else str(x)
     return np.array2string(arr, threshold=6)
+
+
+def check_fraction(value, name: str) -> None:
+    """Raise `ValueError` unless `value` is finite and in [0, 1]."""
+    check_finite(value, name)
+    arr = _concrete(value)
+    if arr is not None and not np.all((arr >= 0) & (arr <= 1)):
+        raise ValueError(f"`{name}` must lie in [0, 1], got {_fmt(arr)}: pass a fraction.")

@@ -15,26 +15,40 @@ from __future__ import annotations
 
 import importlib
 
-__all__ = ["GASES", "GELS", "WALLS", "gas_of", "gel_class", "gel_of", "wall_of"]
+__all__ = ["DEPRECATED_GELS", "GASES", "GELS", "WALLS", "gas_of", "gel_class", "gel_of", "wall_of"]
 
 #: Gas model names: `"energy"` (the energy equation, `n_points` grid points), `"reduced"`
 #: ([`imrax.ReducedHeatTransfer`][]), `"polytropic"` (adiabatic, k = 1.4), `"isothermal"`.
 GASES = ("energy", "reduced", "polytropic", "isothermal")
 
 #: Wall equation names: `"km"` (Keller-Miksis, the paper's advanced-time far field),
-#: `"km-imr"` (Keller-Miksis, the IMR codes' convention), `"rp"` (Rayleigh-Plesset).
-#: `"km-advanced"` is accepted as an alias of `"km"`.
-WALLS = ("km", "km-imr", "rp")
+#: `"km-imr"` (Keller-Miksis, the IMR codes' convention), `"rp"` (Rayleigh-Plesset),
+#: `"km-enthalpy"` / `"km-enthalpy-imr"` (Keller-Miksis in a Tait liquid's enthalpy,
+#: [`imrax.wall.KellerMiksisEnthalpy`][], advanced time / IMRv2's far field), `"gilmore"` /
+#: `"gilmore-imr"` (Gilmore 1952 with a Tait liquid, [`imrax.wall.Gilmore`][] / IMRv2's
+#: form). `"km-advanced"` is accepted as an alias of `"km"`.
+WALLS = ("km", "km-imr", "rp", "km-enthalpy", "km-enthalpy-imr", "gilmore", "gilmore-imr")
 
 #: Gel model names and their classes in `imrax.gel`. Each class declares its fitted
-#: parameters (`fitted`).
+#: parameters (`fitted`). `"sls"` / `"quadratic-sls"` and `"oldroyd-b"` are the IMR codes'
+#: standard linear solid and Oldroyd-B (UCM at solvent fraction 0); `"maxwell-arm"` /
+#: `"nh-maxwell-arm"` imrax's spring beside a Maxwell arm, of which `"zener"` / `"nh-zener"`
+#: are deprecated aliases (`DEPRECATED_GELS`).
 GELS = {
     "qlkv": "QuadraticKelvinVoigt",
     "nh": "NeoHookean",
-    "zener": "QuadraticZener",
-    "nh-zener": "NeoHookeanZener",
+    "sls": "StandardLinearSolid",
+    "quadratic-sls": "QuadraticStandardLinearSolid",
+    "oldroyd-b": "OldroydB",
+    "maxwell-arm": "QuadraticMaxwellArm",
+    "nh-maxwell-arm": "NeoHookeanMaxwellArm",
+    "zener": "QuadraticMaxwellArm",
+    "nh-zener": "NeoHookeanMaxwellArm",
     "newtonian": "Newtonian",
 }
+
+#: Deprecated gel names and the names that replace them (`gel_class` warns).
+DEPRECATED_GELS = {"zener": "maxwell-arm", "nh-zener": "nh-maxwell-arm"}
 
 
 def gas_of(gas, n_points: int = 25):
@@ -58,7 +72,7 @@ def gas_of(gas, n_points: int = 25):
 
 def wall_of(wall):
     """The wall equation named `wall` (one of `WALLS`), or `wall` itself if it is one."""
-    from .wall import AbstractWall, KellerMiksis, RayleighPlesset
+    from .wall import AbstractWall, Gilmore, KellerMiksis, KellerMiksisEnthalpy, RayleighPlesset
 
     if isinstance(wall, AbstractWall):
         return wall
@@ -68,6 +82,14 @@ def wall_of(wall):
         return KellerMiksis(convention="imr")
     if wall == "rp":
         return RayleighPlesset()
+    if wall == "km-enthalpy":
+        return KellerMiksisEnthalpy()
+    if wall == "km-enthalpy-imr":
+        return KellerMiksisEnthalpy(convention="imr")
+    if wall == "gilmore":
+        return Gilmore()
+    if wall == "gilmore-imr":
+        return Gilmore(convention="imr")
     raise ValueError(
         f"`wall` must be one of {', '.join(map(repr, WALLS))} or an imrax.wall model, got {wall!r}."
     )
@@ -81,6 +103,15 @@ def gel_class(model) -> type:
         raise ValueError(
             f"`model` must be one of {', '.join(map(repr, GELS))}, got {model!r}."
         ) from None
+    if model in DEPRECATED_GELS:
+        import warnings
+
+        warnings.warn(
+            f"gel model {model!r} is deprecated: it is imrax's spring-plus-Maxwell-arm gel, "
+            f"now {DEPRECATED_GELS[model]!r} (the IMR codes' standard linear solid is 'sls').",
+            DeprecationWarning,
+            stacklevel=2,
+        )
     return getattr(importlib.import_module(".gel", __package__), name)
 
 

@@ -15,7 +15,8 @@ class WallPressure(NamedTuple):
     integral), and its time derivative split as
     $\dot p_w = $ `rate` $-$ (`instant_viscosity`$/R$) $\ddot R$: `instant_viscosity`
     $= -R\,\partial\dot p_w/\partial\ddot R$ [Pa s] is $4\mu$ for a Kelvin-Voigt gel, 0 for a
-    gel without instantaneous viscosity (a Zener gel)."""
+    gel without instantaneous viscosity (the spring-plus-Maxwell-arm gel), $4\Lambda\mu$ for
+    the IMR codes' standard linear solid and Oldroyd-B (their solvent)."""
 
     value: jnp.ndarray
     rate: jnp.ndarray

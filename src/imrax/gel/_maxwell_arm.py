@@ -1,16 +1,22 @@
-r"""Zener (standard linear solid) gels: a finite-strain spring in parallel with a Maxwell arm.
+r"""Spring-plus-Maxwell-arm gels: a finite-strain spring in parallel with a Maxwell arm.
 
-The spring is the quadratic-law (QLKV) or neo-Hookean elasticity of
-[`imrax.QuadraticKelvinVoigt`][]; the Maxwell arm is a dashpot of viscosity $\mu$ in series
-with a spring, relaxing in $\lambda$ (its modulus is $\mu/\lambda$). As in the linear
-Maxwell-type models of Warnez & Johnsen (Phys. Fluids 27, 2015), which the IMR codes solve,
-the arm's share of the stress integral, $S = \int_R^\infty 3\tau^M_{rr}/r\,dr$, obeys
+imrax's own memory law (not the IMR codes' standard linear solid, which is
+[`imrax.StandardLinearSolid`][]: there the elastic stress relaxes too, and the relaxing
+integral is weighted by $R^3$). The spring is the quadratic-law (QLKV) or neo-Hookean
+elasticity of [`imrax.QuadraticKelvinVoigt`][] and never relaxes; the Maxwell arm is a
+dashpot of viscosity $\mu$ in series with a spring, relaxing in $\lambda$ (its modulus is
+$\mu/\lambda$). The arm's share of the stress integral,
+$S = \int_R^\infty 3\tau^M_{rr}/r\,dr$, obeys a linear Maxwell law written for the
+integral itself (imrax's closure; the IMR codes relax $R^3 S$ instead, which adds
+$3(\dot R/R)S$ at finite strain, Warnez & Johnsen, Phys. Fluids 27, 2015),
 
 $$\lambda\dot S + S = -4\mu\dot R/R,$$
 
 so that $J = J_E(R) + S$. Its field is $\tau^M_{rr}(r) = S\,(R/r)^3$: the shape of the
 Newtonian viscous stress, exact to first order in the strain (the model is linear in its
-memory). Limits: $\lambda \to 0$ is the Kelvin-Voigt gel of the same spring and viscosity
+memory). Linearised, its complex modulus is $G + \mu s/(1 + \lambda s)$; the IMR codes'
+standard linear solid's is $(G + \mu s)/(1 + \lambda s)$ (without solvent), so the two
+coincide only at $\lambda = 0$. Limits: $\lambda \to 0$ is the Kelvin-Voigt gel of the same spring and viscosity
 ($S \to -4\mu\dot R/R$); $\lambda \to \infty$ at fixed $\mu$ the spring alone ($S \to 0$).
 The state is $S$ [Pa], zero at $t = 0$ (the arm relaxed).
 """
@@ -28,7 +34,7 @@ from ._base import AbstractGel
 from ._qlkv import _qlkv_integral, _qlkv_stress
 
 
-class _AbstractZener(AbstractGel):
+class _AbstractMaxwellArm(AbstractGel):
     """The Maxwell arm (state, rates, stress integral, fields) over an elastic spring; a
     subclass has the fields `shear_modulus`, `viscosity`, `relaxation_time` (declared
     there, so that its positional arguments are in its own order)."""
@@ -63,8 +69,8 @@ class _AbstractZener(AbstractGel):
         return self.elastic_stress(stretch), state[..., 0] * (R / r) ** 3
 
 
-class QuadraticZener(_AbstractZener):
-    r"""Zener gel with a quadratic-law spring:
+class QuadraticMaxwellArm(_AbstractMaxwellArm):
+    r"""A quadratic-law spring beside a Maxwell arm (imrax's law, formerly `QuadraticZener`):
     $J = J_E(R; G, \alpha) + S$, $\lambda\dot S = -S - 4\mu\dot R/R$ (module docstring).
 
     **Arguments:**
@@ -96,8 +102,9 @@ class QuadraticZener(_AbstractZener):
         return self.stiffening
 
 
-class NeoHookeanZener(_AbstractZener):
-    r"""Zener gel with a neo-Hookean spring ([`imrax.QuadraticZener`][] at $\alpha = 0$).
+class NeoHookeanMaxwellArm(_AbstractMaxwellArm):
+    r"""A neo-Hookean spring beside a Maxwell arm ([`imrax.QuadraticMaxwellArm`][] at
+    $\alpha = 0$; formerly `NeoHookeanZener`).
 
     **Arguments:**
 
