@@ -297,6 +297,30 @@ def test_memory_gels_declare_what_a_fit_estimates():
     assert imrax.with_parameters(b_sls, solvent_fraction=0.5).gel.solvent_fraction == 0.5
 
 
+def test_sls_conventions_differ_in_the_instant_viscosity_only():
+    """The SLS's wall pressure: `"consistent"` gives the wall the solvent's 4 LAM mu (the
+    R-dot-dependent part of its J, by forward differences of J in Rdot), `"imr"` IMRv2's
+    whole 4 mu; the value and the rate at Rddot = 0 are the same."""
+    import dataclasses
+
+    gel = imrax.QuadraticStandardLinearSolid(3e3, 0.1, 0.2, 1e-7, 0.25)
+    imr = dataclasses.replace(gel, convention="imr")
+    R, Rdot, R0, S = jnp.asarray(2e-6), jnp.asarray(-30.0), jnp.asarray(1e-6), jnp.array([-5e4])
+    rate = gel.state_rates(R, Rdot, R0, S)
+    a = gel.wall_pressure(1e5, 2e9, R, Rdot, R0, S, rate)
+    b = imr.wall_pressure(1e5, 2e9, R, Rdot, R0, S, rate)
+    h = 1e-3
+    dJ = (gel.stress_integral(R, Rdot + h, R0, S) - gel.stress_integral(R, Rdot - h, R0, S)) / (
+        2 * h
+    )
+    assert float(a.instant_viscosity) == pytest.approx(-float(R * dJ), rel=1e-9)
+    assert float(a.instant_viscosity) == pytest.approx(4 * 0.25 * 0.2, rel=1e-12)
+    assert float(b.instant_viscosity) == pytest.approx(4 * 0.2, rel=1e-12)
+    assert float(a.value) == float(b.value) and float(a.rate) == float(b.rate)
+    with pytest.raises(ValueError, match="convention"):
+        imrax.StandardLinearSolid(3e3, 0.2, 1e-7, convention="advanced")
+
+
 def test_the_old_zener_names_are_deprecated_aliases():
     """`imrax.QuadraticZener` / `NeoHookeanZener` and the model names `zener` / `nh-zener`
     still build the spring-plus-Maxwell-arm gels, with a DeprecationWarning naming the new

@@ -27,11 +27,16 @@ $\mu$; $G = 0$ is IMRv2's Jeffreys gel ($\Lambda = 0$: Maxwell).
 The field: the spring's stress of the hoop stretch, plus the departure $S - J_E$ in the
 linear-viscoelastic shape $(R/r)^3$ and the solvent's $-4\Lambda\mu R^2\dot R/r^3$, which
 integrate to $J$. The state starts at $S = 0$ (IMRv2's default, `collapse = 0`).
+
+One term of IMRv2 is not the law's: its Keller-Miksis denominator holds the whole
+viscosity's $4\mu/(\rho c)$ (as for a Kelvin-Voigt gel), where only the solvent's
+$4\Lambda\mu$ acts at once; `convention="imr"` reproduces it (R(t) to 1e-8 of $R_\max$
+on the laser scene, against 7e-2 without it: `benchmarks/imrv2_memory_gels.py`).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -51,6 +56,7 @@ class _AbstractStandardLinearSolid(AbstractGel):
         viscosity: eqx.AbstractVar[jnp.ndarray]
         relaxation_time: eqx.AbstractVar[jnp.ndarray]
         solvent_fraction: eqx.AbstractVar[jnp.ndarray]
+        convention: eqx.AbstractVar[str]
 
     n_state: ClassVar[int] = 1
 
@@ -62,6 +68,10 @@ class _AbstractStandardLinearSolid(AbstractGel):
         check_nonnegative(self.viscosity, "viscosity", " Pa s")
         check_positive(self.relaxation_time, "relaxation_time", " s")
         check_fraction(self.solvent_fraction, "solvent_fraction")
+        if self.convention not in ("consistent", "imr"):
+            raise ValueError(
+                f"`convention` must be 'consistent' or 'imr', got {self.convention!r}."
+            )
 
     def elastic_integral(self, R, R0):
         return _qlkv_integral(self.shear_modulus, self._alpha(), R0 / R)
@@ -78,6 +88,13 @@ class _AbstractStandardLinearSolid(AbstractGel):
 
     def stress_integral(self, R, Rdot, R0, state):
         return state[..., 0] - 4.0 * self.solvent_fraction * self.viscosity * Rdot / R
+
+    def wall_pressure(self, p, p_rate, R, Rdot, R0, state, state_rate):
+        w = super().wall_pressure(p, p_rate, R, Rdot, R0, state, state_rate)
+        if self.convention == "consistent":
+            return w
+        # IMRv2's Keller-Miksis denominator: the whole 4 mu (`JdotA = 4/Re8`)
+        return w._replace(instant_viscosity=4.0 * self.viscosity * jnp.ones_like(R))
 
     def radial_stresses(self, R, Rdot, R0, state, r, stretch):
         departure = state[..., 0] - self.elastic_integral(R, R0)
@@ -98,12 +115,19 @@ class StandardLinearSolid(_AbstractStandardLinearSolid):
     - `relaxation_time`: $\lambda$ [s] (IMRv2's `lambda1`), > 0.
     - `solvent_fraction`: $\Lambda$ [-] in [0, 1], the share of $\mu$ that acts at once
       (IMRv2's `LAM = lambda2/lambda1`). Default 0. Held by a fit unless named.
+    - `convention`: `"consistent"` (default): the wall's instantaneous viscosity is the
+      solvent's, $4\Lambda\mu$, the only part of $J$ that depends on $\dot R$ at once.
+      `"imr"`: IMRv2's, which puts the whole $4\mu$ in the Keller-Miksis denominator
+      (`JdotA = 4/Re8` for stress models 3 and 4) while its $\dot J$ holds only the
+      solvent's; this one term moves R(t) of the laser scene by 7e-2 of $R_\max$
+      (`benchmarks/imrv2_memory_gels.py`). Use it to reproduce IMRv2's SLS fits.
     """
 
     shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
     solvent_fraction: jnp.ndarray = eqx.field(default=0.0, converter=jnp.asarray)
+    convention: Literal["consistent", "imr"] = eqx.field(default="consistent", static=True)
     fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "viscosity", "relaxation_time")
     initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1, "relaxation_time": 1e-6}
 
@@ -123,6 +147,7 @@ class QuadraticStandardLinearSolid(_AbstractStandardLinearSolid):
     - `viscosity`: $\mu$ [Pa s], the total viscosity, >= 0.
     - `relaxation_time`: $\lambda$ [s], > 0.
     - `solvent_fraction`: $\Lambda$ [-] in [0, 1]. Default 0. Held by a fit unless named.
+    - `convention`: `"consistent"` (default) or `"imr"`, as [`imrax.StandardLinearSolid`][].
     """
 
     shear_modulus: jnp.ndarray = eqx.field(converter=jnp.asarray)
@@ -130,6 +155,7 @@ class QuadraticStandardLinearSolid(_AbstractStandardLinearSolid):
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
     solvent_fraction: jnp.ndarray = eqx.field(default=0.0, converter=jnp.asarray)
+    convention: Literal["consistent", "imr"] = eqx.field(default="consistent", static=True)
     fitted: ClassVar[tuple[str, ...]] = (
         "shear_modulus",
         "stiffening",
