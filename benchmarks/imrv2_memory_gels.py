@@ -1,11 +1,14 @@
-"""Outside check of the IMR codes' memory gels in imrax against IMRv2, run in GNU Octave.
+"""Outside check of the IMR codes' memory gels and wall equations in imrax against IMRv2.
 
 imrax's `StandardLinearSolid` and `OldroydB` are IMRv2's stress models 3 and 5 (`f_stress.m`,
 written in S = Z/R^3). This script runs IMRv2's `f_imr_fd` in Octave on the laser scene
 (the stiff-PA record's scale, R_max 385 um, R_eq 47 um) with each gel and compares R(t) with
 imrax's, after matching every convention that can be matched (printed under
 "conventions"). The gas is the polytropic one (IMRv2 `bubtherm = 0`), so that the check
-isolates the gel; the wall equation is Keller-Miksis in pressure (IMRv2 `radial = 2`).
+isolates the gel; the wall equation is Keller-Miksis in pressure (IMRv2 `radial = 2`), and
+for the cases `nh-km-enthalpy` / `nh-gilmore` IMRv2's Keller-Miksis in enthalpy and Gilmore
+(`radial = 3, 4`, Tait liquid with IMRv2's n = 7.15, B = 304.913 MPa) against imrax's
+`KellerMiksisEnthalpy` / `Gilmore` in their `convention="imr"` with the same constants.
 IMRv2 is never imported by imrax or its tests; point `--imrv2` at the `src/` folder of your
 own checkout.
 
@@ -40,11 +43,17 @@ import numpy as np  # noqa: E402
 import imrax  # noqa: E402
 
 MEDIUM = imrax.Medium()  # rho 998.2, c 1484, S 0.056, P0 101325, T 298.15
+TAIT_N, TAIT_B = 7.15, 3049.13e5  # IMRv2's defaults (nstate, GAM), passed to both codes
+WALLS = {
+    2: "km-imr",
+    3: imrax.KellerMiksisEnthalpy(tait_exponent=TAIT_N, tait_pressure=TAIT_B, convention="imr"),
+    4: imrax.Gilmore(tait_exponent=TAIT_N, tait_pressure=TAIT_B, convention="imr"),
+}
 
 OCTAVE_SCRIPT = r"""
 addpath('{src}');
 ts = dlmread('{times}');
-[t, R] = f_imr_fd('radial', 2, 'bubtherm', 0, 'medtherm', 0, 'masstrans', 0, 'vapor', 0, ...
+[t, R] = f_imr_fd('radial', {radial:d}, 'gam', {B:.17g}, 'nstate', {n:.17g}, 'bubtherm', 0, 'medtherm', 0, 'masstrans', 0, 'vapor', 0, ...
     'stress', {stress:d}, 'r0', {R_max:.17g}, 'req', {R_eq:.17g}, 'g', {G:.17g}, ...
     'mu', {mu:.17g}, 'lambda1', {lam1:.17g}, 'lambda2', {lam2:.17g}, 'alphax', 0, ...
     'rho8', {rho:.17g}, 'c8', {c:.17g}, 'surft', {S:.17g}, 'p8', {P0:.17g}, ...
@@ -63,6 +72,9 @@ def run_imrv2(src, ts, case, workdir):
         times=times,
         out=out,
         stress=case["stress"],
+        radial=case["radial"],
+        B=TAIT_B,
+        n=TAIT_N,
         R_max=case["R_max"],
         R_eq=case["R_eq"],
         G=case["G"],
@@ -96,7 +108,7 @@ def imrax_bubble(case, gel):
     expands isothermally, so the difference goes into its `vapor_pressure` (negative)."""
     R_max, R_eq, k = case["R_max"], case["R_eq"], case["kappa"]
     bubble = imrax.scenes.laser_bubble(
-        R_max, R_eq, gel, gas=imrax.Polytropic(k), medium=MEDIUM, wall="km-imr"
+        R_max, R_eq, gel, gas=imrax.Polytropic(k), medium=MEDIUM, wall=WALLS[case["radial"]]
     )
     p_eq = float(MEDIUM.ambient_pressure) + 2 * float(MEDIUM.surface_tension) / R_eq
     shift = p_eq * ((R_eq / R_max) ** (3 * k) - (R_eq / R_max) ** 3)
@@ -141,7 +153,11 @@ def gel_of(case):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--imrv2", required=True, help="the src/ folder of an IMRv2 checkout")
-    ap.add_argument("--gels", nargs="+", default=["nh", "sls", "sls-solvent", "ucm", "oldroyd-b"])
+    ap.add_argument(
+        "--cases",
+        nargs="+",
+        default=["nh", "sls", "sls-solvent", "ucm", "oldroyd-b", "nh-km-enthalpy", "nh-gilmore"],
+    )
     ap.add_argument("--t-end", type=float, default=150e-6)
     ap.add_argument("--n-save", type=int, default=1501)
     ap.add_argument("--kappa", type=float, default=1.4)
@@ -168,12 +184,19 @@ def main():
     base = dict(
         R_max=args.R_max, R_eq=args.R_eq, G=args.G, mu=args.mu, kappa=args.kappa, method=args.method
     )
+    kv = {"lambda": 0.0, "solvent_fraction": 0.0}
     cases = {
-        "nh": dict(stress=1, **base, **{"lambda": 0.0, "solvent_fraction": 0.0}),
-        "sls": dict(stress=3, **base, **{"lambda": args.lam, "solvent_fraction": 0.0}),
-        "sls-solvent": dict(stress=3, **base, **{"lambda": args.lam, "solvent_fraction": 0.3}),
-        "ucm": dict(stress=5, **base, **{"lambda": args.lam, "solvent_fraction": 0.0}),
-        "oldroyd-b": dict(stress=5, **base, **{"lambda": args.lam, "solvent_fraction": 0.3}),
+        "nh": dict(stress=1, radial=2, **base, **kv),
+        "sls": dict(stress=3, radial=2, **base, **{"lambda": args.lam, "solvent_fraction": 0.0}),
+        "sls-solvent": dict(
+            stress=3, radial=2, **base, **{"lambda": args.lam, "solvent_fraction": 0.3}
+        ),
+        "ucm": dict(stress=5, radial=2, **base, **{"lambda": args.lam, "solvent_fraction": 0.0}),
+        "oldroyd-b": dict(
+            stress=5, radial=2, **base, **{"lambda": args.lam, "solvent_fraction": 0.3}
+        ),
+        "nh-km-enthalpy": dict(stress=1, radial=3, **base, **kv),
+        "nh-gilmore": dict(stress=1, radial=4, **base, **kv),
     }
     out = {
         "scene": {**base, "t_end_s": args.t_end, "n_save": args.n_save, "lambda_s": args.lam},
@@ -185,7 +208,9 @@ def main():
             "lambda2 = solvent_fraction * lambda1 (LAM); UCM/Oldroyd-B ignore G (Ca = Inf)",
             "density, sound speed, surface tension, P0": "imrax.Medium() passed to IMRv2",
             "wall equation": "Keller-Miksis in pressure (IMRv2 radial = 2; imrax km-imr; no "
-            "pulse, so the conventions coincide)",
+            "pulse, so the conventions coincide); cases nh-km-enthalpy / nh-gilmore: IMRv2 "
+            "radial = 3 / 4 against imrax KellerMiksisEnthalpy / Gilmore, convention 'imr', "
+            f"Tait n = {TAIT_N}, B = {TAIT_B} Pa in both (IMRv2's 'nstate', 'gam')",
             "solvers": f"IMRv2 method {args.method} at RelTol/AbsTol 1e-8; imrax Rodas5P 1e-10",
             "not matched": "IMRv2's Keller-Miksis denominator for the SLS (stress 3/4) holds "
             "the whole 4 mu/(rho c) (JdotA = 4/Re8) while its stress rate Sdot holds only the "
@@ -195,20 +220,28 @@ def main():
         "cases": [],
     }
     with tempfile.TemporaryDirectory() as work:
-        for name in args.gels:
+        for name in args.cases:
             case = {**cases[name], "name": name}
             t_m, R_m, wall_m = run_imrv2(src, ts, case, work)
             if len(t_m) != len(ts) or not np.allclose(t_m, ts, rtol=0, atol=1e-12):
                 raise RuntimeError("IMRv2 returned other save times than asked")
             gel = gel_of(case)
             variants = {"imrax": gel}
+            if case["radial"] == 4:
+                variants["imrax, convention='gilmore'"] = "gilmore"
             if case["stress"] == 3:
                 variants["imrax, convention='imr'"] = dataclasses.replace(gel, convention="imr")
             row = {"case": name, "imrv2_wall_s": wall_m, "first_rebound_imrv2_m": None}
             row["first_rebound_imrv2_m"] = first_rebound(ts, R_m)[0]
             for label, g in variants.items():
                 tic = time.perf_counter()
-                tr = run_imrax(imrax_bubble(case, g), ts, args.t_end)
+                if g == "gilmore":  # Gilmore (1952) itself, IMRv2's Tait constants
+                    b = imrax_bubble(case, gel)
+                    wall = imrax.Gilmore(tait_exponent=TAIT_N, tait_pressure=TAIT_B)
+                    b = eqx.tree_at(lambda b: b.wall, b, wall)
+                else:
+                    b = imrax_bubble(case, g)
+                tr = run_imrax(b, ts, args.t_end)
                 R_i = np.asarray(tr.R)
                 row[label] = {
                     "max_abs_dR_over_Rmax": float(np.max(np.abs(R_i - R_m)) / case["R_max"]),

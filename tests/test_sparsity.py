@@ -39,6 +39,23 @@ def _bubbles():
         "laser energy N10 newtonian",
         imrax.scenes.laser_bubble(250e-6, 50e-6, imrax.Newtonian(0.05), n_points=10),
     )
+    # the memory gels' state and the enthalpy wall equations (issue 33)
+    yield (
+        "laser energy N8 gilmore oldroyd-b",
+        imrax.scenes.laser_bubble(
+            250e-6, 50e-6, imrax.OldroydB(0.05, 1e-6, 0.2), n_points=8, wall="gilmore"
+        ),
+    )
+    yield (
+        "laser energy N8 km-enthalpy sls",
+        imrax.scenes.laser_bubble(
+            250e-6,
+            50e-6,
+            imrax.StandardLinearSolid(3e3, 0.05, 1e-6, 0.2),
+            n_points=8,
+            wall="km-enthalpy",
+        ),
+    )
 
 
 BUBBLES = list(_bubbles())
