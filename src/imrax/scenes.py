@@ -105,8 +105,9 @@ def laser_bubble(
     - `gas`: `"energy"` (default; `n_points` grid points), `"polytropic"` (adiabatic,
       $k = 1.4$), `"isothermal"`, or an `imrax.gas` model.
     - `n_points`: grid points of the energy equation.
-    - `wall`: `"km"` (Keller-Miksis, default), `"km-imr"`, `"rp"`, or an `imrax.wall`
-      model. With no pulse the two Keller-Miksis conventions coincide.
+    - `wall`: `"km"` (Keller-Miksis, default), `"km-imr"`, `"rp"`, `"km-enthalpy"`,
+      `"gilmore"`, `"gilmore-imr"` (`imrax._components.WALLS`), or an `imrax.wall` model.
+      With no pulse the two Keller-Miksis conventions coincide.
 
     **Returns:** an [`imrax.Bubble`][].
 

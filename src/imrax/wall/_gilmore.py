@@ -37,7 +37,9 @@ class Gilmore(AbstractTaitWall):
     - `convention`: `"gilmore"` (default, the equation above) or `"imr"` (IMRv2's
       `radial = 4`: $(R/C)\dot H$ without the factor $(1 - \dot R/C)$, the denominator
       $(1 - \dot R/C)R + \eta/(\rho_w C)$, and the far field linearised as
-      $H = h(p_w) - p_f(t)/\rho_0$, $\dot H = \dot p_w/\rho_w - \dot p_f/\rho_0$).
+      $H = h(p_w) - p_f(t)/\rho_0$, $\dot H = \dot p_w/\rho_w - \dot p_f/\rho_0$). On the
+      laser scene of `benchmarks/imrv2_memory_gels.py` `"imr"` is IMRv2 to 6e-8 of
+      $R_\max$, and the two conventions are 3.2e-2 of $R_\max$ apart (first rebound 5 %).
     """
 
     convention: Literal["gilmore", "imr"] = eqx.field(default="gilmore", static=True)

@@ -37,7 +37,8 @@ class KellerMiksisEnthalpy(AbstractTaitWall):
     - `convention`: `"advanced"` (default, as [`imrax.KellerMiksis`][]):
       $p_\infty = P_0 + p_f(t + R/c)$ and $H$ the exact Tait difference. `"imr"` (IMRv2's):
       $H = h(p_w) - p_f(t)/\rho_0$ with $-\tfrac{R}{\rho_0 c}\dot p_f$ added (the far field
-      linearised). They agree without forcing.
+      linearised). They agree without forcing. With IMRv2's Tait constants it is IMRv2
+      to 6e-8 of $R_\max$ on the laser scene of `benchmarks/imrv2_memory_gels.py`.
     """
 
     convention: Literal["advanced", "imr"] = eqx.field(default="advanced", static=True)
