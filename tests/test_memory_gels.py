@@ -271,7 +271,7 @@ def test_sparsity_pattern_with_gel_state(name):
 
 def test_memory_gels_declare_what_a_fit_estimates():
     """The fit's default parameters of a memory-gel bubble are its declared ones plus R0 and
-    the time offset (the solvent fraction is held unless named); invalid values are refused
+    the time offset (the solvent fraction is held); invalid values are refused
     by name."""
     from imrax.rheometry.problem import default_parameters
 
@@ -325,16 +325,18 @@ def test_the_old_zener_names_are_deprecated_aliases():
     """`imrax.QuadraticZener` / `NeoHookeanZener` and the model names `zener` / `nh-zener`
     still build the spring-plus-Maxwell-arm gels, with a DeprecationWarning naming the new
     ones (the IMR codes' standard linear solid is another law: `sls`)."""
-    from imrax._components import gel_class
+    from imrax._components import gel_class, gel_of
 
     with pytest.warns(DeprecationWarning, match="QuadraticMaxwellArm"):
         assert imrax.gel.QuadraticZener is imrax.QuadraticMaxwellArm
     with pytest.warns(DeprecationWarning, match="NeoHookeanMaxwellArm"):
         assert imrax.gel.NeoHookeanZener is imrax.NeoHookeanMaxwellArm
+    assert gel_class("zener") is imrax.QuadraticMaxwellArm  # listing the names: silent
+    assert gel_class("nh-zener") is imrax.NeoHookeanMaxwellArm
     with pytest.warns(DeprecationWarning, match="'maxwell-arm'"):
-        assert gel_class("zener") is imrax.QuadraticMaxwellArm
+        assert type(gel_of("zener")) is imrax.QuadraticMaxwellArm
     with pytest.warns(DeprecationWarning, match="'nh-maxwell-arm'"):
-        assert gel_class("nh-zener") is imrax.NeoHookeanMaxwellArm
+        assert type(gel_of("nh-zener", viscosity=0.2)) is imrax.NeoHookeanMaxwellArm
 
 
 _MODELS = {

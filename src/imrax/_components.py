@@ -47,7 +47,7 @@ GELS = {
     "newtonian": "Newtonian",
 }
 
-#: Deprecated gel names and the names that replace them (`gel_class` warns).
+#: Deprecated gel names and the names that replace them (`gel_of` warns).
 DEPRECATED_GELS = {"zener": "maxwell-arm", "nh-zener": "nh-maxwell-arm"}
 
 
@@ -103,15 +103,6 @@ def gel_class(model) -> type:
         raise ValueError(
             f"`model` must be one of {', '.join(map(repr, GELS))}, got {model!r}."
         ) from None
-    if model in DEPRECATED_GELS:
-        import warnings
-
-        warnings.warn(
-            f"gel model {model!r} is deprecated: it is imrax's spring-plus-Maxwell-arm gel, "
-            f"now {DEPRECATED_GELS[model]!r} (the IMR codes' standard linear solid is 'sls').",
-            DeprecationWarning,
-            stacklevel=2,
-        )
     return getattr(importlib.import_module(".gel", __package__), name)
 
 
@@ -120,6 +111,15 @@ def gel_of(model, **values):
     names, SI units); a parameter not given takes its declared start
     (`AbstractGel.parameters`), and a value the gel has no parameter for is ignored (a
     Newtonian gel takes only the viscosity of `shear_modulus=, stiffening=, viscosity=`)."""
+    if model in DEPRECATED_GELS:  # warned where a gel is built, not where names are listed
+        import warnings
+
+        warnings.warn(
+            f"gel model {model!r} is deprecated: it is imrax's spring-plus-Maxwell-arm gel, "
+            f"now {DEPRECATED_GELS[model]!r} (the IMR codes' standard linear solid is 'sls').",
+            DeprecationWarning,
+            stacklevel=2,
+        )
     cls = gel_class(model)
     start = dict(cls.initial)
     return cls(**{k: values.get(k, start[k]) for k in cls.fitted})

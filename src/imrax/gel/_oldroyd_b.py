@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_fraction, check_nonnegative, check_positive
+from .._declared import RELAXATION_TIME, VISCOSITY, Parameter
 from ._base import AbstractGel
 
 
@@ -50,14 +51,13 @@ class OldroydB(AbstractGel):
     - `viscosity`: $\mu$ [Pa s], the total zero-shear viscosity (IMRv2's `mu`), >= 0.
     - `relaxation_time`: $\lambda$ [s] (IMRv2's `lambda1`), > 0.
     - `solvent_fraction`: $\Lambda$ [-] in [0, 1], the solvent's share of $\mu$ (IMRv2's
-      `LAM = lambda2/lambda1`). Default 0 (UCM). Held by a fit unless named.
+      `LAM = lambda2/lambda1`). Default 0 (UCM). Held (not fitted).
     """
 
     viscosity: jnp.ndarray = eqx.field(converter=jnp.asarray)
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
     solvent_fraction: jnp.ndarray = eqx.field(default=0.0, converter=jnp.asarray)
-    fitted: ClassVar[tuple[str, ...]] = ("viscosity", "relaxation_time")
-    initial: ClassVar[dict] = {"viscosity": 0.1, "relaxation_time": 1e-6}
+    parameters: ClassVar[tuple[Parameter, ...]] = (VISCOSITY, RELAXATION_TIME)
     n_state: ClassVar[int] = 2
 
     def __check_init__(self):

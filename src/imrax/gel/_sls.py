@@ -42,6 +42,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._checks import check_fraction, check_nonnegative, check_positive
+from .._declared import RELAXATION_TIME, SHEAR_MODULUS, STIFFENING, VISCOSITY, Parameter
 from ._base import AbstractGel
 from ._qlkv import _qlkv_integral, _qlkv_stress
 
@@ -114,7 +115,7 @@ class StandardLinearSolid(_AbstractStandardLinearSolid):
     - `viscosity`: $\mu$ [Pa s], the total viscosity (IMRv2's `mu`), >= 0.
     - `relaxation_time`: $\lambda$ [s] (IMRv2's `lambda1`), > 0.
     - `solvent_fraction`: $\Lambda$ [-] in [0, 1], the share of $\mu$ that acts at once
-      (IMRv2's `LAM = lambda2/lambda1`). Default 0. Held by a fit unless named.
+      (IMRv2's `LAM = lambda2/lambda1`). Default 0. Held (not fitted).
     - `convention`: `"consistent"` (default): the wall's instantaneous viscosity is the
       solvent's, $4\Lambda\mu$, the only part of $J$ that depends on $\dot R$ at once.
       `"imr"`: IMRv2's, which puts the whole $4\mu$ in the Keller-Miksis denominator
@@ -128,8 +129,7 @@ class StandardLinearSolid(_AbstractStandardLinearSolid):
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
     solvent_fraction: jnp.ndarray = eqx.field(default=0.0, converter=jnp.asarray)
     convention: Literal["consistent", "imr"] = eqx.field(default="consistent", static=True)
-    fitted: ClassVar[tuple[str, ...]] = ("shear_modulus", "viscosity", "relaxation_time")
-    initial: ClassVar[dict] = {"shear_modulus": 2e3, "viscosity": 0.1, "relaxation_time": 1e-6}
+    parameters: ClassVar[tuple[Parameter, ...]] = (SHEAR_MODULUS, VISCOSITY, RELAXATION_TIME)
 
     def __check_init__(self):
         self._check()
@@ -146,7 +146,7 @@ class QuadraticStandardLinearSolid(_AbstractStandardLinearSolid):
     - `stiffening`: $\alpha$ [-], >= 0.
     - `viscosity`: $\mu$ [Pa s], the total viscosity, >= 0.
     - `relaxation_time`: $\lambda$ [s], > 0.
-    - `solvent_fraction`: $\Lambda$ [-] in [0, 1]. Default 0. Held by a fit unless named.
+    - `solvent_fraction`: $\Lambda$ [-] in [0, 1]. Default 0. Held (not fitted).
     - `convention`: `"consistent"` (default) or `"imr"`, as [`imrax.StandardLinearSolid`][].
     """
 
@@ -156,18 +156,12 @@ class QuadraticStandardLinearSolid(_AbstractStandardLinearSolid):
     relaxation_time: jnp.ndarray = eqx.field(converter=jnp.asarray)
     solvent_fraction: jnp.ndarray = eqx.field(default=0.0, converter=jnp.asarray)
     convention: Literal["consistent", "imr"] = eqx.field(default="consistent", static=True)
-    fitted: ClassVar[tuple[str, ...]] = (
-        "shear_modulus",
-        "stiffening",
-        "viscosity",
-        "relaxation_time",
+    parameters: ClassVar[tuple[Parameter, ...]] = (
+        SHEAR_MODULUS,
+        STIFFENING,
+        VISCOSITY,
+        RELAXATION_TIME,
     )
-    initial: ClassVar[dict] = {
-        "shear_modulus": 2e3,
-        "stiffening": 0.02,
-        "viscosity": 0.1,
-        "relaxation_time": 1e-6,
-    }
 
     def __check_init__(self):
         self._check()
