@@ -17,9 +17,11 @@ $B = 304.913$ MPa (`GAM`), with its sound speed set apart (`C8`).
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .._checks import check_positive
+from .._medium import Medium
 from ._base import AbstractWall
 
 
@@ -39,7 +41,7 @@ class AbstractTaitWall(AbstractWall):
         if self.tait_pressure is not None:
             check_positive(self.tait_pressure, "tait_pressure", " Pa")
 
-    def tait_constants(self, medium):
+    def tait_constants(self, medium: Medium) -> tuple[jax.Array, jax.Array]:
         r"""`(n, B)`: the Tait exponent and pressure constant [Pa] used with `medium`."""
         n = self.tait_exponent
         if self.tait_pressure is None:
@@ -47,18 +49,18 @@ class AbstractTaitWall(AbstractWall):
             return n, rho * c**2 / n - medium.ambient_pressure
         return n, self.tait_pressure
 
-    def enthalpy(self, p, medium):
+    def enthalpy(self, p: jax.Array, medium: Medium) -> jax.Array:
         r"""$h(p) = \int_{P_0}^p dp'/\rho$ [J/kg] of the Tait liquid."""
         n, B = self.tait_constants(medium)
         ref = medium.ambient_pressure + B
         return n / (n - 1) * ref / medium.density * (((p + B) / ref) ** ((n - 1) / n) - 1)
 
-    def density(self, p, medium):
+    def density(self, p: jax.Array, medium: Medium) -> jax.Array:
         r"""$\rho(p)$ [kg/m^3] of the Tait liquid."""
         n, B = self.tait_constants(medium)
         return medium.density * ((p + B) / (medium.ambient_pressure + B)) ** (1 / n)
 
-    def sound_speed(self, p, medium):
+    def sound_speed(self, p: jax.Array, medium: Medium) -> jax.Array:
         r"""$C(p) = \sqrt{n(p + B)/\rho(p)}$ [m/s] of the Tait liquid."""
         n, B = self.tait_constants(medium)
         return jnp.sqrt(n * (p + B) / self.density(p, medium))
