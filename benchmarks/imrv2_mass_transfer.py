@@ -47,15 +47,16 @@ ts = dlmread('{times}');
     'stress', 1, 'r0', {R_max:.17g}, 'req', {R_eq:.17g}, 'g', {G:.17g}, 'mu', {mu:.17g}, ...
     'rho8', {rho:.17g}, 'c8', {c:.17g}, 'surft', {S:.17g}, 'p8', {P0:.17g}, ...
     'kappa', {kappa:.17g}, 'atv', {atv:.17g}, 'btv', {btv:.17g}, ...
-    'nt', {nt:d}, 'method', 15, 'tvector', ts, 'dimout', 1);
+    'nt', {nt:d}, 'method', 15, 'tvector', ts, 'dimout', 1{extra});
 dlmwrite('{out}', [t(:), R(:)], 'precision', '%.17g');
 """
 
 
-def run_imrv2(src, ts, n_points, kappa, workdir, atv, btv):
-    """R(t) of IMRv2's `f_imr_fd` at the save times `ts` [s] (Octave, ode15s, its tolerances)."""
+def run_imrv2(src, ts, n_points, kappa, workdir, atv, btv, extra="", tag=""):
+    """R(t) of IMRv2's `f_imr_fd` at the save times `ts` [s] (Octave, ode15s, its tolerances);
+    `extra` adds options to the call (e.g. `", 'medtherm', 1"`), `tag` names its files."""
     times = os.path.join(workdir, "ts.txt")
-    out = os.path.join(workdir, f"imrv2_N{n_points}.txt")
+    out = os.path.join(workdir, f"imrv2_N{n_points}{tag}.txt")
     np.savetxt(times, ts[None, :], delimiter=",", fmt="%.17g")
     script = OCTAVE_SCRIPT.format(
         src=src,
@@ -73,8 +74,9 @@ def run_imrv2(src, ts, n_points, kappa, workdir, atv, btv):
         atv=atv,
         btv=btv,
         nt=n_points + 1,  # IMRv2's Nt counts the wall node
+        extra=extra,
     )
-    path = os.path.join(workdir, f"run_N{n_points}.m")
+    path = os.path.join(workdir, f"run_N{n_points}{tag}.m")
     with open(path, "w") as f:
         f.write(script)
     tic = time.perf_counter()
@@ -227,11 +229,16 @@ def main():
         "R_end_m": float(R_d[-1]),
         "wall_s": wall,
     }
+    write_json(out, args.json)
+
+
+def write_json(out, path):
+    """Print `out` as JSON, and write it to `path` as well (unless `None`)."""
     text = json.dumps(out, indent=2)
     print(text)
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as f:
+    if path:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, "w") as f:
             f.write(text + "\n")
 
 

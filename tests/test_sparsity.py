@@ -24,17 +24,30 @@ def _bubbles():
             300e-6, 40e-6, imrax.NeoHookean(3e3, 0.1), vapor=True, n_points=12
         ),
     )
+    liquid = imrax.gas.LiquidHeat(n_points=6)
     for pressure, b in (("air-mass", 3.0), ("wall-flux", 0.0)):
-        yield (
-            f"laser vapour diffusion N8 {pressure}",
-            imrax.scenes.laser_bubble(
-                300e-6,
-                40e-6,
-                imrax.NeoHookean(3e3, 0.1),
-                vapor="diffusion",
-                gas=imrax.gas.VaporDiffusion(n_points=8, stretching=b, pressure=pressure),
-            ),
-        )
+        for heat in (None, liquid):
+            yield (
+                f"laser vapour diffusion N8 {pressure}" + ("" if heat is None else " liquid M6"),
+                imrax.scenes.laser_bubble(
+                    300e-6,
+                    40e-6,
+                    imrax.NeoHookean(3e3, 0.1),
+                    vapor="diffusion",
+                    gas=imrax.gas.VaporDiffusion(
+                        n_points=8, stretching=b, pressure=pressure, liquid=heat
+                    ),
+                ),
+            )
+    yield (
+        "laser energy N8 liquid M6",
+        imrax.scenes.laser_bubble(
+            300e-6,
+            40e-6,
+            imrax.NeoHookean(3e3, 0.1),
+            gas=imrax.gas.EnergyEquation(8, liquid=liquid),
+        ),
+    )
     yield (
         "laser energy N10 newtonian",
         imrax.scenes.laser_bubble(250e-6, 50e-6, imrax.Newtonian(0.05), n_points=10),

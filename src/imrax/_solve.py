@@ -511,7 +511,7 @@ def _simulate_arrays(
     valid = (ts <= t_final * (1 + 1e-12)) & jnp.all(jnp.isfinite(ys), axis=-1)
     ys = jnp.where(valid[:, None], ys, jnp.nan)
     R, Rd, p, extra = bubble.unpack(ys)
-    T_field = bubble.gas.temperature(extra, bubble.medium) if bubble.gas.n_extra else None
+    T_field = bubble.gas.temperature(extra, bubble.medium, p) if bubble.gas.n_extra else None
     if T_field is not None:  # the wall node is not state: NaN it after a failure as well
         T_field = jnp.where(valid[:, None], T_field, jnp.nan)
     y_nodes = getattr(bubble.gas, "grid", None) if T_field is not None else None

@@ -2,6 +2,7 @@
 
 from ._base import AbstractGas as AbstractGas
 from ._energy import EnergyEquation as EnergyEquation
+from ._liquid_heat import LiquidHeat as LiquidHeat
 from ._mass_transfer import VaporDiffusion as VaporDiffusion
 from ._polytropic import Isothermal as Isothermal
 from ._polytropic import Polytropic as Polytropic

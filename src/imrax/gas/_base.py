@@ -48,8 +48,11 @@ class AbstractGas(eqx.Module):
         """
         return None
 
-    def temperature(self, extra: jax.Array, medium: Medium) -> jax.Array | None:
-        """Gas temperature [K] at the grid nodes (centre to wall), or `None` when not resolved."""
+    def temperature(
+        self, extra: jax.Array, medium: Medium, p_b: jax.Array | None = None
+    ) -> jax.Array | None:
+        """Gas temperature [K] at the grid nodes (centre to wall), or `None` when not resolved;
+        `p_b` [Pa], the bubble pressure, for a model whose wall temperature depends on it."""
         return None
 
     def temperature_invalid(self, extra, medium):

@@ -8,6 +8,12 @@ import numpy as np
 
 from .._checks import check_positive
 from ._base import AbstractGas
+from ._liquid_heat import (
+    LiquidHeat,
+    conduction_wall_temperature,
+    liquid_dependencies,
+    liquid_temperature,
+)
 
 
 class EnergyEquation(AbstractGas):
@@ -37,6 +43,10 @@ class EnergyEquation(AbstractGas):
       (static; default 1e6 K). It is a numerical guard against runaway heating, not a
       physical bound: the ideal-gas model with $K = AT + B$ is not physical above
       ~1e4 K, yet the paper's own 0.3 % case peaks near 8e4 K at collapse.
+    - `liquid`: `None` (default: the wall at $T_\infty$, a cold liquid) or an
+      [`imrax.gas.LiquidHeat`][]: heat conduction in the surrounding material, the wall
+      temperature $T_w$ set by the continuity of the heat flux, $\tau_N = \tau(T_w)$
+      (`docs/liquid_heat.md`). Its $M - 1$ nodes follow the gas's in the state.
     """
 
     n_points: int = eqx.field(default=25, static=True)
@@ -44,13 +54,14 @@ class EnergyEquation(AbstractGas):
     conductivity_slope: jnp.ndarray = eqx.field(default=5.28e-5, converter=jnp.asarray)
     conductivity_offset: jnp.ndarray = eqx.field(default=1.165e-2, converter=jnp.asarray)
     max_temperature: float = eqx.field(default=1e6, static=True)
+    liquid: LiquidHeat | None = None
 
     def __check_init__(self):
         check_conducting_gas(self, "the energy equation needs at least 3 grid points")
 
     @property
     def n_extra(self):
-        return self.n_points
+        return self.n_points + (self.liquid.n_extra if self.liquid is not None else 0)
 
     @property
     def grid(self):
@@ -59,12 +70,16 @@ class EnergyEquation(AbstractGas):
 
     def rate_dependencies(self):
         # Three-point stencil; the wall gradient (hence p_b's rate, and through it every
-        # node's) uses the last two nodes.
+        # node's) uses the last two nodes. With the liquid, the wall temperature uses the
+        # last two gas nodes and the first two liquid nodes.
         N = self.n_points
         idx = np.arange(N)
         extra_on = np.abs(idx[:, None] - idx[None, :]) <= 1
         pdot_on = idx >= N - 2
         extra_on = extra_on | pdot_on[None, :]
+        if self.liquid is not None:
+            every = np.ones(N, dtype=bool)
+            return liquid_dependencies(self.liquid, extra_on, pdot_on, pdot_on, every)
         return pdot_on, extra_on
 
     def _tau_ref(self, medium):
@@ -77,15 +92,40 @@ class EnergyEquation(AbstractGas):
         return kirchhoff_temperature(self, tau, medium)
 
     def initial_extra(self, medium, p_b=None):
-        return jnp.zeros((self.n_points,))
+        return jnp.zeros((self.n_extra,))
 
-    def temperature(self, extra, medium):
-        tau = extra * self._tau_ref(medium)
-        tau_full = jnp.concatenate([tau, jnp.zeros(tau.shape[:-1] + (1,))], axis=-1)
+    def wall_temperature(self, extra, medium, p_b=None):
+        r"""$T_w$ [K]: $T_\infty$, or with `liquid` the root of the flux balance
+        $K\partial_y T|_{1^-} = K_l\partial_y T_l|_{1^+}$ (a quadratic in $T_w$)."""
+        N = self.n_points
+        if self.liquid is None:
+            return jnp.broadcast_to(medium.temperature, extra.shape[:-1]) * 1.0
+        tau = extra[..., :N] * self._tau_ref(medium)
+        theta = extra[..., N:]
+        c, d = self.liquid.wall_gradient(jnp.moveaxis(theta, -1, 0), medium)
+        # One-sided wall gradient of tau, (3 tau_w - 4 tau_{N-1} + tau_{N-2}) N / 2.
+        a, b = 1.5 * N, 0.5 * N * (tau[..., N - 2] - 4 * tau[..., N - 1])
+        return conduction_wall_temperature(
+            a, b, self.conductivity_slope, self.conductivity_offset, c, d, medium.temperature
+        )
+
+    def _tau_of_temperature(self, T, medium):
+        A, B, Ti = self.conductivity_slope, self.conductivity_offset, medium.temperature
+        return 0.5 * A * (T**2 - Ti**2) + B * (T - Ti)
+
+    def temperature(self, extra, medium, p_b=None):
+        tau = extra[..., : self.n_points] * self._tau_ref(medium)
+        tau_w = self._tau_of_temperature(self.wall_temperature(extra, medium), medium)
+        tau_full = jnp.concatenate([tau, tau_w[..., None]], axis=-1)
         return self._temperature_from_tau(tau_full, medium)
 
+    def liquid_temperature(self, extra, medium, p_b=None):
+        """The liquid's temperature [K] at the wall and the interior nodes of
+        `liquid.grid` (`None` without `liquid`)."""
+        return liquid_temperature(self, extra, medium, p_b)
+
     def temperature_invalid(self, extra, medium):
-        tau = extra * self._tau_ref(medium)
+        tau = extra[..., : self.n_points] * self._tau_ref(medium)
         rad = self._radicand(tau, medium)
         T = self._temperature_from_tau(tau, medium)
         return jnp.any(rad <= 0) | jnp.any(T > self.max_temperature) | jnp.any(T <= 0)
@@ -94,8 +134,13 @@ class EnergyEquation(AbstractGas):
         N = self.n_points
         kappa = self.heat_capacity_ratio
         tau_ref = self._tau_ref(medium)
-        tau = extra * tau_ref
-        tau_y, lap, wall_grad = radial_derivatives(tau, 0.0)  # tau_N = 0 at the wall
+        tau = extra[:N] * tau_ref
+        if self.liquid is None:
+            T_w, tau_w = medium.temperature, 0.0  # tau_N = 0 at a cold wall
+        else:
+            T_w = self.wall_temperature(extra, medium)
+            tau_w = self._tau_of_temperature(T_w, medium)
+        tau_y, lap, wall_grad = radial_derivatives(tau, tau_w)
         y = jnp.arange(N, dtype=float) / N
         pdot = 3.0 / R * ((kappa - 1) * wall_grad / R - kappa * p_b * Rdot)
         T = self._temperature_from_tau(tau, medium)
@@ -104,7 +149,10 @@ class EnergyEquation(AbstractGas):
         taudot = (kappa - 1) / kappa * T * K / p_b * (pdot + lap / R**2) + (
             y * Rdot - v
         ) / R * tau_y
-        return pdot, taudot / tau_ref
+        if self.liquid is None:
+            return pdot, taudot / tau_ref
+        theta_dot = self.liquid.rates(R, Rdot, T_w, extra[N:], medium)
+        return pdot, jnp.concatenate([taudot / tau_ref, theta_dot])
 
 
 def check_conducting_gas(gas, what: str) -> None:

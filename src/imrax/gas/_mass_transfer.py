@@ -6,6 +6,7 @@ The equations, their sources and the checks are in `docs/mass_transfer.md`.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -19,7 +20,14 @@ from ._energy import (
     mapped_derivatives,
     radial_derivatives,
 )
-from ._vapor import saturation_vapor_pressure
+from ._liquid_heat import (
+    LiquidHeat,
+    conduction_wall_temperature,
+    liquid_dependencies,
+    liquid_temperature,
+    newton_root,
+)
+from ._vapor import VAPOR_B, saturation_vapor_pressure
 
 #: Universal gas constant [J/(mol K)] and molar masses [kg/mol] of water and air (IMRv2's
 #: `default_case.m` values), giving the specific gas constants below.
@@ -71,6 +79,12 @@ class VaporDiffusion(AbstractGas):
       formula above, the IMR codes' choice), which on a coarse uniform grid loses or gains air
       when vapour condenses fast (at N = 25 a laser bubble kept 2 % of its air).
     - `max_temperature`: as for the energy equation (static; default 1e6 K).
+    - `liquid`: `None` (default: the wall at $T_\infty$, a cold liquid) or an
+      [`imrax.gas.LiquidHeat`][]: heat conduction in the surrounding material; the wall
+      temperature $T_w$ then solves the balance of the gas's and the liquid's heat fluxes
+      and the latent heat of the vapour crossing the wall, and the vapour at the wall is
+      saturated at $T_w$ (`docs/liquid_heat.md`). Its $M - 1$ nodes follow the gas's in the
+      state.
 
     Cost and accuracy (laser bubble, R_max 385 um, R_eq 47 um, NH 7.5 kPa / 0.1 Pa s, Rodas5P
     at rtol 1e-6, 150 us, warm, 2 cores): N = 25 0.8 s, radius at the first rebound's descent
@@ -95,6 +109,7 @@ class VaporDiffusion(AbstractGas):
     stretching: float = eqx.field(default=3.0, static=True)
     pressure: str = eqx.field(default="air-mass", static=True)
     max_temperature: float = eqx.field(default=1e6, static=True)
+    liquid: LiquidHeat | None = None
 
     def __check_init__(self):
         check_conducting_gas(self, "the mass-transfer gas needs at least 3 points per field")
@@ -117,7 +132,7 @@ class VaporDiffusion(AbstractGas):
 
     @property
     def n_extra(self):
-        return 2 * self.n_points
+        return 2 * self.n_points + (self.liquid.n_extra if self.liquid is not None else 0)
 
     def _mapping(self):
         # Nodes y_j = tanh(b xi_j)/tanh(b) on xi_j = j/N, with y' and y'' (static numpy).
@@ -170,18 +185,42 @@ class VaporDiffusion(AbstractGas):
         extra_on = stencil | pdot_on[None, :]
         extra_on[N, :] = False  # k_0: k_0 and k_1 only, and not p_b's rate
         extra_on[N, [N, N + 1]] = True
-        return pdot_on, extra_on
+        if self.liquid is None:
+            return pdot_on, extra_on
+        # The wall temperature uses the last two nodes of both fields (and the first two of
+        # the liquid); every rate but k_0's uses it (the nodes next to the wall directly,
+        # the others through p_b's rate). The air-mass rate also uses the wall
+        # temperature's rate, hence the rates of the first two liquid nodes (three nodes).
+        near = idx >= N - 2
+        uses_wall = np.ones(2 * N, dtype=bool)
+        uses_wall[N] = False
+        return liquid_dependencies(
+            self.liquid,
+            extra_on,
+            pdot_on,
+            np.concatenate([near, near]),
+            uses_wall,
+            pdot_liquid=2 if self.pressure == "wall-flux" else 3,
+        )
 
     # ---- mixture -------------------------------------------------------------------------
-    def vapor_pressure_at_wall(self, medium):
-        r"""$p_v^*$ [Pa]: `saturation_pressure`, or $p_v(T_\infty)$ when it is `None`."""
+    def vapor_pressure_at_wall(self, medium, T_w=None):
+        r"""$p_v^*$ [Pa]: `saturation_pressure`, or $p_v(T_\infty)$ when it is `None`; at a
+        wall temperature `T_w` [K] (with `liquid`), that value times
+        $p_v(T_w)/p_v(T_\infty)$."""
         if self.saturation_pressure is None:
-            return saturation_vapor_pressure(medium.temperature)
-        return jnp.asarray(self.saturation_pressure, dtype=float)
+            pv = saturation_vapor_pressure(medium.temperature)
+        else:
+            pv = jnp.asarray(self.saturation_pressure, dtype=float)
+        if T_w is None:
+            return pv
+        Ti = medium.temperature
+        return pv * saturation_vapor_pressure(T_w) / saturation_vapor_pressure(Ti)
 
-    def wall_mass_fraction(self, p_b, medium):
-        r"""Saturated vapour mass fraction at the wall, $k_w(p_b)$ [-]."""
-        pv = self.vapor_pressure_at_wall(medium)
+    def wall_mass_fraction(self, p_b, medium, T_w=None):
+        r"""Saturated vapour mass fraction at the wall, $k_w(p_b)$ [-] (at $T_\infty$, or
+        at the wall temperature `T_w` [K])."""
+        pv = self.vapor_pressure_at_wall(medium, T_w)
         Rv, Ra = self.vapor_gas_constant, self.gas_constant
         # p_b > p_v* in any solution (the air is there); the floor only keeps a wild trial
         # state of a Newton iteration from dividing by zero.
@@ -206,25 +245,97 @@ class VaporDiffusion(AbstractGas):
                 "vapour starts saturated at it); imrax.Bubble passes it."
             )
         k0 = self.wall_mass_fraction(jnp.asarray(p_b, dtype=float), medium)
-        return jnp.concatenate([jnp.zeros((N,)), jnp.full((N,), k0)])
+        parts = [jnp.zeros((N,)), jnp.full((N,), k0)]
+        if self.liquid is not None:
+            parts.append(self.liquid.initial_extra())
+        return jnp.concatenate(parts)
 
-    def temperature(self, extra, medium):
+    def _tau_of_temperature(self, T, medium):
+        A, B, Ti = self.conductivity_slope, self.conductivity_offset, medium.temperature
+        return 0.5 * A * (T**2 - Ti**2) + B * (T - Ti)
+
+    def _wall_balance(self, T_w, x, medium):
+        # The flux balance at the wall, in W/m per unit of y: gas conduction + latent heat
+        # of the vapour entering the bubble - liquid conduction; x = (tau_{N-1}, tau_{N-2},
+        # k_{N-1}, k_{N-2}, theta_1, theta_2, p_b).
+        N, liquid = self.n_points, self.liquid
+        assert liquid is not None
+        g = 0.5 * N / self._mapping()[1][-1]  # one-sided wall gradient: g (3 f_w - 4 f_1 + f_2)
+        tau1, tau2, k1, k2, th1, th2, p = (x[i] for i in range(7))
+        k_w = self.wall_mass_fraction(p, medium, T_w)
+        phi_w = self._conductivity_ratio(T_w, k_w)
+        tau_y = g * (3 * self._tau_of_temperature(T_w, medium) - 4 * tau1 + tau2)
+        k_y = g * (3 * k_w - 4 * k1 + k2)
+        rho_w = p / (self._mixture_gas_constant(k_w) * T_w)
+        latent = liquid.latent_heat * rho_w * self.diffusivity * k_y / (1 - k_w)
+        c, d = liquid.wall_gradient(jnp.stack([th1, th2]), medium)
+        return phi_w * tau_y + latent - (c * T_w + d)
+
+    def _wall_inputs(self, extra, p_b, medium):
         N = self.n_points
         tau = extra[..., :N] * kirchhoff_reference(self, medium)
-        tau_full = jnp.concatenate([tau, jnp.zeros(tau.shape[:-1] + (1,))], axis=-1)
+        k, th = extra[..., N : 2 * N], extra[..., 2 * N :]
+        cols = [tau[..., -1], tau[..., -2], k[..., -1], k[..., -2], th[..., 0], th[..., 1]]
+        return jnp.stack([*cols, jnp.broadcast_to(p_b, cols[0].shape)], axis=-1)
+
+    def _solve_wall(self, x, medium):
+        # Newton's method from the conduction-only root (phi = 1, no latent heat).
+        N, liquid = self.n_points, self.liquid
+        assert liquid is not None
+        g = 0.5 * N / self._mapping()[1][-1]
+        c, d = liquid.wall_gradient(x[4:6], medium)
+        T0 = conduction_wall_temperature(
+            3 * g,
+            g * (x[1] - 4 * x[0]),
+            self.conductivity_slope,
+            self.conductivity_offset,
+            c,
+            d,
+            medium.temperature,
+        )
+        return newton_root(lambda T, xx: self._wall_balance(T, xx, medium), T0, x)
+
+    def wall_temperature(self, extra, medium, p_b=None):
+        r"""$T_w$ [K]: $T_\infty$, or with `liquid` the root of the wall's energy balance
+        (Newton's method from the conduction-only root, to round-off); `p_b` [Pa] is
+        needed then."""
+        if self.liquid is None:
+            return jnp.broadcast_to(medium.temperature, extra.shape[:-1]) * 1.0
+        if p_b is None:
+            raise ValueError(
+                "VaporDiffusion with `liquid`: the wall temperature needs the bubble "
+                "pressure `p_b` (the vapour at the wall is saturated at it)."
+            )
+        x = self._wall_inputs(extra, jnp.asarray(p_b, dtype=float), medium)
+        flat = x.reshape((-1, 7))
+        T_w = jax.vmap(lambda xi: self._solve_wall(xi, medium))(flat)
+        return T_w.reshape(x.shape[:-1])
+
+    def temperature(self, extra, medium, p_b=None):
+        N = self.n_points
+        tau = extra[..., :N] * kirchhoff_reference(self, medium)
+        tau_w = self._tau_of_temperature(self.wall_temperature(extra, medium, p_b), medium)
+        tau_full = jnp.concatenate([tau, tau_w[..., None]], axis=-1)
         return kirchhoff_temperature(self, tau_full, medium)
 
+    def liquid_temperature(self, extra, medium, p_b=None):
+        """The liquid's temperature [K] at the wall and the interior nodes of
+        `liquid.grid` (`None` without `liquid`)."""
+        return liquid_temperature(self, extra, medium, p_b)
+
     def mass_fraction(self, extra, p_b, medium):
-        """Vapour mass fraction [-] at the grid nodes, centre to wall (wall: $k_w(p_b)$)."""
+        """Vapour mass fraction [-] at the grid nodes, centre to wall (wall: $k_w(p_b)$ at
+        the wall temperature)."""
         N = self.n_points
-        k = extra[..., N:]
-        k_w = self.wall_mass_fraction(jnp.asarray(p_b), medium)
+        k = extra[..., N : 2 * N]
+        T_w = self.wall_temperature(extra, medium, p_b) if self.liquid is not None else None
+        k_w = self.wall_mass_fraction(jnp.asarray(p_b), medium, T_w)
         return jnp.concatenate([k, jnp.expand_dims(k_w, -1) * jnp.ones(k.shape[:-1] + (1,))], -1)
 
     def gas_mass(self, R, p_b, extra, medium):
         r"""Mass of air [kg], $4\pi R^3\int_0^1 \rho(1-k)y^2\,dy$ (Simpson's rule for even $N$,
         trapezoid otherwise): for conservation checks."""
-        T = self.temperature(extra, medium)
+        T = self.temperature(extra, medium, p_b)
         k = self.mass_fraction(extra, p_b, medium)
         p = jnp.expand_dims(jnp.asarray(p_b), -1)
         f = p / (self._mixture_gas_constant(k) * T) * (1 - k) * self.grid**2
@@ -243,18 +354,24 @@ class VaporDiffusion(AbstractGas):
         dR = self.vapor_gas_constant - self.gas_constant
         tau_ref = kirchhoff_reference(self, medium)
         tau = extra[:N] * tau_ref
-        k = extra[N:]
-        k_w = self.wall_mass_fraction(p_b, medium)
+        k = extra[N : 2 * N]
         T = kirchhoff_temperature(self, tau, medium)
-        T_inf = medium.temperature
+        if self.liquid is None:
+            T_w, tau_w = medium.temperature, 0.0
+            k_w = self.wall_mass_fraction(p_b, medium)
+        else:
+            x = self._wall_inputs(extra, p_b, medium)
+            T_w = self._solve_wall(x, medium)
+            tau_w = self._tau_of_temperature(T_w, medium)
+            k_w = self.wall_mass_fraction(p_b, medium, T_w)
 
-        tau_y, lap_tau, tau_y_wall = self._derivatives(tau, 0.0)
+        tau_y, lap_tau, tau_y_wall = self._derivatives(tau, tau_w)
         k_y, lap_k, k_y_wall = self._derivatives(k, k_w)
         phi = self._conductivity_ratio(T, k)
-        phi_y, _, _ = self._derivatives(phi, self._conductivity_ratio(T_inf, k_w))
+        phi_wall = self._conductivity_ratio(T_w, k_w)
+        phi_y, _, _ = self._derivatives(phi, phi_wall)
         R_m = self._mixture_gas_constant(k)
         R_m_wall = self._mixture_gas_constant(k_w)
-        phi_wall = self._conductivity_ratio(T_inf, k_w)
         y = self.grid[:N]
         K_a = self.conductivity_slope * T + self.conductivity_offset
         T_y = tau_y / K_a
@@ -287,38 +404,69 @@ class VaporDiffusion(AbstractGas):
                     / (R * R_m_wall * (1 - k_w))
                 )
             )
-        else:
+        if self.liquid is not None:
+            theta_dot = self.liquid.rates(R, Rdot, T_w, extra[2 * N :], medium)
+        if self.pressure == "air-mass":
+            wall = (T_w, 0.0, 0.0)
+            if self.liquid is not None:
+                wall = self._wall_temperature_rate(
+                    T_w, x, taudot0, tau_slope, kdot0, k_slope, theta_dot, medium
+                )
             pdot = self._air_mass_pressure_rate(
-                R, Rdot, p_b, T, k, k_w, K_a, taudot0, tau_slope, kdot0, k_slope, medium
+                R, Rdot, p_b, T, k, k_w, K_a, taudot0, tau_slope, kdot0, k_slope, wall, medium
             )
         taudot = taudot0 + tau_slope * pdot
         kdot = kdot0 + k_slope * pdot
-        return pdot, jnp.concatenate([taudot / tau_ref, kdot])
+        if self.liquid is None:
+            return pdot, jnp.concatenate([taudot / tau_ref, kdot])
+        return pdot, jnp.concatenate([taudot / tau_ref, kdot, theta_dot])
+
+    def _wall_temperature_rate(self, T_w, x, taudot0, tau_slope, kdot0, k_slope, th_dot, medium):
+        # T_w(x) solves F(T_w, x) = 0, so dT_w/dt = -F_x . dx/dt / F_T; dx/dt is affine in
+        # pdot (the gas nodes' rates; the liquid's do not use it; dp/dt = pdot): return
+        # (T_w, dT_w/dt at pdot = 0, its slope in pdot).
+        F = lambda T, xx: self._wall_balance(T, xx, medium)  # noqa: E731
+        F_T = jax.grad(F, argnums=0)(T_w, x)
+        z = jnp.zeros(())
+        x_dot0 = jnp.stack(
+            [taudot0[-1], taudot0[-2], kdot0[-1], kdot0[-2], th_dot[0], th_dot[1], z]
+        )
+        x_dot1 = jnp.stack([tau_slope[-1], tau_slope[-2], k_slope[-1], k_slope[-2], z, z, z + 1.0])
+        _, F0 = jax.jvp(lambda xx: F(T_w, xx), (x,), (x_dot0,))
+        _, F1 = jax.jvp(lambda xx: F(T_w, xx), (x,), (x_dot1,))
+        return T_w, -F0 / F_T, -F1 / F_T
 
     def _air_mass_pressure_rate(
-        self, R, Rdot, p_b, T, k, k_w, K_a, taudot0, tau_slope, kdot0, k_slope, medium
+        self, R, Rdot, p_b, T, k, k_w, K_a, taudot0, tau_slope, kdot0, k_slope, wall, medium
     ):
         # m_a = 4 pi R^3 p I with I = sum_j w_j g_j, g = (1 - k) y^2 / (R_m T) (the wall
-        # node at T_inf, k_w(p)). d ln m_a / dt = 3 Rdot/R + pdot/p + dI/dt / I = 0, with
-        # dI/dt affine in pdot: solve for pdot.
+        # node at T_w, k_w(p, T_w)). d ln m_a / dt = 3 Rdot/R + pdot/p + dI/dt / I = 0, with
+        # dI/dt affine in pdot: solve for pdot. `wall` = (T_w, its rate at pdot = 0, the
+        # rate's slope in pdot): (T_inf, 0, 0) at a cold wall.
+        T_w, Tw_dot0, Tw_dot1 = wall
         w = jnp.asarray(self._quadrature())
         y2 = self.grid**2
         Rv = self.vapor_gas_constant
-        T_all = jnp.concatenate([T, jnp.reshape(medium.temperature, (1,))])
+        T_all = jnp.concatenate([T, jnp.reshape(T_w, (1,))])
         k_all = jnp.concatenate([k, jnp.reshape(k_w, (1,))])
         R_m = self._mixture_gas_constant(k_all)
         g = (1 - k_all) * y2 / (R_m * T_all)
         dg_dk = -y2 * Rv / (R_m**2 * T_all)
         dg_dT = -g / T_all
-        pv = self.vapor_pressure_at_wall(medium)
+        # k_w(p, T_w) = Ra pv / (Ra pv + Rv (p - pv)), pv = pv(T_w): its partial derivatives.
+        pv = self.vapor_pressure_at_wall(medium, None if self.liquid is None else T_w)
         Ra = self.gas_constant
         excess = p_b - pv
-        dkw_dp = jnp.where(excess > 1e-9 * p_b, -Ra * pv * Rv / (Ra * pv + Rv * excess) ** 2, 0.0)
-        zero = jnp.zeros((1,))
-        Tdot0 = jnp.concatenate([taudot0 / K_a, zero])
-        Tdot1 = jnp.concatenate([tau_slope / K_a, zero])
-        kdot0_all = jnp.concatenate([kdot0, zero])
-        kdot1_all = jnp.concatenate([k_slope, jnp.reshape(dkw_dp, (1,))])
+        live = excess > 1e-9 * p_b
+        den = (Ra * pv + Rv * excess) ** 2
+        dkw_dp = jnp.where(live, -Ra * pv * Rv / den, 0.0)
+        # d pv/dT = pv B / T^2 (the saturation law); dk_w/dpv = Ra Rv p / den.
+        dkw_dT = jnp.where(live, Ra * Rv * p_b / den * pv * VAPOR_B / T_w**2, 0.0)
+        one = lambda v: jnp.reshape(v, (1,))  # noqa: E731
+        Tdot0 = jnp.concatenate([taudot0 / K_a, one(Tw_dot0)])
+        Tdot1 = jnp.concatenate([tau_slope / K_a, one(Tw_dot1)])
+        kdot0_all = jnp.concatenate([kdot0, one(dkw_dT * Tw_dot0)])
+        kdot1_all = jnp.concatenate([k_slope, one(dkw_dp + dkw_dT * Tw_dot1)])
         air = jnp.sum(w * g)
         I0 = jnp.sum(w * (dg_dk * kdot0_all + dg_dT * Tdot0))
         I1 = jnp.sum(w * (dg_dk * kdot1_all + dg_dT * Tdot1))

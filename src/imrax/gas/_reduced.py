@@ -87,7 +87,7 @@ class ReducedHeatTransfer(AbstractGas):
     def initial_extra(self, medium, p_b=None):
         return jnp.zeros((1,))
 
-    def temperature(self, extra, medium):
+    def temperature(self, extra, medium, p_b=None):
         """Bubble-mean temperature $\\bar T$ [K], shape `(..., 1)`."""
         return medium.temperature * jnp.exp(extra)
 

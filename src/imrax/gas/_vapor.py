@@ -74,8 +74,9 @@ class WithVapor(AbstractGas):
     def rate_dependencies(self):
         return self.gas.rate_dependencies()
 
-    def temperature(self, extra, medium):
-        return self.gas.temperature(extra, medium)
+    def temperature(self, extra, medium, p_b=None):
+        p_g = None if p_b is None else self._gas_pressure(p_b)
+        return self.gas.temperature(extra, medium, p_g)
 
     def temperature_invalid(self, extra, medium):
         return self.gas.temperature_invalid(extra, medium)
