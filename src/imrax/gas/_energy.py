@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -14,6 +17,9 @@ from ._liquid_heat import (
     liquid_dependencies,
     liquid_temperature,
 )
+
+if TYPE_CHECKING:
+    from .._medium import Medium
 
 
 class EnergyEquation(AbstractGas):
@@ -94,7 +100,7 @@ class EnergyEquation(AbstractGas):
     def initial_extra(self, medium, p_b=None):
         return jnp.zeros((self.n_extra,))
 
-    def wall_temperature(self, extra, medium, p_b=None):
+    def wall_temperature(self, extra: jax.Array, medium: Medium, p_b=None) -> jax.Array:
         r"""$T_w$ [K]: $T_\infty$, or with `liquid` the root of the flux balance
         $K\partial_y T|_{1^-} = K_l\partial_y T_l|_{1^+}$ (a quadratic in $T_w$)."""
         N = self.n_points
@@ -119,7 +125,7 @@ class EnergyEquation(AbstractGas):
         tau_full = jnp.concatenate([tau, tau_w[..., None]], axis=-1)
         return self._temperature_from_tau(tau_full, medium)
 
-    def liquid_temperature(self, extra, medium, p_b=None):
+    def liquid_temperature(self, extra: jax.Array, medium: Medium, p_b=None) -> jax.Array | None:
         """The liquid's temperature [K] at the wall and the interior nodes of
         `liquid.grid` (`None` without `liquid`)."""
         return liquid_temperature(self, extra, medium, p_b)

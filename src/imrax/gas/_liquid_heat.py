@@ -19,12 +19,17 @@ wall temperature is not state: it is the root of that balance at every instant.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_positive
+
+if TYPE_CHECKING:
+    from .._medium import Medium
 
 
 class LiquidHeat(eqx.Module):
@@ -96,19 +101,19 @@ class LiquidHeat(eqx.Module):
         return 1 + L * s / (1 - s), L / (1 - s) ** 2, 2 * L / (1 - s) ** 3
 
     @property
-    def grid(self) -> jnp.ndarray:
+    def grid(self) -> jax.Array:
         """$r/R$ at the interior nodes $j = 1..M-1$ (the wall, 1, and $\\infty$ excluded)."""
         return jnp.asarray(self._mapping()[0])
 
-    def initial_extra(self) -> jnp.ndarray:
+    def initial_extra(self) -> jax.Array:
         """The liquid at $T_\\infty$: zeros."""
         return jnp.zeros((self.n_extra,))
 
-    def diffusivity(self, medium) -> jnp.ndarray:
+    def diffusivity(self, medium: Medium) -> jax.Array:
         """$D_l = K_l/(\\rho c_l)$ [m^2/s]."""
         return self.conductivity / (medium.density * self.specific_heat)
 
-    def wall_gradient(self, theta, medium):
+    def wall_gradient(self, theta: jax.Array, medium: Medium) -> tuple[jax.Array, jax.Array]:
         r"""The liquid's wall gradient as `(c, d)`: $K_l\partial_y T_l|_{y=1} = c\,T_w + d$
         [W/m per unit of $y$], one-sided second order in $s$ ($y'(0) = L$)."""
         M, L, Ti = self.n_points, float(self.length), medium.temperature
@@ -116,7 +121,7 @@ class LiquidHeat(eqx.Module):
         scale = self.conductivity * M / (2 * L)
         return -3 * scale, scale * (4 * T1 - T2)
 
-    def rates(self, R, Rdot, T_w, theta, medium) -> jnp.ndarray:
+    def rates(self, R, Rdot, T_w, theta: jax.Array, medium: Medium) -> jax.Array:
         """$d\\theta/dt$ [1/s] of the state $\\theta = T_l/T_\\infty - 1$, given the wall
         temperature `T_w` [K]."""
         M = self.n_points

@@ -5,6 +5,8 @@ The equations, their sources and the checks are in `docs/mass_transfer.md`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -28,6 +30,9 @@ from ._liquid_heat import (
     newton_root,
 )
 from ._vapor import VAPOR_B, saturation_vapor_pressure
+
+if TYPE_CHECKING:
+    from .._medium import Medium
 
 #: Universal gas constant [J/(mol K)] and molar masses [kg/mol] of water and air (IMRv2's
 #: `default_case.m` values), giving the specific gas constants below.
@@ -295,7 +300,7 @@ class VaporDiffusion(AbstractGas):
         )
         return newton_root(lambda T, xx: self._wall_balance(T, xx, medium), T0, x)
 
-    def wall_temperature(self, extra, medium, p_b=None):
+    def wall_temperature(self, extra: jax.Array, medium: Medium, p_b=None) -> jax.Array:
         r"""$T_w$ [K]: $T_\infty$, or with `liquid` the root of the wall's energy balance
         (Newton's method from the conduction-only root, to round-off); `p_b` [Pa] is
         needed then."""
@@ -318,7 +323,7 @@ class VaporDiffusion(AbstractGas):
         tau_full = jnp.concatenate([tau, tau_w[..., None]], axis=-1)
         return kirchhoff_temperature(self, tau_full, medium)
 
-    def liquid_temperature(self, extra, medium, p_b=None):
+    def liquid_temperature(self, extra: jax.Array, medium: Medium, p_b=None) -> jax.Array | None:
         """The liquid's temperature [K] at the wall and the interior nodes of
         `liquid.grid` (`None` without `liquid`)."""
         return liquid_temperature(self, extra, medium, p_b)
