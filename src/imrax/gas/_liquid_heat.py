@@ -56,6 +56,12 @@ class LiquidHeat(eqx.Module):
     $M - 1$ interior nodes. The viscous heating of the liquid is not included (IMRv2 adds
     it; `docs/liquid_heat.md` measures what it changes).
 
+    The liquid heats in a layer ~$\sqrt{D_l t}$ thick (a few um), far thinner than the
+    default grid's first cell (0.16 radii): on a laser record with vapour IMRv2's
+    `Mt = 25, Lt = 2` is 0.5 of R_max from its `Mt = 97, Lt = 0.2`
+    (`docs/liquid_heat.md`). Use `length` 0.1-0.2 with `n_points` >= 48 and refine to
+    check; the defaults are IMRv2's grid, for comparisons with it.
+
     **Arguments:**
 
     - `n_points`: $M \ge 3$ grid intervals (static); $M - 1$ unknowns. IMRv2's `Mt` is
