@@ -140,7 +140,7 @@ def test_unknown_preset_lists_the_valid_ones():
     "kwargs, pattern",
     [
         (dict(gas="vapour"), "`gas` must be"),
-        (dict(wall="gilmore"), "`wall` must be"),
+        (dict(wall="gilmore-1942"), "`wall` must be"),
         (dict(n_points=2), "`n_points` must be an integer >= 3"),
         (dict(n_points=0), "`n_points` must be an integer >= 3"),
         (dict(n_points=12.5), "`n_points` must be an integer >= 3"),
